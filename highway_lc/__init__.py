@@ -1,0 +1,16 @@
+"""highway-lc: the mandatory exit lane change of Ye et al. (IEEE IV 2020) as a highway-env scenario.
+
+``import highway_lc`` registers the environments (idempotently), so that
+``gym.make("highway_lc:exit-lane-change-v0")`` works in any process, SubprocVecEnv workers included.
+"""
+
+from __future__ import annotations
+
+from highway_lc.env import ExitLaneChangeEnv
+from highway_lc.registration import ENV_IDS, register_envs
+
+__version__ = "0.1.0"
+
+register_envs()
+
+__all__ = ["ENV_IDS", "ExitLaneChangeEnv", "register_envs", "__version__"]

@@ -1,0 +1,173 @@
+"""``ExitLaneChangeEnv``: the mandatory lane change to an exit, in dense traffic (Ye et al., IV 2020).
+
+The ego starts ``start_lane_offset`` lanes left of the target lane, ``distance_to_exit`` metres before
+the exit point, in dense IDM/MOBIL traffic (:mod:`highway_lc.traffic`) on a highway with an on-ramp and
+an off-ramp (:mod:`highway_lc.road`). It must complete its change into the target lane before the
+exit point. Actions: :mod:`highway_lc.action`; observation: :mod:`highway_lc.observation`; reward:
+:mod:`highway_lc.reward`; ego vehicle: :mod:`highway_lc.vehicle`.
+
+Episode end: *terminated* on a collision of the ego or when it passes the exit point; *truncated* at
+``duration`` seconds. ``info["is_success"]``: the ego completed its change into the target lane before
+the exit point and never collided.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from highway_env.envs.common.abstract import AbstractEnv
+from highway_env.road.road import Road
+
+from highway_lc import config as config_schema
+from highway_lc.action import LaneChangeAction, split_action
+from highway_lc.observation import LaneChangeObservation
+from highway_lc.reward import JerkAccumulator, reward_components
+from highway_lc.road import ExitRampGeometry, build_network, geometry_from_config
+from highway_lc.traffic import TrafficModel, equilibrium_speed
+
+#: No traffic is placed closer than this to the ego in its lane at reset [m].
+EGO_CLEARANCE = 15.0
+
+
+class ExitLaneChangeEnv(AbstractEnv):
+    """Mandatory lane change to an off-ramp in dense traffic.
+
+    >>> import gymnasium as gym, highway_lc
+    >>> env = gym.make("highway_lc:exit-lane-change-v0", config={"traffic_density": 20})
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape, round(info["distance_to_exit"])
+    ((21,), 800)
+    """
+
+    geometry: ExitRampGeometry
+    traffic: TrafficModel
+
+    @classmethod
+    def default_config(cls) -> dict:
+        """Every key with its default; see :mod:`highway_lc.config` for units and ranges."""
+        return config_schema.default_config()
+
+    def configure(self, config: dict | None) -> None:
+        """Merge ``config`` into the current configuration, after validating the result.
+
+        :raises ValueError: naming the first unknown key or invalid value
+        """
+        if config:
+            if not isinstance(config, dict):
+                raise ValueError(f"config must be a dict, got {type(config).__name__}")
+            merged = {**self.config, **config}
+            config_schema.validate_config(merged)
+        super().configure(config)
+
+    def define_spaces(self) -> None:
+        """Our own observation and action types (highway-env's factories do not know them)."""
+        self.observation_type = LaneChangeObservation(self)
+        self.action_type = LaneChangeAction(self)
+        self.observation_space = self.observation_type.space()
+        self.action_space = self.action_type.space()
+
+    # --- scene
+    def _reset(self) -> None:
+        cfg = self.config
+        self.geometry = geometry_from_config(cfg)
+        self.road = self._make_road()
+        self.traffic = TrafficModel(self.road, self.geometry, cfg, self.np_random)
+        self.traffic.add_ramp_end_obstacle()
+        ego_lane = self.geometry.target_lane - cfg["start_lane_offset"]
+        self.traffic.populate(ego_lane, 0.0, EGO_CLEARANCE)
+        self._create_ego(ego_lane)
+        self._jerks = JerkAccumulator()
+        self._last_rewards = None
+        self._reached_target = False
+        self._last_lateral = 0
+
+    def _make_road(self) -> Road:
+        network = build_network(self.geometry, self.config["speed_limit"])
+        road_class = Road
+        if self.config["fast_simulation"]:
+            from highway_lc.fast_road import FastRoad
+
+            road_class = FastRoad
+        return road_class(
+            network=network,
+            np_random=self.np_random,
+            record_history=self.config["show_trajectories"],
+            neighbour_vehicles_connected_lanes=self.config["neighbour_vehicles_connected_lanes"],
+        )
+
+    def _create_ego(self, lane_id: int) -> None:
+        cfg, g = self.config, self.geometry
+        lane = self.road.network.get_lane(g.main_lane_index(0.0, lane_id))
+        position = np.array([0.0, g.lane_center(lane_id)])
+        speed = cfg["ego_initial_speed"]
+        if speed is None:
+            ahead = [v.position[0] for v in self.road.vehicles if abs(v.position[1] - position[1]) < g.lane_width / 2 and v.position[0] > 0]
+            gap = min(ahead) if ahead else cfg["perception_distance"]
+            speed = equilibrium_speed(gap, min(cfg["ego_desired_speed"], cfg["speed_limit"]))
+        ego = self.action_type.vehicle_class(self.road, position, lane.heading_at(0.0), speed)
+        ego.configure_behaviour(g, cfg, lane_id)
+        self.road.vehicles.append(ego)
+        self.controlled_vehicles = [ego]
+
+    # --- dynamics
+    def step(self, action):
+        split_action(action)  # a bad action fails here, before anything is simulated
+        self._jerks = JerkAccumulator()
+        self._last_rewards = None
+        self._last_lateral = split_action(action)[0]
+        return super().step(action)
+
+    def _simulate(self, action=None) -> None:
+        frames = int(self.config["simulation_frequency"] // self.config["policy_frequency"])
+        dt = 1 / self.config["simulation_frequency"]
+        for frame in range(frames):
+            if action is not None and self.steps % frames == 0:
+                self.action_type.act(action)
+            self.road.act()
+            self.road.step(dt)
+            self.steps += 1
+            ego = self.vehicle
+            self._jerks.add(ego.lateral_jerk, ego.longitudinal_jerk)
+            if ego.in_exit_lane and ego.position[0] <= self.geometry.x_exit and not ego.crashed:
+                self._reached_target = True
+            self.traffic.step(dt, ego)
+            if frame < frames - 1:
+                self._automatic_rendering()
+        self.enable_auto_render = False
+
+    # --- MDP hooks
+    def _rewards(self, action) -> dict[str, float]:
+        if self._last_rewards is None:
+            self._last_rewards = reward_components(self, self._last_lateral, self._jerks)
+        return self._last_rewards
+
+    def _reward(self, action) -> float:
+        r = self._rewards(action)
+        return float(r["comfort"] + r["efficiency"] + r["safety"])
+
+    def _is_terminated(self) -> bool:
+        return bool(self.vehicle.crashed or self.vehicle.position[0] >= self.geometry.x_exit)
+
+    def _is_truncated(self) -> bool:
+        return bool(self.time >= self.config["duration"])
+
+    def _is_success(self) -> bool:
+        return bool(self._reached_target and not self.vehicle.crashed)
+
+    def _info(self, obs, action=None) -> dict:
+        info = super()._info(obs, action)
+        ego = self.vehicle
+        info.update(
+            {
+                "is_success": self._is_success(),
+                "crashed": bool(ego.crashed),
+                "distance_to_exit": float(self.geometry.x_exit - ego.position[0]),
+                "lane_change_mode": ego.mode,
+                "current_lane": int(ego.origin_lane),
+                "target_lane": int(ego.target_lane),
+                "completed_changes": ego.completed_changes,
+                "completed_aborts": ego.completed_aborts,
+                "vehicles_count": len(self.road.vehicles),
+                "traffic_collisions": self.traffic.stats.traffic_collisions,
+            }
+        )
+        return info
