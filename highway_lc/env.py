@@ -108,6 +108,29 @@ class ExitLaneChangeEnv(AbstractEnv):
         self.road.vehicles.append(ego)
         self.controlled_vehicles = [ego]
 
+    # --- hand-built scenes (tests, debugging, examples)
+    def clear_traffic(self) -> None:
+        """Remove every vehicle but the ego (inflows keep running unless their flows are 0)."""
+        self.road.vehicles[:] = [self.vehicle]
+
+    def add_vehicle(self, lane_id: int, x: float, speed: float, target_speed: float | None = None, wants_exit: bool = False):
+        """Place a traffic vehicle on main lane ``lane_id`` at longitudinal position ``x``.
+
+        :param lane_id: main lane id (0 is the leftmost)
+        :param x: longitudinal position [m] (the ego starts at 0)
+        :param speed: initial speed [m/s]
+        :param target_speed: desired speed [m/s] (default: ``speed``)
+        :param wants_exit: whether it heads for the exit
+        :return: the vehicle
+        """
+        index = self.geometry.main_lane_index(x, lane_id)
+        lane = self.road.network.get_lane(index)
+        vehicle = self.traffic.make_vehicle(index, lane.local_coordinates(np.array([x, 0.0]))[0], speed, wants_exit)
+        vehicle.speed = speed
+        vehicle.target_speed = speed if target_speed is None else target_speed
+        self.road.vehicles.append(vehicle)
+        return vehicle
+
     # --- dynamics
     def step(self, action):
         split_action(action)  # a bad action fails here, before anything is simulated

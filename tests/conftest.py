@@ -1,0 +1,38 @@
+"""Shared fixtures: the scenario, and an empty road for hand-built scenes."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+
+import gymnasium as gym
+import pytest
+
+import highway_lc  # noqa: F401
+
+#: Config of a road with no traffic and no inflow, for hand-built scenes.
+EMPTY_ROAD = {"traffic_density": 1.0, "upstream_flow": 0.0, "onramp_flow": 0.0}
+
+
+def make_empty_env(**overrides):
+    """The scenario with every traffic vehicle removed and no inflow; returns the unwrapped env."""
+    env = gym.make("highway_lc:exit-lane-change-v0", config={**EMPTY_ROAD, **overrides}).unwrapped
+    env.reset(seed=0)
+    env.clear_traffic()
+    env.vehicle.observe_surroundings()
+    return env
+
+
+@pytest.fixture
+def empty_env():
+    env = make_empty_env()
+    yield env
+    env.close()
+
+
+@pytest.fixture
+def light_env():
+    env = gym.make("highway_lc:exit-lane-change-light-v0")
+    yield env
+    env.close()
