@@ -8,9 +8,10 @@ from __future__ import annotations
 
 from highway_lc.env import ExitLaneChangeEnv
 from highway_lc.registration import ENV_IDS, register_envs
+from highway_lc.shield import SafetyShield, TrajectoryPredictor
 
 __version__ = "0.1.0"
 
 register_envs()
 
-__all__ = ["ENV_IDS", "ExitLaneChangeEnv", "register_envs", "__version__"]
+__all__ = ["ENV_IDS", "ExitLaneChangeEnv", "SafetyShield", "TrajectoryPredictor", "register_envs", "__version__"]

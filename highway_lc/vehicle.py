@@ -45,16 +45,35 @@ KEEP, CHANGE, ABORT = 0, 1, 2
 FOLLOW_CURRENT, FOLLOW_TARGET = 0, 1
 
 
+#: IDM parameters of the ego, as the traffic's (centre-to-centre jam distance and time headway).
+IDM_DISTANCE_WANTED = 10.0
+IDM_TIME_WANTED = 1.5
+IDM_DELTA = 4.0
+
+
+def idm_acceleration(speed, desired_speed, gap, front_speed, max_acceleration: float, max_braking: float):
+    """The Intelligent Driver Model (Treiber et al., 2000), unclipped; works on scalars and arrays.
+
+    :param speed: speed of the vehicle [m/s]
+    :param desired_speed: its desired speed [m/s]
+    :param gap: centre-to-centre distance to the leader [m], or None for a free road
+    :param front_speed: the leader's longitudinal speed [m/s]
+    :param max_acceleration: IDM ``a`` [m/s^2]
+    :param max_braking: IDM comfortable deceleration ``b`` [m/s^2]
+    """
+    a, b = max_acceleration, max_braking
+    acceleration = a * (1.0 - (np.maximum(speed, 0.0) / np.maximum(desired_speed, 1e-3)) ** IDM_DELTA)
+    if gap is None:
+        return acceleration
+    desired_gap = IDM_DISTANCE_WANTED + speed * IDM_TIME_WANTED + speed * (speed - front_speed) / (2 * np.sqrt(a * b))
+    return acceleration - a * (desired_gap / np.maximum(gap, 1e-3)) ** 2
+
+
 class LaneChangeVehicle(ControlledVehicle):
     """Abort-capable lane-changing ego vehicle (see the module docstring for the command table).
 
     Call :meth:`configure_behaviour` after creating it.
     """
-
-    #: IDM parameters, as the traffic's (centre-to-centre jam distance and time headway).
-    DISTANCE_WANTED = 10.0
-    TIME_WANTED = 1.5
-    DELTA = 4.0
 
     def configure_behaviour(self, geometry: ExitRampGeometry, config: dict, lane_id: int) -> None:
         """Attach the scenario and the controller parameters; centre the vehicle in ``lane_id``.
@@ -123,14 +142,12 @@ class LaneChangeVehicle(ControlledVehicle):
     # --- longitudinal control
     def idm_acceleration(self, front: Vehicle | None) -> float:
         """IDM acceleration behind ``front`` (free road when None), centre-to-centre gap along x."""
-        a, b = self.max_acceleration, self.max_braking
-        acceleration = a * (1.0 - (max(self.speed, 0.0) / max(self.target_speed, 1e-3)) ** self.DELTA)
-        if front is not None:
-            gap = max(front.position[0] - self.position[0], 1e-3)
-            dv = self.speed - front.speed * np.cos(front.heading)
-            desired = self.DISTANCE_WANTED + self.speed * self.TIME_WANTED + self.speed * dv / (2 * np.sqrt(a * b))
-            acceleration -= a * (desired / gap) ** 2
-        return float(acceleration)
+        if front is None:
+            return idm_acceleration(self.speed, self.target_speed, None, 0.0, self.max_acceleration, self.max_braking)
+        gap = front.position[0] - self.position[0]
+        return idm_acceleration(
+            self.speed, self.target_speed, gap, front.speed * np.cos(front.heading), self.max_acceleration, self.max_braking
+        )
 
     def observe_surroundings(self) -> Surroundings:
         """Find C0..C3 and the physical leader for the current plan."""
