@@ -1,0 +1,381 @@
+"""Evaluation of a policy on seeded episodes: success and collision rates with confidence intervals.
+
+Episode ``i`` of an evaluation with seed ``S`` is reset with seed ``S + i``, so two policies evaluated
+with the same seed meet the same initial traffic (the traffic then reacts to each policy differently).
+Models act deterministically (``deterministic=True``).
+
+A *policy* is anything with Stable-Baselines3's ``predict(observation, deterministic=True)``: a
+:mod:`highway_lc.baselines` policy or an SB3 model. :func:`resolve_policy` builds one from a name
+(``keep``, ``change``, ``gap``, ``ttc``, ``pretrained``) or a model file.
+
+SB3 model files are pickles: loading one runs code from it, so load only files you trust.
+"""
+
+from __future__ import annotations
+
+import math
+import zipfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from highway_lc.action import ACTIONS_COUNT
+from highway_lc.baselines import POLICIES, make_policy
+from highway_lc.observation import OBSERVATION_SIZE
+
+#: The model shipped with the package (trained by ``highway-lc train``).
+PRETRAINED_MODEL = Path(__file__).resolve().parent / "models" / "safe_ppo.zip"
+#: Reward components summed over an episode and averaged over episodes.
+REWARD_COMPONENTS = ("comfort", "efficiency", "safety")
+ENV_ID = "highway_lc:exit-lane-change-v0"
+
+
+class EvaluationError(ValueError):
+    """A policy or model that cannot be evaluated (unknown name, missing or incompatible model file)."""
+
+
+# --- policies and models
+def _is_sb3_model(policy: Any) -> bool:
+    return hasattr(policy, "policy") and hasattr(policy, "observation_space") and hasattr(policy, "action_space")
+
+
+def check_model_spaces(model: Any, source: str = "model") -> None:
+    """Check that a model was trained on this scenario's spaces: ``Box(21,)`` in, ``Discrete(6)`` out.
+
+    :raises EvaluationError: naming the mismatch
+    """
+    obs_shape = getattr(model.observation_space, "shape", None)
+    n_actions = getattr(model.action_space, "n", None)
+    if obs_shape != (OBSERVATION_SIZE,):
+        raise EvaluationError(f"{source} expects observations of shape {obs_shape}, this env gives ({OBSERVATION_SIZE},)")
+    if n_actions is None or int(n_actions) != ACTIONS_COUNT:
+        raise EvaluationError(f"{source} has action space {model.action_space}, this env has Discrete({ACTIONS_COUNT})")
+
+
+def load_model(path: str | Path):
+    """Load a Stable-Baselines3 PPO model (or sb3-contrib MaskablePPO) and check its spaces.
+
+    Only load trusted files: SB3 model files contain pickles.
+
+    :param path: a ``.zip`` saved by ``model.save``
+    :raises EvaluationError: missing file, not an SB3 model, or incompatible spaces
+    """
+    file = Path(path)
+    if not file.is_file():
+        raise EvaluationError(f"model file not found: {path}")
+    if not zipfile.is_zipfile(file):
+        raise EvaluationError(f"{path} is not a Stable-Baselines3 model (not a zip file)")
+    from stable_baselines3 import PPO
+
+    errors = []
+    loaders = [PPO]
+    try:
+        from sb3_contrib import MaskablePPO
+
+        loaders.append(MaskablePPO)
+    except ImportError:  # sb3-contrib is optional: plain PPO models still load
+        pass
+    for loader in loaders:
+        try:
+            model = loader.load(file, device="cpu")
+            break
+        except Exception as error:  # noqa: BLE001 - SB3 raises many kinds for a foreign zip
+            errors.append(f"{loader.__name__}: {type(error).__name__}: {error}".splitlines()[0])
+    else:
+        raise EvaluationError(f"{path} is not a loadable Stable-Baselines3 PPO model ({'; '.join(errors)})")
+    check_model_spaces(model, f"model {path}")
+    return model
+
+
+def resolve_policy(spec: str, threshold: float | None = None, env_config: dict | None = None):
+    """A policy from its command-line name or a model path.
+
+    :param spec: ``keep``, ``change``, ``gap``, ``ttc``, ``pretrained`` or a path to an SB3 ``.zip``
+    :param threshold: threshold of ``gap`` [m] / ``ttc`` [s]
+    :param env_config: config overrides of the evaluation env (rule-based agents de-normalise with it)
+    :raises EvaluationError: unknown name, missing or incompatible model
+    """
+    if spec in POLICIES:
+        try:
+            return make_policy(spec, threshold, env_config)
+        except ValueError as error:
+            raise EvaluationError(str(error)) from None
+    if spec == "pretrained":
+        if not PRETRAINED_MODEL.is_file():
+            raise EvaluationError(f"no pretrained model shipped yet: {PRETRAINED_MODEL} does not exist (train one, or pass a PATH.zip)")
+        return load_model(PRETRAINED_MODEL)
+    if spec.endswith(".zip") or Path(spec).exists():
+        return load_model(spec)
+    raise EvaluationError(f"unknown policy {spec!r}; choose one of {', '.join([*POLICIES, 'pretrained'])} or a model PATH.zip")
+
+
+def policy_label(spec: str, threshold: float | None = None, shield: bool = False) -> str:
+    """Display name of an evaluated policy, e.g. ``gap(15)+shield``."""
+    label = spec if threshold is None or spec not in ("gap", "ttc") else f"{spec}({threshold:g})"
+    return label + ("+shield" if shield else "")
+
+
+def make_eval_env(env_config: dict | None = None, shield: bool = False, shield_penalty: float = -1.0, render_mode: str | None = None):
+    """The scenario with ``env_config`` overrides, wrapped in the safety shield if asked."""
+    import gymnasium as gym
+
+    import highway_lc  # noqa: F401  (registers the ids, also in worker processes)
+
+    env = gym.make(ENV_ID, config=dict(env_config or {}), render_mode=render_mode)
+    if shield:
+        from highway_lc.shield import SafetyShield
+
+        env = SafetyShield(env, penalty=shield_penalty)
+    return env
+
+
+def act(policy: Any, obs: np.ndarray, env) -> int:
+    """The policy's deterministic action; a maskable model behind a shield gets the shield's mask."""
+    kwargs = {}
+    masks = getattr(env, "action_masks", None)
+    if masks is not None and type(policy).__name__ == "MaskablePPO":
+        kwargs["action_masks"] = masks()
+    action, _ = policy.predict(obs, deterministic=True, **kwargs)
+    return int(np.asarray(action).reshape(-1)[0])
+
+
+# --- episodes and statistics
+@dataclass
+class EpisodeResult:
+    """Outcome of one episode."""
+
+    seed: int
+    episode_return: float
+    success: bool
+    collision: bool
+    episode_time: float  # simulated seconds
+    decisions: int
+    interventions: int
+    rewards: dict[str, float] = field(default_factory=dict)  # components summed over the episode
+
+
+def run_episode(env, policy: Any, seed: int) -> EpisodeResult:
+    """Run one episode of ``policy`` in ``env`` (reset with ``seed``)."""
+    obs, info = env.reset(seed=seed)
+    total, decisions, interventions = 0.0, 0, 0
+    sums = dict.fromkeys(REWARD_COMPONENTS, 0.0)
+    done = False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(act(policy, obs, env))
+        done = terminated or truncated
+        total += float(reward)
+        decisions += 1
+        interventions += int(bool(info.get("shield", {}).get("intervened", False)))
+        for key in REWARD_COMPONENTS:
+            sums[key] += float(info["rewards"][key])
+    return EpisodeResult(
+        seed=int(seed),
+        episode_return=total,
+        success=bool(info["is_success"]),
+        collision=bool(info["crashed"]),
+        episode_time=float(env.unwrapped.time),
+        decisions=decisions,
+        interventions=interventions,
+        rewards=sums,
+    )
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95% by default); (0, 1) for no trials.
+
+    :param successes: number of positive outcomes
+    :param trials: number of trials
+    :param z: normal quantile of the confidence level
+    """
+    if trials <= 0:
+        return 0.0, 1.0
+    p = successes / trials
+    denominator = 1 + z**2 / trials
+    centre = (p + z**2 / (2 * trials)) / denominator
+    half = z * math.sqrt(p * (1 - p) / trials + z**2 / (4 * trials**2)) / denominator
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def summarize(results: list[EpisodeResult]) -> dict:
+    """Aggregate metrics of episodes (rates in [0, 1], 95% Wilson intervals, per-episode averages)."""
+    n = len(results)
+    successes = sum(r.success for r in results)
+    collisions = sum(r.collision for r in results)
+    decisions = sum(r.decisions for r in results)
+    interventions = sum(r.interventions for r in results)
+    returns = np.array([r.episode_return for r in results], dtype=float)
+    return {
+        "episodes": n,
+        "success_rate": successes / n if n else 0.0,
+        "success_rate_ci95": list(wilson_interval(successes, n)),
+        "collision_rate": collisions / n if n else 0.0,
+        "collision_rate_ci95": list(wilson_interval(collisions, n)),
+        "average_return": float(returns.mean()) if n else 0.0,
+        "return_std": float(returns.std()) if n else 0.0,
+        "mean_episode_time": float(np.mean([r.episode_time for r in results])) if n else 0.0,
+        "decisions": decisions,
+        "shield_interventions": interventions,
+        "shield_intervention_rate": interventions / decisions if decisions else 0.0,
+        "reward_components": {k: float(np.mean([r.rewards[k] for r in results])) if n else 0.0 for k in REWARD_COMPONENTS},
+        "per_episode": [asdict(r) for r in results],
+    }
+
+
+def evaluate_policy(
+    policy: Any,
+    env_config: dict | None = None,
+    episodes: int = 50,
+    seed: int = 0,
+    shield: bool = False,
+    shield_penalty: float = -1.0,
+    progress: bool = False,
+    description: str = "evaluate",
+) -> dict:
+    """Evaluate ``policy`` on ``episodes`` episodes seeded ``seed``, ``seed + 1``, ...
+
+    :param policy: anything with SB3's ``predict``; or a name / model path for :func:`resolve_policy`
+    :param env_config: config overrides of the scenario
+    :param episodes: number of episodes (>= 1)
+    :param seed: seed of the first episode
+    :param shield: wrap the env in :class:`highway_lc.SafetyShield`
+    :param shield_penalty: the shield's penalty R_p
+    :param progress: show a progress bar on stderr
+    :param description: progress bar label
+    :return: :func:`summarize`'s metrics, plus ``seed`` and ``shield``
+    :raises ValueError: ``episodes < 1``, an invalid config; :class:`EvaluationError` for a bad policy
+    """
+    if int(episodes) < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if isinstance(policy, (str, Path)):
+        policy = resolve_policy(str(policy), env_config=env_config)
+    from tqdm import tqdm
+
+    env = make_eval_env(env_config, shield, shield_penalty)
+    try:
+        results = [
+            run_episode(env, policy, seed + i)
+            for i in tqdm(range(int(episodes)), desc=description, unit="ep", disable=not progress, leave=False)
+        ]
+    finally:
+        env.close()
+    return {"seed": int(seed), "shield": bool(shield), **summarize(results)}
+
+
+# --- reports
+def format_summary(name: str, metrics: dict) -> str:
+    """A short human-readable table of one evaluation."""
+    s_lo, s_hi = metrics["success_rate_ci95"]
+    c_lo, c_hi = metrics["collision_rate_ci95"]
+    comps = metrics["reward_components"]
+    rows = [
+        ("policy", name),
+        ("episodes", f"{metrics['episodes']} (seeds {metrics['seed']}..{metrics['seed'] + metrics['episodes'] - 1})"),
+        ("success rate", f"{100 * metrics['success_rate']:.1f}%  [95% CI {100 * s_lo:.1f}, {100 * s_hi:.1f}]"),
+        ("collision rate", f"{100 * metrics['collision_rate']:.1f}%  [95% CI {100 * c_lo:.1f}, {100 * c_hi:.1f}]"),
+        ("average return", f"{metrics['average_return']:.2f}  (std {metrics['return_std']:.2f})"),
+        ("  comfort / efficiency / safety", f"{comps['comfort']:.2f} / {comps['efficiency']:.2f} / {comps['safety']:.2f}"),
+        ("mean episode time", f"{metrics['mean_episode_time']:.1f} s"),
+        ("shield interventions", f"{100 * metrics['shield_intervention_rate']:.2f}% of {metrics['decisions']} decisions"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+def _pct_ci(rate: float, ci: list[float]) -> str:
+    return f"{100 * rate:.2f} [{100 * ci[0]:.1f}, {100 * ci[1]:.1f}]"
+
+
+def table_rows(results: dict[str, dict]) -> list[dict]:
+    """Rows of the paper's Table II (rates in %, 95% Wilson intervals) from ``{label: metrics}``."""
+    return [
+        {
+            "policy": label,
+            "episodes": m["episodes"],
+            "average_return": round(m["average_return"], 2),
+            "collision_rate_pct": round(100 * m["collision_rate"], 2),
+            "collision_ci95_low_pct": round(100 * m["collision_rate_ci95"][0], 2),
+            "collision_ci95_high_pct": round(100 * m["collision_rate_ci95"][1], 2),
+            "success_rate_pct": round(100 * m["success_rate"], 2),
+            "success_ci95_low_pct": round(100 * m["success_rate_ci95"][0], 2),
+            "success_ci95_high_pct": round(100 * m["success_rate_ci95"][1], 2),
+            "shield_intervention_rate_pct": round(100 * m["shield_intervention_rate"], 3),
+        }
+        for label, m in results.items()
+    ]
+
+
+def table_markdown(results: dict[str, dict]) -> str:
+    """The paper's Table II as Markdown: average return, collision rate (%), success rate (%) with CIs."""
+    lines = [
+        "| policy | average return | collision rate (%) [95% CI] | success rate (%) [95% CI] | episodes |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for label, m in results.items():
+        lines.append(
+            f"| {label} | {m['average_return']:.2f} | {_pct_ci(m['collision_rate'], m['collision_rate_ci95'])} "
+            f"| {_pct_ci(m['success_rate'], m['success_rate_ci95'])} | {m['episodes']} |"
+        )
+    return "\n".join(lines)
+
+
+def write_table_csv(results: dict[str, dict], path: str | Path) -> None:
+    """Write :func:`table_rows` as CSV."""
+    import csv
+
+    rows = table_rows(results)
+    with open(path, "w", newline="") as file:
+        writer = csv.DictWriter(file, fieldnames=list(rows[0]) if rows else ["policy"])
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def best_threshold(sweep: dict[float, dict]) -> float:
+    """The best threshold of a sweep: highest ``success_rate - collision_rate``.
+
+    Success and collision are not complementary (an episode can also end without either, e.g. by timeout
+    or missing the exit), so the score rewards reaching the exit lane and penalises crashing equally.
+    Ties: higher success rate, then the smaller threshold. This reproduces the paper's choice of the gap
+    baseline (10 m: 90.5% success, 7.1% collisions, over larger thresholds with no collisions but < 70%
+    success).
+
+    :param sweep: ``{threshold: metrics}``
+    """
+    if not sweep:
+        raise ValueError("empty sweep")
+    return max(sweep, key=lambda t: (sweep[t]["success_rate"] - sweep[t]["collision_rate"], sweep[t]["success_rate"], -t))
+
+
+def sweep_baseline(
+    name: str,
+    thresholds: list[float],
+    env_config: dict | None = None,
+    episodes: int = 50,
+    seed: int = 0,
+    shield: bool = False,
+    progress: bool = False,
+) -> dict:
+    """Evaluate a rule-based baseline at each threshold, on the same seeds, and pick the best.
+
+    :param name: ``gap`` or ``ttc``
+    :param thresholds: thresholds to try (m for gap, s for ttc)
+    :return: ``{"policy", "thresholds": {t: metrics}, "best_threshold", "rule"}``
+    """
+    if name not in ("gap", "ttc"):
+        raise EvaluationError(f"sweep-baseline takes gap or ttc, got {name!r}")
+    if not thresholds:
+        raise EvaluationError("give at least one threshold")
+    policies = {float(t): resolve_policy(name, float(t), env_config) for t in thresholds}  # validate all first
+    results = {}
+    for t, policy in policies.items():
+        results[t] = evaluate_policy(policy, env_config, episodes, seed, shield, progress=progress, description=f"{name} {t:g}")
+    return {
+        "policy": name,
+        "shield": shield,
+        "episodes": episodes,
+        "seed": seed,
+        "thresholds": results,
+        "best_threshold": best_threshold(results),
+        "rule": "max success_rate - collision_rate; ties: higher success, then smaller threshold",
+    }
