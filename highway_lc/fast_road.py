@@ -192,6 +192,9 @@ class FastRoad(Road):
         self._aabbs: dict[int, tuple[AbstractLane, tuple[float, float, float, float] | None]] = {}
         self._snapshot: dict | None = None
         self._in_act = False
+        #: Vehicles whose lane localisation is deferred to one batch (see :meth:`step`), or None.
+        self._deferred: list | None = None
+        self._flat_lanes: tuple | None = None
 
     @classmethod
     def convert(cls, road: Road) -> FastRoad:
@@ -248,6 +251,71 @@ class FastRoad(Road):
         if best_index is None:
             return network.get_closest_lane_index(position, heading)  # empty network: stock error
         return best_index
+
+    def _flat_network(self) -> tuple:
+        """Lanes of the network in the stock search order, with arrays of the straight ones' scalars."""
+        indexes, lanes = [], []
+        for _from, to_dict in self.network.graph.items():
+            for _to, lanes_ in to_dict.items():
+                for _id, lane in enumerate(lanes_):
+                    indexes.append((_from, _to, _id))
+                    lanes.append(lane)
+        cached = self._flat_lanes
+        if cached is not None and cached[1] == lanes and cached[0] == indexes:
+            return cached
+        geoms = [self._geometry(lane) for lane in lanes]
+        straight = [k for k, g in enumerate(geoms) if g[0] == _STRAIGHT]
+        other = [k for k, g in enumerate(geoms) if g[0] != _STRAIGHT]
+        columns = np.array([[geoms[k][c] for c in range(1, 9)] for k in straight], dtype=float).reshape(-1, 8).T
+        cached = (indexes, lanes, geoms, np.array(straight, dtype=int), other, columns)
+        self._flat_lanes = cached
+        return cached
+
+    def localise(self, vehicles: list) -> None:
+        """Set ``lane_index`` and ``lane`` of several vehicles at once, as ``Vehicle.on_state_update``.
+
+        Straight lanes are handled as (vehicles x lanes) arrays: the elementwise operations are the
+        same IEEE operations as the stock scalar code, and ``np.argmin`` picks the first minimum as
+        the stock ``get_closest_lane_index`` does (NaN included).
+
+        :param vehicles: vehicles of this road
+        """
+        if not vehicles:
+            return
+        network = self.network
+        if type(network).get_closest_lane_index is not RoadNetwork.get_closest_lane_index:
+            for v in vehicles:
+                _FastVehicleMixin.on_state_update(v)
+            return
+        indexes, lanes, geoms, straight, other, cols = self._flat_network()
+        if not lanes:
+            for v in vehicles:
+                _FastVehicleMixin.on_state_update(v)
+            return
+        n = len(vehicles)
+        distances = np.empty((n, len(lanes)))
+        if len(straight):
+            positions = np.array([v.position for v in vehicles], dtype=float).reshape(n, 2)
+            headings = np.array([v.heading for v in vehicles], dtype=float)[:, None]
+            sx, sy, d0, d1, l0, l1, lane_heading, length = cols
+            dx = positions[:, 0:1] - sx
+            dy = positions[:, 1:2] - sy
+            s = dx * d0 + dy * d1
+            r = dx * l0 + dy * l1
+            angle = np.abs(((headings - lane_heading + _PI) % _TWO_PI) - _PI)
+            distances[:, straight] = np.abs(r) + np.maximum(s - length, 0) + np.maximum(0 - s, 0) + 1.0 * angle
+        for k in other:
+            lane, geom = lanes[k], geoms[k]
+            for row, v in enumerate(vehicles):
+                distances[row, k] = _lane_distance_with_heading(geom, lane, v.position, v.heading)
+        best = np.argmin(distances, axis=1).tolist()
+        get_lane = network.get_lane
+        record = self.record_history
+        for v, k in zip(vehicles, best):
+            v.lane_index = indexes[k]
+            v.lane = get_lane(v.lane_index)
+            if record:
+                v.history.appendleft(v.create_from(v))
 
     def _aabb(self, lane: AbstractLane) -> tuple[float, float, float, float] | None:
         """Axis-aligned box containing every point ``on_lane(margin=1)`` of a curved lane, or None.
@@ -489,8 +557,20 @@ class FastRoad(Road):
         :param dt: timestep [s]
         """
         self._snapshot = None
-        for vehicle in self.vehicles:
-            vehicle.step(dt)
+        # Vehicles with the stock kinematics defer their lane localisation to a batch. That step code
+        # reads no other vehicle, so only a vehicle with other step code could see the difference:
+        # the batch is flushed before it runs.
+        deferred: list = []
+        self._deferred = deferred
+        try:
+            for vehicle in self.vehicles:
+                if getattr(type(vehicle), "step", None) not in _DEFERRING_STEPS or vehicle.road is not self:
+                    self.localise(deferred)
+                    deferred.clear()
+                vehicle.step(dt)
+            self.localise(deferred)
+        finally:
+            self._deferred = None
         self._snapshot = None
         pairs = self._collision_candidates(dt)
         if pairs is None:
@@ -604,7 +684,11 @@ class _FastVehicleMixin:
             self.impact = None
         self.heading = heading + speed * math.sin(beta) / (self.LENGTH / 2) * dt
         self.speed = speed + self.action["acceleration"] * dt
-        self.on_state_update()
+        deferred = getattr(self.road, "_deferred", None)
+        if deferred is not None and type(self).on_state_update is _FastVehicleMixin.on_state_update:
+            deferred.append(self)
+        else:
+            self.on_state_update()
 
     def _fast_vehicle_step(self, dt: float) -> None:
         _FastVehicleMixin._fast_kinematics_step(self, dt)
@@ -718,6 +802,8 @@ _REPLACEMENTS: list[tuple[str, Callable, Callable]] = [
 ]
 
 _FAST_CLASSES: dict[type, type] = {}
+#: Step functions that may defer their lane localisation to :meth:`FastRoad.localise`.
+_DEFERRING_STEPS = (_FastVehicleMixin._fast_vehicle_step, _FastVehicleMixin._fast_idm_step)
 
 
 def fast_vehicle_class(cls: type) -> type:
