@@ -52,6 +52,8 @@ class TrafficVehicle(IDMVehicle):
     COMFORT_ACC_MIN = -4.5
     #: Output clipped to [-ACC_MAX, ACC_MAX]: braking limited to -4.5 m/s^2.
     ACC_MAX = 4.5
+    #: No reversing (highway-env's default lets IDM push a vehicle stopped at an obstacle backwards).
+    MIN_SPEED = 0.0
 
     geometry: ExitRampGeometry | None = None
     wants_exit: bool = False
