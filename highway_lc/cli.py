@@ -77,6 +77,174 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+# --- evaluation, comparison, sweeps and rendering (highway_lc.evaluation, highway_lc.rendering)
+def check_output_file(path: str, what: str = "output file") -> Path:
+    """Make sure ``path`` can be written, before any long run: creates missing parent directories.
+
+    :raises CliError: when it cannot be written
+    """
+    file = Path(path)
+    if file.is_dir():
+        raise CliError(f"{what} {path} is a directory")
+    existed = file.exists()
+    ancestor = file.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise CliError(f"cannot write {what} {path}: {ancestor} is not a directory")
+    try:
+        file.parent.mkdir(parents=True, exist_ok=True)
+        with open(file, "a"):
+            pass
+    except OSError as error:
+        raise CliError(f"cannot write {what} {path}: {error.strerror or error}") from None
+    if not existed:
+        file.unlink()  # only a probe: the real content is written at the end
+    return file
+
+
+def check_output_dir(path: str) -> Path:
+    """Create ``path`` if needed and make sure files can be written in it."""
+    directory = Path(path)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        probe = directory / ".highway-lc-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as error:
+        raise CliError(f"cannot write to output directory {path}: {error.strerror or error}") from None
+    return directory
+
+
+def _episodes(value: int) -> int:
+    if value < 1:
+        raise CliError(f"--episodes must be >= 1, got {value}")
+    return value
+
+
+def _resolve(spec: str, threshold: float | None, env_config: dict):
+    from highway_lc.evaluation import EvaluationError, resolve_policy
+
+    try:
+        return resolve_policy(spec, threshold, env_config)
+    except EvaluationError as error:
+        raise CliError(str(error)) from None
+
+
+def _validated_config(path: str | None) -> dict:
+    """Config overrides from ``--config``, validated now (not in the first episode)."""
+    config = load_env_config(path)
+    make_env(config).close()
+    return config
+
+
+def _write_json(file: Path | None, data: dict) -> None:
+    if file is not None:
+        file.write_text(json.dumps(data, indent=2, default=float) + "\n")
+        print(f"wrote {file}", file=sys.stderr)
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    """Evaluate one policy on seeded episodes; print a table, optionally write JSON."""
+    from highway_lc.evaluation import evaluate_policy, format_summary, policy_label
+
+    episodes = _episodes(args.episodes)
+    json_file = check_output_file(args.json, "--json file") if args.json else None
+    config = _validated_config(args.config)
+    policy = _resolve(args.policy, args.threshold, config)
+    label = policy_label(args.policy, getattr(policy, "threshold", None), args.shield)
+    metrics = evaluate_policy(policy, config, episodes, args.seed, args.shield, progress=not args.no_progress, description=label)
+    print(format_summary(label, metrics))
+    _write_json(json_file, {"policy": label, "config": config, **metrics})
+    return 0
+
+
+def parse_policy_entry(entry: str) -> tuple[str, float | None, bool]:
+    """``NAME[:THRESHOLD][+shield]`` -> (name, threshold, shield); e.g. ``gap:15``, ``pretrained+shield``."""
+    shield = entry.endswith("+shield")
+    name = entry[: -len("+shield")] if shield else entry
+    threshold = None
+    head, sep, tail = name.rpartition(":")
+    if sep and head in ("gap", "ttc"):
+        try:
+            threshold = float(tail)
+        except ValueError:
+            raise CliError(f"bad threshold in policy entry {entry!r}: {tail!r} is not a number") from None
+        name = head
+    if not name:
+        raise CliError(f"empty policy entry {entry!r}")
+    return name, threshold, shield
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Evaluate several policies on the same seeds; write Table II as Markdown and CSV."""
+    from highway_lc.evaluation import evaluate_policy, policy_label, table_markdown, write_table_csv
+
+    episodes = _episodes(args.episodes)
+    out = check_output_dir(args.out)
+    config = _validated_config(args.config)
+    shield_for = {name for item in (args.shield_for or []) for name in item.split(",") if name}
+    planned = {}  # everything is resolved (models loaded) before the first episode runs
+    for entry in args.policies:
+        name, threshold, shield = parse_policy_entry(entry)
+        shield = shield or name in shield_for
+        policy = _resolve(name, threshold, config)
+        label = policy_label(name, getattr(policy, "threshold", None), shield)
+        if label in planned:
+            raise CliError(f"policy {label} is listed twice")
+        planned[label] = (policy, shield)
+    results = {}
+    for label, (policy, shield) in planned.items():
+        results[label] = evaluate_policy(policy, config, episodes, args.seed, shield, progress=not args.no_progress, description=label)
+    markdown = table_markdown(results)
+    (out / "table2.md").write_text(
+        f"Evaluation on {episodes} episodes, seeds {args.seed}..{args.seed + episodes - 1}; "
+        "95% Wilson confidence intervals.\n\n" + markdown + "\n"
+    )
+    write_table_csv(results, out / "table2.csv")
+    _write_json(out / "results.json", {"config": config, "results": results})
+    print(markdown)
+    return 0
+
+
+def cmd_sweep_baseline(args: argparse.Namespace) -> int:
+    """Evaluate a rule-based baseline at several thresholds and report the best."""
+    from highway_lc.evaluation import sweep_baseline
+
+    episodes = _episodes(args.episodes)
+    json_file = check_output_file(args.json, "--json file") if args.json else None
+    config = _validated_config(args.config)
+    for threshold in args.thresholds:
+        _resolve(args.baseline, threshold, config)  # a bad threshold fails before any episode
+    sweep = sweep_baseline(args.baseline, args.thresholds, config, episodes, args.seed, args.shield, progress=not args.no_progress)
+    unit = "m" if args.baseline == "gap" else "s"
+    print(f"| {args.baseline} threshold ({unit}) | success rate (%) | collision rate (%) | average return |")
+    print("|---:|---:|---:|---:|")
+    for threshold, m in sweep["thresholds"].items():
+        best = " (best)" if threshold == sweep["best_threshold"] else ""
+        print(f"| {threshold:g}{best} | {100 * m['success_rate']:.1f} | {100 * m['collision_rate']:.1f} | {m['average_return']:.2f} |")
+    print(f"best threshold: {sweep['best_threshold']:g} {unit} ({sweep['rule']})")
+    _write_json(json_file, {"config": config, **sweep})
+    return 0
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    """Render one episode off-screen to an annotated GIF."""
+    from highway_lc.rendering import record_episode, save_gif
+
+    if not args.out.lower().endswith(".gif"):
+        raise CliError(f"--out must be a .gif file, got {args.out}")
+    if args.max_seconds is not None and args.max_seconds <= 0:
+        raise CliError(f"--max-seconds must be > 0, got {args.max_seconds}")
+    out = check_output_file(args.out, "--out file")
+    config = _validated_config(args.config)
+    policy = _resolve(args.policy, args.threshold, config)
+    frames, summary = record_episode(policy, config, args.seed, args.shield, args.max_seconds)
+    save_gif(frames, out, summary["fps"])
+    print(json.dumps({"out": str(out), **summary}))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="highway-lc",
@@ -89,6 +257,50 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--config", help="YAML file of env config overrides")
     run.set_defaults(func=cmd_run)
+
+    policy_help = "keep, change, gap, ttc, pretrained (the shipped model) or a PATH.zip of an SB3 PPO model"
+
+    def common(p: argparse.ArgumentParser, episodes: bool = True) -> None:
+        p.add_argument("--config", help="YAML file of env config overrides")
+        p.add_argument("--seed", type=int, default=0, help="seed of the first episode (then seed+1, ...)")
+        if episodes:
+            p.add_argument("--episodes", type=int, default=50, help="number of episodes (default 50, as the paper)")
+            p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+    evaluate = sub.add_parser("evaluate", help="evaluate a policy: success / collision rates with 95%% CIs")
+    evaluate.add_argument("--policy", required=True, help=policy_help)
+    evaluate.add_argument("--shield", action="store_true", help="wrap the env in the safety shield")
+    evaluate.add_argument("--threshold", type=float, help="threshold of gap [m] / ttc [s] (defaults 10 m / 3 s)")
+    evaluate.add_argument("--json", help="write the metrics (and per-episode results) to this JSON file")
+    common(evaluate)
+    evaluate.set_defaults(func=cmd_evaluate)
+
+    compare = sub.add_parser("compare", help="evaluate several policies on the same seeds (the paper's Table II)")
+    compare.add_argument(
+        "--policies", nargs="+", required=True, metavar="ENTRY",
+        help="NAME[:THRESHOLD][+shield], e.g. gap:10 ttc:3 pretrained+shield model.zip",
+    )
+    compare.add_argument("--shield-for", action="append", metavar="NAMES", help="comma-separated names to run with the shield (same as NAME+shield)")
+    compare.add_argument("--out", required=True, help="directory for table2.md, table2.csv and results.json")
+    common(compare)
+    compare.set_defaults(func=cmd_compare)
+
+    sweep = sub.add_parser("sweep-baseline", help="evaluate gap / ttc at several thresholds and pick the best")
+    sweep.add_argument("baseline", choices=("gap", "ttc"))
+    sweep.add_argument("--thresholds", type=float, nargs="+", required=True, help="thresholds (gap: m, ttc: s)")
+    sweep.add_argument("--shield", action="store_true", help="wrap the env in the safety shield")
+    sweep.add_argument("--json", help="write the sweep to this JSON file")
+    common(sweep)
+    sweep.set_defaults(func=cmd_sweep_baseline)
+
+    render = sub.add_parser("render", help="render one episode off-screen to an annotated GIF (10 frames/s)")
+    render.add_argument("--policy", required=True, help=policy_help)
+    render.add_argument("--shield", action="store_true", help="wrap the env in the safety shield")
+    render.add_argument("--threshold", type=float, help="threshold of gap [m] / ttc [s]")
+    render.add_argument("--out", required=True, help="output .gif file")
+    render.add_argument("--max-seconds", type=float, help="stop after this much simulated time (default: whole episode)")
+    common(render, episodes=False)
+    render.set_defaults(func=cmd_render)
     return parser
 
 
