@@ -833,12 +833,12 @@ def fast_vehicle_class(cls: type) -> type:
 
 
 def _reduce_as(obj: Any, protocol: int, cls: type) -> Any:
-    fast = type(obj)
-    obj.__class__ = cls
-    try:
-        return object.__reduce_ex__(obj, protocol)
-    finally:
-        obj.__class__ = fast
+    """Reduce a fast vehicle to an instance of its original class, with the same state."""
+    return _new_instance, (cls,), obj.__dict__
+
+
+def _new_instance(cls: type) -> Any:
+    return cls.__new__(cls)
 
 
 # --------------------------------------------------------------------------- highway-env envs
