@@ -60,7 +60,7 @@ SCENARIO_KEYS: dict[str, Key] = {
     "start_lane_offset": _k(1, int, "lanes", "lanes between the ego's start lane and the target lane", 1, 5),
     "distance_to_exit": _k(800.0, Number, "m", "distance from the ego's start to the exit point", 150.0, 5000.0),
     "upstream_length": _k(250.0, Number, "m", "main road upstream of the ego's start (traffic behind it)", 50.0, 2000.0),
-    "downstream_length": _k(250.0, Number, "m", "main road downstream of the exit point", 50.0, 2000.0),
+    "downstream_length": _k(150.0, Number, "m", "main road downstream of the exit point", 50.0, 2000.0),
     "onramp_position": _k(250.0, Number, "m", "where the on-ramp's acceleration lane starts, from the ego's start", 0.0, 5000.0),
     "onramp_length": _k(120.0, Number, "m", "length of the on-ramp's acceleration lane", 40.0, 500.0),
     "deceleration_lane_length": _k(80.0, Number, "m", "parallel exit lane after the exit point, before the ramp curve", 20.0, 300.0),
@@ -84,6 +84,7 @@ SCENARIO_KEYS: dict[str, Key] = {
     "max_lateral_jerk": _k(8.0, Number, "m/s^3", "bound on lateral jerk (a normal 4 s change peaks at 3.5)", 0.5, 20.0),
     "perception_distance": _k(100.0, Number, "m", "range of the neighbour search and of distance normalisation", 20.0, 300.0),
     "duration": _k(100.0, Number, "s", "time limit (truncation); reaching the exit at 8 m/s takes 100 s", 10.0, 1000.0),
+    "terminate_on_success": _k(False, bool, "-", "end the episode when the change into the target lane completes (a training speed-up: afterwards no action changes anything laterally)"),
     "fast_simulation": _k(False, bool, "-", "use the fast road (same results, many times faster)"),
     # --- reward
     "comfort_lateral_weight": _k(0.05, Number, "1/(m/s^3)^2", "alpha: weight of squared lateral jerk", 0.0, None),

@@ -168,6 +168,8 @@ class ExitLaneChangeEnv(AbstractEnv):
         return float(r["comfort"] + r["efficiency"] + r["safety"])
 
     def _is_terminated(self) -> bool:
+        if self.config["terminate_on_success"] and self._is_success():
+            return True
         return bool(self.vehicle.crashed or self.vehicle.position[0] >= self.geometry.x_exit)
 
     def _is_truncated(self) -> bool:

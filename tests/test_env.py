@@ -133,3 +133,12 @@ def test_truncation_at_the_time_limit():
         steps += 1
         assert not terminated
     assert steps == 20  # 10 s at 2 decisions per second
+
+
+def test_terminate_on_success_ends_the_episode_at_the_completed_change():
+    env = make_empty_env(ego_initial_speed=25.0, terminate_on_success=True)
+    steps, terminated = 0, False
+    while not terminated:
+        _, _, terminated, _, info = env.step(2)
+        steps += 1
+    assert info["is_success"] and info["distance_to_exit"] > 600.0 and steps <= 9
