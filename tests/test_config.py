@@ -58,3 +58,10 @@ def test_defaults_are_valid_and_documented():
     table = config_table_markdown()
     for name, key in ALL_KEYS.items():
         assert f"`{name}`" in table and key.doc and key.unit
+
+
+def test_readme_config_table_is_up_to_date():
+    from pathlib import Path
+
+    readme = (Path(__file__).parent.parent / "README.md").read_text()
+    assert config_table_markdown() in readme, "regenerate the README table with highway_lc.config.config_table_markdown()"
