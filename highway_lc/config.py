@@ -85,7 +85,7 @@ SCENARIO_KEYS: dict[str, Key] = {
     "perception_distance": _k(100.0, Number, "m", "range of the neighbour search and of distance normalisation", 20.0, 300.0),
     "duration": _k(100.0, Number, "s", "time limit (truncation); reaching the exit at 8 m/s takes 100 s", 10.0, 1000.0),
     "terminate_on_success": _k(False, bool, "-", "end the episode when the change into the target lane completes (a training speed-up: afterwards no action changes anything laterally)"),
-    "fast_simulation": _k(False, bool, "-", "use the fast road (same results, many times faster)"),
+    "fast_simulation": _k(True, bool, "-", "use the fast road (same results, many times faster)"),
     # --- reward
     "comfort_lateral_weight": _k(0.05, Number, "1/(m/s^3)^2", "alpha: weight of squared lateral jerk", 0.0, None),
     "comfort_longitudinal_weight": _k(0.02, Number, "1/(m/s^3)^2", "beta: weight of squared longitudinal jerk", 0.0, None),
