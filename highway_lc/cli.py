@@ -245,6 +245,37 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    """Train Safe PPO (SB3) with the paper's hyperparameters, or continue a run (``--resume``).
+
+    Precedence: defaults (``configs/ppo_paper.yaml``) or the resumed run's saved config < ``--config``
+    < ``--set KEY=VALUE`` < the named flags.
+    """
+    from highway_lc.training import TrainConfigError, load_config_file, parse_override, resolve_run_config, train
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CliError(f"--out must be a directory, got the file {args.out}")
+    flags = {
+        "total_timesteps": args.timesteps,
+        "seed": args.seed,
+        "n_envs": args.n_envs,
+        "shield": False if args.no_shield else None,
+        "progress_bar": False if args.no_progress else None,
+    }
+    try:
+        overrides = [load_config_file(args.config)] if args.config else []
+        overrides += [parse_override(text) for text in args.set or []]
+        overrides.append({k: v for k, v in flags.items() if v is not None})  # only what was given (resume keeps the rest)
+        cfg, changed = resolve_run_config(out, args.resume, overrides)
+        if changed:
+            print(f"highway-lc: resuming with changed settings: {', '.join(changed)}", file=sys.stderr)
+        train(cfg, out, resume=args.resume)
+    except TrainConfigError as error:
+        raise CliError(str(error)) from None
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="highway-lc",
@@ -301,6 +332,18 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--max-seconds", type=float, help="stop after this much simulated time (default: whole episode)")
     common(render, episodes=False)
     render.set_defaults(func=cmd_render)
+
+    train = sub.add_parser("train", help="train Safe PPO (paper hyperparameters); resumable, with evaluation, checkpoints, plots")
+    train.add_argument("--config", help="training YAML (like configs/ppo_paper.yaml; env overrides under env:)")
+    train.add_argument("--timesteps", type=int, help="total timesteps of the run (resume: the new total)")
+    train.add_argument("--seed", type=int, help="run seed 0..999 (training env seeds: seed*10000 + segment*100 + worker)")
+    train.add_argument("--n-envs", type=int, help="parallel envs (default: os.cpu_count())")
+    train.add_argument("--out", default="runs/safe_ppo", help="run directory (default runs/safe_ppo)")
+    train.add_argument("--no-shield", action="store_true", help="train without the safety shield (ablation)")
+    train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
+    train.add_argument("--set", action="append", metavar="KEY=VALUE", help="override any config key (YAML value), e.g. n_steps=256 or env.traffic_density=10")
+    train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    train.set_defaults(func=cmd_train)
     return parser
 
 

@@ -1,0 +1,795 @@
+"""Safe PPO training (the paper's section V): SB3 PPO on the shielded scenario, with resumable runs.
+
+One run lives in one output directory::
+
+    out/
+      config.yaml              the resolved training configuration
+      checkpoint.json          the training state (steps, histories, best evaluation) -> latest checkpoint
+      checkpoints/model_<steps>.zip
+      best_model.zip           best periodic evaluation (success rate, then lower collision rate)
+      final_model.zip          the model at the end of training
+      metrics.json             wall time, timesteps, final/best evaluation, per-rollout and evaluation history
+      plots/rewards.png        the paper's Fig. 5: per-episode total/comfort/efficiency/safety reward vs timesteps
+      plots/training.png       the paper's Fig. 6: total loss, success rate, collision rate vs timesteps
+      tensorboard/             SB3's TensorBoard logs (when tensorboard is installed)
+
+**Resuming** (``resume=True``) loads the latest checkpoint and continues: the step count, the learning-rate
+schedule (a function of the *global* progress ``num_timesteps / total_timesteps``, as SB3 computes it
+when ``learn(..., reset_num_timesteps=False)`` is given the remaining steps) and every history. The
+checkpoint is written at rollout boundaries (after a PPO update), so nothing trained is lost; an
+interrupt (Ctrl-C) also writes one, from which only the unfinished rollout's samples are missing.
+
+**Seeds** (all env seeds are disjoint by construction):
+
+- training: worker ``i`` of run seed ``s`` resets first with env seed ``s * 10_000 + segment * 100 + i``
+  (``segment``: 0 for a fresh run, +1 per resume) and then follows its env's own RNG stream, as
+  gymnasium does; hence ``s`` in [0, 999] and ``n_envs`` <= 100, and every training seed is < 10_000_000;
+- periodic evaluation during training: episode ``k`` uses env seed ``eval_seed + k``, the same seeds at
+  every evaluation, with ``eval_seed`` in [10_000_000, 20_000_000) (default 10_000_000);
+- reserved for final evaluations (README numbers, ``highway-lc evaluate``): seeds >= 20_000_000
+  (:data:`FINAL_EVAL_SEED`), never used by training or by periodic evaluation.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import difflib
+import io
+import json
+import os
+import time
+import warnings
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import yaml
+
+from highway_lc import config as env_schema
+
+#: The base scenario; ``env`` overrides are its config (the light preset is ``env: {traffic_density: 10, ...}``).
+ENV_ID = "highway_lc:exit-lane-change-v0"
+#: Training env seeds are below this; periodic evaluation seeds start here.
+EVAL_SEED = 10_000_000
+#: Seeds from here on are reserved for final evaluations (the README's numbers).
+FINAL_EVAL_SEED = 20_000_000
+#: Training seed layout: ``seed * SEED_STRIDE + segment * SEGMENT_STRIDE + worker``.
+SEED_STRIDE, SEGMENT_STRIDE = 10_000, 100
+#: The reward components of ``info["rewards"]`` summed per episode (Fig. 5).
+REWARD_COMPONENTS = ("comfort", "efficiency", "safety")
+
+STATE_FILE = "checkpoint.json"
+CHECKPOINT_DIR = "checkpoints"
+PAPER_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "ppo_paper.yaml"
+
+
+class TrainConfigError(ValueError):
+    """An invalid training configuration (unknown key or bad value); the message names the key."""
+
+
+# ---------------------------------------------------------------------------------------------- config
+@dataclass
+class TrainConfig:
+    """Every setting of a training run; defaults are the paper's (``configs/ppo_paper.yaml`` mirrors them).
+
+    PPO hyperparameters follow Table I; the paper's names (``timesteps per actorbatch``, ``optim epochs``,
+    ``clip parameter``) are those of OpenAI Baselines' ``pposgd_simple``, where each parallel actor
+    collects ``timesteps_per_actorbatch`` steps per update: SB3's ``n_steps`` is that per-env horizon T,
+    and one update uses ``n_steps * n_envs`` samples (the paper's N*T).
+    """
+
+    # --- run
+    total_timesteps: int = 500_000
+    n_envs: int | None = None  # None: os.cpu_count()
+    seed: int = 0
+    device: str = "cpu"
+    torch_threads: int = 1  # the workers use the other cores; a 64x64 MLP does not need more
+    # --- policy (the paper does not give its network: Baselines' default MLP, 2 x 64 tanh, separate pi/vf)
+    net_arch: dict = field(default_factory=lambda: {"pi": [64, 64], "vf": [64, 64]})
+    activation: str = "tanh"
+    # --- PPO (Table I)
+    n_steps: int = 512
+    batch_size: int = 64
+    n_epochs: int = 10
+    learning_rate: float = 1e-4
+    lr_schedule: str = "linear"  # linear: annealed to 0 over total_timesteps; constant
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    clip_range_schedule: str = "constant"  # pposgd_simple also anneals it ("linear"); the paper states 0.2
+    ent_coef: float = 0.0  # pposgd_simple's usual entcoeff
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    normalize_advantage: bool = True
+    # --- safety shield (section IV-C)
+    shield: bool = True
+    shield_penalty: float = -1.0
+    # --- periodic evaluation (Fig. 6 b, c)
+    eval_freq: int = 20_000  # timesteps; evaluated at the first rollout boundary past each multiple
+    eval_episodes: int = 10
+    eval_seed: int = EVAL_SEED
+    eval_at_start: bool = True
+    # --- outputs
+    checkpoint_freq: int = 20_000  # timesteps
+    progress_bar: bool = True
+    tensorboard: bool = True
+    verbose: int = 0
+    # --- env config overrides (validated by the env's schema, see highway_lc.config)
+    env: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @property
+    def resolved_n_envs(self) -> int:
+        return self.n_envs if self.n_envs is not None else max(os.cpu_count() or 1, 1)
+
+
+_FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
+#: Keys that may not change on ``--resume`` (they define the experiment, not how long or how often).
+RESUME_FIXED = ("seed", "net_arch", "activation", "shield", "shield_penalty", "env", "eval_seed", "eval_episodes")
+
+
+def _type_error(name: str, expected: str, value: Any) -> TrainConfigError:
+    return TrainConfigError(f"training config key {name!r} must be {expected}, got {type(value).__name__} {value!r}")
+
+
+def _check_int(name: str, value: Any, low: int | None = None, high: int | None = None) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise _type_error(name, "an integer", value)
+    if (low is not None and value < low) or (high is not None and value > high):
+        raise TrainConfigError(f"training config key {name!r} = {value!r} is out of range; allowed: [{low}, {high if high is not None else 'inf'}]")
+
+
+def _check_float(name: str, value: Any, low: float | None = None, high: float | None = None) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or value != value:
+        raise _type_error(name, "a number", value)
+    if (low is not None and value < low) or (high is not None and value > high):
+        raise TrainConfigError(f"training config key {name!r} = {value!r} is out of range; allowed: [{low}, {high if high is not None else 'inf'}]")
+
+
+def _check_choice(name: str, value: Any, choices: tuple) -> None:
+    if value not in choices:
+        raise TrainConfigError(f"training config key {name!r} = {value!r}; allowed: {', '.join(map(repr, choices))}")
+
+
+def _check_bool(name: str, value: Any) -> None:
+    if not isinstance(value, bool):
+        raise _type_error(name, "true or false", value)
+
+
+def _check_net_arch(value: Any) -> dict:
+    """Normalise ``net_arch``: a list of layer sizes (same for pi and vf) or ``{pi: [...], vf: [...]}``."""
+    if isinstance(value, (list, tuple)):
+        value = {"pi": list(value), "vf": list(value)}
+    if not isinstance(value, dict) or set(value) != {"pi", "vf"}:
+        raise TrainConfigError(f"training config key 'net_arch' must be a list of layer sizes or {{pi: [...], vf: [...]}}, got {value!r}")
+    for part, layers in value.items():
+        if not isinstance(layers, (list, tuple)) or not all(isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 4096 for n in layers):
+            raise TrainConfigError(f"training config key 'net_arch.{part}' must be a list of layer sizes in [1, 4096], got {layers!r}")
+    return {"pi": list(value["pi"]), "vf": list(value["vf"])}
+
+
+def validate_env_overrides(env: Any) -> dict:
+    """Check ``env`` overrides against the scenario's schema (unknown key, bad value).
+
+    :raises TrainConfigError: naming the key, prefixed ``env.``
+    """
+    if not isinstance(env, dict):
+        raise TrainConfigError(f"training config key 'env' must be a mapping of env config keys, got {env!r}")
+    try:
+        env_schema.validate_config({**env_schema.default_config(), **env})
+    except ValueError as error:
+        raise TrainConfigError(f"env: {error}") from None
+    return dict(env)
+
+
+def validate_train_config(cfg: TrainConfig) -> TrainConfig:
+    """Check every value (and normalise ``net_arch``); returns ``cfg``.
+
+    :raises TrainConfigError: naming the first bad key
+    """
+    _check_int("total_timesteps", cfg.total_timesteps, 1)
+    if cfg.n_envs is not None:
+        _check_int("n_envs", cfg.n_envs, 1, SEGMENT_STRIDE)
+    _check_int("seed", cfg.seed, 0, EVAL_SEED // SEED_STRIDE - 1)
+    _check_choice("device", cfg.device, ("cpu", "cuda", "auto"))
+    _check_int("torch_threads", cfg.torch_threads, 0, 256)  # 0: leave torch's default
+    cfg.net_arch = _check_net_arch(cfg.net_arch)
+    _check_choice("activation", cfg.activation, ("tanh", "relu"))
+    _check_int("n_steps", cfg.n_steps, 2)
+    _check_int("batch_size", cfg.batch_size, 2)
+    _check_int("n_epochs", cfg.n_epochs, 1)
+    _check_float("learning_rate", cfg.learning_rate, 0.0, 1.0)
+    if cfg.learning_rate <= 0:
+        raise TrainConfigError("training config key 'learning_rate' must be > 0")
+    _check_choice("lr_schedule", cfg.lr_schedule, ("linear", "constant"))
+    _check_float("gamma", cfg.gamma, 0.0, 1.0)
+    _check_float("gae_lambda", cfg.gae_lambda, 0.0, 1.0)
+    _check_float("clip_range", cfg.clip_range, 0.0, 10.0)
+    _check_choice("clip_range_schedule", cfg.clip_range_schedule, ("linear", "constant"))
+    _check_float("ent_coef", cfg.ent_coef, 0.0)
+    _check_float("vf_coef", cfg.vf_coef, 0.0)
+    _check_float("max_grad_norm", cfg.max_grad_norm, 0.0)
+    _check_bool("normalize_advantage", cfg.normalize_advantage)
+    _check_bool("shield", cfg.shield)
+    _check_float("shield_penalty", cfg.shield_penalty, None, 0.0)
+    _check_int("eval_freq", cfg.eval_freq, 0)  # 0: no periodic evaluation
+    _check_int("eval_episodes", cfg.eval_episodes, 1, 100_000)
+    _check_int("eval_seed", cfg.eval_seed, EVAL_SEED, FINAL_EVAL_SEED - 1)
+    if cfg.eval_seed + cfg.eval_episodes > FINAL_EVAL_SEED:
+        raise TrainConfigError(
+            f"training config keys 'eval_seed' + 'eval_episodes' = {cfg.eval_seed + cfg.eval_episodes} must not reach "
+            f"{FINAL_EVAL_SEED} (seeds from there on are reserved for final evaluations)"
+        )
+    _check_bool("eval_at_start", cfg.eval_at_start)
+    _check_int("checkpoint_freq", cfg.checkpoint_freq, 0)  # 0: only at the end (and on interrupt)
+    _check_bool("progress_bar", cfg.progress_bar)
+    _check_bool("tensorboard", cfg.tensorboard)
+    _check_int("verbose", cfg.verbose, 0, 2)
+    cfg.env = validate_env_overrides(cfg.env)
+    n_envs = cfg.resolved_n_envs
+    if n_envs > SEGMENT_STRIDE:
+        raise TrainConfigError(f"n_envs = {n_envs} (os.cpu_count()) exceeds {SEGMENT_STRIDE}; set 'n_envs' explicitly")
+    if cfg.n_steps * n_envs < cfg.batch_size:
+        raise TrainConfigError(f"training config key 'batch_size' = {cfg.batch_size} exceeds a rollout of n_steps * n_envs = {cfg.n_steps * n_envs} samples")
+    return cfg
+
+
+def config_from_dict(data: dict, base: TrainConfig | None = None, source: str = "config") -> TrainConfig:
+    """A validated :class:`TrainConfig`: ``base`` (default: the defaults) updated with ``data``.
+
+    ``env`` overrides are merged key by key into the base's.
+
+    :param data: a mapping of training config keys (e.g. a parsed YAML file)
+    :param base: the configuration to update
+    :param source: where ``data`` comes from, for error messages
+    :raises TrainConfigError: naming an unknown key or a bad value
+    """
+    if not isinstance(data, dict):
+        raise TrainConfigError(f"{source} must be a mapping of training config keys, got {type(data).__name__}")
+    for name in data:
+        if name not in _FIELDS:
+            close = difflib.get_close_matches(str(name), list(_FIELDS), n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise TrainConfigError(f"unknown training config key {name!r} in {source}{hint}")
+    values = copy.deepcopy((base or TrainConfig()).to_dict())
+    for name, value in data.items():
+        if name == "env" and isinstance(value, dict) and isinstance(values["env"], dict):
+            values["env"] = {**values["env"], **value}
+        else:
+            values[name] = copy.deepcopy(value)
+    return validate_train_config(TrainConfig(**values))
+
+
+def load_config_file(path: str | Path) -> dict:
+    """The mapping of a training YAML file (not yet validated).
+
+    :raises TrainConfigError: missing file, invalid YAML, not a mapping
+    """
+    file = Path(path)
+    if not file.is_file():
+        raise TrainConfigError(f"training config file not found: {path}")
+    try:
+        data = yaml.safe_load(file.read_text()) or {}
+    except yaml.YAMLError as error:
+        raise TrainConfigError(f"training config file {path} is not valid YAML: {error}") from None
+    if not isinstance(data, dict):
+        raise TrainConfigError(f"training config file {path} must hold a mapping of training config keys")
+    return data
+
+
+def parse_override(text: str) -> dict:
+    """``"key=value"`` (``value`` parsed as YAML; ``env.key=value`` for an env override) as a mapping.
+
+    :raises TrainConfigError: without ``=``
+    """
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise TrainConfigError(f"override {text!r} must look like KEY=VALUE (e.g. n_steps=256 or env.traffic_density=10)")
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError:
+        value = raw
+    key = key.strip()
+    if key.startswith("env."):
+        return {"env": {key[4:]: value}}
+    return {key: value}
+
+
+# ----------------------------------------------------------------------------------------- schedules
+class LinearAnneal:
+    """``initial`` at the start of training, 0 at its end, linear in the global progress.
+
+    SB3 calls it with ``progress_remaining = 1 - num_timesteps / total_timesteps``, which continues across
+    ``--resume`` (``learn(remaining, reset_num_timesteps=False)`` keeps the global counts).
+    """
+
+    def __init__(self, initial: float, final: float = 0.0):
+        self.initial, self.final = float(initial), float(final)
+
+    def __call__(self, progress_remaining: float) -> float:
+        progress_remaining = min(max(progress_remaining, 0.0), 1.0)
+        return self.final + (self.initial - self.final) * progress_remaining
+
+    def __repr__(self) -> str:
+        return f"LinearAnneal({self.initial}, {self.final})"
+
+
+def _schedule(value: float, kind: str) -> float | Callable[[float], float]:
+    return LinearAnneal(value) if kind == "linear" else float(value)
+
+
+# ---------------------------------------------------------------------------------------------- envs
+def make_env(env_config: dict | None = None, shield: bool = True, shield_penalty: float = -1.0, monitor: bool = True):
+    """The scenario as trained on: ``gym.make(ENV_ID, config=env_config)`` -> SafetyShield -> Monitor.
+
+    :param env_config: env config overrides
+    :param shield: wrap in :class:`highway_lc.SafetyShield`
+    :param shield_penalty: R_p of the shield
+    :param monitor: wrap in SB3's ``Monitor`` (episode return/length, ``is_success``, ``crashed``)
+    """
+    import gymnasium as gym
+    from stable_baselines3.common.monitor import Monitor
+
+    import highway_lc  # noqa: F401  (registers the ids in worker processes)
+    from highway_lc.shield import SafetyShield
+
+    env = gym.make(ENV_ID, config=dict(env_config or {}))
+    if shield:
+        env = SafetyShield(env, penalty=shield_penalty)
+    if monitor:
+        env = Monitor(env, info_keywords=("is_success", "crashed"))
+    return env
+
+
+def training_seed(seed: int, segment: int, worker: int = 0) -> int:
+    """The env seed of the first reset of ``worker`` in run ``seed``, training segment ``segment``."""
+    return seed * SEED_STRIDE + segment * SEGMENT_STRIDE + worker
+
+
+def make_vec_env(cfg: TrainConfig, segment: int = 0):
+    """``n_envs`` training envs (SubprocVecEnv, or DummyVecEnv for one), seeded per :func:`training_seed`."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    n_envs = cfg.resolved_n_envs
+    factory = partial(make_env, cfg.env, cfg.shield, cfg.shield_penalty)
+    vec_env = DummyVecEnv([factory]) if n_envs == 1 else SubprocVecEnv([factory] * n_envs)
+    vec_env.seed(training_seed(cfg.seed, segment))  # VecEnv.seed gives worker i the seed + i
+    return vec_env
+
+
+# ---------------------------------------------------------------------------------------- evaluation
+def evaluate(policy, cfg: TrainConfig) -> dict:
+    """Periodic evaluation: :func:`highway_lc.evaluation.evaluate_policy` on the fixed evaluation seeds.
+
+    With the shield when training uses it (the paper's training curves are those of the shielded agent).
+    The per-episode rows are left out (the training history keeps only the aggregates).
+    """
+    from highway_lc.evaluation import evaluate_policy
+
+    result = evaluate_policy(policy, cfg.env, cfg.eval_episodes, cfg.eval_seed, cfg.shield, cfg.shield_penalty)
+    result.pop("per_episode", None)
+    return result
+
+
+def _better(a: dict, b: dict | None) -> bool:
+    """Evaluation ``a`` beats ``b``: higher success rate, then lower collision rate."""
+    return b is None or (a["success_rate"], -a["collision_rate"]) > (b["success_rate"], -b["collision_rate"])
+
+
+# ------------------------------------------------------------------------------------------ files
+def _write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` so that ``path`` holds either its old or its new content, never a partial one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "wb") as file:
+        file.write(data)
+        file.flush()
+        os.fsync(file.fileno())
+    os.replace(tmp, path)
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    _write_atomic(path, (json.dumps(data, indent=1, default=_json_default) + "\n").encode())
+
+
+def save_model_atomic(model, path: Path) -> None:
+    """``model.save`` into memory, then an atomic write of the zip."""
+    buffer = io.BytesIO()
+    model.save(buffer)
+    _write_atomic(path, buffer.getvalue())
+
+
+def _json_default(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+# ------------------------------------------------------------------------------------------ state
+@dataclass
+class TrainingState:
+    """Everything a resumed run needs besides the model: counts and histories (``checkpoint.json``)."""
+
+    config: dict
+    num_timesteps: int = 0
+    segment: int = 0
+    wall_time: float = 0.0  # seconds of training, summed over segments
+    model: str | None = None  # the latest checkpoint zip, relative to the out dir
+    episodes: list = field(default_factory=list)  # one row per finished training episode
+    rollouts: list = field(default_factory=list)  # one row per PPO update
+    evaluations: list = field(default_factory=list)  # one row per periodic evaluation
+    best: dict | None = None  # the best evaluation row
+    finished: bool = False
+
+    @classmethod
+    def load(cls, out_dir: Path) -> "TrainingState":
+        data = json.loads((out_dir / STATE_FILE).read_text())
+        return cls(**{k: v for k, v in data.items() if k in {f.name for f in dataclasses.fields(cls)}})
+
+    def save(self, out_dir: Path) -> None:
+        write_json_atomic(out_dir / STATE_FILE, dataclasses.asdict(self))
+
+
+def _callback_class():
+    """The callback class (built lazily: importing SB3 pulls in torch)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class TrainingCallback(BaseCallback):
+        """Logs episodes and PPO updates, evaluates, checkpoints; all at rollout boundaries.
+
+        :param cfg: the training configuration
+        :param state: the training state, updated in place
+        :param out_dir: the run's directory
+        """
+
+        def __init__(self, cfg: TrainConfig, state: TrainingState, out_dir: Path):
+            super().__init__(verbose=cfg.verbose)
+            self.cfg, self.state, self.out_dir = cfg, state, out_dir
+            self._sums: np.ndarray | None = None  # per env: comfort, efficiency, safety, interventions
+            self._segment_start = time.time()
+            self._wall_base = state.wall_time
+            last_eval = state.evaluations[-1]["timesteps"] if state.evaluations else None
+            self._last_eval = last_eval
+            self._last_checkpoint = state.num_timesteps
+            self._episodes_at_rollout = len(state.episodes)
+
+        # --- helpers
+        def wall_time(self) -> float:
+            return self._wall_base + time.time() - self._segment_start
+
+        def _record_update(self) -> None:
+            """The PPO update that just ran (SB3 keeps its ``train/*`` values until the next dump)."""
+            values = self.logger.name_to_value
+            if "train/loss" not in values:
+                return
+            if self.state.rollouts and self.state.rollouts[-1]["timesteps"] == self.num_timesteps:
+                return
+            row = {"timesteps": int(self.num_timesteps), "wall_time": round(self.wall_time(), 2)}
+            for key, value in values.items():
+                if key.startswith("train/"):
+                    row[key[6:]] = float(value)
+            new = self.state.episodes[self._episodes_at_rollout :]
+            self._episodes_at_rollout = len(self.state.episodes)
+            row["episodes"] = len(new)
+            for name in ("return", *REWARD_COMPONENTS, "success", "crashed"):
+                row[f"episode_{name}_mean"] = float(np.mean([e[name] for e in new])) if new else None
+            self.state.rollouts.append(row)
+
+        def evaluate_now(self) -> dict:
+            result = evaluate(self.model, self.cfg)
+            row = {"timesteps": int(self.num_timesteps), "wall_time": round(self.wall_time(), 2), **result}
+            self.state.evaluations.append(row)
+            self._last_eval = self.num_timesteps
+            for key in ("success_rate", "collision_rate", "average_return"):
+                self.logger.record(f"eval/{key}", result[key])
+            if _better(row, self.state.best):
+                self.state.best = row
+                save_model_atomic(self.model, self.out_dir / "best_model.zip")
+            if self.verbose:
+                print(f"[eval @ {self.num_timesteps}] success {result['success_rate']:.2f} collision {result['collision_rate']:.2f}")
+            return row
+
+        def checkpoint(self) -> None:
+            """Model zip first, then the state pointing to it (atomic): a crash leaves a consistent pair."""
+            name = f"{CHECKPOINT_DIR}/model_{int(self.num_timesteps):09d}.zip"
+            save_model_atomic(self.model, self.out_dir / name)
+            self.state.model = name
+            self.state.num_timesteps = int(self.num_timesteps)
+            self.state.wall_time = self.wall_time()
+            self.state.config = self.cfg.to_dict()
+            self.state.save(self.out_dir)
+            self._last_checkpoint = self.num_timesteps
+
+        # --- SB3 hooks
+        def _on_training_start(self) -> None:
+            self._sums = np.zeros((self.training_env.num_envs, len(REWARD_COMPONENTS) + 1))
+            if self.cfg.eval_freq and self.cfg.eval_at_start and not self.state.evaluations:
+                self.evaluate_now()
+
+        def _on_step(self) -> bool:
+            infos, dones = self.locals["infos"], self.locals["dones"]
+            for i, info in enumerate(infos):
+                rewards = info.get("rewards", {})
+                for j, name in enumerate(REWARD_COMPONENTS):
+                    self._sums[i, j] += float(rewards.get(name, 0.0))
+                self._sums[i, -1] += bool(info.get("shield", {}).get("intervened", False))
+                if dones[i]:
+                    episode = info.get("episode", {})
+                    self.state.episodes.append(
+                        {
+                            "timesteps": int(self.num_timesteps),
+                            "return": float(episode.get("r", np.nan)),
+                            "length": int(episode.get("l", 0)),
+                            **{name: round(float(self._sums[i, j]), 5) for j, name in enumerate(REWARD_COMPONENTS)},
+                            "success": bool(info.get("is_success", False)),
+                            "crashed": bool(info.get("crashed", False)),
+                            "interventions": int(self._sums[i, -1]),
+                        }
+                    )
+                    self._sums[i] = 0.0
+            return True
+
+        def _on_rollout_start(self) -> None:
+            # Called after each PPO update (and before the first rollout): the boundary where nothing is pending.
+            self._record_update()
+            self.boundary()
+
+        def boundary(self) -> None:
+            if self.num_timesteps == 0:
+                return
+            if self.cfg.eval_freq and (self._last_eval is None or self.num_timesteps - self._last_eval >= self.cfg.eval_freq):
+                self.evaluate_now()
+            if self.cfg.checkpoint_freq and self.num_timesteps - self._last_checkpoint >= self.cfg.checkpoint_freq:
+                self.checkpoint()
+
+        def _on_training_end(self) -> None:
+            self._record_update()
+
+    return TrainingCallback
+
+
+# ------------------------------------------------------------------------------------------ model
+def _ppo_kwargs(cfg: TrainConfig, out_dir: Path) -> dict:
+    """Hyperparameters given to PPO (fresh) or PPO.load (resume: they replace the stored ones)."""
+    return {
+        "n_steps": cfg.n_steps,
+        "batch_size": cfg.batch_size,
+        "n_epochs": cfg.n_epochs,
+        "learning_rate": _schedule(cfg.learning_rate, cfg.lr_schedule),
+        "clip_range": _schedule(cfg.clip_range, cfg.clip_range_schedule),
+        "gamma": cfg.gamma,
+        "gae_lambda": cfg.gae_lambda,
+        "ent_coef": cfg.ent_coef,
+        "vf_coef": cfg.vf_coef,
+        "max_grad_norm": cfg.max_grad_norm,
+        "normalize_advantage": cfg.normalize_advantage,
+        "tensorboard_log": _tensorboard_dir(cfg, out_dir),
+        "verbose": cfg.verbose,
+    }
+
+
+def _tensorboard_dir(cfg: TrainConfig, out_dir: Path) -> str | None:
+    if not cfg.tensorboard:
+        return None
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        warnings.warn("tensorboard is not installed: no TensorBoard logs (pip install tensorboard)", stacklevel=2)
+        return None
+    return str(out_dir / "tensorboard")
+
+
+def _policy_kwargs(cfg: TrainConfig) -> dict:
+    import torch
+
+    return {"net_arch": dict(cfg.net_arch), "activation_fn": {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[cfg.activation]}
+
+
+# ------------------------------------------------------------------------------------------ train
+def resolve_run_config(out_dir: str | Path, resume: bool, overrides: list[dict]) -> tuple[TrainConfig, list[str]]:
+    """The configuration of a run: defaults (fresh) or the saved one (resume), updated by ``overrides``.
+
+    :param out_dir: the run's directory
+    :param resume: continue the run in ``out_dir``
+    :param overrides: mappings applied in order (a config file, then command-line values)
+    :return: the configuration and the names of keys a resume changed
+    :raises TrainConfigError: bad keys/values, no run to resume, a fixed key changed on resume,
+        or a fresh run into a directory that holds one
+    """
+    out = Path(out_dir)
+    if resume:
+        if not (out / STATE_FILE).is_file():
+            raise TrainConfigError(f"nothing to resume: no {STATE_FILE} in {out}")
+        saved = config_from_dict(TrainingState.load(out).config, source=f"{out / STATE_FILE}")
+        cfg = saved
+        for i, data in enumerate(overrides):
+            cfg = config_from_dict(data, cfg, source=f"override {i}")
+        changed = [k for k in _FIELDS if getattr(cfg, k) != getattr(saved, k)]
+        fixed = [k for k in changed if k in RESUME_FIXED]
+        if fixed:
+            raise TrainConfigError(f"--resume cannot change {', '.join(fixed)} (saved run: {', '.join(f'{k}={getattr(saved, k)!r}' for k in fixed)})")
+        return cfg, changed
+    if (out / STATE_FILE).exists():
+        raise TrainConfigError(f"{out} already holds a training run; use --resume to continue it or another --out")
+    cfg = TrainConfig()
+    for i, data in enumerate(overrides):
+        cfg = config_from_dict(data, cfg, source=f"override {i}")
+    return validate_train_config(cfg), []
+
+
+def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_message: Callable[[str], None] = print) -> dict:
+    """Train (or continue training) Safe PPO; write checkpoints, models, metrics and plots into ``out_dir``.
+
+    :param cfg: a validated configuration (:func:`resolve_run_config`)
+    :param out_dir: the run's directory
+    :param resume: continue from ``out_dir``'s latest checkpoint
+    :param on_message: where progress messages go
+    :return: the metrics written to ``metrics.json``
+    :raises KeyboardInterrupt: after writing a checkpoint, when interrupted
+    """
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.utils import set_random_seed
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if cfg.torch_threads:
+        torch.set_num_threads(cfg.torch_threads)
+    if resume:
+        state = TrainingState.load(out)
+        state.segment += 1
+        state.finished = False
+        if state.segment >= SEGMENT_STRIDE:
+            raise TrainConfigError(f"a run can be resumed at most {SEGMENT_STRIDE - 1} times (its seeds would overlap)")
+    else:
+        state = TrainingState(config=cfg.to_dict())
+    state.config = cfg.to_dict()
+    _write_atomic(out / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False).encode())
+
+    set_random_seed(training_seed(cfg.seed, state.segment))
+    vec_env = make_vec_env(cfg, state.segment)
+    kwargs = _ppo_kwargs(cfg, out)
+    if resume and state.model:
+        model = PPO.load(out / state.model, env=vec_env, device=cfg.device, **kwargs)
+        on_message(f"resuming {out} at {model.num_timesteps} timesteps (segment {state.segment})")
+    else:
+        model = PPO("MlpPolicy", vec_env, policy_kwargs=_policy_kwargs(cfg), device=cfg.device, **kwargs)
+    # Episodes finished after the checkpoint (before an interrupt that could not save) are dropped.
+    state.episodes = [e for e in state.episodes if e["timesteps"] <= model.num_timesteps]
+    state.rollouts = [r for r in state.rollouts if r["timesteps"] <= model.num_timesteps]
+    state.evaluations = [r for r in state.evaluations if r["timesteps"] <= model.num_timesteps]
+    callback = _callback_class()(cfg, state, out)
+    remaining = cfg.total_timesteps - model.num_timesteps
+    try:
+        if remaining > 0:
+            model.learn(
+                total_timesteps=remaining,
+                callback=callback,
+                reset_num_timesteps=not resume,
+                tb_log_name="PPO",
+                progress_bar=cfg.progress_bar,
+            )
+        else:
+            callback.init_callback(model)
+    except KeyboardInterrupt:
+        callback.checkpoint()
+        write_outputs(state, out, cfg, interrupted=True)
+        on_message(f"interrupted at {model.num_timesteps} timesteps; checkpoint saved; continue with --resume --out {out}")
+        _close(vec_env)
+        raise
+    # The curves end at the final model: evaluate it unless the last evaluation already did.
+    if cfg.eval_freq and (not state.evaluations or state.evaluations[-1]["timesteps"] != model.num_timesteps):
+        callback.evaluate_now()
+    state.finished = True
+    callback.checkpoint()
+    save_model_atomic(model, out / "final_model.zip")
+    if state.best is None:  # no evaluation at all: the final model is the best we know
+        save_model_atomic(model, out / "best_model.zip")
+    _close(vec_env)
+    metrics = write_outputs(state, out, cfg)
+    on_message(f"trained {model.num_timesteps} timesteps in {state.wall_time:.0f} s; outputs in {out}")
+    return metrics
+
+
+def _close(vec_env) -> None:
+    try:
+        vec_env.close()
+    except (EOFError, BrokenPipeError, ConnectionResetError):  # workers already gone (Ctrl-C reaches them too)
+        pass
+
+
+def write_outputs(state: TrainingState, out_dir: Path, cfg: TrainConfig, interrupted: bool = False) -> dict:
+    """``metrics.json`` and the plots, from the training state."""
+    final = state.evaluations[-1] if state.evaluations else None
+    metrics = {
+        "timesteps": state.num_timesteps,
+        "total_timesteps": cfg.total_timesteps,
+        "wall_time_s": round(state.wall_time, 2),
+        "steps_per_second": round(state.num_timesteps / state.wall_time, 2) if state.wall_time > 0 else None,
+        "segments": state.segment + 1,
+        "finished": state.finished and not interrupted,
+        "episodes": len(state.episodes),
+        "n_envs": cfg.resolved_n_envs,
+        "shield": cfg.shield,
+        "final_evaluation": final,
+        "best_evaluation": state.best,
+        "seeds": {
+            "training_first_reset": [training_seed(cfg.seed, s) for s in range(state.segment + 1)],
+            "training_rule": "seed * 10000 + segment * 100 + worker, then the env's RNG stream",
+            "evaluation": [cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes - 1],
+            "reserved_final_evaluation_from": FINAL_EVAL_SEED,
+        },
+        "config": cfg.to_dict(),
+        "rollouts": state.rollouts,
+        "evaluations": state.evaluations,
+    }
+    write_json_atomic(out_dir / "metrics.json", metrics)
+    plot_training(state, out_dir / "plots")
+    return metrics
+
+
+# ------------------------------------------------------------------------------------------ plots
+def _smooth(values: np.ndarray, window: int) -> np.ndarray:
+    """Trailing moving average (the first points average what there is)."""
+    if len(values) == 0 or window <= 1:
+        return values
+    cumsum = np.cumsum(np.insert(values, 0, 0.0))
+    idx = np.arange(1, len(values) + 1)
+    lo = np.maximum(idx - window, 0)
+    return (cumsum[idx] - cumsum[lo]) / (idx - lo)
+
+
+def plot_training(state: TrainingState, plot_dir: Path) -> list[Path]:
+    """The paper's Fig. 5 (``rewards.png``) and Fig. 6 (``training.png``) from the training histories."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only; never a display
+    import matplotlib.pyplot as plt
+
+    plot_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    episodes = state.episodes
+    x = np.array([e["timesteps"] for e in episodes], dtype=float)
+    window = max(1, len(episodes) // 50)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    for ax, (key, title) in zip(axes.flat, [("return", "total"), ("comfort", "comfort"), ("efficiency", "efficiency"), ("safety", "safety")]):
+        y = np.array([e[key] for e in episodes], dtype=float)
+        if len(y):
+            ax.plot(x, y, ".", ms=2, alpha=0.3, color="tab:blue")
+            ax.plot(x, _smooth(y, window), color="tab:red", label=f"mean of {window} episodes")
+            ax.legend(loc="lower right", fontsize=8)
+        ax.set_title(f"cumulative {title} reward per episode")
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("timesteps")
+    fig.tight_layout()
+    written.append(plot_dir / "rewards.png")
+    fig.savefig(written[-1], dpi=100)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    rx = [r["timesteps"] for r in state.rollouts if "loss" in r]
+    axes[0].plot(rx, [r["loss"] for r in state.rollouts if "loss" in r], color="tab:blue")
+    axes[0].set_title("total loss (SB3 train/loss)")
+    ex = [e["timesteps"] for e in state.evaluations]
+    axes[1].plot(ex, [e["success_rate"] for e in state.evaluations], "o-", color="tab:green")
+    axes[1].set_title("success rate (evaluation)")
+    axes[2].plot(ex, [e["collision_rate"] for e in state.evaluations], "o-", color="tab:red")
+    axes[2].set_title("collision rate (evaluation)")
+    for ax in axes:
+        ax.set_xlabel("timesteps")
+        ax.grid(alpha=0.3)
+    for ax in axes[1:]:
+        ax.set_ylim(-0.05, 1.05)
+    fig.tight_layout()
+    written.append(plot_dir / "training.png")
+    fig.savefig(written[-1], dpi=100)
+    plt.close(fig)
+    return written
