@@ -144,7 +144,8 @@ class EpisodeRecorder:
         bottom = surface.pos2pix(g.x_exit, g.lane_center(g.ramp_lane) + g.lane_width / 2)
         if -10 < top[0] < surface.get_width() + 10:
             self._pygame.draw.line(surface, EXIT_COLOUR, top, bottom, 3)
-            surface.blit(font.render("EXIT", True, EXIT_COLOUR), (top[0] + 4, top[1] + 2))
+            label = font.render("EXIT", True, EXIT_COLOUR)
+            surface.blit(label, (top[0] - label.get_width() - 4, top[1] + 2))  # before the line: never clipped
 
     def _banner_lines(self) -> list[tuple[str, Any]]:
         base, ego = self.base, self.base.vehicle

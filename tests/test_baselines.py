@@ -1,0 +1,105 @@
+"""Rule-based and naive policies: criteria on hand-built observations, batches, real scenes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from highway_lc.baselines import (
+    ChangePolicy,
+    GapBaseline,
+    KeepPolicy,
+    TTCBaseline,
+    make_policy,
+    observation_scales,
+    time_to_collision,
+)
+from highway_lc.observation import OBSERVATION_SIZE
+from conftest import make_empty_env
+
+SCALES = observation_scales()
+
+
+def observation(c1_dx: float = 100.0, c3_dx: float = -100.0, ego_v: float = 25.0, c1_v: float = 25.0, c3_v: float = 25.0) -> np.ndarray:
+    """A normalised observation with the given target-lane leader C1 and follower C3 (SI inputs)."""
+    si = np.zeros(OBSERVATION_SIZE)
+    si[0], si[1] = 800.0, ego_v
+    si[5], si[6] = 100.0, ego_v  # C0 far ahead
+    si[13], si[14] = -100.0, ego_v  # C2 far behind
+    si[9], si[10] = c1_dx, c1_v
+    si[17], si[18] = c3_dx, c3_v
+    return (si / SCALES).astype(np.float32)
+
+
+def lateral(action) -> int:
+    return int(action) // 2
+
+
+def test_scales_match_the_env(light_env):
+    env = light_env.unwrapped
+    np.testing.assert_allclose(observation_scales(dict(env.config)), env.observation_type.scales())
+    np.testing.assert_allclose(observation_scales({"perception_distance": 150.0})[5], 150.0)
+
+
+def test_gap_uses_bumper_to_bumper_distance():
+    policy = GapBaseline(10.0)
+    # 15.5 m centre to centre = 10.5 m gap > 10: change; 14.5 m = 9.5 m gap: abort (= wait while idle).
+    assert lateral(policy.predict(observation(c1_dx=15.5))[0]) == 1
+    assert lateral(policy.predict(observation(c1_dx=14.5))[0]) == 2
+    assert lateral(policy.predict(observation(c3_dx=-14.5))[0]) == 2
+    assert lateral(policy.predict(observation(c3_dx=-15.5))[0]) == 1
+
+
+def test_ttc_counts_only_closing_vehicles():
+    policy = TTCBaseline(3.0)
+    # Follower 20 m behind (15 m gap), 10 m/s faster: TTC 1.5 s -> abort; 2 m/s faster: 7.5 s -> change.
+    assert lateral(policy.predict(observation(c3_dx=-20.0, c3_v=35.0))[0]) == 2
+    assert lateral(policy.predict(observation(c3_dx=-20.0, c3_v=27.0))[0]) == 1
+    # A close leader pulling away is never a collision course; an overlapping one always is.
+    assert lateral(policy.predict(observation(c1_dx=8.0, c1_v=30.0))[0]) == 1
+    assert lateral(policy.predict(observation(c1_dx=3.0, c1_v=30.0))[0]) == 2
+    np.testing.assert_array_equal(time_to_collision(np.array([10.0, 10.0, -1.0]), np.array([5.0, -1.0, 3.0])), [2.0, np.inf, 0.0])
+
+
+def test_rules_follow_the_target_lane_leader_by_default():
+    assert GapBaseline().predict(observation())[0] == 3  # change + follow target-lane leader
+    assert GapBaseline().predict(observation(c1_dx=6.0))[0] == 5  # abort + follow target-lane leader
+    assert GapBaseline(follow_target=False).predict(observation())[0] == 2
+
+
+def test_batch_and_single_shapes():
+    batch = np.stack([observation(), observation(c1_dx=6.0), observation(c3_dx=-6.0)])
+    for policy in (GapBaseline(), TTCBaseline(), KeepPolicy(), ChangePolicy()):
+        actions, state = policy.predict(batch, state="s", episode_start=np.ones(3, bool), deterministic=True)
+        assert actions.shape == (3,) and actions.dtype == np.int64 and state == "s"
+        single, _ = policy.predict(batch[1])
+        assert single.shape == () and single == actions[1]
+    np.testing.assert_array_equal(GapBaseline().predict(batch)[0], [3, 5, 5])
+    assert KeepPolicy().predict(batch[0])[0] == 0 and ChangePolicy().predict(batch[0])[0] == 2
+    with pytest.raises(ValueError, match="shape"):
+        GapBaseline().predict(np.zeros(20))
+
+
+def test_registry():
+    assert isinstance(make_policy("keep"), KeepPolicy)
+    assert isinstance(make_policy("change"), ChangePolicy)
+    assert make_policy("gap").threshold == 10.0
+    assert make_policy("ttc", threshold=2.5).threshold == 2.5
+    with pytest.raises(ValueError, match="unknown policy 'nope'"):
+        make_policy("nope")
+    with pytest.raises(ValueError, match="threshold"):
+        make_policy("gap", threshold=-1.0)
+
+
+def test_gap_baseline_in_a_hand_built_scene():
+    """From the env's own observation: a car beside the ego blocks the change; once it is gone, change."""
+    env = make_empty_env(fast_simulation=True)
+    try:
+        target = env.vehicle.target_lane
+        blocker = env.add_vehicle(target, 2.0, env.vehicle.speed)
+        policy = GapBaseline(10.0, dict(env.config))
+        assert lateral(policy.predict(env.observation_type.observe())[0]) == 2
+        env.road.vehicles.remove(blocker)
+        assert lateral(policy.predict(env.observation_type.observe())[0]) == 1
+    finally:
+        env.close()
