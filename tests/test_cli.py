@@ -1,0 +1,147 @@
+"""The ``highway-lc`` CLI: evaluate, compare, sweep-baseline, render; bad input gives one line and exit 2."""
+
+from __future__ import annotations
+
+import json
+
+import imageio.v2 as imageio
+import numpy as np
+import pytest
+import yaml
+
+from highway_lc.cli import main, parse_policy_entry, CliError
+
+QUICK = {"traffic_density": 10.0, "onramp_flow": 200.0, "duration": 10.0, "fast_simulation": True}
+
+
+@pytest.fixture
+def quick_config(tmp_path):
+    path = tmp_path / "quick.yaml"
+    path.write_text(yaml.safe_dump({"env": QUICK}))
+    return str(path)
+
+
+def error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Traceback" not in err[0], err
+    return err[0]
+
+
+def test_evaluate_writes_json(tmp_path, quick_config, capsys):
+    out = tmp_path / "sub" / "gap.json"
+    assert main(["evaluate", "--policy", "gap", "--threshold", "12", "--config", quick_config, "--episodes", "2", "--seed", "5", "--json", str(out), "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "success rate" in printed and "gap(12)" in printed
+    data = json.loads(out.read_text())
+    assert data["episodes"] == 2 and data["seed"] == 5 and data["policy"] == "gap(12)"
+    for key in ("success_rate", "collision_rate", "average_return", "success_rate_ci95", "collision_rate_ci95", "mean_episode_time", "shield_intervention_rate", "reward_components"):
+        assert key in data
+    assert set(data["reward_components"]) == {"comfort", "efficiency", "safety"}
+
+
+def test_evaluate_with_shield(quick_config, capsys):
+    assert main(["evaluate", "--policy", "change", "--shield", "--config", quick_config, "--episodes", "1", "--no-progress"]) == 0
+    assert "change+shield" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["evaluate", "--policy", "nope"], "unknown policy 'nope'"),
+        (["evaluate", "--policy", "gap", "--episodes", "0"], "--episodes must be >= 1"),
+        (["evaluate", "--policy", "gap", "--episodes", "-3"], "--episodes must be >= 1"),
+        (["evaluate", "--policy", "missing.zip"], "model file not found"),
+        (["evaluate", "--policy", "gap", "--threshold", "-1"], "threshold must be"),
+        (["evaluate", "--policy", "gap", "--config", "missing.yaml"], "config file not found"),
+        (["render", "--policy", "gap", "--out", "x.mp4"], "must be a .gif"),
+        (["render", "--policy", "gap", "--out", "x.gif", "--max-seconds", "0"], "--max-seconds"),
+        (["compare", "--policies", "gap:abc", "--out", "cmp"], "bad threshold"),
+        (["compare", "--policies", "gap", "gap", "--out", "cmp"], "listed twice"),
+        (["sweep-baseline", "ttc", "--thresholds", "2", "-1", "--episodes", "1"], "threshold must be"),
+    ],
+)
+def test_bad_input_is_one_line(argv, message, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    line = error_line(capsys)
+    assert line.startswith("highway-lc: error:") and message in line
+
+
+def test_pretrained_missing(monkeypatch, capsys, tmp_path):
+    import highway_lc.evaluation as evaluation
+
+    monkeypatch.setattr(evaluation, "PRETRAINED_MODEL", tmp_path / "safe_ppo.zip")
+    assert main(["evaluate", "--policy", "pretrained", "--episodes", "1"]) == 2
+    assert "no pretrained model" in error_line(capsys)
+
+
+def test_incompatible_and_corrupt_models(tmp_path, capsys):
+    from test_evaluation import save_ppo
+
+    bad_spaces = save_ppo(tmp_path / "cartpole_like.zip", obs_size=4, n_actions=2)
+    assert main(["evaluate", "--policy", bad_spaces, "--episodes", "1"]) == 2
+    assert "shape" in error_line(capsys)
+    corrupt = tmp_path / "corrupt.zip"
+    corrupt.write_bytes(b"PK\x03\x04 not really a zip")
+    assert main(["evaluate", "--policy", str(corrupt), "--episodes", "1"]) == 2
+    assert "Stable-Baselines3" in error_line(capsys)
+
+
+def test_unwritable_outputs_fail_before_running(tmp_path, capsys, monkeypatch):
+    import highway_lc.evaluation as evaluation
+
+    def must_not_run(*args, **kwargs):
+        raise AssertionError("episodes ran before the output path was checked")
+
+    monkeypatch.setattr(evaluation, "evaluate_policy", must_not_run)
+    a_file = tmp_path / "file.txt"
+    a_file.write_text("x")
+    assert main(["evaluate", "--policy", "gap", "--json", str(a_file / "out.json")]) == 2
+    assert "not a directory" in error_line(capsys)
+    assert main(["evaluate", "--policy", "gap", "--json", str(tmp_path)]) == 2
+    assert "is a directory" in error_line(capsys)
+    assert main(["compare", "--policies", "gap", "--out", str(a_file)]) == 2
+    assert "cannot write to output directory" in error_line(capsys)
+    assert main(["render", "--policy", "gap", "--out", str(a_file / "x.gif")]) == 2
+    assert "not a directory" in error_line(capsys)
+
+
+def test_parse_policy_entry():
+    assert parse_policy_entry("gap") == ("gap", None, False)
+    assert parse_policy_entry("ttc:2.5+shield") == ("ttc", 2.5, True)
+    assert parse_policy_entry("pretrained+shield") == ("pretrained", None, True)
+    assert parse_policy_entry("runs/model.zip") == ("runs/model.zip", None, False)
+    with pytest.raises(CliError):
+        parse_policy_entry("+shield")
+
+
+def test_compare_writes_table_two(tmp_path, quick_config, capsys):
+    out = tmp_path / "table"
+    argv = ["compare", "--policies", "gap:10", "keep", "--shield-for", "keep", "--config", quick_config, "--episodes", "1", "--seed", "2", "--out", str(out), "--no-progress"]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "| gap(10) |" in printed and "| keep+shield |" in printed
+    assert (out / "table2.md").read_text().count("\n|") >= 3
+    csv_lines = (out / "table2.csv").read_text().splitlines()
+    assert csv_lines[0].startswith("policy,episodes,average_return") and len(csv_lines) == 3
+    results = json.loads((out / "results.json").read_text())["results"]
+    assert results["keep+shield"]["shield"] is True
+
+
+def test_sweep_baseline(tmp_path, quick_config, capsys):
+    out = tmp_path / "sweep.json"
+    assert main(["sweep-baseline", "gap", "--thresholds", "5", "20", "--config", quick_config, "--episodes", "1", "--json", str(out), "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "best threshold:" in printed and "(best)" in printed
+    data = json.loads(out.read_text())
+    assert data["best_threshold"] in (5.0, 20.0) and set(data["thresholds"]) == {"5.0", "20.0"}
+
+
+def test_render_gif(tmp_path, quick_config, capsys):
+    out = tmp_path / "episode.gif"
+    assert main(["render", "--policy", "ttc", "--shield", "--config", quick_config, "--seed", "1", "--out", str(out), "--max-seconds", "1.5"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["steps"] == 3 and summary["fps"] == 10
+    frames = [np.asarray(f)[..., :3] for f in imageio.mimread(out)]
+    assert len(frames) >= 10 and all(f.std() > 10 for f in frames)
+    assert any(np.any(a != b) for a, b in zip(frames, frames[1:]))
