@@ -151,3 +151,22 @@ def test_sweep_baseline():
     assert set(sweep["thresholds"]) == {2.0, 4.0} and sweep["best_threshold"] in (2.0, 4.0)
     with pytest.raises(EvaluationError):
         sweep_baseline("keep", [1.0], QUICK, episodes=1)
+
+
+def test_a_maskable_model_gets_the_shield_mask(tmp_path, monkeypatch):
+    from sb3_contrib import MaskablePPO
+
+    path = tmp_path / "maskable.zip"
+    MaskablePPO("MlpPolicy", SpacesEnv(), n_steps=64, batch_size=64, seed=0, device="cpu").save(path)
+    model = load_model(path)
+    assert type(model).__name__ == "MaskablePPO"
+    seen = []
+    predict = model.predict
+
+    def spy(obs, **kwargs):
+        seen.append(kwargs.get("action_masks"))
+        return predict(obs, **kwargs)
+
+    monkeypatch.setattr(model, "predict", spy)
+    evaluate_policy(model, {**QUICK, "duration": 10.0}, episodes=1, seed=0, shield=True)
+    assert seen and all(m is not None and m.shape == (6,) for m in seen)
