@@ -1,0 +1,262 @@
+"""Safe PPO training pipeline: config validation, end-to-end runs, checkpoints, resume, interrupt, plots.
+
+The runs use a tiny scenario (300 m, sparse traffic, one simulation step per decision) and tiny PPO
+settings so the whole file stays well under a minute and a half.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from highway_lc import training
+from highway_lc.cli import main
+from highway_lc.training import (
+    EVAL_SEED,
+    FINAL_EVAL_SEED,
+    LinearAnneal,
+    TrainConfig,
+    TrainConfigError,
+    config_from_dict,
+    load_config_file,
+    parse_override,
+    resolve_run_config,
+    training_seed,
+)
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: A scenario that simulates ~10x faster than the default one.
+TINY_ENV = {
+    "traffic_density": 5.0,
+    "onramp_flow": 0.0,
+    "upstream_flow": 0.0,
+    "distance_to_exit": 300.0,
+    "onramp_position": 0.0,
+    "onramp_length": 40.0,
+    "upstream_length": 50.0,
+    "downstream_length": 50.0,
+    "duration": 30.0,
+    "simulation_frequency": 2,
+    "policy_frequency": 2,
+}
+TINY = {
+    "total_timesteps": 256,
+    "n_envs": 1,
+    "n_steps": 64,
+    "batch_size": 32,
+    "n_epochs": 2,
+    "eval_freq": 128,
+    "eval_episodes": 2,
+    "checkpoint_freq": 128,
+    "progress_bar": False,
+    "tensorboard": False,
+    "env": TINY_ENV,
+}
+
+
+def write_config(tmp_path: Path, data: dict, name: str = "train.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+# ------------------------------------------------------------------------------------------ config
+def test_paper_yaml_is_the_default_config():
+    cfg = config_from_dict(load_config_file(ROOT / "configs" / "ppo_paper.yaml"))
+    assert cfg == training.validate_train_config(TrainConfig())
+    # Table I
+    assert (cfg.n_steps, cfg.batch_size, cfg.n_epochs, cfg.learning_rate) == (512, 64, 10, 1e-4)
+    assert (cfg.gamma, cfg.gae_lambda, cfg.clip_range, cfg.lr_schedule) == (0.99, 0.95, 0.2, "linear")
+    assert cfg.shield and cfg.shield_penalty == -1.0
+
+
+@pytest.mark.parametrize(
+    "data, words",
+    [
+        ({"n_step": 64}, ["unknown training config key 'n_step'", "did you mean 'n_steps'"]),
+        ({"batch_size": "64"}, ["'batch_size'", "integer"]),
+        ({"learning_rate": -1.0}, ["'learning_rate'", "out of range"]),
+        ({"lr_schedule": "cosine"}, ["'lr_schedule'", "'linear'"]),
+        ({"shield": "yes"}, ["'shield'", "true or false"]),
+        ({"shield_penalty": 1.0}, ["'shield_penalty'"]),
+        ({"seed": 1000}, ["'seed'", "out of range"]),
+        ({"eval_seed": 5}, ["'eval_seed'"]),
+        ({"eval_seed": FINAL_EVAL_SEED - 3, "eval_episodes": 10}, ["reserved for final evaluations"]),
+        ({"net_arch": {"pi": [64]}}, ["'net_arch'"]),
+        ({"n_envs": 1, "n_steps": 16, "batch_size": 64}, ["'batch_size'"]),
+        ({"env": {"traffic_densty": 5}}, ["env: unknown config key 'traffic_densty'", "traffic_density"]),
+        ({"env": {"traffic_density": -5}}, ["env: config key 'traffic_density'", "out of range"]),
+        ({"env": [1, 2]}, ["'env' must be a mapping"]),
+    ],
+)
+def test_bad_config_names_the_key(data, words):
+    with pytest.raises(TrainConfigError) as error:
+        config_from_dict(data)
+    for word in words:
+        assert word in str(error.value)
+
+
+def test_overrides_and_env_merge():
+    assert parse_override("n_steps=256") == {"n_steps": 256}
+    assert parse_override("env.traffic_density=10") == {"env": {"traffic_density": 10}}
+    assert parse_override("net_arch=[32, 32]") == {"net_arch": [32, 32]}
+    with pytest.raises(TrainConfigError, match="KEY=VALUE"):
+        parse_override("n_steps")
+    cfg = config_from_dict({"env": {"lanes_count": 4}}, config_from_dict({"env": {"traffic_density": 10.0}}))
+    assert cfg.env == {"traffic_density": 10.0, "lanes_count": 4}
+    assert config_from_dict({"net_arch": [32]}).net_arch == {"pi": [32], "vf": [32]}
+
+
+def test_seed_ranges_are_disjoint():
+    # The largest training seed stays below the evaluation seeds, which stay below the reserved range.
+    assert training_seed(999, 99, 99) < EVAL_SEED < FINAL_EVAL_SEED
+    assert training_seed(3, 1, 2) == 30102
+
+
+def test_linear_anneal_is_a_function_of_global_progress():
+    schedule = LinearAnneal(1e-4)
+    assert schedule(1.0) == pytest.approx(1e-4) and schedule(0.0) == 0.0 and schedule(0.25) == pytest.approx(2.5e-5)
+
+
+def test_cli_config_errors_are_one_line(tmp_path, capsys):
+    bad = write_config(tmp_path, {"n_epoch": 3})
+    assert main(["train", "--config", str(bad), "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "'n_epoch'" in err
+    assert main(["train", "--set", "env.lanes=4", "--out", str(tmp_path / "run")]) == 2
+    assert "unknown config key 'lanes'" in capsys.readouterr().err
+    assert main(["train", "--config", str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "run")]) == 2
+    assert main(["train", "--resume", "--out", str(tmp_path / "nothing")]) == 2
+    assert "nothing to resume" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------------------ runs
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    """A 256-step run, then resumed to 384 steps (n_envs 1)."""
+    tmp = tmp_path_factory.mktemp("train")
+    config = write_config(tmp, TINY)
+    out = tmp / "run"
+    assert main(["train", "--config", str(config), "--out", str(out), "--seed", "3"]) == 0
+    first = json.loads((out / "metrics.json").read_text())
+    assert main(["train", "--resume", "--out", str(out), "--timesteps", "384"]) == 0
+    return out, first, json.loads((out / "metrics.json").read_text())
+
+
+def test_run_writes_every_output(finished_run):
+    out, first, _ = finished_run
+    assert first["timesteps"] == 256 and first["finished"]
+    for name in ("final_model.zip", "best_model.zip", "checkpoint.json", "config.yaml", "metrics.json", "plots/rewards.png", "plots/training.png"):
+        assert (out / name).is_file(), name
+    assert (out / "plots" / "rewards.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert first["wall_time_s"] > 0 and first["best_evaluation"] is not None
+    # Evaluations: the untrained policy, then every 128 steps; on the evaluation seeds, with the shield.
+    assert [e["timesteps"] for e in first["evaluations"]] == [0, 128, 256]
+    assert all(e["seed"] == EVAL_SEED and e["shield"] for e in first["evaluations"])
+    assert first["seeds"]["training_first_reset"] == [30000]
+    # Per-rollout history with SB3's loss, and per-episode reward components summed from info["rewards"].
+    assert [r["timesteps"] for r in first["rollouts"]] == [64, 128, 192, 256]
+    assert all(np.isfinite(r["loss"]) for r in first["rollouts"])
+    state = json.loads((out / "checkpoint.json").read_text())
+    episode = state["episodes"][0]
+    assert episode["return"] == pytest.approx(episode["comfort"] + episode["efficiency"] + episode["safety"], abs=1e-3)
+
+
+def test_resume_continues_steps_schedule_and_history(finished_run):
+    out, first, second = finished_run
+    assert second["timesteps"] == 384 and second["segments"] == 2
+    assert second["seeds"]["training_first_reset"] == [30000, 30100]  # a new segment never replays the first's seeds
+    assert second["rollouts"][: len(first["rollouts"])] == first["rollouts"]
+    assert second["evaluations"][: len(first["evaluations"])] == first["evaluations"]
+    assert [e["timesteps"] for e in second["evaluations"]][-1] == 384
+    assert second["wall_time_s"] > first["wall_time_s"]
+    # The learning rate continues from the global progress (t / total_timesteps), it does not restart.
+    for row in second["rollouts"][len(first["rollouts"]) :]:
+        assert row["learning_rate"] == pytest.approx(1e-4 * (1 - row["timesteps"] / 384))
+    for row in first["rollouts"]:
+        assert row["learning_rate"] == pytest.approx(1e-4 * (1 - row["timesteps"] / 256))
+    checkpoints = sorted(p.name for p in (out / "checkpoints").glob("*.zip"))
+    assert checkpoints[-1] == "model_000000384.zip"
+
+
+def test_model_loads_and_acts(finished_run):
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    out, _, _ = finished_run
+    model = PPO.load(out / "final_model.zip", device="cpu")
+    assert model.num_timesteps == 384
+    env = gym.make("highway_lc:exit-lane-change-v0", config=TINY_ENV)
+    obs, _ = env.reset(seed=FINAL_EVAL_SEED)
+    action, _ = model.predict(obs, deterministic=True)
+    env.step(int(action))
+    env.close()
+
+
+def test_run_guards(finished_run, capsys):
+    out, _, _ = finished_run
+    # A fresh run never overwrites one; a resume cannot change what defines the experiment.
+    assert main(["train", "--out", str(out)]) == 2
+    assert "already holds a training run" in capsys.readouterr().err
+    assert main(["train", "--out", str(out), "--resume", "--no-shield"]) == 2
+    assert "cannot change shield" in capsys.readouterr().err
+    # Resuming a finished run is a no-op that rewrites the outputs.
+    cfg, changed = resolve_run_config(out, True, [])
+    assert changed == [] and cfg.total_timesteps == 384
+
+
+def test_interrupt_saves_a_checkpoint_and_resume_continues(tmp_path, monkeypatch):
+    """Ctrl-C during training: a checkpoint at the current step, from which --resume continues."""
+    calls = []
+    real = training.evaluate
+
+    def interrupting(policy, cfg):
+        calls.append(policy.num_timesteps)
+        if calls.count(128) == 1 and policy.num_timesteps == 128:
+            raise KeyboardInterrupt
+        return real(policy, cfg)
+
+    monkeypatch.setattr(training, "evaluate", interrupting)
+    out = tmp_path / "run"
+    cfg, _ = resolve_run_config(out, False, [{**TINY, "eval_episodes": 1, "n_steps": 64, "total_timesteps": 192}])
+    with pytest.raises(KeyboardInterrupt):
+        training.train(cfg, out, on_message=lambda _: None)
+    state = json.loads((out / "checkpoint.json").read_text())
+    assert state["num_timesteps"] == 128 and (out / state["model"]).is_file() and not state["finished"]
+    assert (out / "plots" / "training.png").is_file()
+    cfg, _ = resolve_run_config(out, True, [])
+    metrics = training.train(cfg, out, resume=True, on_message=lambda _: None)
+    assert metrics["timesteps"] == 192 and metrics["finished"]
+    assert [e["timesteps"] for e in metrics["evaluations"]] == [0, 128, 192]  # the interrupted evaluation is redone
+    assert calls == [0, 128, 128, 192]
+
+
+def test_two_envs_without_shield(tmp_path):
+    """The ablation on SubprocVecEnv workers: no shield in training nor in evaluation."""
+    config = write_config(tmp_path, {**TINY, "n_envs": 2, "total_timesteps": 128, "eval_freq": 0, "tensorboard": True})
+    out = tmp_path / "run"
+    assert main(["train", "--config", str(config), "--out", str(out), "--no-shield"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["timesteps"] == 128 and metrics["n_envs"] == 2 and not metrics["shield"]
+    assert metrics["seeds"]["training_first_reset"] == [0]  # workers 0 and 1: seeds 0 and 1
+    assert metrics["evaluations"] == [] and (out / "best_model.zip").is_file()
+    assert list((out / "tensorboard").glob("PPO_*/events.*"))
+
+
+@pytest.mark.slow
+def test_training_improves_success_over_untrained(tmp_path):
+    """A short run on the light scenario beats the untrained policy (evaluation at step 0)."""
+    env = {"terminate_on_success": True, "traffic_density": 10.0, "onramp_flow": 200.0}
+    cfg, _ = resolve_run_config(
+        tmp_path / "run",
+        False,
+        [{"total_timesteps": 30_000, "n_envs": 2, "shield": False, "eval_freq": 30_000, "eval_episodes": 30, "progress_bar": False, "tensorboard": False, "env": env}],
+    )
+    metrics = training.train(cfg, tmp_path / "run", on_message=lambda _: None)
+    start, end = metrics["evaluations"][0], metrics["evaluations"][-1]
+    assert end["success_rate"] - end["collision_rate"] > start["success_rate"] - start["collision_rate"]
