@@ -60,7 +60,7 @@ SCENARIO_KEYS: dict[str, Key] = {
     "start_lane_offset": _k(1, int, "lanes", "lanes between the ego's start lane and the target lane", 1, 5),
     "distance_to_exit": _k(800.0, Number, "m", "distance from the ego's start to the exit point", 150.0, 5000.0),
     "upstream_length": _k(250.0, Number, "m", "main road upstream of the ego's start (traffic behind it)", 50.0, 2000.0),
-    "downstream_length": _k(150.0, Number, "m", "main road downstream of the exit point", 50.0, 2000.0),
+    "downstream_length": _k(250.0, Number, "m", "main road downstream of the exit point", 50.0, 2000.0),
     "onramp_position": _k(250.0, Number, "m", "where the on-ramp's acceleration lane starts, from the ego's start", 0.0, 5000.0),
     "onramp_length": _k(120.0, Number, "m", "length of the on-ramp's acceleration lane", 40.0, 500.0),
     "deceleration_lane_length": _k(80.0, Number, "m", "parallel exit lane after the exit point, before the ramp curve", 20.0, 300.0),

@@ -105,6 +105,11 @@ class ExitLaneChangeEnv(AbstractEnv):
             speed = equilibrium_speed(gap, min(cfg["ego_desired_speed"], cfg["speed_limit"]))
         ego = self.action_type.vehicle_class(self.road, position, lane.heading_at(0.0), speed)
         ego.configure_behaviour(g, cfg, lane_id)
+        # The vehicle behind the ego was placed for the gap to its old leader: slow it for the new one.
+        behind = [v for v in self.road.vehicles if abs(v.position[1] - position[1]) < g.lane_width / 2 and v.position[0] < 0]
+        if behind:
+            follower = max(behind, key=lambda v: v.position[0])
+            follower.speed = min(follower.speed, equilibrium_speed(-follower.position[0], follower.target_speed))
         self.road.vehicles.append(ego)
         self.controlled_vehicles = [ego]
 
