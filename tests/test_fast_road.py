@@ -224,14 +224,20 @@ HIGHWAY_ENVS = {
 
 
 def _highway(env_id: str, fast: bool, seed: int, decisions: int) -> list:
+    """``decisions`` policy steps; an episode that ends early (random actions crash) is followed by a
+    reset with a derived seed, so the whole run always simulates ``decisions`` policy steps."""
     env = gym.make(env_id, config=HIGHWAY_ENVS[env_id])
     if fast:
         accelerate(env)
-    env.reset(seed=seed)
-    assert (type(env.unwrapped.road) is FastRoad) == fast
-    env.action_space.seed(seed)
-    actions = np.random.default_rng(2000 + seed).integers(0, env.action_space.n, size=decisions).tolist()
-    return _trace(env, actions)
+    rng = np.random.default_rng(2000 + seed)
+    out, episode = [], 0
+    while len(out) < decisions:
+        env.reset(seed=seed + 1000 * episode)
+        assert (type(env.unwrapped.road) is FastRoad) == fast
+        actions = rng.integers(0, env.action_space.n, size=decisions - len(out)).tolist()
+        out += _trace(env, actions)
+        episode += 1
+    return out
 
 
 @pytest.mark.parametrize("seed", [0, 1])
