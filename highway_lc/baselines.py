@@ -13,9 +13,11 @@ leader C1 and follower C3:
 - criterion fails  -> lateral 2 *abort* (returns to the origin lane while changing; while idle it is a
   no-op, i.e. the ego keeps its lane and waits).
 
-Longitudinally they follow the target-lane leader (longitudinal 1) by default, in both cases: while
-waiting, this slows the ego behind C1 so a gap opens beside it, instead of driving on past every gap
-next to it (measured in the report of this module's commit: see ``highway-lc sweep-baseline``).
+Longitudinally they follow the current-lane leader (longitudinal 0) by default, in both cases. We
+measured the alternative, following the target-lane leader C1 so the ego adjusts its speed to the gap
+it is waiting for (``follow_target=True``), on 20 episodes of the default dense scenario (seeds
+100..119): the gap baseline (10 m) succeeded in 75% with 10% collisions that way, against 100% and 0%
+following the current-lane leader (we have not analysed why; small sample: see the Wilson intervals).
 A missing neighbour is observed as a vehicle at the edge of perception moving with the ego, so it never
 blocks a change.
 """
@@ -121,13 +123,13 @@ class RuleBaseline(Policy):
 
     :param threshold: the criterion's threshold (unit: see the subclass)
     :param env_config: config overrides of the env the observations come from (for de-normalising)
-    :param follow_target: longitudinal command: follow the target-lane leader (True) or the current one
+    :param follow_target: longitudinal command: follow the target-lane leader (True) or the current one (default)
     """
 
     default_threshold = 0.0
     unit = ""
 
-    def __init__(self, threshold: float | None = None, env_config: dict | None = None, follow_target: bool = True) -> None:
+    def __init__(self, threshold: float | None = None, env_config: dict | None = None, follow_target: bool = False) -> None:
         threshold = self.default_threshold if threshold is None else float(threshold)
         if not np.isfinite(threshold) or threshold < 0:
             raise ValueError(f"{self.name} threshold must be a finite number >= 0, got {threshold}")

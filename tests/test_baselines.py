@@ -61,10 +61,10 @@ def test_ttc_counts_only_closing_vehicles():
     np.testing.assert_array_equal(time_to_collision(np.array([10.0, 10.0, -1.0]), np.array([5.0, -1.0, 3.0])), [2.0, np.inf, 0.0])
 
 
-def test_rules_follow_the_target_lane_leader_by_default():
-    assert GapBaseline().predict(observation())[0] == 3  # change + follow target-lane leader
-    assert GapBaseline().predict(observation(c1_dx=6.0))[0] == 5  # abort + follow target-lane leader
-    assert GapBaseline(follow_target=False).predict(observation())[0] == 2
+def test_rules_follow_the_current_lane_leader_by_default():
+    assert GapBaseline().predict(observation())[0] == 2  # change + follow current-lane leader
+    assert GapBaseline().predict(observation(c1_dx=6.0))[0] == 4  # abort + follow current-lane leader
+    assert GapBaseline(follow_target=True).predict(observation())[0] == 3
 
 
 def test_batch_and_single_shapes():
@@ -74,7 +74,7 @@ def test_batch_and_single_shapes():
         assert actions.shape == (3,) and actions.dtype == np.int64 and state == "s"
         single, _ = policy.predict(batch[1])
         assert single.shape == () and single == actions[1]
-    np.testing.assert_array_equal(GapBaseline().predict(batch)[0], [3, 5, 5])
+    np.testing.assert_array_equal(GapBaseline().predict(batch)[0], [2, 4, 4])
     assert KeepPolicy().predict(batch[0])[0] == 0 and ChangePolicy().predict(batch[0])[0] == 2
     with pytest.raises(ValueError, match="shape"):
         GapBaseline().predict(np.zeros(20))
