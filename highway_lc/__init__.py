@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 from highway_lc.env import ExitLaneChangeEnv
+from highway_lc.fast_road import FastRoad, accelerate
 from highway_lc.registration import ENV_IDS, register_envs
 from highway_lc.shield import SafetyShield, TrajectoryPredictor
 
@@ -14,4 +15,4 @@ __version__ = "0.1.0"
 
 register_envs()
 
-__all__ = ["ENV_IDS", "ExitLaneChangeEnv", "SafetyShield", "TrajectoryPredictor", "register_envs", "__version__"]
+__all__ = ["ENV_IDS", "ExitLaneChangeEnv", "FastRoad", "accelerate", "SafetyShield", "TrajectoryPredictor", "register_envs", "__version__"]
