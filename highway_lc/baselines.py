@@ -17,7 +17,9 @@ Longitudinally they follow the current-lane leader (longitudinal 0) by default, 
 measured the alternative, following the target-lane leader C1 so the ego adjusts its speed to the gap
 it is waiting for (``follow_target=True``), on 20 episodes of the default dense scenario (seeds
 100..119): the gap baseline (10 m) succeeded in 75% with 10% collisions that way, against 100% and 0%
-following the current-lane leader (we have not analysed why; small sample: see the Wilson intervals).
+following the current-lane leader; the TTC baseline (3 s) succeeded in 100% without collisions either
+way, with an average return of -195.6 following C1 against -130.8 following C0. (Small samples, and we
+have not analysed why following C1 does worse.)
 A missing neighbour is observed as a vehicle at the edge of perception moving with the ego, so it never
 blocks a change.
 """
