@@ -677,8 +677,9 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_messag
                 progress_bar=cfg.progress_bar,
             )
         else:
-            callback.init_callback(model)
+            _attach(callback, model)
     except KeyboardInterrupt:
+        _attach(callback, model)
         callback.checkpoint()
         write_outputs(state, out, cfg, interrupted=True)
         on_message(f"interrupted at {model.num_timesteps} timesteps; checkpoint saved; continue with --resume --out {out}")
@@ -696,6 +697,15 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_messag
     metrics = write_outputs(state, out, cfg)
     on_message(f"trained {model.num_timesteps} timesteps in {state.wall_time:.0f} s; outputs in {out}")
     return metrics
+
+
+def _attach(callback, model) -> None:
+    """Make sure the callback knows the model and its step count (outside ``learn``, or interrupted early)."""
+    if getattr(callback, "model", None) is None:
+        callback.init_callback(model)
+    if callback._sums is None:
+        callback._sums = np.zeros((model.get_env().num_envs, len(REWARD_COMPONENTS) + 1))
+    callback.num_timesteps = model.num_timesteps
 
 
 def _close(vec_env) -> None:

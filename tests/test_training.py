@@ -208,6 +208,10 @@ def test_run_guards(finished_run, capsys):
     # Resuming a finished run is a no-op that rewrites the outputs.
     cfg, changed = resolve_run_config(out, True, [])
     assert changed == [] and cfg.total_timesteps == 384
+    assert main(["train", "--out", str(out), "--resume"]) == 0
+    state = json.loads((out / "checkpoint.json").read_text())
+    assert state["num_timesteps"] == 384 and state["model"].endswith("model_000000384.zip") and state["finished"]
+    assert not (out / "checkpoints" / "model_000000000.zip").exists()
 
 
 def test_interrupt_saves_a_checkpoint_and_resume_continues(tmp_path, monkeypatch):
