@@ -100,9 +100,12 @@ class ExitLaneChangeEnv(AbstractEnv):
         position = np.array([0.0, g.lane_center(lane_id)])
         speed = cfg["ego_initial_speed"]
         if speed is None:
-            ahead = [v.position[0] for v in self.road.vehicles if abs(v.position[1] - position[1]) < g.lane_width / 2 and v.position[0] > 0]
-            gap = min(ahead) if ahead else cfg["perception_distance"]
-            speed = equilibrium_speed(gap, min(cfg["ego_desired_speed"], cfg["speed_limit"]))
+            # As the traffic: the equilibrium speed of the gap, at most 2 m/s faster than the leader.
+            ahead = [v for v in self.road.vehicles if abs(v.position[1] - position[1]) < g.lane_width / 2 and v.position[0] > 0]
+            leader = min(ahead, key=lambda v: v.position[0]) if ahead else None
+            speed = min(cfg["ego_desired_speed"], cfg["speed_limit"])
+            if leader is not None:
+                speed = min(equilibrium_speed(leader.position[0], speed), leader.speed + 2.0)
         ego = self.action_type.vehicle_class(self.road, position, lane.heading_at(0.0), speed)
         ego.configure_behaviour(g, cfg, lane_id)
         # The vehicle behind the ego was placed for the gap to its old leader: slow it for the new one.

@@ -150,9 +150,10 @@ class TrajectoryPredictor:
             dx = x[near] - ex
             closing = np.where(dx > 0, ev - v[near], v[near] - ev)
             bumper = np.abs(dx) - LENGTH
-            with np.errstate(divide="ignore"):
-                ttc = np.where(closing > 0, bumper / np.maximum(closing, 1e-9), np.inf)
-            worst = min(worst, float(np.min((ttc - self.min_ttc) * np.maximum(closing, 0.0))) if np.any(closing > 0) else worst)
+            closing_pairs = closing > 0
+            if np.any(closing_pairs):
+                ttc = bumper[closing_pairs] / closing[closing_pairs]
+                worst = min(worst, float(np.min((ttc - self.min_ttc) * closing[closing_pairs])))
         return worst
 
 

@@ -36,6 +36,8 @@ from highway_lc.road import ExitRampGeometry
 
 #: Jam spacing, centre to centre, of the initial placement [m] (vehicle length 5 m + 2 m).
 MIN_SPACING = 7.0
+#: Below this speed traffic makes no discretionary lane change [m/s].
+DISCRETIONARY_MIN_SPEED = 5.0
 
 
 class TrafficVehicle(IDMVehicle):
@@ -114,7 +116,9 @@ class TrafficVehicle(IDMVehicle):
         self.timer = 0
         preferred = self.preferred_lane()
         for lane_index in self.allowed_lanes():
-            if abs(self.speed) < 1 and preferred is None:
+            # highway-env's lateral controller sweeps across lanes at crawling speed (its heading
+            # command grows as the speed falls): discretionary changes wait for a moving vehicle.
+            if self.speed < DISCRETIONARY_MIN_SPEED and preferred is None:
                 continue
             if preferred is not None and self._is_safe_change(lane_index):
                 self.target_lane_index = lane_index
