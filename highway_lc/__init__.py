@@ -6,13 +6,22 @@
 
 from __future__ import annotations
 
+from highway_lc.baselines import ChangePolicy, GapBaseline, KeepPolicy, TTCBaseline, make_policy
 from highway_lc.env import ExitLaneChangeEnv
 from highway_lc.fast_road import FastRoad, accelerate
 from highway_lc.registration import ENV_IDS, register_envs
+from highway_lc.evaluation import evaluate_policy
 from highway_lc.shield import SafetyShield, TrajectoryPredictor
 
 __version__ = "0.1.0"
 
 register_envs()
 
-__all__ = ["ENV_IDS", "ExitLaneChangeEnv", "FastRoad", "accelerate", "SafetyShield", "TrajectoryPredictor", "register_envs", "__version__"]
+__all__ = [
+    "ChangePolicy",
+    "GapBaseline",
+    "KeepPolicy",
+    "TTCBaseline",
+    "evaluate_policy",
+    "make_policy",
+    "ENV_IDS", "ExitLaneChangeEnv", "FastRoad", "accelerate", "SafetyShield", "TrajectoryPredictor", "register_envs", "__version__"]
