@@ -1,0 +1,23 @@
+"""The shipped Safe PPO policy: it loads, fits the spaces and drives an episode."""
+
+import gymnasium as gym
+import numpy as np
+
+from highway_lc.evaluation import PRETRAINED_MODEL, evaluate_policy, resolve_policy
+
+
+def test_shipped_model_loads_and_acts():
+    assert PRETRAINED_MODEL.is_file()
+    model = resolve_policy("pretrained")
+    env = gym.make("highway_lc:exit-lane-change-light-v0")
+    obs, _ = env.reset(seed=20_000_000)
+    action, _ = model.predict(obs, deterministic=True)
+    assert model.observation_space.shape == (21,) and model.action_space.n == 6
+    assert 0 <= int(action) < 6
+    batch, _ = model.predict(np.stack([obs, obs]), deterministic=True)
+    assert batch.shape == (2,)
+
+
+def test_shipped_model_behind_the_shield_completes_an_episode():
+    metrics = evaluate_policy("pretrained", {"traffic_density": 10.0}, episodes=1, seed=20_000_001, shield=True)
+    assert metrics["episodes"] == 1 and np.isfinite(metrics["average_return"])
