@@ -249,6 +249,7 @@ def test_two_envs_without_shield(tmp_path):
     assert metrics["timesteps"] == 128 and metrics["n_envs"] == 2 and not metrics["shield"]
     assert metrics["seeds"]["training_first_reset"] == [0]  # workers 0 and 1: seeds 0 and 1
     assert metrics["evaluations"] == [] and (out / "best_model.zip").is_file()
+    pytest.importorskip("tensorboard")  # TensorBoard logs are written when it is installed (the test extra has it)
     assert list((out / "tensorboard").glob("PPO_*/events.*"))
 
 
