@@ -19,6 +19,7 @@ from highway_env.road.road import Road
 
 from highway_lc import config as config_schema
 from highway_lc.action import LaneChangeAction, split_action
+from highway_lc.fast_road import FastRoad
 from highway_lc.observation import LaneChangeObservation
 from highway_lc.reward import JerkAccumulator, reward_components
 from highway_lc.road import ExitRampGeometry, build_network, geometry_from_config
@@ -82,11 +83,7 @@ class ExitLaneChangeEnv(AbstractEnv):
 
     def _make_road(self) -> Road:
         network = build_network(self.geometry, self.config["speed_limit"])
-        road_class = Road
-        if self.config["fast_simulation"]:
-            from highway_lc.fast_road import FastRoad
-
-            road_class = FastRoad
+        road_class = FastRoad if self.config["fast_simulation"] else Road
         return road_class(
             network=network,
             np_random=self.np_random,
@@ -141,10 +138,9 @@ class ExitLaneChangeEnv(AbstractEnv):
 
     # --- dynamics
     def step(self, action):
-        split_action(action)  # a bad action fails here, before anything is simulated
+        self._last_lateral = split_action(action)[0]  # a bad action fails here, before anything is simulated
         self._jerks = JerkAccumulator()
         self._last_rewards = None
-        self._last_lateral = split_action(action)[0]
         return super().step(action)
 
     def _simulate(self, action=None) -> None:
