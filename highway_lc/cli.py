@@ -11,7 +11,6 @@ import json
 import sys
 from pathlib import Path
 
-import yaml
 
 
 class CliError(Exception):
@@ -25,15 +24,12 @@ def load_env_config(path: str | None) -> dict:
     """
     if path is None:
         return {}
-    file = Path(path)
-    if not file.is_file():
-        raise CliError(f"config file not found: {path}")
+    from highway_lc.config import read_yaml_mapping
+
     try:
-        data = yaml.safe_load(file.read_text()) or {}
-    except yaml.YAMLError as error:
-        raise CliError(f"config file {path} is not valid YAML: {error}") from None
-    if not isinstance(data, dict):
-        raise CliError(f"config file {path} must hold a mapping of config keys")
+        data = read_yaml_mapping(path)
+    except ValueError as error:
+        raise CliError(str(error)) from None
     data = data.get("env", data)
     if not isinstance(data, dict):
         raise CliError(f"config file {path}: 'env' must be a mapping of config keys")

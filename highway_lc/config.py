@@ -207,6 +207,29 @@ def validate_config(config: dict, extra_keys: dict[str, Key] | None = None) -> N
     _cross_checks(config)
 
 
+def read_yaml_mapping(path, what: str = "config") -> dict:
+    """The mapping held by a YAML file (an empty file is an empty mapping).
+
+    :param path: the file
+    :param what: what the file holds, for the messages (e.g. ``"training config"``)
+    :raises ValueError: missing file, invalid YAML, not a mapping
+    """
+    from pathlib import Path
+
+    import yaml
+
+    file = Path(path)
+    if not file.is_file():
+        raise ValueError(f"{what} file not found: {path}")
+    try:
+        data = yaml.safe_load(file.read_text()) or {}
+    except yaml.YAMLError as error:
+        raise ValueError(f"{what} file {path} is not valid YAML: {error}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{what} file {path} must hold a mapping of {what} keys")
+    return data
+
+
 def config_table_markdown() -> str:
     """The README's table of config keys."""
     lines = ["| key | default | unit | allowed | meaning |", "|---|---|---|---|---|"]

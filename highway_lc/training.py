@@ -270,16 +270,10 @@ def load_config_file(path: str | Path) -> dict:
 
     :raises TrainConfigError: missing file, invalid YAML, not a mapping
     """
-    file = Path(path)
-    if not file.is_file():
-        raise TrainConfigError(f"training config file not found: {path}")
     try:
-        data = yaml.safe_load(file.read_text()) or {}
-    except yaml.YAMLError as error:
-        raise TrainConfigError(f"training config file {path} is not valid YAML: {error}") from None
-    if not isinstance(data, dict):
-        raise TrainConfigError(f"training config file {path} must hold a mapping of training config keys")
-    return data
+        return env_schema.read_yaml_mapping(path, what="training config")
+    except ValueError as error:
+        raise TrainConfigError(str(error)) from None
 
 
 def parse_override(text: str) -> dict:
