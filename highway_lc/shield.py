@@ -10,6 +10,12 @@ same vehicle models the simulation uses:
   behind its own predicted leader (the ego included, once it overlaps their lane), braking at most
   ``max_braking``; a vehicle that is changing lanes keeps its lateral speed until its target lane.
 
+Footprints are the bounding boxes of the rotated vehicle rectangles, with the heading of the velocity
+(as the ego's kinematics and highway-env's collision test have it): a slow ego that changes lanes is
+strongly yawed and sweeps far into the next lane, where a faster car passing it side by side would be
+missed by an axis-aligned 5 m x 2 m box. A traffic vehicle sees another one as its leader once that
+one's centre is within half a lane width + 1 m of its own lane (highway-env's ``neighbour_vehicles``).
+
 An action is **catastrophic** when, within the horizon, the ego's footprint comes closer than
 ``margin`` metres (bumper to bumper) to a vehicle whose lateral extent it overlaps, or when at the
 horizon's end such a vehicle closes in with a time-to-collision below ``min_ttc``. A catastrophic action
@@ -27,10 +33,26 @@ import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
 
 from highway_lc.action import ACTIONS_COUNT, split_action
+from highway_lc.neighbours import PHYSICAL_CORRIDOR
 from highway_lc.vehicle import ABORT, CHANGING, KEEP, idm_acceleration
 
 #: Vehicle length and width [m] (highway-env's).
 LENGTH, WIDTH = Vehicle.LENGTH, Vehicle.WIDTH
+#: highway-env's ``neighbour_vehicles`` counts a vehicle in a lane up to this far outside it [m].
+LANE_MARGIN = 1.0
+
+
+def footprint_half_extents(speed, lateral_speed) -> tuple[np.ndarray, np.ndarray]:
+    """Half length and half width along x and y of the bounding box of a vehicle's rotated rectangle.
+
+    The heading is the velocity's direction (``atan2(lateral_speed, speed)``), as for the ego.
+
+    :param speed: longitudinal speed(s) [m/s]
+    :param lateral_speed: lateral speed(s) [m/s]
+    """
+    heading = np.arctan2(lateral_speed, np.maximum(speed, 1e-3))
+    c, s = np.abs(np.cos(heading)), np.abs(np.sin(heading))
+    return LENGTH / 2 * c + WIDTH / 2 * s, LENGTH / 2 * s + WIDTH / 2 * c
 
 
 def _target_lateral(env, vehicle) -> float:
@@ -97,29 +119,33 @@ class TrajectoryPredictor:
             # Actions that lead to the same plan and leader (e.g. keep and abort when idle) share a rollout.
             key = (shadow.plan, chosen)
             if key not in done:
-                done[key] = self._rollout(ego, shadow.plan, chosen, state)
+                done[key] = self._rollout(ego, shadow.plan, chosen, state, env.geometry.lane_width)
             scores[action] = done[key]
         return scores
 
-    def _rollout(self, ego, plan, chosen: int | None, state) -> float:
+    def _rollout(self, ego, plan, chosen: int | None, state, lane_width: float) -> float:
         others, x, y, v, vy, y_goal, v0, a_max, b_max = state
         x, y, v = x.copy(), y.copy(), v.copy()
         t0 = ego.clock
         ex, ev = float(ego.position[0]), float(ego.speed)
-        overlap_width = WIDTH + self.lateral_margin
+        lane_band = lane_width / 2 + LANE_MARGIN
+        # Row i, column j: may j be i's leader? Traffic: j in i's lane band; the ego: its physical corridor.
+        band = np.full(len(x) + 1, lane_band)
+        band[-1] = PHYSICAL_CORRIDOR
         worst = np.inf
         steps = int(round(self.horizon / self.dt))
         for k in range(1, steps + 1):
-            ey = plan.state(t0 + k * self.dt)[0]
+            ey, evy = plan.state(t0 + k * self.dt)[:2]
             # Lateral motion of traffic: constant lateral speed until the target lane centre.
             y_new = y + vy * self.dt
+            moving = np.where(vy > 0, y_new < y_goal, np.where(vy < 0, y_new > y_goal, False))
             y = np.where(vy > 0, np.minimum(y_new, y_goal), np.where(vy < 0, np.maximum(y_new, y_goal), y))
-            # Longitudinal: IDM of each vehicle behind its nearest overlapping leader (the ego included).
+            # Longitudinal: IDM of each vehicle behind its nearest leader (the ego included).
             all_x = np.append(x, ex)
             all_y = np.append(y, ey)
             all_v = np.append(v, ev)
             dx = all_x[None, :] - all_x[:, None]
-            overlap = np.abs(all_y[None, :] - all_y[:, None]) < WIDTH + 0.2
+            overlap = np.abs(all_y[None, :] - all_y[:, None]) < band[:, None]
             ahead = np.where((dx > 0) & overlap, dx, np.inf)
             lead = np.argmin(ahead, axis=1)
             gap = ahead[np.arange(len(all_x)), lead]
@@ -139,17 +165,18 @@ class TrajectoryPredictor:
             v = np.maximum(v + acc_others * self.dt, 0.0)
             ex += ev * self.dt
             ev = max(ev + acc_ego * self.dt, 0.0)
-            # Clearance to vehicles the ego overlaps laterally.
-            near = np.abs(y - ey) < overlap_width
+            # Clearance to vehicles whose footprint the ego's overlaps laterally.
+            ego_hx, ego_hy = footprint_half_extents(ev, evy)
+            hx, hy = footprint_half_extents(v, np.where(moving, vy, 0.0))
+            near = np.abs(y - ey) < ego_hy + hy + self.lateral_margin
             if np.any(near):
-                bumper = np.abs(x[near] - ex) - LENGTH
+                bumper = np.abs(x[near] - ex) - ego_hx - hx[near]
                 worst = min(worst, float(np.min(bumper)) - self.margin)
         # Time-to-collision at the horizon's end, with overlapping vehicles.
-        near = np.abs(y - ey) < overlap_width
         if np.any(near):
             dx = x[near] - ex
             closing = np.where(dx > 0, ev - v[near], v[near] - ev)
-            bumper = np.abs(dx) - LENGTH
+            bumper = np.abs(dx) - ego_hx - hx[near]
             closing_pairs = closing > 0
             if np.any(closing_pairs):
                 ttc = bumper[closing_pairs] / closing[closing_pairs]
