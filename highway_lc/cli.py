@@ -118,6 +118,12 @@ def _episodes(value: int) -> int:
     return value
 
 
+def _jobs(value: int) -> int:
+    if value < 0:
+        raise CliError(f"--jobs must be >= 0 (0: one per core), got {value}")
+    return value
+
+
 def _resolve(spec: str, threshold: float | None, env_config: dict):
     from highway_lc.evaluation import EvaluationError, resolve_policy
 
@@ -149,7 +155,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     config = _validated_config(args.config)
     policy = _resolve(args.policy, args.threshold, config)
     label = policy_label(args.policy, getattr(policy, "threshold", None), args.shield)
-    metrics = evaluate_policy(policy, config, episodes, args.seed, args.shield, progress=not args.no_progress, description=label)
+    metrics = evaluate_policy(policy, config, episodes, args.seed, args.shield, progress=not args.no_progress, description=label, jobs=_jobs(args.jobs))
     print(format_summary(label, metrics))
     _write_json(json_file, {"policy": label, "config": config, **metrics})
     return 0
@@ -191,7 +197,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         planned[label] = (policy, shield)
     results = {}
     for label, (policy, shield) in planned.items():
-        results[label] = evaluate_policy(policy, config, episodes, args.seed, shield, progress=not args.no_progress, description=label)
+        results[label] = evaluate_policy(policy, config, episodes, args.seed, shield, progress=not args.no_progress, description=label, jobs=_jobs(args.jobs))
     markdown = table_markdown(results)
     (out / "table2.md").write_text(
         f"Evaluation on {episodes} episodes, seeds {args.seed}..{args.seed + episodes - 1}; "
@@ -212,7 +218,7 @@ def cmd_sweep_baseline(args: argparse.Namespace) -> int:
     config = _validated_config(args.config)
     for threshold in args.thresholds:
         _resolve(args.baseline, threshold, config)  # a bad threshold fails before any episode
-    sweep = sweep_baseline(args.baseline, args.thresholds, config, episodes, args.seed, args.shield, progress=not args.no_progress)
+    sweep = sweep_baseline(args.baseline, args.thresholds, config, episodes, args.seed, args.shield, progress=not args.no_progress, jobs=_jobs(args.jobs))
     unit = "m" if args.baseline == "gap" else "s"
     print(f"| {args.baseline} threshold ({unit}) | success rate (%) | collision rate (%) | average return |")
     print("|---:|---:|---:|---:|")
@@ -293,6 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
         if episodes:
             p.add_argument("--episodes", type=int, default=50, help="number of episodes (default 50, as the paper)")
             p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+            p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1; 0: one per core); results do not depend on it")
 
     evaluate = sub.add_parser("evaluate", help="evaluate a policy: success / collision rates with 95%% CIs")
     evaluate.add_argument("--policy", required=True, help=policy_help)

@@ -14,6 +14,7 @@ SB3 model files are pickles: loading one runs code from it, so load only files y
 from __future__ import annotations
 
 import math
+import os
 import zipfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -223,6 +224,58 @@ def summarize(results: list[EpisodeResult]) -> dict:
     }
 
 
+def _run_episodes(policy: Any, env_config: dict | None, seeds: list[int], shield: bool, shield_penalty: float, on_episode=None) -> list[EpisodeResult]:
+    env = make_eval_env(env_config, shield, shield_penalty)
+    results = []
+    try:
+        for seed in seeds:
+            results.append(run_episode(env, policy, seed))
+            if on_episode is not None:
+                on_episode()
+    finally:
+        env.close()
+    return results
+
+
+def _worker_init() -> None:
+    try:
+        import torch
+
+        torch.set_num_threads(1)  # one core per worker: the workers are the parallelism
+    except ImportError:  # rule-based policies do not need torch
+        pass
+
+
+def _worker_episodes(policy: Any, env_config: dict | None, seeds: list[int], shield: bool, shield_penalty: float) -> list[EpisodeResult]:
+    if isinstance(policy, Path):
+        policy = load_model(policy)
+    return _run_episodes(policy, env_config, seeds, shield, shield_penalty)
+
+
+def _run_parallel(policy: Any, env_config, seeds: list[int], shield: bool, shield_penalty: float, jobs: int, progress) -> list[EpisodeResult]:
+    """Episodes in ``jobs`` worker processes, in chunks; each episode's result does not depend on its worker."""
+    import multiprocessing
+    import tempfile
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    chunk = max(1, math.ceil(len(seeds) / (4 * jobs)))  # several chunks per worker balance uneven episodes
+    chunks = [seeds[i : i + chunk] for i in range(0, len(seeds), chunk)]
+    with tempfile.TemporaryDirectory(prefix="highway_lc_eval_") as tmp:
+        if _is_sb3_model(policy):
+            # SB3 models travel as their own save file (a model object does not pickle reliably).
+            file = Path(tmp) / "policy.zip"
+            policy.save(file)
+            policy = file
+        context = multiprocessing.get_context("spawn")
+        results: list[EpisodeResult] = []
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_worker_init) as pool:
+            futures = [pool.submit(_worker_episodes, policy, env_config, c, shield, shield_penalty) for c in chunks]
+            for future in as_completed(futures):
+                results.extend(future.result())
+                progress.update(len(results) - progress.n)
+    return sorted(results, key=lambda r: r.seed)
+
+
 def evaluate_policy(
     policy: Any,
     env_config: dict | None = None,
@@ -232,6 +285,7 @@ def evaluate_policy(
     shield_penalty: float = -1.0,
     progress: bool = False,
     description: str = "evaluate",
+    jobs: int = 1,
 ) -> dict:
     """Evaluate ``policy`` on ``episodes`` episodes seeded ``seed``, ``seed + 1``, ...
 
@@ -243,23 +297,26 @@ def evaluate_policy(
     :param shield_penalty: the shield's penalty R_p
     :param progress: show a progress bar on stderr
     :param description: progress bar label
+    :param jobs: worker processes (1: in this process; 0: one per core). The results are the same for
+        any number of jobs: every episode is reset with its own seed.
     :return: :func:`summarize`'s metrics, plus ``seed`` and ``shield``
-    :raises ValueError: ``episodes < 1``, an invalid config; :class:`EvaluationError` for a bad policy
+    :raises ValueError: ``episodes < 1``, ``jobs < 0``, an invalid config; :class:`EvaluationError` for a bad policy
     """
     if int(episodes) < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if int(jobs) < 0:
+        raise ValueError(f"jobs must be >= 0 (0: one per core), got {jobs}")
     if isinstance(policy, (str, Path)):
         policy = resolve_policy(str(policy), env_config=env_config)
     from tqdm import tqdm
 
-    env = make_eval_env(env_config, shield, shield_penalty)
-    try:
-        results = [
-            run_episode(env, policy, seed + i)
-            for i in tqdm(range(int(episodes)), desc=description, unit="ep", disable=not progress, leave=False)
-        ]
-    finally:
-        env.close()
+    seeds = [int(seed) + i for i in range(int(episodes))]
+    jobs = min(int(jobs) or (os.cpu_count() or 1), len(seeds))
+    with tqdm(total=len(seeds), desc=description, unit="ep", disable=not progress, leave=False) as bar:
+        if jobs <= 1:
+            results = _run_episodes(policy, env_config, seeds, shield, shield_penalty, on_episode=lambda: bar.update(1))
+        else:
+            results = _run_parallel(policy, env_config, seeds, shield, shield_penalty, jobs, bar)
     return {"seed": int(seed), "shield": bool(shield), **summarize(results)}
 
 
@@ -355,11 +412,13 @@ def sweep_baseline(
     seed: int = 0,
     shield: bool = False,
     progress: bool = False,
+    jobs: int = 1,
 ) -> dict:
     """Evaluate a rule-based baseline at each threshold, on the same seeds, and pick the best.
 
     :param name: ``gap`` or ``ttc``
     :param thresholds: thresholds to try (m for gap, s for ttc)
+    :param jobs: worker processes of each evaluation (see :func:`evaluate_policy`)
     :return: ``{"policy", "thresholds": {t: metrics}, "best_threshold", "rule"}``
     """
     if name not in ("gap", "ttc"):
@@ -369,7 +428,7 @@ def sweep_baseline(
     policies = {float(t): resolve_policy(name, float(t), env_config) for t in thresholds}  # validate all first
     results = {}
     for t, policy in policies.items():
-        results[t] = evaluate_policy(policy, env_config, episodes, seed, shield, progress=progress, description=f"{name} {t:g}")
+        results[t] = evaluate_policy(policy, env_config, episodes, seed, shield, progress=progress, description=f"{name} {t:g}", jobs=jobs)
     return {
         "policy": name,
         "shield": shield,

@@ -71,6 +71,17 @@ def test_evaluate_policy_metrics_and_determinism():
     assert total == pytest.approx(first["average_return"], rel=1e-6)
 
 
+def test_parallel_evaluation_gives_the_same_episodes(tmp_path):
+    serial = evaluate_policy("change", QUICK, episodes=3, seed=7, shield=True)
+    parallel = evaluate_policy("change", QUICK, episodes=3, seed=7, shield=True, jobs=2)
+    assert parallel["per_episode"] == serial["per_episode"]  # same seeds, same order, same outcomes
+    # An SB3 model travels to the workers as its save file.
+    model = load_model(save_ppo(tmp_path / "m.zip"))
+    assert evaluate_policy(model, QUICK, episodes=2, seed=0, jobs=2)["per_episode"] == evaluate_policy(model, QUICK, episodes=2, seed=0)["per_episode"]
+    with pytest.raises(ValueError, match="jobs"):
+        evaluate_policy("keep", QUICK, episodes=1, jobs=-1)
+
+
 def test_evaluate_with_the_shield_reports_interventions():
     metrics = evaluate_policy("change", QUICK, episodes=1, seed=0, shield=True)
     assert metrics["shield"] is True

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from highway_lc import SafetyShield
+from highway_lc.shield import footprint_half_extents
 from highway_lc.vehicle import CHANGING
 
 from conftest import make_empty_env
@@ -62,6 +63,35 @@ def test_abort_replaces_a_change_that_runs_into_a_fast_follower():
     assert info["shield"]["intervened"] and info["shield"]["executed_action"] in (4, 5)
     info = _run(shield, 2, 16)
     assert not info["crashed"]
+
+
+def _crawling_ego_scene():
+    """A crawling ego (2 m/s) behind a crawling leader; a car at 8 m/s comes up the target lane from behind."""
+    env = make_empty_env(ego_initial_speed=2.0)
+    env.add_vehicle(env.geometry.target_lane - 1, x=15.0, speed=2.0)
+    env.add_vehicle(env.geometry.target_lane, x=-12.0, speed=8.0)
+    return env
+
+
+def test_yawed_slow_ego_is_not_sideswiped_by_a_passing_car():
+    # At 2 m/s the change yaws the ego by ~0.3 rad: its rotated rectangle reaches ~1.7 m to the side,
+    # not 1 m. An axis-aligned footprint (the first shield) let the passing car side-swipe it.
+    assert _run(_crawling_ego_scene(), 2, 14)["crashed"]
+    shield = SafetyShield(_crawling_ego_scene())
+    interventions = 0
+    for _ in range(14):
+        _, _, _, _, info = shield.step(2)
+        interventions += info["shield"]["intervened"]
+        assert not info["crashed"]
+    assert interventions > 0
+
+
+def test_footprint_extents_grow_with_yaw():
+    hx, hy = footprint_half_extents(20.0, 0.0)
+    assert (hx, hy) == pytest.approx((2.5, 1.0))
+    hx, hy = footprint_half_extents(np.array([2.0, 20.0]), np.array([0.8, 0.8]))
+    assert hy[0] > 1.8 > 1.2 > hy[1] > 1.0  # slow and yawed: far wider than the 1 m half width
+    assert np.all(hx <= np.hypot(2.5, 1.0) + 1e-9)  # never beyond the half diagonal
 
 
 def test_masks_agree_with_the_replacement_rule(light_env):
