@@ -11,6 +11,7 @@ import json
 import sys
 from pathlib import Path
 
+from highway_lc.training import FINAL_EVAL_SEED
 
 
 class CliError(Exception):
@@ -295,7 +296,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     def common(p: argparse.ArgumentParser, episodes: bool = True) -> None:
         p.add_argument("--config", help="YAML file of env config overrides")
-        p.add_argument("--seed", type=int, default=0, help="seed of the first episode (then seed+1, ...)")
+        p.add_argument(
+            "--seed",
+            type=int,
+            default=FINAL_EVAL_SEED,
+            help=f"seed of the first episode (then seed+1, ...); default {FINAL_EVAL_SEED:,}: seeds >= it are never used in training",
+        )
         if episodes:
             p.add_argument("--episodes", type=int, default=50, help="number of episodes (default 50, as the paper)")
             p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
