@@ -155,6 +155,7 @@ class EpisodeResult:
     decisions: int
     interventions: int
     rewards: dict[str, float] = field(default_factory=dict)  # components summed over the episode
+    aborts: int = 0  # lane changes the ego reversed back to its lane
 
 
 def run_episode(env, policy: Any, seed: int) -> EpisodeResult:
@@ -180,6 +181,7 @@ def run_episode(env, policy: Any, seed: int) -> EpisodeResult:
         decisions=decisions,
         interventions=interventions,
         rewards=sums,
+        aborts=int(info.get("completed_aborts", 0)),
     )
 
 
@@ -219,6 +221,7 @@ def summarize(results: list[EpisodeResult]) -> dict:
         "decisions": decisions,
         "shield_interventions": interventions,
         "shield_intervention_rate": interventions / decisions if decisions else 0.0,
+        "episodes_with_abort": sum(r.aborts > 0 for r in results),
         "reward_components": {k: float(np.mean([r.rewards[k] for r in results])) if n else 0.0 for k in REWARD_COMPONENTS},
         "per_episode": [asdict(r) for r in results],
     }
@@ -335,6 +338,7 @@ def format_summary(name: str, metrics: dict) -> str:
         ("  comfort / efficiency / safety", f"{comps['comfort']:.2f} / {comps['efficiency']:.2f} / {comps['safety']:.2f}"),
         ("mean episode time", f"{metrics['mean_episode_time']:.1f} s"),
         ("shield interventions", f"{100 * metrics['shield_intervention_rate']:.2f}% of {metrics['decisions']} decisions"),
+        ("episodes with an abort", str(metrics.get("episodes_with_abort", 0))),
     ]
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)

@@ -65,6 +65,7 @@ def test_evaluate_policy_metrics_and_determinism():
     assert first["episodes"] == 2 and [e["seed"] for e in first["per_episode"]] == [3, 4]
     assert first["average_return"] == again["average_return"]
     assert first["shield_intervention_rate"] == 0.0
+    assert first["episodes_with_abort"] == sum(e["aborts"] > 0 for e in first["per_episode"])
     assert 0 < first["mean_episode_time"] <= 10.0
     # The components are the episode sums of info["rewards"], so they add up to the return.
     total = sum(first["reward_components"].values())
