@@ -180,11 +180,31 @@ def parse_policy_entry(entry: str) -> tuple[str, float | None, bool]:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    """Evaluate several policies on the same seeds; write Table II as Markdown and CSV."""
-    from highway_lc.evaluation import evaluate_policy, policy_label, table_markdown, write_table_csv
-
-    episodes = _episodes(args.episodes)
+    """Evaluate several policies on the same seeds (or read saved evaluations); write Table II as Markdown and CSV."""
     out = check_output_dir(args.out)
+    if args.from_json:
+        results, config, episodes, seed = _saved_evaluations(args.from_json)
+    else:
+        results, config, episodes, seed = _run_comparison(args)
+    from highway_lc.evaluation import table_markdown, write_table_csv
+
+    markdown = table_markdown(results)
+    (out / "table2.md").write_text(
+        f"Evaluation on {episodes} episodes, seeds {seed}..{seed + episodes - 1}; 95% Wilson confidence intervals.\n\n" + markdown + "\n"
+    )
+    write_table_csv(results, out / "table2.csv")
+    _write_json(out / "results.json", {"config": config, "results": results})
+    print(markdown)
+    return 0
+
+
+def _run_comparison(args: argparse.Namespace) -> tuple[dict, dict, int, int]:
+    from highway_lc.evaluation import evaluate_policy, policy_label
+
+    if not args.policies:
+        raise CliError("give --policies ENTRY ... (or --from-json FILE ...)")
+    episodes = _episodes(args.episodes)
+    jobs = _jobs(args.jobs)
     config = _validated_config(args.config)
     shield_for = {name for item in (args.shield_for or []) for name in item.split(",") if name}
     planned = {}  # everything is resolved (models loaded) before the first episode runs
@@ -198,16 +218,38 @@ def cmd_compare(args: argparse.Namespace) -> int:
         planned[label] = (policy, shield)
     results = {}
     for label, (policy, shield) in planned.items():
-        results[label] = evaluate_policy(policy, config, episodes, args.seed, shield, progress=not args.no_progress, description=label, jobs=_jobs(args.jobs))
-    markdown = table_markdown(results)
-    (out / "table2.md").write_text(
-        f"Evaluation on {episodes} episodes, seeds {args.seed}..{args.seed + episodes - 1}; "
-        "95% Wilson confidence intervals.\n\n" + markdown + "\n"
-    )
-    write_table_csv(results, out / "table2.csv")
-    _write_json(out / "results.json", {"config": config, "results": results})
-    print(markdown)
-    return 0
+        results[label] = evaluate_policy(policy, config, episodes, args.seed, shield, progress=not args.no_progress, description=label, jobs=jobs)
+    return results, config, episodes, args.seed
+
+
+#: What saved evaluations must share to sit in one table: the same episodes of the same scenario.
+_SAME_EPISODES = ("config", "seed", "episodes")
+
+
+def _saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int]:
+    """``{label: metrics}`` from ``evaluate --json`` files, which must cover the same episodes."""
+    results, first = {}, None
+    for name in files:
+        path = Path(name)
+        try:
+            data = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise CliError(f"evaluation file not found: {name}") from None
+        except (OSError, json.JSONDecodeError) as error:
+            raise CliError(f"cannot read evaluation file {name}: {error}") from None
+        missing = [k for k in ("policy", *_SAME_EPISODES, "success_rate", "collision_rate") if not isinstance(data, dict) or k not in data]
+        if missing:
+            raise CliError(f"{name} is not an evaluate --json file (missing {', '.join(missing)})")
+        if first is None:
+            first = (name, data)
+        for key in _SAME_EPISODES:
+            if data[key] != first[1][key]:
+                raise CliError(f"{name} and {first[0]} cover different episodes: {key} {data[key]!r} != {first[1][key]!r}")
+        if data["policy"] in results:
+            raise CliError(f"policy {data['policy']} is in two files")
+        results[data["policy"]] = {k: v for k, v in data.items() if k not in ("policy", "config")}
+    _, data = first
+    return results, data["config"], int(data["episodes"]), int(data["seed"])
 
 
 def cmd_sweep_baseline(args: argparse.Namespace) -> int:
@@ -316,9 +358,14 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.set_defaults(func=cmd_evaluate)
 
     compare = sub.add_parser("compare", help="evaluate several policies on the same seeds (the paper's Table II)")
-    compare.add_argument(
-        "--policies", nargs="+", required=True, metavar="ENTRY",
+    sources = compare.add_mutually_exclusive_group(required=True)
+    sources.add_argument(
+        "--policies", nargs="+", metavar="ENTRY",
         help="NAME[:THRESHOLD][+shield], e.g. gap:10 ttc:3 pretrained+shield model.zip",
+    )
+    sources.add_argument(
+        "--from-json", nargs="+", metavar="FILE",
+        help="build the table from saved `evaluate --json` files of the same episodes instead of running them",
     )
     compare.add_argument("--shield-for", action="append", metavar="NAMES", help="comma-separated names to run with the shield (same as NAME+shield)")
     compare.add_argument("--out", required=True, help="directory for table2.md, table2.csv and results.json")

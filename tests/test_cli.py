@@ -129,6 +129,30 @@ def test_compare_writes_table_two(tmp_path, quick_config, capsys):
     assert results["keep+shield"]["shield"] is True
 
 
+def test_compare_from_saved_evaluations(tmp_path, quick_config, capsys):
+    common = ["--config", quick_config, "--episodes", "1", "--seed", "2", "--no-progress"]
+    for policy, name in (("gap", "a.json"), ("keep", "b.json")):
+        assert main(["evaluate", "--policy", policy, *common, "--json", str(tmp_path / name)]) == 0
+    assert main(["compare", "--policies", "gap:10", "keep", *common, "--out", str(tmp_path / "run")]) == 0
+    assert main(["compare", "--from-json", str(tmp_path / "a.json"), str(tmp_path / "b.json"), "--out", str(tmp_path / "saved")]) == 0
+    capsys.readouterr()
+    # The table from saved evaluations is the one a compare run of the same episodes writes.
+    assert (tmp_path / "saved" / "table2.md").read_text() == (tmp_path / "run" / "table2.md").read_text()
+    assert (tmp_path / "saved" / "table2.csv").read_text() == (tmp_path / "run" / "table2.csv").read_text()
+    # Evaluations of other episodes do not mix.
+    assert main(["evaluate", "--policy", "keep", "--config", quick_config, "--episodes", "1", "--seed", "3", "--no-progress", "--json", str(tmp_path / "c.json")]) == 0
+    capsys.readouterr()
+    assert main(["compare", "--from-json", str(tmp_path / "a.json"), str(tmp_path / "c.json"), "--out", str(tmp_path / "x")]) == 2
+    assert "different episodes: seed 3 != 2" in error_line(capsys)
+    assert main(["compare", "--from-json", str(tmp_path / "a.json"), str(tmp_path / "a.json"), "--out", str(tmp_path / "x")]) == 2
+    assert "in two files" in error_line(capsys)
+    (tmp_path / "bad.json").write_text("[1, 2]")
+    assert main(["compare", "--from-json", str(tmp_path / "bad.json"), "--out", str(tmp_path / "x")]) == 2
+    assert "not an evaluate --json file" in error_line(capsys)
+    assert main(["compare", "--from-json", str(tmp_path / "nope.json"), "--out", str(tmp_path / "x")]) == 2
+    assert "evaluation file not found" in error_line(capsys)
+
+
 def test_sweep_baseline(tmp_path, quick_config, capsys):
     out = tmp_path / "sweep.json"
     assert main(["sweep-baseline", "gap", "--thresholds", "5", "20", "--config", quick_config, "--episodes", "1", "--json", str(out), "--no-progress"]) == 0
