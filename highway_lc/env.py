@@ -41,6 +41,8 @@ class ExitLaneChangeEnv(AbstractEnv):
 
     geometry: ExitRampGeometry
     traffic: TrafficModel
+    #: Config keys a subclass adds to :mod:`highway_lc.config`'s schema (name -> ``config.Key``).
+    EXTRA_CONFIG_KEYS: dict = {}
 
     @classmethod
     def default_config(cls) -> dict:
@@ -56,7 +58,7 @@ class ExitLaneChangeEnv(AbstractEnv):
             if not isinstance(config, dict):
                 raise ValueError(f"config must be a dict, got {type(config).__name__}")
             merged = {**self.config, **config}
-            config_schema.validate_config(merged)
+            config_schema.validate_config(merged, self.EXTRA_CONFIG_KEYS)
         super().configure(config)
 
     def define_spaces(self) -> None:
@@ -149,17 +151,21 @@ class ExitLaneChangeEnv(AbstractEnv):
         for frame in range(frames):
             if action is not None and self.steps % frames == 0:
                 self.action_type.act(action)
-            self.road.act()
-            self.road.step(dt)
+            self._advance(dt)
             self.steps += 1
             ego = self.vehicle
             self._jerks.add(ego.lateral_jerk, ego.longitudinal_jerk)
             if ego.in_exit_lane and ego.position[0] <= self.geometry.x_exit and not ego.crashed:
                 self._reached_target = True
-            self.traffic.step(dt, ego)
             if frame < frames - 1:
                 self._automatic_rendering()
         self.enable_auto_render = False
+
+    def _advance(self, dt: float) -> None:
+        """One simulation step of every vehicle (a backend replaces this, e.g. the SUMO one)."""
+        self.road.act()
+        self.road.step(dt)
+        self.traffic.step(dt, self.vehicle)
 
     # --- MDP hooks
     def _rewards(self, action) -> dict[str, float]:

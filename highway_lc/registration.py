@@ -8,7 +8,25 @@ import gymnasium as gym
 ENV_IDS: dict[str, dict] = {
     "exit-lane-change-v0": {},
     "exit-lane-change-light-v0": {"traffic_density": 10.0, "onramp_flow": 200.0},
+    "exit-lane-change-sumo-v0": {},
 }
+#: Entry points of the ids that are not the highway-env backend. The string keeps registration free of
+#: SUMO: the SUMO env (and libsumo) is imported only by ``gym.make``.
+ENTRY_POINTS: dict[str, str] = {"exit-lane-change-sumo-v0": "highway_lc.sumo.env:SumoExitLaneChangeEnv"}
+DEFAULT_ENTRY_POINT = "highway_lc.env:ExitLaneChangeEnv"
+#: Registered id of each simulation backend (``--backend`` of the command line).
+BACKEND_IDS: dict[str, str] = {"highway-env": "highway_lc:exit-lane-change-v0", "sumo": "highway_lc:exit-lane-change-sumo-v0"}
+
+
+def env_id_for(backend: str) -> str:
+    """The registered id of a backend's scenario.
+
+    :param backend: ``highway-env`` or ``sumo``
+    :raises ValueError: unknown backend
+    """
+    if backend not in BACKEND_IDS:
+        raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKEND_IDS)}")
+    return BACKEND_IDS[backend]
 
 
 def register_envs() -> None:
@@ -18,6 +36,6 @@ def register_envs() -> None:
             continue
         gym.register(
             id=env_id,
-            entry_point="highway_lc.env:ExitLaneChangeEnv",
+            entry_point=ENTRY_POINTS.get(env_id, DEFAULT_ENTRY_POINT),
             kwargs={"config": dict(overrides)} if overrides else {},
         )

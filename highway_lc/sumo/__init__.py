@@ -1,0 +1,37 @@
+"""SUMO backend of the exit-lane-change scenario (optional extra: ``pip install "highway-lc[sumo]"``).
+
+:class:`SumoExitLaneChangeEnv` (id ``exit-lane-change-sumo-v0``) runs the traffic in SUMO (libsumo) and
+keeps highway-env's road as a mirror of SUMO's state, so the ego, observation, reward, shield,
+baselines and renderer are the highway-env backend's, unchanged. See :mod:`highway_lc.sumo.env`.
+
+Importing this package does not import SUMO; constructing the env does, and without SUMO it raises
+an ``ImportError`` with :data:`MISSING_SUMO_MESSAGE`.
+"""
+
+from __future__ import annotations
+
+MISSING_SUMO_MESSAGE = (
+    "the SUMO backend needs SUMO's Python packages (eclipse-sumo, libsumo, sumolib); "
+    'install the extra: pip install "highway-lc[sumo]"'
+)
+
+
+def require_sumo() -> None:
+    """Import libsumo and sumolib, or raise ``ImportError`` naming the extra to install."""
+    try:
+        import libsumo  # noqa: F401
+        import sumolib  # noqa: F401
+    except ImportError as error:
+        raise ImportError(MISSING_SUMO_MESSAGE) from error
+
+
+def __getattr__(name: str):
+    # Lazy: ``import highway_lc.sumo`` stays free of SUMO (and of the env module) until it is used.
+    if name == "SumoExitLaneChangeEnv":
+        from highway_lc.sumo.env import SumoExitLaneChangeEnv
+
+        return SumoExitLaneChangeEnv
+    raise AttributeError(name)
+
+
+__all__ = ["MISSING_SUMO_MESSAGE", "SumoExitLaneChangeEnv", "require_sumo"]
