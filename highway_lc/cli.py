@@ -37,15 +37,16 @@ def load_env_config(path: str | None) -> dict:
     return data
 
 
-def make_env(config: dict, render_mode: str | None = None):
-    """The scenario with ``config`` overrides; config errors become :class:`CliError`."""
+def make_env(config: dict, render_mode: str | None = None, backend: str = "highway-env"):
+    """The scenario with ``config`` overrides on a backend; config errors and a missing SUMO become :class:`CliError`."""
     import gymnasium as gym
 
     import highway_lc  # noqa: F401  (registers the ids)
+    from highway_lc.registration import env_id_for
 
     try:
-        return gym.make("highway_lc:exit-lane-change-v0", config=config, render_mode=render_mode)
-    except ValueError as error:
+        return gym.make(env_id_for(backend), config=config, render_mode=render_mode)
+    except (ValueError, ImportError) as error:
         raise CliError(str(error)) from None
 
 
@@ -134,10 +135,10 @@ def _resolve(spec: str, threshold: float | None, env_config: dict):
         raise CliError(str(error)) from None
 
 
-def _validated_config(path: str | None) -> dict:
-    """Config overrides from ``--config``, validated now (not in the first episode)."""
+def _validated_config(path: str | None, backend: str = "highway-env") -> dict:
+    """Config overrides from ``--config``, validated now (not in the first episode) on the backend."""
     config = load_env_config(path)
-    make_env(config).close()
+    make_env(config, backend=backend).close()
     return config
 
 
@@ -153,10 +154,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     episodes = _episodes(args.episodes)
     json_file = check_output_file(args.json, "--json file") if args.json else None
-    config = _validated_config(args.config)
+    config = _validated_config(args.config, args.backend)
     policy = _resolve(args.policy, args.threshold, config)
     label = policy_label(args.policy, getattr(policy, "threshold", None), args.shield)
-    metrics = evaluate_policy(policy, config, episodes, args.seed, args.shield, progress=not args.no_progress, description=label, jobs=_jobs(args.jobs))
+    metrics = evaluate_policy(policy, config, episodes, args.seed, args.shield, progress=not args.no_progress, description=label, jobs=_jobs(args.jobs), backend=args.backend)
     print(format_summary(label, metrics))
     _write_json(json_file, {"policy": label, "config": config, **metrics})
     return 0
@@ -185,7 +186,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     episodes = _episodes(args.episodes)
     out = check_output_dir(args.out)
-    config = _validated_config(args.config)
+    config = _validated_config(args.config, args.backend)
     shield_for = {name for item in (args.shield_for or []) for name in item.split(",") if name}
     planned = {}  # everything is resolved (models loaded) before the first episode runs
     for entry in args.policies:
@@ -198,14 +199,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
         planned[label] = (policy, shield)
     results = {}
     for label, (policy, shield) in planned.items():
-        results[label] = evaluate_policy(policy, config, episodes, args.seed, shield, progress=not args.no_progress, description=label, jobs=_jobs(args.jobs))
+        results[label] = evaluate_policy(policy, config, episodes, args.seed, shield, progress=not args.no_progress, description=label, jobs=_jobs(args.jobs), backend=args.backend)
     markdown = table_markdown(results)
     (out / "table2.md").write_text(
-        f"Evaluation on {episodes} episodes, seeds {args.seed}..{args.seed + episodes - 1}; "
+        f"Evaluation on {episodes} episodes, seeds {args.seed}..{args.seed + episodes - 1}, backend {args.backend}; "
         "95% Wilson confidence intervals.\n\n" + markdown + "\n"
     )
     write_table_csv(results, out / "table2.csv")
-    _write_json(out / "results.json", {"config": config, "results": results})
+    _write_json(out / "results.json", {"config": config, "backend": args.backend, "results": results})
     print(markdown)
     return 0
 
@@ -240,9 +241,9 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.max_seconds is not None and args.max_seconds <= 0:
         raise CliError(f"--max-seconds must be > 0, got {args.max_seconds}")
     out = check_output_file(args.out, "--out file")
-    config = _validated_config(args.config)
+    config = _validated_config(args.config, args.backend)
     policy = _resolve(args.policy, args.threshold, config)
-    frames, summary = record_episode(policy, config, args.seed, args.shield, args.max_seconds)
+    frames, summary = record_episode(policy, config, args.seed, args.shield, args.max_seconds, backend=args.backend)
     save_gif(frames, out, summary["fps"])
     print(json.dumps({"out": str(out), **summary}))
     return 0
@@ -307,12 +308,21 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
             p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1; 0: one per core); results do not depend on it")
 
+    def backend_option(p: argparse.ArgumentParser) -> None:
+        from highway_lc.registration import BACKEND_IDS
+
+        p.add_argument(
+            "--backend", choices=tuple(BACKEND_IDS), default="highway-env",
+            help='simulation backend (default highway-env; sumo needs: pip install "highway-lc[sumo]")',
+        )
+
     evaluate = sub.add_parser("evaluate", help="evaluate a policy: success / collision rates with 95%% CIs")
     evaluate.add_argument("--policy", required=True, help=policy_help)
     evaluate.add_argument("--shield", action="store_true", help="wrap the env in the safety shield")
     evaluate.add_argument("--threshold", type=float, help="threshold of gap [m] / ttc [s] (defaults 10 m / 3 s)")
     evaluate.add_argument("--json", help="write the metrics (and per-episode results) to this JSON file")
     common(evaluate)
+    backend_option(evaluate)
     evaluate.set_defaults(func=cmd_evaluate)
 
     compare = sub.add_parser("compare", help="evaluate several policies on the same seeds (the paper's Table II)")
@@ -323,6 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--shield-for", action="append", metavar="NAMES", help="comma-separated names to run with the shield (same as NAME+shield)")
     compare.add_argument("--out", required=True, help="directory for table2.md, table2.csv and results.json")
     common(compare)
+    backend_option(compare)
     compare.set_defaults(func=cmd_compare)
 
     sweep = sub.add_parser("sweep-baseline", help="evaluate gap / ttc at several thresholds and pick the best")
@@ -340,6 +351,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--out", required=True, help="output .gif file")
     render.add_argument("--max-seconds", type=float, help="stop after this much simulated time (default: whole episode)")
     common(render, episodes=False)
+    backend_option(render)
     render.set_defaults(func=cmd_render)
 
     train = sub.add_parser("train", help="train Safe PPO (paper hyperparameters); resumable, with evaluation, checkpoints, plots")

@@ -118,13 +118,14 @@ def policy_label(spec: str, threshold: float | None = None, shield: bool = False
     return label + ("+shield" if shield else "")
 
 
-def make_eval_env(env_config: dict | None = None, shield: bool = False, shield_penalty: float = -1.0, render_mode: str | None = None):
-    """The scenario with ``env_config`` overrides, wrapped in the safety shield if asked."""
+def make_eval_env(env_config: dict | None = None, shield: bool = False, shield_penalty: float = -1.0, render_mode: str | None = None, backend: str = "highway-env"):
+    """The scenario with ``env_config`` overrides on a simulation ``backend``, wrapped in the safety shield if asked."""
     import gymnasium as gym
 
     import highway_lc  # noqa: F401  (registers the ids, also in worker processes)
+    from highway_lc.registration import env_id_for
 
-    env = gym.make(ENV_ID, config=dict(env_config or {}), render_mode=render_mode)
+    env = gym.make(env_id_for(backend), config=dict(env_config or {}), render_mode=render_mode)
     if shield:
         from highway_lc.shield import SafetyShield
 
@@ -224,8 +225,8 @@ def summarize(results: list[EpisodeResult]) -> dict:
     }
 
 
-def _run_episodes(policy: Any, env_config: dict | None, seeds: list[int], shield: bool, shield_penalty: float, on_episode=None) -> list[EpisodeResult]:
-    env = make_eval_env(env_config, shield, shield_penalty)
+def _run_episodes(policy: Any, env_config: dict | None, seeds: list[int], shield: bool, shield_penalty: float, on_episode=None, backend: str = "highway-env") -> list[EpisodeResult]:
+    env = make_eval_env(env_config, shield, shield_penalty, backend=backend)
     results = []
     try:
         for seed in seeds:
@@ -246,13 +247,13 @@ def _worker_init() -> None:
         pass
 
 
-def _worker_episodes(policy: Any, env_config: dict | None, seeds: list[int], shield: bool, shield_penalty: float) -> list[EpisodeResult]:
+def _worker_episodes(policy: Any, env_config: dict | None, seeds: list[int], shield: bool, shield_penalty: float, backend: str = "highway-env") -> list[EpisodeResult]:
     if isinstance(policy, Path):
         policy = load_model(policy)
-    return _run_episodes(policy, env_config, seeds, shield, shield_penalty)
+    return _run_episodes(policy, env_config, seeds, shield, shield_penalty, backend=backend)
 
 
-def _run_parallel(policy: Any, env_config, seeds: list[int], shield: bool, shield_penalty: float, jobs: int, progress) -> list[EpisodeResult]:
+def _run_parallel(policy: Any, env_config, seeds: list[int], shield: bool, shield_penalty: float, jobs: int, progress, backend: str = "highway-env") -> list[EpisodeResult]:
     """Episodes in ``jobs`` worker processes, in chunks; each episode's result does not depend on its worker."""
     import multiprocessing
     import tempfile
@@ -269,7 +270,7 @@ def _run_parallel(policy: Any, env_config, seeds: list[int], shield: bool, shiel
         context = multiprocessing.get_context("spawn")
         results: list[EpisodeResult] = []
         with ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_worker_init) as pool:
-            futures = [pool.submit(_worker_episodes, policy, env_config, c, shield, shield_penalty) for c in chunks]
+            futures = [pool.submit(_worker_episodes, policy, env_config, c, shield, shield_penalty, backend) for c in chunks]
             for future in as_completed(futures):
                 results.extend(future.result())
                 progress.update(len(results) - progress.n)
@@ -286,6 +287,7 @@ def evaluate_policy(
     progress: bool = False,
     description: str = "evaluate",
     jobs: int = 1,
+    backend: str = "highway-env",
 ) -> dict:
     """Evaluate ``policy`` on ``episodes`` episodes seeded ``seed``, ``seed + 1``, ...
 
@@ -299,6 +301,7 @@ def evaluate_policy(
     :param description: progress bar label
     :param jobs: worker processes (1: in this process; 0: one per core). The results are the same for
         any number of jobs: every episode is reset with its own seed.
+    :param backend: simulation backend, ``highway-env`` or ``sumo`` (libsumo: one simulation per worker process)
     :return: :func:`summarize`'s metrics, plus ``seed`` and ``shield``
     :raises ValueError: ``episodes < 1``, ``jobs < 0``, an invalid config; :class:`EvaluationError` for a bad policy
     """
@@ -314,10 +317,10 @@ def evaluate_policy(
     jobs = min(int(jobs) or (os.cpu_count() or 1), len(seeds))
     with tqdm(total=len(seeds), desc=description, unit="ep", disable=not progress, leave=False) as bar:
         if jobs <= 1:
-            results = _run_episodes(policy, env_config, seeds, shield, shield_penalty, on_episode=lambda: bar.update(1))
+            results = _run_episodes(policy, env_config, seeds, shield, shield_penalty, on_episode=lambda: bar.update(1), backend=backend)
         else:
-            results = _run_parallel(policy, env_config, seeds, shield, shield_penalty, jobs, bar)
-    return {"seed": int(seed), "shield": bool(shield), **summarize(results)}
+            results = _run_parallel(policy, env_config, seeds, shield, shield_penalty, jobs, bar, backend=backend)
+    return {"seed": int(seed), "shield": bool(shield), "backend": backend, **summarize(results)}
 
 
 # --- reports

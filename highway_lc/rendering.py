@@ -173,7 +173,7 @@ def outcome_text(info: dict, terminated: bool) -> str:
     return "MISSED THE EXIT" if terminated else "TIME LIMIT"
 
 
-def record_episode(policy: Any, env_config: dict | None = None, seed: int = 0, shield: bool = False, max_seconds: float | None = None, hold_seconds: float = 1.0) -> tuple[list[np.ndarray], dict]:
+def record_episode(policy: Any, env_config: dict | None = None, seed: int = 0, shield: bool = False, max_seconds: float | None = None, hold_seconds: float = 1.0, backend: str = "highway-env") -> tuple[list[np.ndarray], dict]:
     """Run one episode of ``policy`` and capture its annotated frames at the simulation rate.
 
     :param policy: anything with SB3's ``predict`` (see :func:`highway_lc.evaluation.resolve_policy`)
@@ -182,12 +182,13 @@ def record_episode(policy: Any, env_config: dict | None = None, seed: int = 0, s
     :param shield: wrap the env in the safety shield
     :param max_seconds: stop after this much simulated time (default: the whole episode)
     :param hold_seconds: repeat the last frame this long, so the outcome can be read
+    :param backend: simulation backend, ``highway-env`` or ``sumo`` (SUMO's state drawn on the mirror road)
     :return: the frames and a summary (``steps``, ``time``, ``success``, ``collision``, ``interventions``, ``fps``)
     """
     from highway_lc.evaluation import act, make_eval_env
 
     config = {**(env_config or {}), "offscreen_rendering": True}
-    env = make_eval_env(config, shield=shield, render_mode="rgb_array")
+    env = make_eval_env(config, shield=shield, render_mode="rgb_array", backend=backend)
     try:
         recorder = EpisodeRecorder(env)
         obs, info = env.reset(seed=seed)

@@ -96,7 +96,7 @@ def plain_xml(geometry: ExitRampGeometry, speed_limit: float) -> dict[str, ET.El
     border = w / 2
     main_nodes = {"a": g.x_start, "b": g.x_onramp, "c": g.x_onramp_end, "d": g.x_exit, "e": g.x_ramp_curve, "f": g.x_end}
     for name, x in main_nodes.items():
-        ET.SubElement(nodes, "node", id=name, x=f"{x:.3f}", y=f"{border:.3f}", type="priority", radius="0")
+        ET.SubElement(nodes, "node", id=name, x=f"{x:.3f}", y=f"{border:.3f}", type="unregulated", radius="0")
     onramp, offramp = _onramp_shape(g), _offramp_shape(g)
     ET.SubElement(nodes, "node", id="onramp_start", x=f"{onramp[0][0]:.3f}", y=f"{onramp[0][1]:.3f}", type="priority")
     ET.SubElement(nodes, "node", id="offramp_end", x=f"{offramp[-1][0]:.3f}", y=f"{offramp[-1][1]:.3f}", type="priority")

@@ -183,6 +183,9 @@ class SumoSimulation:
             "carFollowModel": "IDM", "accel": f"{cfg['max_acceleration']}", "decel": f"{cfg['max_braking']}",
             "tau": f"{TIME_HEADWAY}", "delta": f"{IDM_DELTA}", "maxSpeed": f"{max(limit, 1.0) * 1.5:.3f}",
             "laneChangeModel": "SL2015", "latAlignment": "center",
+            # highway-env's traffic has no rule against passing on the right; SUMO's default makes a
+            # right-lane vehicle brake hard (up to its limit) not to pass a slightly slower one on its left.
+            "lcOvertakeRight": "1",
         }
         # Desired speeds normal(mean, std) within [5 m/s, the limit], as the highway-env traffic's
         # (SUMO redraws outside the bounds where highway-env clips to them).
