@@ -202,12 +202,26 @@ def test_shield_and_baseline_run_with_no_ego_teleports_or_emergency_braking():
                 done, steps = terminated or truncated, steps + 1
                 assert set(info["shield"]) == {"intervened", "proposed_action", "executed_action", "penalty"}
             assert not info["crashed"]
-            log = env.unwrapped.sumo_log()
-            ego_lines = [line for line in log.splitlines() if "'ego'" in line]
-            assert not [line for line in ego_lines if "teleport" in line.lower() or "emergency" in line.lower()], ego_lines
             assert env.unwrapped.sumo_stats["teleports"] == 0
     finally:
+        env.close()  # libsumo writes the warnings out
+    log = env.unwrapped.sumo_log()
+    ego_lines = [line for line in log.splitlines() if "'ego'" in line]
+    assert not [line for line in ego_lines if "teleport" in line.lower() or "emergency" in line.lower()], ego_lines
+
+
+@needs_sumo
+def test_sumo_warnings_are_logged_not_printed(capfd):
+    """A traffic collision in a hand-built scene: SUMO's warning is in the env's log, not on the console."""
+    env = hand_built(SUMO_ID, [("target", 30.0, 0.0), ("target", 32.0, 0.0)])
+    try:
+        env.step(0)
+        assert env.traffic.stats.traffic_collisions == 2  # both removed, as highway-env's traffic model does
+        assert len(env.road.vehicles) == 1
+    finally:
         env.close()
+    assert "collision" in env.sumo_log()
+    assert "collision" not in capfd.readouterr().out + capfd.readouterr().err
 
 
 @needs_sumo

@@ -30,6 +30,7 @@ ahead of the ego or less than ``cull_distance`` behind it, as the highway-env ba
 
 from __future__ import annotations
 
+import bisect
 import math
 
 import numpy as np
@@ -55,34 +56,45 @@ SUMO_KEYS: dict[str, config_schema.Key] = {
 CHANGING_LATERAL_SPEED = 0.1
 
 
-def mirror_lane_indices(geometry: ExitRampGeometry, x: float, y: float, lateral_speed: float, edge: str) -> tuple[LaneIndex, LaneIndex]:
-    """highway-env lane index of a SUMO vehicle, and of the lane it is heading for (our frame).
+class LaneLocator:
+    """highway-env lane indices of SUMO vehicles, from their position (our frame) and SUMO edge.
 
     :param geometry: positions of the scenario
-    :param x: centre, longitudinal [m]
-    :param y: centre, lateral [m]
-    :param lateral_speed: lateral speed, positive to the right [m/s]
-    :param edge: SUMO edge id (internal junction lanes start with ``:``)
     """
-    g = geometry
-    if edge == "onramp":
-        segment = ("a", "b1") if x < g.x_onramp - RAMP_CONVERGE_LENGTH else ("b1", "b")
-        index = (*segment, g.ramp_lane)
-        return index, index
-    if edge == "offramp":
-        index = ("e", "f", g.ramp_lane)
-        return index, index
-    segment = g.segment_at(x)
-    top = g.ramp_lane if segment in (("b", "c"), ("d", "e")) else g.target_lane
-    band = y / g.lane_width
-    current = int(np.clip(round(band), 0, top))
-    if lateral_speed > CHANGING_LATERAL_SPEED:
-        target = int(np.clip(math.floor(band) + 1, 0, top))
-    elif lateral_speed < -CHANGING_LATERAL_SPEED:
-        target = int(np.clip(math.ceil(band) - 1, 0, top))
-    else:
-        target = current
-    return (*segment, current), (*segment, target)
+
+    def __init__(self, geometry: ExitRampGeometry):
+        self.geometry = geometry
+        segments = geometry.segments()
+        self._ends = [x1 for *_, x1 in segments[:-1]]  # bisect over the segments' ends; the last one is open
+        self._segments = [(a, b) for a, b, *_ in segments]
+        self._b1 = geometry.x_onramp - RAMP_CONVERGE_LENGTH
+
+    def indices(self, x: float, y: float, lateral_speed: float, edge: str) -> tuple[LaneIndex, LaneIndex]:
+        """The vehicle's lane index and the index of the lane it is heading for.
+
+        :param x: centre, longitudinal [m]
+        :param y: centre, lateral [m]
+        :param lateral_speed: lateral speed, positive to the right [m/s]
+        :param edge: SUMO edge id (internal junction lanes start with ``:``)
+        """
+        g = self.geometry
+        if edge == "onramp":
+            index = ("a", "b1", g.ramp_lane) if x < self._b1 else ("b1", "b", g.ramp_lane)
+            return index, index
+        if edge == "offramp":
+            index = ("e", "f", g.ramp_lane)
+            return index, index
+        segment = self._segments[bisect.bisect_right(self._ends, x)]
+        top = g.ramp_lane if segment in (("b", "c"), ("d", "e")) else g.target_lane
+        band = y / g.lane_width
+        current = min(max(int(round(band)), 0), top)
+        if lateral_speed > CHANGING_LATERAL_SPEED:
+            target = min(max(math.floor(band) + 1, 0), top)
+        elif lateral_speed < -CHANGING_LATERAL_SPEED:
+            target = min(max(math.ceil(band) - 1, 0), top)
+        else:
+            target = current
+        return (*segment, current), (*segment, target)
 
 
 class MirrorVehicle(Vehicle):
@@ -117,13 +129,13 @@ class MirrorVehicle(Vehicle):
     def color(self, value) -> None:
         self._color = value
 
-    def update(self, state, geometry: ExitRampGeometry) -> None:
+    def update(self, state, locator: LaneLocator) -> None:
         """Copy a :class:`~highway_lc.sumo.simulation.VehicleState` (our frame)."""
         self.position = np.array([state.x, state.y])
         self.heading, self.speed = state.heading, state.speed
         self.action = {"steering": 0.0, "acceleration": state.acceleration}
         self.target_speed, self.wants_exit = state.desired_speed, state.wants_exit
-        self.lane_index, self.target_lane_index = mirror_lane_indices(geometry, state.x, state.y, state.lateral_speed, state.edge)
+        self.lane_index, self.target_lane_index = locator.indices(state.x, state.y, state.lateral_speed, state.edge)
         self.lane = self.road.network.get_lane(self.lane_index)
 
 
@@ -142,6 +154,7 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
     def __init__(self, config: dict | None = None, render_mode: str | None = None) -> None:
         require_sumo()  # the clear message, before anything else
         self.simulation = None
+        self._closed_log = ""  # warnings of the simulations this env closed
         self.sumo_stats = {"teleports": 0, "ego_collisions_reported": 0}
         self._mirrors: dict[str, MirrorVehicle] = {}
         self._next_id = 0
@@ -169,6 +182,7 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
                cfg["max_acceleration"], cfg["max_braking"], cfg["desired_speed_mean"], cfg["desired_speed_std"], cfg["exit_fraction"])
         if self.simulation is not None and self._simulation_key != key:
             self.simulation.close()
+            self._closed_log += self.simulation.log_text()
             self.simulation = None
         if self.simulation is None:
             self.simulation = SumoSimulation(self.geometry, cfg, cfg["sumo_lateral_resolution"], cfg["sumo_traffic_max_lateral_speed"])
@@ -202,6 +216,7 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
         sources = {name: rate for name, (_, rate) in self.traffic.sources.items()}
         seed = int(self.np_random.integers(0, 2**31 - 1))
         report = self._simulation().load(scene, ego_scene, sources, seed)
+        self._locator = LaneLocator(self.geometry)
         self._mirrors = {}
         self._mirror(report, dt=0.0)
         ego.observe_surroundings()
@@ -243,7 +258,7 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
         mirrors = {}
         for vehicle_id, state in report.vehicles.items():
             mirror = self._mirrors.get(vehicle_id) or MirrorVehicle(self.road, vehicle_id, cfg["max_acceleration"], cfg["max_braking"])
-            mirror.update(state, g)
+            mirror.update(state, self._locator)
             mirrors[vehicle_id] = mirror
         self._mirrors = mirrors
         self.sumo_stats["teleports"] += len(report.teleports)
@@ -274,11 +289,13 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
             ego.handle_collisions(obstacle, dt)
 
     def sumo_log(self) -> str:
-        """SUMO's warnings and errors since the last reset (its ``--error-log``)."""
-        return self.simulation.log_text() if self.simulation is not None else ""
+        """SUMO's warnings and errors (its ``--error-log``) of every scene of this env; libsumo writes a
+        scene's out at the next reset or at :meth:`close`, so the current episode's may be missing."""
+        return self._closed_log + (self.simulation.log_text() if self.simulation is not None else "")
 
     def close(self) -> None:
         super().close()
         if self.simulation is not None:
             self.simulation.close()
+            self._closed_log += self.simulation.log_text()
             self.simulation = None

@@ -14,6 +14,10 @@ model sees it straddle two lanes during a change or an abort) and sets its speed
 by one step. SUMO applies a ``moveToXY`` after the other vehicles have planned their move, so the traffic
 reacts to the ego's state at the start of the step, as highway-env's ``road.act()`` / ``road.step()`` do.
 
+Known artefact: in its first move after insertion, a SUMO vehicle brakes as if it might have to stop
+at the next node (up to about 1 m/s^2 for one step within 250 m of a node; nothing further away), so
+the first step after a reset or a hand-built scene differs by up to 0.1 m/s in such a vehicle's speed.
+
 libsumo runs one simulation per process (a second ``start`` would replace the first): this module
 refuses to start a second one while another :class:`SumoSimulation` is open.
 """
@@ -31,13 +35,12 @@ from highway_env.vehicle.kinematics import Vehicle
 
 from highway_lc.road import ExitRampGeometry
 from highway_lc.sumo.network import MAIN_EDGES, VCLASS, build_sumo_network
+from highway_lc.vehicle import IDM_DELTA, IDM_DISTANCE_WANTED, IDM_TIME_WANTED
 
 #: Vehicle length and width [m], as highway-env's.
 LENGTH, WIDTH = Vehicle.LENGTH, Vehicle.WIDTH
-#: Jam gap, bumper to bumper [m]: highway-env's IDM wants 10 m centre to centre with 5 m vehicles.
-MIN_GAP = 5.0
-#: IDM time headway [s] and exponent, as highway-env's and the ego's.
-TIME_HEADWAY, IDM_DELTA = 1.5, 4.0
+#: Jam gap, bumper to bumper [m]: SUMO's minGap; our IDM's jam distance is centre to centre.
+MIN_GAP = IDM_DISTANCE_WANTED - LENGTH
 #: An exit-bound vehicle gets the off-ramp route only with this much road per lane it must cross [m]
 #: (highway-env's exit traffic gives up too late a change; a SUMO vehicle would stop at the lane's end).
 EXIT_ROOM_PER_LANE = 100.0
@@ -61,11 +64,6 @@ def _libsumo():
 
         raise ImportError(MISSING_SUMO_MESSAGE) from error
     return libsumo, constants
-
-
-def sumo_binary() -> str:
-    """The ``sumo`` binary's name for libsumo's argument list (libsumo itself ignores it)."""
-    return "sumo"
 
 
 # --- frames
@@ -160,8 +158,8 @@ class SumoSimulation:
         self.dt = 1.0 / config["simulation_frequency"]
         self.directory = Path(tempfile.mkdtemp(prefix="highway_lc_sumo_"))
         self.net_file = build_sumo_network(geometry, config["speed_limit"], self.directory)
-        self.message_log = self.directory / "messages.log"
-        self.error_log = self.directory / "errors.log"
+        self._scenes = 0  # scenes loaded: each writes its own warnings file (a load truncates the file it reopens)
+        self._closed_log = ""
         self._started = False
         self._desired: dict[str, tuple[float, bool]] = {}  # id -> (desired speed, wants the exit)
         self._lanes = self._read_lanes()
@@ -181,7 +179,7 @@ class SumoSimulation:
         common = {
             "vClass": VCLASS, "length": f"{LENGTH}", "width": f"{WIDTH}", "minGap": f"{MIN_GAP}",
             "carFollowModel": "IDM", "accel": f"{cfg['max_acceleration']}", "decel": f"{cfg['max_braking']}",
-            "tau": f"{TIME_HEADWAY}", "delta": f"{IDM_DELTA}", "maxSpeed": f"{max(limit, 1.0) * 1.5:.3f}",
+            "tau": f"{IDM_TIME_WANTED}", "delta": f"{IDM_DELTA}", "maxSpeed": f"{max(limit, 1.0) * 1.5:.3f}",
             "laneChangeModel": "SL2015", "latAlignment": "center",
             # highway-env's traffic has no rule against passing on the right; SUMO's default makes a
             # right-lane vehicle brake hard (up to its limit) not to pass a slightly slower one on its left.
@@ -269,7 +267,7 @@ class SumoSimulation:
             route = THROUGH_ROUTE[THROUGH_ROUTE.index(edge):] if is_ego and edge in THROUGH_ROUTE else self._route(edge, index, v.x, v.wants_exit)
             element = ET.SubElement(root, "vehicle", id=v.vehicle_id, type="ego" if is_ego else "traffic", depart="0",
                                     departLane=str(index), departPos=f"{pos:.4f}", departPosLat=f"{offset:.4f}",
-                                    departSpeed=f"{max(v.speed, 0.0):.4f}", speedFactor=f"{v.desired_speed / limit:.6f}",
+                                    departSpeed=f"{max(v.speed, 0.0):.4f}", speedFactor=f"{v.desired_speed / limit:.9f}",
                                     insertionChecks="none")
             ET.SubElement(element, "route", edges=" ".join(route))
             self._desired[v.vehicle_id] = (v.desired_speed, route[-1] == "offramp")
@@ -290,7 +288,9 @@ class SumoSimulation:
             # Collisions: we decide (the ego's ends the episode; traffic-traffic ones are removed, as in
             # highway-env); only physical contact counts, not a gap below minGap.
             "--collision.action", "warn", "--collision.mingap-factor", "0", "--collision.check-junctions", "true",
-            "--message-log", str(self.message_log), "--error-log", str(self.error_log),
+            # Warnings go to the log file only (they would interleave with progress bars); libsumo
+            # writes it out when the simulation is closed or reloaded.
+            "--error-log", str(self.error_log), "--no-warnings", "true",
             "--no-step-log", "true", "--duration-log.disable", "true",
         ]
 
@@ -306,15 +306,16 @@ class SumoSimulation:
                 "(for parallel envs, use one SubprocVecEnv worker per env)"
             )
         routes = self.scene_file(vehicles, ego, sources)
+        self._scenes += 1
         arguments = self.arguments(routes, seed)
         ls = self.libsumo
         if self._started:
             ls.simulation.load(arguments)
         else:
-            ls.start([sumo_binary(), *arguments])
+            ls.start(["sumo", *arguments])  # libsumo ignores the binary's name
             self._started = True
             _OPEN.append(self)
-        report = self.step(move_ego=False)
+        report = self.step()  # the insertion step: SUMO's vehicles now stand where the scene put them
         missing = [v.vehicle_id for v in vehicles if v.vehicle_id not in report.vehicles]
         if missing or EGO_ID not in ls.vehicle.getIDList():
             raise RuntimeError(f"SUMO did not insert the scene's vehicles {missing or [EGO_ID]}; see {self.error_log}")
@@ -330,7 +331,7 @@ class SumoSimulation:
         ls.vehicle.moveToXY(EGO_ID, "", -1, fx, fy, angle, keepRoute=2)
         ls.vehicle.setSpeed(EGO_ID, max(speed, 0.0))
 
-    def step(self, move_ego: bool = True) -> StepReport:
+    def step(self) -> StepReport:
         """Advance SUMO one step and report the traffic's state in our frame."""
         ls, tc = self.libsumo, self.tc
         ls.simulationStep()
@@ -371,12 +372,22 @@ class SumoSimulation:
     def remove(self, vehicle_id: str) -> None:
         """Remove a vehicle (a crashed traffic vehicle, or one cleared from a hand-built scene)."""
         if vehicle_id in self.libsumo.vehicle.getIDList():
+            self.libsumo.vehicle.unsubscribe(vehicle_id)  # a removed vehicle's subscription fails the next step
             self.libsumo.vehicle.remove(vehicle_id)
         self._desired.pop(vehicle_id, None)
 
+    @property
+    def error_log(self) -> Path:
+        """The current scene's warnings file (``--error-log``)."""
+        return self.directory / f"warnings-{self._scenes}.log"
+
     def log_text(self) -> str:
-        """SUMO's warnings and errors so far (``--error-log``)."""
-        return self.error_log.read_text() if self.error_log.is_file() else ""
+        """SUMO's warnings and errors of every scene so far; the current scene's are complete only
+        after the next load or :meth:`close` (libsumo writes the file out then)."""
+        if self._closed_log or not self.directory.is_dir():
+            return self._closed_log
+        files = [self.directory / f"warnings-{k}.log" for k in range(1, self._scenes + 1)]
+        return "".join(f.read_text() for f in files if f.is_file())
 
     def close(self) -> None:
         """Stop SUMO and delete the generated files."""
@@ -387,4 +398,6 @@ class SumoSimulation:
                 self._started = False
                 if self in _OPEN:
                     _OPEN.remove(self)
+        if self.directory.is_dir():
+            self._closed_log = self.log_text()  # complete now; kept after the files are gone
         shutil.rmtree(self.directory, ignore_errors=True)

@@ -1,0 +1,105 @@
+"""Simulation speed of the two backends (highway-env with FastRoad, SUMO through libsumo), side by side.
+
+Prints a Markdown table of simulation steps/s and policy steps/s (env.step calls, 5 simulation steps
+each) for ``exit-lane-change-v0`` and ``exit-lane-change-sumo-v0`` at the same traffic densities, with
+the same seeds and the same random actions::
+
+    python benchmarks/bench_backends.py                          # about a minute on 2 cores
+    python benchmarks/bench_backends.py --steps 20 --seeds 1 --densities 25 --json bench.json
+
+For every seed the two backends alternate, so background load affects both alike. Resets are not
+timed; an episode that ends early is reset with the next seed (timing: ``bench_simulation._run``).
+Needs the sumo extra (``pip install "highway-lc[sumo]"``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import asdict, dataclass
+
+import gymnasium as gym
+from bench_simulation import _run  # the same timing loop as the FastRoad benchmark
+
+import highway_lc  # noqa: F401  (registers the envs)
+from highway_lc.registration import BACKEND_IDS
+
+
+@dataclass
+class Result:
+    """One density's measurement.
+
+    :param density: traffic density [veh/km/lane]
+    :param highway_vehicles: mean number of vehicles on the highway-env road
+    :param sumo_vehicles: mean number of vehicles on the SUMO env's mirror road
+    :param highway_sim_per_s: highway-env simulation steps per second
+    :param sumo_sim_per_s: SUMO backend simulation steps per second
+    :param highway_policy_per_s: highway-env policy steps per second
+    :param sumo_policy_per_s: SUMO backend policy steps per second
+    """
+
+    density: float
+    highway_vehicles: float
+    sumo_vehicles: float
+    highway_sim_per_s: float
+    sumo_sim_per_s: float
+    highway_policy_per_s: float
+    sumo_policy_per_s: float
+
+
+def measure(density: float, steps: int, seeds: int) -> Result:
+    """Both backends, alternating, on the same seeds and actions."""
+    totals = {backend: [0.0, 0, 0, []] for backend in BACKEND_IDS}
+    for seed in range(seeds):
+        for backend, env_id in BACKEND_IDS.items():
+            elapsed, sim_steps, vehicles = _run(lambda _fast: gym.make(env_id, config={"traffic_density": density}), True, seed, steps)
+            total = totals[backend]
+            total[0] += elapsed
+            total[1] += sim_steps
+            total[2] += steps
+            total[3].append(vehicles)
+    (h_t, h_sim, h_pol, h_veh), (s_t, s_sim, s_pol, s_veh) = totals["highway-env"], totals["sumo"]
+    return Result(
+        density=density,
+        highway_vehicles=sum(h_veh) / len(h_veh),
+        sumo_vehicles=sum(s_veh) / len(s_veh),
+        highway_sim_per_s=h_sim / h_t,
+        sumo_sim_per_s=s_sim / s_t,
+        highway_policy_per_s=h_pol / h_t,
+        sumo_policy_per_s=s_pol / s_t,
+    )
+
+
+def markdown(results: list[Result]) -> str:
+    lines = [
+        "| traffic density (veh/km/lane) | vehicles (highway-env / SUMO mirror) | highway-env sim steps/s | SUMO sim steps/s | highway-env policy steps/s | SUMO policy steps/s | SUMO / highway-env |",
+        "|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in results:
+        lines.append(
+            f"| {r.density:g} | {r.highway_vehicles:.0f} / {r.sumo_vehicles:.0f} | {r.highway_sim_per_s:.1f} | {r.sumo_sim_per_s:.1f} | "
+            f"{r.highway_policy_per_s:.2f} | {r.sumo_policy_per_s:.2f} | {r.sumo_sim_per_s / r.highway_sim_per_s:.1f}x |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=40, help="policy steps per run (default 40)")
+    parser.add_argument("--seeds", type=int, default=2, help="seeds per density (default 2)")
+    parser.add_argument("--densities", type=float, nargs="+", default=[10.0, 25.0], help="traffic densities (default 10 25)")
+    parser.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    args = parser.parse_args(argv)
+    results = []
+    for density in args.densities:
+        results.append(measure(density, args.steps, args.seeds))
+        print(f"measured: {density:g} veh/km/lane", flush=True)
+    print()
+    print(markdown(results))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"steps": args.steps, "seeds": args.seeds, "results": [asdict(r) for r in results]}, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()
