@@ -7,6 +7,7 @@ message is tested either way. libsumo runs one simulation per process, so every 
 from __future__ import annotations
 
 import builtins
+import json
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -46,7 +47,9 @@ def hand_built(env_id: str, vehicles, **overrides):
 
 
 # --- without SUMO
-def test_missing_sumo_names_the_extra(monkeypatch):
+@pytest.fixture
+def without_sumo(monkeypatch):
+    """Every import of SUMO's packages fails, as on a machine without the extra."""
     real_import = builtins.__import__
 
     def no_sumo(name, *args, **kwargs):
@@ -55,6 +58,9 @@ def test_missing_sumo_names_the_extra(monkeypatch):
         return real_import(name, *args, **kwargs)
 
     monkeypatch.setattr(builtins, "__import__", no_sumo)
+
+
+def test_missing_sumo_names_the_extra(without_sumo):
     with pytest.raises(ImportError) as error:
         gym.make(SUMO_ID)
     assert str(error.value) == MISSING_SUMO_MESSAGE
@@ -254,3 +260,57 @@ def test_gap_baseline_evaluation_and_render_on_sumo(tmp_path):
     frames, summary = record_episode(GapBaseline(10.0, config), config, seed=0, max_seconds=1.0, hold_seconds=0.0, backend="sumo")
     assert summary["fps"] == 10 and len(frames) == 11
     assert all(frame.std() > 10 for frame in frames) and np.any(frames[0] != frames[-1])
+
+
+# --- command line
+QUICK_SUMO = {"distance_to_exit": 300.0, "onramp_position": 100.0, "traffic_density": 10.0, "duration": 10.0}
+
+
+@needs_sumo
+def test_cli_evaluate_compare_and_render_on_sumo(tmp_path, capsys):
+    import yaml
+
+    from highway_lc.cli import main
+
+    config = tmp_path / "quick.yaml"
+    config.write_text(yaml.safe_dump({"env": QUICK_SUMO}))
+    out = tmp_path / "keep.json"
+    assert main(["evaluate", "--policy", "keep", "--backend", "sumo", "--config", str(config), "--episodes", "1", "--json", str(out), "--no-progress"]) == 0
+    assert "success rate" in capsys.readouterr().out
+    data = json.loads(out.read_text())
+    assert data["backend"] == "sumo" and data["success_rate"] == 0.0
+    assert main(["compare", "--policies", "keep", "change+shield", "--backend", "sumo", "--config", str(config), "--episodes", "1", "--out", str(tmp_path / "t2"), "--no-progress"]) == 0
+    assert "backend sumo" in (tmp_path / "t2" / "table2.md").read_text()
+    gif = tmp_path / "sumo.gif"
+    assert main(["render", "--policy", "change", "--backend", "sumo", "--config", str(config), "--out", str(gif), "--max-seconds", "1"]) == 0
+    assert gif.stat().st_size > 0
+
+
+def test_cli_without_sumo_names_the_extra(without_sumo, capsys):
+    from highway_lc.cli import main
+
+    assert main(["evaluate", "--policy", "keep", "--backend", "sumo", "--episodes", "1", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"highway-lc: error: {MISSING_SUMO_MESSAGE}"]
+
+
+def test_sim_to_sim_table(tmp_path, capsys):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("sim_to_sim", Path(__file__).resolve().parents[1] / "scripts" / "sim_to_sim.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    d, low, high = module.difference_interval(90, 100, 80, 100)
+    assert d == pytest.approx(-0.10) and low < d < high and -1 <= low and high <= 1
+    d, low, high = module.difference_interval(50, 100, 50, 100)
+    assert d == 0 and low == pytest.approx(-high)
+    metrics = {"episodes": 100, "success_rate": 0.9, "collision_rate": 0.05, "average_return": -150.0}
+    runs = {"highway-env": {"results": {"gap(10)": metrics}}, "sumo": {"backend": "sumo", "results": {"gap(10)": {**metrics, "success_rate": 0.8}}}}
+    paths = []
+    for backend, run in runs.items():
+        paths.append(tmp_path / f"{backend}.json")
+        paths[-1].write_text(json.dumps(run))
+    module.main([str(p) for p in paths])
+    row = capsys.readouterr().out.strip().splitlines()[-1]
+    assert row.startswith("| gap(10) | 100 / 100 | 90.0 | 80.0 | -10.0 [")
