@@ -170,23 +170,25 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
     # --- scene
     def _make_road(self) -> Road:
         # The mirror runs no highway-env dynamics, so the stock road serves (its queries are by position).
-        return Road(network=build_network(self.geometry, self.config["speed_limit"]), np_random=self.np_random, record_history=self.config["show_trajectories"],
-                    neighbour_vehicles_connected_lanes=self.config["neighbour_vehicles_connected_lanes"])
+        cfg = self.config
+        return Road(
+            network=build_network(self.geometry, cfg["speed_limit"]),
+            np_random=self.np_random,
+            record_history=cfg["show_trajectories"],
+            neighbour_vehicles_connected_lanes=cfg["neighbour_vehicles_connected_lanes"],
+        )
 
     def _simulation(self):
-        """The SUMO simulation for the current geometry (a new network only when the geometry changes)."""
+        """The SUMO simulation (a new network only when the geometry or the speed limit changes)."""
         from highway_lc.sumo.simulation import SumoSimulation
 
-        cfg = self.config
-        key = (self.geometry, cfg["speed_limit"], cfg["simulation_frequency"], cfg["sumo_lateral_resolution"], cfg["sumo_traffic_max_lateral_speed"],
-               cfg["max_acceleration"], cfg["max_braking"], cfg["desired_speed_mean"], cfg["desired_speed_std"], cfg["exit_fraction"])
-        if self.simulation is not None and self._simulation_key != key:
-            self.simulation.close()
-            self._closed_log += self.simulation.log_text()
+        sim = self.simulation
+        if sim is not None and (sim.geometry != self.geometry or sim.speed_limit != float(self.config["speed_limit"])):
+            sim.close()
+            self._closed_log += sim.log_text()
             self.simulation = None
         if self.simulation is None:
-            self.simulation = SumoSimulation(self.geometry, cfg, cfg["sumo_lateral_resolution"], cfg["sumo_traffic_max_lateral_speed"])
-            self._simulation_key = key
+            self.simulation = SumoSimulation(self.geometry, self.config)
         return self.simulation
 
     def _reset(self) -> None:

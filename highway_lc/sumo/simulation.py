@@ -44,14 +44,23 @@ MIN_GAP = IDM_DISTANCE_WANTED - LENGTH
 #: An exit-bound vehicle gets the off-ramp route only with this much road per lane it must cross [m]
 #: (highway-env's exit traffic gives up too late a change; a SUMO vehicle would stop at the lane's end).
 EXIT_ROOM_PER_LANE = 100.0
-#: The ego's braking capability in SUMO: its speed is ours (a crashed ego stops within a step or two).
-EGO_EMERGENCY_DECEL = 100.0
+#: The ego's emergency braking capability in SUMO (a passenger car's, SUMO's default): its braking is
+#: ours, at most ``max_braking`` while driving; only highway-env's stop after a crash exceeds it.
+EGO_EMERGENCY_DECEL = 9.0
 EGO_ID = "ego"
 THROUGH_ROUTE = tuple(name for name, *_ in MAIN_EDGES)
 EXIT_ROUTE = THROUGH_ROUTE[:-1] + ("offramp",)
 ONRAMP_ROUTES = (("onramp",) + THROUGH_ROUTE[1:], ("onramp",) + EXIT_ROUTE[1:])
 
 _OPEN: list["SumoSimulation"] = []
+
+
+def _check_single() -> None:
+    if _OPEN:
+        raise RuntimeError(
+            "libsumo runs one simulation per process and another SUMO env is open: close it first "
+            "(for parallel envs, use one SubprocVecEnv worker per env)"
+        )
 
 
 def _libsumo():
@@ -144,20 +153,20 @@ class StepReport:
 class SumoSimulation:
     """The scenario in libsumo: network, vehicle types, flows, scenes and steps.
 
+    The network is built once, for ``geometry`` and the configured speed limit; everything else
+    (vehicle types, flows, SUMO's options) is read from ``config`` at each :meth:`load`.
+
     :param geometry: positions of the scenario
-    :param config: the env's (validated) configuration
-    :param lateral_resolution: SUMO's sublane width [m] (``--lateral-resolution``)
-    :param traffic_max_lateral_speed: SL2015's ``maxSpeedLat`` of the traffic [m/s]
+    :param config: the env's (validated) configuration, including the ``sumo_*`` keys
     """
 
-    def __init__(self, geometry: ExitRampGeometry, config: dict, lateral_resolution: float, traffic_max_lateral_speed: float):
+    def __init__(self, geometry: ExitRampGeometry, config: dict):
         self.libsumo, self.tc = _libsumo()
+        _check_single()
         self.geometry, self.config = geometry, config
-        self.lateral_resolution = float(lateral_resolution)
-        self.traffic_max_lateral_speed = float(traffic_max_lateral_speed)
-        self.dt = 1.0 / config["simulation_frequency"]
+        self.speed_limit = float(config["speed_limit"])
         self.directory = Path(tempfile.mkdtemp(prefix="highway_lc_sumo_"))
-        self.net_file = build_sumo_network(geometry, config["speed_limit"], self.directory)
+        self.net_file = build_sumo_network(geometry, self.speed_limit, self.directory)
         self._scenes = 0  # scenes loaded: each writes its own warnings file (a load truncates the file it reopens)
         self._closed_log = ""
         self._started = False
@@ -190,7 +199,7 @@ class SumoSimulation:
         mean, std = cfg["desired_speed_mean"] / limit, max(cfg["desired_speed_std"], 1e-6) / limit
         speed_factor = f"normc({mean:.5f},{std:.5f},{min(5.0 / limit, 1.0):.5f},1.0)"
         ET.SubElement(root, "vType", id="traffic", speedFactor=speed_factor, emergencyDecel=f"{cfg['max_braking']}",
-                      maxSpeedLat=f"{self.traffic_max_lateral_speed}", attrib=common)
+                      maxSpeedLat=f"{cfg['sumo_traffic_max_lateral_speed']}", attrib=common)
         ET.SubElement(root, "vType", id="ego", speedFactor="1", emergencyDecel=f"{EGO_EMERGENCY_DECEL}", color="0,200,50", attrib=common)
 
     def _flows(self, root: ET.Element, sources: dict[str, float]) -> None:
@@ -282,8 +291,8 @@ class SumoSimulation:
         """SUMO's command line for a scene."""
         return [
             "-n", str(self.net_file), "-r", str(routes),
-            "--step-length", f"{self.dt}",
-            "--lateral-resolution", f"{self.lateral_resolution}",
+            "--step-length", f"{1.0 / self.config['simulation_frequency']}",
+            "--lateral-resolution", f"{self.config['sumo_lateral_resolution']}",
             "--seed", str(int(seed)),
             # Collisions: we decide (the ego's ends the episode; traffic-traffic ones are removed, as in
             # highway-env); only physical contact counts, not a gap below minGap.
@@ -300,11 +309,8 @@ class SumoSimulation:
         :return: the state of the traffic, which stands where the scene placed it
         :raises RuntimeError: another simulation is running in this process, or a vehicle was not inserted
         """
-        if any(other is not self for other in _OPEN):
-            raise RuntimeError(
-                "libsumo runs one simulation per process and another SUMO env is open: close it first "
-                "(for parallel envs, use one SubprocVecEnv worker per env)"
-            )
+        if not self._started:
+            _check_single()
         routes = self.scene_file(vehicles, ego, sources)
         self._scenes += 1
         arguments = self.arguments(routes, seed)
