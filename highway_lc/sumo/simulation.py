@@ -18,7 +18,7 @@ Known artefact: in its first move after insertion, a SUMO vehicle brakes as if i
 at the next node (up to about 1 m/s^2 for one step within 250 m of a node; nothing further away), so
 the first step after a reset or a hand-built scene differs by up to 0.1 m/s in such a vehicle's speed.
 
-libsumo runs one simulation per process (a second ``start`` would replace the first): this module
+libsumo runs one simulation per process: this module
 refuses to start a second one while another :class:`SumoSimulation` is open.
 """
 
@@ -248,9 +248,10 @@ class SumoSimulation:
         return edge, index, min(max(pos, 0.0), lane.getLength()), offset
 
     def _route(self, edge: str, lane_index: int, x: float, wants_exit: bool) -> tuple[str, ...]:
+        """Route of a scene vehicle from its edge: through, or to the off-ramp if it wants the exit and can make it."""
         g = self.geometry
         if edge == "offramp" or (edge == "main_de" and lane_index == 0):
-            return EXIT_ROUTE[EXIT_ROUTE.index(edge):] if edge != "offramp" else ("offramp",)
+            return EXIT_ROUTE[EXIT_ROUTE.index(edge):]
         route = ONRAMP_ROUTES[0] if edge == "onramp" else THROUGH_ROUTE[THROUGH_ROUTE.index(edge):]
         if wants_exit and edge != "main_ef":
             # Lane changes to the deceleration lane (SUMO lane 0 of main_de), counted from this edge.
@@ -273,7 +274,7 @@ class SumoSimulation:
         for v in [*vehicles, ego]:
             edge, index, pos, offset = self._locate(v)
             is_ego = v.vehicle_id == EGO_ID
-            route = THROUGH_ROUTE[THROUGH_ROUTE.index(edge):] if is_ego and edge in THROUGH_ROUTE else self._route(edge, index, v.x, v.wants_exit)
+            route = self._route(edge, index, v.x, v.wants_exit)
             element = ET.SubElement(root, "vehicle", id=v.vehicle_id, type="ego" if is_ego else "traffic", depart="0",
                                     departLane=str(index), departPos=f"{pos:.4f}", departPosLat=f"{offset:.4f}",
                                     departSpeed=f"{max(v.speed, 0.0):.4f}", speedFactor=f"{v.desired_speed / limit:.9f}",
