@@ -256,7 +256,7 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
         """Copy SUMO's traffic into the mirror road and handle collisions."""
         from highway_lc.sumo.simulation import EGO_ID
 
-        g, cfg, ego = self.geometry, self.config, self.vehicle
+        cfg, ego = self.config, self.vehicle
         mirrors = {}
         for vehicle_id, state in report.vehicles.items():
             mirror = self._mirrors.get(vehicle_id) or MirrorVehicle(self.road, vehicle_id, cfg["max_acceleration"], cfg["max_braking"])

@@ -32,31 +32,13 @@ from highway_lc.road import (
     ExitRampGeometry,
 )
 
-#: Main-road edges in driving order, with the geometry attributes of their ends and whether a ramp lane is beside them.
-MAIN_EDGES = (("main_ab", "x_start", "x_onramp", False), ("main_bc", "x_onramp", "x_onramp_end", True),
-              ("main_cd", "x_onramp_end", "x_exit", False), ("main_de", "x_exit", "x_ramp_curve", True),
-              ("main_ef", "x_ramp_curve", "x_end", False))
+#: Main-road edges in driving order: (id, from node, to node, a ramp lane beside the target lane).
+MAIN_EDGES = (("main_ab", "a", "b", False), ("main_bc", "b", "c", True), ("main_cd", "c", "d", False),
+              ("main_de", "d", "e", True), ("main_ef", "e", "f", False))
 #: Points per metre of the ramps' curved shapes.
 SHAPE_RESOLUTION = 0.2
-#: SUMO's vehicle class of all vehicles; lane-change restrictions exempt nothing else.
+#: SUMO vehicle class of every vehicle (the lanes that allow changes only to "ignoring" forbid them to it).
 VCLASS = "passenger"
-
-
-def sumo_lane(geometry: ExitRampGeometry, edge: str, lane_id: int) -> int:
-    """SUMO lane index of our lane id ``lane_id`` (main lanes 0..lanes_count-1, ramp lanes_count) on ``edge``."""
-    if lane_id == geometry.ramp_lane:
-        return 0
-    ramp = edge in ("main_bc", "main_de")
-    return geometry.lanes_count - 1 - lane_id + int(ramp)
-
-
-def main_edge_at(geometry: ExitRampGeometry, x: float) -> tuple[str, float]:
-    """Main-road edge containing longitudinal position x, and the x where it starts."""
-    for name, start, end, _ in MAIN_EDGES:
-        if x < getattr(geometry, end):
-            return name, getattr(geometry, start)
-    name, start, _, _ = MAIN_EDGES[-1]
-    return name, getattr(geometry, start)
 
 
 def _shape(points) -> str:
@@ -96,14 +78,14 @@ def plain_xml(geometry: ExitRampGeometry, speed_limit: float) -> dict[str, ET.El
     border = w / 2
     main_nodes = {"a": g.x_start, "b": g.x_onramp, "c": g.x_onramp_end, "d": g.x_exit, "e": g.x_ramp_curve, "f": g.x_end}
     for name, x in main_nodes.items():
-        ET.SubElement(nodes, "node", id=name, x=f"{x:.3f}", y=f"{border:.3f}", type="unregulated", radius="0")
+        # radius 0: no junction area, so every edge starts and ends exactly at the geometry's positions.
+        ET.SubElement(nodes, "node", id=name, x=f"{x:.3f}", y=f"{border:.3f}", type="priority", radius="0")
     onramp, offramp = _onramp_shape(g), _offramp_shape(g)
     ET.SubElement(nodes, "node", id="onramp_start", x=f"{onramp[0][0]:.3f}", y=f"{onramp[0][1]:.3f}", type="priority")
     ET.SubElement(nodes, "node", id="offramp_end", x=f"{offramp[-1][0]:.3f}", y=f"{offramp[-1][1]:.3f}", type="priority")
-    ends = dict(zip("abcdef", "abcdef"))
-    for (name, start, end, ramp), (a, b) in zip(MAIN_EDGES, zip("abcde", "bcdef")):
+    for name, a, b, ramp in MAIN_EDGES:
         lanes = g.lanes_count + int(ramp)
-        edge = ET.SubElement(edges, "edge", id=name, attrib={"from": ends[a], "to": ends[b]}, numLanes=str(lanes),
+        edge = ET.SubElement(edges, "edge", id=name, attrib={"from": a, "to": b}, numLanes=str(lanes),
                              speed=f"{speed_limit:.3f}", width=f"{w:.3f}", spreadType="right")
         if name == "main_bc":
             # Main traffic never changes onto the acceleration lane (highway-env forbids it too).
