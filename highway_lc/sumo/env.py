@@ -253,7 +253,11 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
         self._mirror(self.simulation.step(), dt)
 
     def _mirror(self, report, dt: float) -> None:
-        """Copy SUMO's traffic into the mirror road and handle collisions."""
+        """Copy SUMO's traffic into the mirror road and handle collisions.
+
+        :param report: the :class:`~highway_lc.sumo.simulation.StepReport` of the last SUMO step
+        :param dt: its duration [s] (0 for a freshly loaded scene: no look-ahead in the footprint test)
+        """
         from highway_lc.sumo.simulation import EGO_ID
 
         cfg, ego = self.config, self.vehicle
