@@ -314,3 +314,20 @@ def test_sim_to_sim_table(tmp_path, capsys):
     module.main([str(p) for p in paths])
     row = capsys.readouterr().out.strip().splitlines()[-1]
     assert row.startswith("| gap(10) | 100 / 100 | 90.0 | 80.0 | -10.0 [")
+
+
+@needs_sumo
+@pytest.mark.slow
+def test_keep_lane_never_succeeds_full_episodes():
+    """Five default episodes to their end (the exit or the time limit): lane keeping never succeeds."""
+    env = gym.make(SUMO_ID)
+    try:
+        for seed in range(20_000_000, 20_000_005):
+            obs, info = env.reset(seed=seed)
+            done = False
+            while not done:
+                obs, _, terminated, truncated, info = env.step(0)
+                done = terminated or truncated
+            assert not info["is_success"] and info["current_lane"] == info["target_lane"] - 1
+    finally:
+        env.close()
