@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 import shutil
 import tempfile
+import weakref
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -166,6 +167,8 @@ class SumoSimulation:
         self.geometry, self.config = geometry, config
         self.speed_limit = float(config["speed_limit"])
         self.directory = Path(tempfile.mkdtemp(prefix="highway_lc_sumo_"))
+        # The generated files go at close(), or at exit for an env that was never closed.
+        self._cleanup = weakref.finalize(self, shutil.rmtree, str(self.directory), ignore_errors=True)
         self.net_file = build_sumo_network(geometry, self.speed_limit, self.directory)
         self._scenes = 0  # scenes loaded: each writes its own warnings file (a load truncates the file it reopens)
         self._closed_log = ""
@@ -407,4 +410,4 @@ class SumoSimulation:
                     _OPEN.remove(self)
         if self.directory.is_dir():
             self._closed_log = self.log_text()  # complete now; kept after the files are gone
-        shutil.rmtree(self.directory, ignore_errors=True)
+        self._cleanup()
