@@ -30,7 +30,6 @@ from highway_lc.observation import OBSERVATION_SIZE
 PRETRAINED_MODEL = Path(__file__).resolve().parent / "models" / "safe_ppo.zip"
 #: Reward components summed over an episode and averaged over episodes.
 REWARD_COMPONENTS = ("comfort", "efficiency", "safety")
-ENV_ID = "highway_lc:exit-lane-change-v0"
 
 
 class EvaluationError(ValueError):

@@ -49,9 +49,10 @@ import numpy as np
 import yaml
 
 from highway_lc import config as env_schema
+from highway_lc.registration import BACKEND_IDS
 
 #: The base scenario; ``env`` overrides are its config (the light preset is ``env: {traffic_density: 10, ...}``).
-ENV_ID = "highway_lc:exit-lane-change-v0"
+ENV_ID = BACKEND_IDS["highway-env"]
 #: Training env seeds are below this; periodic evaluation seeds start here.
 EVAL_SEED = 10_000_000
 #: Seeds from here on are reserved for final evaluations (the README's numbers).
