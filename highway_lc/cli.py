@@ -255,6 +255,29 @@ def _saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int, str]:
     return results, data["config"], int(data["episodes"]), int(data["seed"]), data["backend"]
 
 
+def cmd_sim_to_sim(args: argparse.Namespace) -> int:
+    """The cross-simulator table: policies evaluated on both backends, paired by seed."""
+    from highway_lc.crosssim import check_same_scenario, merge_results, sim_to_sim_markdown, sim_to_sim_rows
+    from highway_lc.sumo.env import SUMO_KEYS
+
+    out = check_output_dir(args.out) if args.out else None
+    try:
+        highway_config, highway = merge_results(args.highway_env, "highway-env")
+        sumo_config, sumo = merge_results(args.sumo, "sumo")
+        check_same_scenario(highway_config, sumo_config, SUMO_KEYS)
+    except ValueError as error:
+        raise CliError(str(error)) from None
+    rows = sim_to_sim_rows(highway, sumo)
+    if not rows:
+        raise CliError("no policy was evaluated on common seeds on both backends (labels must match, e.g. pretrained+shield)")
+    markdown = sim_to_sim_markdown(rows)
+    print(markdown)
+    if out is not None:
+        (out / "sim_to_sim.md").write_text(markdown + "\n")
+        _write_json(out / "sim_to_sim.json", {"highway_env": args.highway_env, "sumo": args.sumo, "rows": rows})
+    return 0
+
+
 def cmd_sweep_baseline(args: argparse.Namespace) -> int:
     """Evaluate a rule-based baseline at several thresholds and report the best."""
     from highway_lc.evaluation import sweep_baseline
@@ -392,6 +415,12 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--json", help="write the sweep to this JSON file")
     common(sweep)
     sweep.set_defaults(func=cmd_sweep_baseline)
+
+    crosssim = sub.add_parser("sim-to-sim", help="the cross-simulator table: the same policies and seeds on both backends")
+    crosssim.add_argument("--highway-env", nargs="+", required=True, metavar="FILE", help="compare results.json / evaluate --json files of the highway-env backend")
+    crosssim.add_argument("--sumo", nargs="+", required=True, metavar="FILE", help="the same of the SUMO backend (--backend sumo)")
+    crosssim.add_argument("--out", help="directory for sim_to_sim.md and sim_to_sim.json")
+    crosssim.set_defaults(func=cmd_sim_to_sim)
 
     render = sub.add_parser("render", help="render one episode off-screen to an annotated GIF (10 frames/s)")
     render.add_argument("--policy", required=True, help=policy_help)

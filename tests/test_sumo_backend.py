@@ -294,28 +294,6 @@ def test_cli_without_sumo_names_the_extra(without_sumo, capsys):
     assert err == [f"highway-lc: error: {MISSING_SUMO_MESSAGE}"]
 
 
-def test_sim_to_sim_table(tmp_path, capsys):
-    import importlib.util
-    from pathlib import Path
-
-    spec = importlib.util.spec_from_file_location("sim_to_sim", Path(__file__).resolve().parents[1] / "scripts" / "sim_to_sim.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    d, low, high = module.difference_interval(90, 100, 80, 100)
-    assert d == pytest.approx(-0.10) and low < d < high and -1 <= low and high <= 1
-    d, low, high = module.difference_interval(50, 100, 50, 100)
-    assert d == 0 and low == pytest.approx(-high)
-    metrics = {"episodes": 100, "success_rate": 0.9, "collision_rate": 0.05, "average_return": -150.0}
-    runs = {"highway-env": {"results": {"gap(10)": metrics}}, "sumo": {"backend": "sumo", "results": {"gap(10)": {**metrics, "success_rate": 0.8}}}}
-    paths = []
-    for backend, run in runs.items():
-        paths.append(tmp_path / f"{backend}.json")
-        paths[-1].write_text(json.dumps(run))
-    module.main([str(p) for p in paths])
-    row = capsys.readouterr().out.strip().splitlines()[-1]
-    assert row.startswith("| gap(10) | 100 / 100 | 90.0 | 80.0 | -10.0 [")
-
-
 @needs_sumo
 @pytest.mark.slow
 def test_keep_lane_never_succeeds_full_episodes():

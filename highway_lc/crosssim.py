@@ -1,0 +1,230 @@
+"""Cross-simulator comparison: the same policies on the same seeds, on the highway-env and SUMO backends.
+
+Both backends start episode ``seed`` from the same scene (:mod:`highway_lc.sumo.env`), so the two
+evaluations are *paired* by seed: the sim-to-sim gap of a rate is estimated on the seeds both runs
+share, with Newcombe's interval for a difference of paired proportions and the exact McNemar test on
+the seeds whose outcome differs between the backends.
+
+>>> paired = PairedOutcomes(both=90, only_first=4, only_second=1, neither=5)
+>>> round(paired.difference, 2), round(paired.mcnemar_p, 3)
+(-0.03, 0.375)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from highway_lc.evaluation import wilson_interval
+
+#: Backends of a cross-simulator comparison, in table order.
+BACKENDS = ("highway-env", "sumo")
+
+
+@dataclass(frozen=True)
+class PairedOutcomes:
+    """A binary outcome (success, or collision) on the seeds of two runs: the 2 x 2 table.
+
+    :param both: seeds where it happened in both runs
+    :param only_first: seeds where it happened in the first run only
+    :param only_second: seeds where it happened in the second run only
+    :param neither: seeds where it happened in neither
+    """
+
+    both: int
+    only_first: int
+    only_second: int
+    neither: int
+
+    @property
+    def n(self) -> int:
+        """Matched seeds."""
+        return self.both + self.only_first + self.only_second + self.neither
+
+    @property
+    def rates(self) -> tuple[float, float]:
+        """The outcome's rate in the first and in the second run."""
+        return (self.both + self.only_first) / self.n, (self.both + self.only_second) / self.n
+
+    @property
+    def difference(self) -> float:
+        """Second rate minus first rate."""
+        first, second = self.rates
+        return second - first
+
+    def difference_interval(self) -> tuple[float, float]:
+        """95% interval of :attr:`difference`: Newcombe (1998, paired method 10), from the two Wilson intervals
+        and the (continuity-corrected) phi correlation of the outcomes across seeds."""
+        a, b, c, d = self.both, self.only_first, self.only_second, self.neither
+        p1, p2 = self.rates
+        l1, u1 = wilson_interval(a + b, self.n)
+        l2, u2 = wilson_interval(a + c, self.n)
+        margins = (a + b) * (c + d) * (a + c) * (b + d)
+        # Newcombe's continuity-corrected phi: a positive correlation counts only beyond n / 2.
+        cross = a * d - b * c
+        corrected = cross - self.n / 2 if cross > self.n / 2 else min(cross, 0)
+        phi = corrected / math.sqrt(margins) if margins > 0 else 0.0
+        diff = p2 - p1
+        low = diff - math.sqrt(max((p2 - l2) ** 2 - 2 * phi * (p2 - l2) * (u1 - p1) + (u1 - p1) ** 2, 0.0))
+        high = diff + math.sqrt(max((u2 - p2) ** 2 - 2 * phi * (u2 - p2) * (p1 - l1) + (p1 - l1) ** 2, 0.0))
+        return max(low, -1.0), min(high, 1.0)
+
+    @property
+    def mcnemar_p(self) -> float:
+        """Two-sided exact McNemar p-value: are the discordant seeds split evenly between the runs?"""
+        discordant = self.only_first + self.only_second
+        if discordant == 0:
+            return 1.0
+        k = min(self.only_first, self.only_second)
+        tail = sum(math.comb(discordant, i) for i in range(k + 1)) / 2**discordant
+        return min(1.0, 2 * tail)
+
+
+def pair_outcomes(first: list[dict], second: list[dict], key: str) -> PairedOutcomes:
+    """The 2 x 2 table of ``key`` (``"success"`` or ``"collision"``) over the seeds both runs have.
+
+    :param first: per-episode records (``seed`` and ``key``) of the first run
+    :param second: those of the second run
+    :param key: the outcome
+    """
+    by_seed = {episode["seed"]: bool(episode[key]) for episode in second}
+    counts = {(True, True): 0, (True, False): 0, (False, True): 0, (False, False): 0}
+    for episode in first:
+        if episode["seed"] in by_seed:
+            counts[bool(episode[key]), by_seed[episode["seed"]]] += 1
+    return PairedOutcomes(counts[True, True], counts[True, False], counts[False, True], counts[False, False])
+
+
+def read_results(path: str | Path) -> tuple[str, dict, dict[str, dict]]:
+    """``(backend, config, {policy label: metrics})`` of a ``compare`` ``results.json`` or an ``evaluate --json`` file.
+
+    :raises ValueError: the file is missing, unreadable, or has no per-episode results
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"results file not found: {path}") from None
+    except (OSError, json.JSONDecodeError) as error:
+        raise ValueError(f"cannot read results file {path}: {error}") from None
+    if isinstance(data, dict) and isinstance(data.get("results"), dict):  # compare's results.json
+        results = data["results"]
+    elif isinstance(data, dict) and "policy" in data:  # evaluate --json
+        results = {data["policy"]: data}
+    else:
+        raise ValueError(f"{path} is neither a `compare` results.json nor an `evaluate --json` file")
+    for label, metrics in results.items():
+        if not isinstance(metrics, dict) or not metrics.get("per_episode"):
+            raise ValueError(f"{path}: {label} has no per-episode results (written by an older version?)")
+    backends = {metrics.get("backend", data.get("backend", "highway-env")) for metrics in results.values()}
+    if len(backends) != 1:
+        raise ValueError(f"{path} mixes backends {sorted(backends)}")
+    return backends.pop(), data.get("config", {}), results
+
+
+def merge_results(paths: list[str | Path], backend: str) -> tuple[dict, dict[str, dict]]:
+    """Read result files of one backend and merge their policies.
+
+    :param paths: ``compare`` / ``evaluate --json`` files
+    :param backend: the backend they must all be from
+    :raises ValueError: a file from another backend, scenario configs that differ, a policy in two files
+    """
+    config, merged = None, {}
+    for path in paths:
+        file_backend, file_config, results = read_results(path)
+        if file_backend != backend:
+            raise ValueError(f"{path} is a {file_backend} run, expected {backend}")
+        if config is not None and file_config != config:
+            raise ValueError(f"{path} was run with another scenario config than {paths[0]}")
+        config = file_config
+        for label, metrics in results.items():
+            if label in merged:
+                raise ValueError(f"policy {label} is in two {backend} files")
+            merged[label] = metrics
+    return config or {}, merged
+
+
+def check_same_scenario(highway_config: dict, sumo_config: dict, sumo_only_keys) -> None:
+    """Both runs must simulate the same scenario: equal configs apart from the SUMO-only keys.
+
+    :raises ValueError: naming the keys that differ
+    """
+    keys = (set(highway_config) | set(sumo_config)) - set(sumo_only_keys)
+    differ = sorted(k for k in keys if highway_config.get(k) != sumo_config.get(k))
+    if differ:
+        raise ValueError(f"the two backends ran different scenarios: config keys {', '.join(differ)} differ")
+
+
+def _matched(first: list[dict], second: list[dict]) -> tuple[list[dict], list[dict]]:
+    seeds = {e["seed"] for e in first} & {e["seed"] for e in second}
+    return [e for e in first if e["seed"] in seeds], [e for e in second if e["seed"] in seeds]
+
+
+def _mean(values) -> float:
+    values = list(values)
+    return sum(values) / len(values) if values else float("nan")
+
+
+def sim_to_sim_rows(highway: dict[str, dict], sumo: dict[str, dict]) -> list[dict]:
+    """One row per policy in both runs, on the seeds both evaluated (SUMO minus highway-env for gaps).
+
+    :param highway: ``{label: metrics}`` of the highway-env run(s)
+    :param sumo: ``{label: metrics}`` of the SUMO run(s)
+    """
+    rows = []
+    for label in highway:
+        if label not in sumo:
+            continue
+        first, second = _matched(highway[label]["per_episode"], sumo[label]["per_episode"])
+        if not first:
+            continue
+        row = {"policy": label, "episodes": len(first)}
+        for key in ("success", "collision"):
+            paired = pair_outcomes(first, second, key)
+            low, high = paired.difference_interval()
+            row[key] = {"highway-env": paired.rates[0], "sumo": paired.rates[1], "gap": paired.difference, "gap_ci95": (low, high),
+                        "only_highway_env": paired.only_first, "only_sumo": paired.only_second, "mcnemar_p": paired.mcnemar_p}
+        for backend, episodes in zip(BACKENDS, (first, second)):
+            decisions = sum(e["decisions"] for e in episodes)
+            row[backend] = {
+                "average_return": _mean(e["episode_return"] for e in episodes),
+                "mean_episode_time": _mean(e["episode_time"] for e in episodes),
+                "intervention_rate": sum(e["interventions"] for e in episodes) / decisions if decisions else 0.0,
+                "episodes_with_abort": sum(e.get("aborts", 0) > 0 for e in episodes),
+            }
+        rows.append(row)
+    return rows
+
+
+def _pp(x: float) -> str:
+    return f"{100 * x:+.1f}"
+
+
+def sim_to_sim_markdown(rows: list[dict]) -> str:
+    """Two Markdown tables of :func:`sim_to_sim_rows`: the rates with their gaps, then the behaviour."""
+    rates = [
+        "| policy | episodes | success % highway-env | success % SUMO | success gap (pp) [95% CI] | collision % highway-env | collision % SUMO | collision gap (pp) [95% CI] |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    behaviour = [
+        "| policy | seeds: success only on highway-env / only on SUMO (McNemar p) | seeds: collision only on highway-env / only on SUMO (McNemar p) "
+        "| mean episode time (s) highway-env / SUMO | average return highway-env / SUMO | shield interventions (% of decisions) highway-env / SUMO | episodes with an abort highway-env / SUMO |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for row in rows:
+        s, c = row["success"], row["collision"]
+        rates.append(
+            f"| {row['policy']} | {row['episodes']} | {100 * s['highway-env']:.1f} | {100 * s['sumo']:.1f} "
+            f"| {_pp(s['gap'])} [{_pp(s['gap_ci95'][0])}, {_pp(s['gap_ci95'][1])}] "
+            f"| {100 * c['highway-env']:.1f} | {100 * c['sumo']:.1f} | {_pp(c['gap'])} [{_pp(c['gap_ci95'][0])}, {_pp(c['gap_ci95'][1])}] |"
+        )
+        h, m = row["highway-env"], row["sumo"]
+        behaviour.append(
+            f"| {row['policy']} | {s['only_highway_env']} / {s['only_sumo']} ({s['mcnemar_p']:.2g}) "
+            f"| {c['only_highway_env']} / {c['only_sumo']} ({c['mcnemar_p']:.2g}) "
+            f"| {h['mean_episode_time']:.1f} / {m['mean_episode_time']:.1f} | {h['average_return']:.2f} / {m['average_return']:.2f} "
+            f"| {100 * h['intervention_rate']:.2f} / {100 * m['intervention_rate']:.2f} | {h['episodes_with_abort']} / {m['episodes_with_abort']} |"
+        )
+    return "\n".join(rates) + "\n\n" + "\n".join(behaviour)
