@@ -231,6 +231,35 @@ def test_sumo_warnings_are_logged_not_printed(capfd):
 
 
 @needs_sumo
+def test_inflow_counters_count_sumo_insertions():
+    """A light inflow on an empty road: every arrival is inserted (and counted), none waits; a heavy one backs up."""
+    counts = {}
+    for flow in (100.0, 3600.0):
+        env = gym.make(SUMO_ID, config={**EMPTY_ROAD, "upstream_flow": flow}).unwrapped
+        try:
+            env.reset(seed=0)
+            env.clear_traffic()
+            simulation, seen = env.simulation, set()
+            real_step = simulation.step
+
+            def step():
+                report = real_step()
+                seen.update(vehicle_id for vehicle_id in report.vehicles if vehicle_id.startswith("lane"))
+                return report
+
+            simulation.step = step
+            for _ in range(60):  # 30 s
+                env.step(0)
+            counts[flow] = (simulation.arrivals_inserted, len(seen), simulation.arrivals_waiting())
+        finally:
+            env.close()
+    inserted, seen, waiting = counts[100.0]
+    assert inserted == seen and 1 <= inserted and waiting == 0
+    inserted, seen, waiting = counts[3600.0]  # one vehicle per second per lane: beyond what IDM lets in at the road's start
+    assert inserted == seen and waiting > 0
+
+
+@needs_sumo
 def test_one_simulation_per_process():
     first = gym.make(SUMO_ID, config=EMPTY_ROAD)
     try:

@@ -174,6 +174,7 @@ class SumoSimulation:
         self._closed_log = ""
         self._started = False
         self._desired: dict[str, tuple[float, bool]] = {}  # id -> (desired speed, wants the exit)
+        self.arrivals_inserted = 0  # flow vehicles SUMO has inserted since the scene was loaded
         self._lanes = self._read_lanes()
         self._variables = [self.tc.VAR_POSITION, self.tc.VAR_ANGLE, self.tc.VAR_SPEED, self.tc.VAR_SPEED_LAT, self.tc.VAR_ACCELERATION, self.tc.VAR_ROAD_ID]
 
@@ -325,6 +326,7 @@ class SumoSimulation:
             ls.start(["sumo", *arguments])  # libsumo ignores the binary's name
             self._started = True
             _OPEN.append(self)
+        self.arrivals_inserted = 0
         report = self.step()  # the insertion step: SUMO's vehicles now stand where the scene put them
         missing = [v.vehicle_id for v in vehicles if v.vehicle_id not in report.vehicles]
         if missing or EGO_ID not in ls.vehicle.getIDList():
@@ -348,6 +350,7 @@ class SumoSimulation:
         for vehicle_id in ls.simulation.getDepartedIDList():
             ls.vehicle.subscribe(vehicle_id, self._variables)
             if vehicle_id not in self._desired:  # a flow's vehicle
+                self.arrivals_inserted += 1
                 desired = ls.vehicle.getSpeedFactor(vehicle_id) * self.config["speed_limit"]
                 self._desired[vehicle_id] = (desired, ls.vehicle.getRoute(vehicle_id)[-1] == "offramp")
         for vehicle_id in ls.simulation.getArrivedIDList():
@@ -367,6 +370,10 @@ class SumoSimulation:
             )
         collisions = [(c.collider, c.victim) for c in ls.simulation.getCollisions()]
         return StepReport(states, collisions, list(ls.simulation.getStartingTeleportIDList()))
+
+    def arrivals_waiting(self) -> int:
+        """Flow vehicles due by now that SUMO could not insert yet (no safe gap at their lane's start)."""
+        return len(self.libsumo.simulation.getPendingVehicles())
 
     def ego_state(self) -> dict:
         """SUMO's view of the ego: lane id, lane index, lateral offset from the lane centre [m] and speed."""
