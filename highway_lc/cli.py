@@ -230,15 +230,14 @@ _SAME_EPISODES = ("config", "seed", "episodes", "backend")
 
 def _saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int, str]:
     """``{label: metrics}`` from ``evaluate --json`` files, which must cover the same episodes."""
+    from highway_lc.evaluation import EvaluationError, read_evaluation_json
+
     results, first = {}, None
     for name in files:
-        path = Path(name)
         try:
-            data = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise CliError(f"evaluation file not found: {name}") from None
-        except (OSError, json.JSONDecodeError) as error:
-            raise CliError(f"cannot read evaluation file {name}: {error}") from None
+            data = read_evaluation_json(name)
+        except EvaluationError as error:
+            raise CliError(str(error)) from None
         missing = [k for k in ("policy", *_SAME_EPISODES[:3], "success_rate", "collision_rate") if not isinstance(data, dict) or k not in data]
         if missing:
             raise CliError(f"{name} is not an evaluate --json file (missing {', '.join(missing)})")

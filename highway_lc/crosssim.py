@@ -12,12 +12,11 @@ the seeds whose outcome differs between the backends.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from highway_lc.evaluation import wilson_interval
+from highway_lc.evaluation import read_evaluation_json, wilson_interval
 
 #: Backends of a cross-simulator comparison, in table order.
 BACKENDS = ("highway-env", "sumo")
@@ -100,15 +99,9 @@ def pair_outcomes(first: list[dict], second: list[dict], key: str) -> PairedOutc
 def read_results(path: str | Path) -> tuple[str, dict, dict[str, dict]]:
     """``(backend, config, {policy label: metrics})`` of a ``compare`` ``results.json`` or an ``evaluate --json`` file.
 
-    :raises ValueError: the file is missing, unreadable, or has no per-episode results
+    :raises ValueError: the file is missing, unreadable, or has no per-episode results (``EvaluationError`` is one)
     """
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"results file not found: {path}") from None
-    except (OSError, json.JSONDecodeError) as error:
-        raise ValueError(f"cannot read results file {path}: {error}") from None
+    data = read_evaluation_json(path)
     if isinstance(data, dict) and isinstance(data.get("results"), dict):  # compare's results.json
         results = data["results"]
     elif isinstance(data, dict) and "policy" in data:  # evaluate --json

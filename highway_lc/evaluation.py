@@ -185,6 +185,21 @@ def run_episode(env, policy: Any, seed: int) -> EpisodeResult:
     )
 
 
+def read_evaluation_json(path: str | Path) -> Any:
+    """The content of a saved evaluation (``evaluate --json``, ``compare``'s ``results.json``).
+
+    :raises EvaluationError: the file is missing or not JSON (naming it)
+    """
+    import json
+
+    try:
+        return json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise EvaluationError(f"evaluation file not found: {path}") from None
+    except (OSError, json.JSONDecodeError) as error:
+        raise EvaluationError(f"cannot read evaluation file {path}: {error}") from None
+
+
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
     """Wilson score interval of a binomial proportion (95% by default); (0, 1) for no trials.
 
