@@ -10,6 +10,7 @@ n_envs: null                # null: os.cpu_count(), one env process per core
 seed: 0                     # 0..999; training env seeds: seed*10000 + segment*100 + worker (< 10,000,000)
 device: cpu
 torch_threads: 1            # torch threads of the learner (the env workers use the other cores); 0: torch's default
+backend: highway-env        # or sumo (pip install "highway-lc[sumo]"): SUMO's traffic, one SUMO per env worker
 
 # --- policy: MlpPolicy. The paper gives no network; OpenAI Baselines' default MLP (whose PPO argument
 # names the paper's Table I uses): separate policy and value networks, 2 hidden layers of 64, tanh.

@@ -331,6 +331,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "n_envs": args.n_envs,
         "shield": False if args.no_shield else None,
+        "backend": args.backend,
         "progress_bar": False if args.no_progress else None,
     }
     try:
@@ -438,6 +439,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--n-envs", type=int, help="parallel envs (default: os.cpu_count())")
     train.add_argument("--out", default="runs/safe_ppo", help="run directory (default runs/safe_ppo)")
     train.add_argument("--no-shield", action="store_true", help="train without the safety shield (ablation)")
+    train.add_argument("--backend", choices=("highway-env", "sumo"), help="simulation backend of training and its evaluations (default highway-env)")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
     train.add_argument("--set", action="append", metavar="KEY=VALUE", help="override any config key (YAML value), e.g. n_steps=256 or env.traffic_density=10")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")

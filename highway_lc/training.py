@@ -51,8 +51,6 @@ import yaml
 from highway_lc import config as env_schema
 from highway_lc.registration import BACKEND_IDS
 
-#: The base scenario; ``env`` overrides are its config (the light preset is ``env: {traffic_density: 10, ...}``).
-ENV_ID = BACKEND_IDS["highway-env"]
 #: Training env seeds are below this; periodic evaluation seeds start here.
 EVAL_SEED = 10_000_000
 #: Seeds from here on are reserved for final evaluations (the README's numbers).
@@ -88,6 +86,7 @@ class TrainConfig:
     seed: int = 0
     device: str = "cpu"
     torch_threads: int = 1  # the workers use the other cores; a 64x64 MLP does not need more
+    backend: str = "highway-env"  # or "sumo" (the highway-lc[sumo] extra): where the training and evaluation episodes run
     # --- policy (the paper does not give its network: Baselines' default MLP, 2 x 64 tanh, separate pi/vf)
     net_arch: dict = field(default_factory=lambda: {"pi": [64, 64], "vf": [64, 64]})
     activation: str = "tanh"
@@ -131,7 +130,7 @@ class TrainConfig:
 
 _FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
 #: Keys that may not change on ``--resume`` (they define the experiment, not how long or how often).
-RESUME_FIXED = ("seed", "net_arch", "activation", "shield", "shield_penalty", "env", "eval_seed", "eval_episodes")
+RESUME_FIXED = ("seed", "backend", "net_arch", "activation", "shield", "shield_penalty", "env", "eval_seed", "eval_episodes")
 
 
 def _type_error(name: str, expected: str, value: Any) -> TrainConfigError:
@@ -174,15 +173,21 @@ def _check_net_arch(value: Any) -> dict:
     return {"pi": list(value["pi"]), "vf": list(value["vf"])}
 
 
-def validate_env_overrides(env: Any) -> dict:
+def validate_env_overrides(env: Any, backend: str = "highway-env") -> dict:
     """Check ``env`` overrides against the scenario's schema (unknown key, bad value).
 
+    :param env: the overrides
+    :param backend: the backend whose env gets them (``sumo`` adds its own keys)
     :raises TrainConfigError: naming the key, prefixed ``env.``
     """
     if not isinstance(env, dict):
         raise TrainConfigError(f"training config key 'env' must be a mapping of env config keys, got {env!r}")
+    extra_keys = {}
+    if backend == "sumo":
+        from highway_lc.sumo.env import SUMO_KEYS as extra_keys  # the schema only: no SUMO import
     try:
-        env_schema.validate_config({**env_schema.default_config(), **env})
+        defaults = {**env_schema.default_config(), **{name: key.default for name, key in extra_keys.items()}}
+        env_schema.validate_config({**defaults, **env}, extra_keys)
     except ValueError as error:
         raise TrainConfigError(f"env: {error}") from None
     return dict(env)
@@ -199,6 +204,7 @@ def validate_train_config(cfg: TrainConfig) -> TrainConfig:
     _check_int("seed", cfg.seed, 0, EVAL_SEED // SEED_STRIDE - 1)
     _check_choice("device", cfg.device, ("cpu", "cuda", "auto"))
     _check_int("torch_threads", cfg.torch_threads, 0, 256)  # 0: leave torch's default
+    _check_choice("backend", cfg.backend, tuple(BACKEND_IDS))
     cfg.net_arch = _check_net_arch(cfg.net_arch)
     _check_choice("activation", cfg.activation, ("tanh", "relu"))
     _check_int("n_steps", cfg.n_steps, 2)
@@ -231,7 +237,7 @@ def validate_train_config(cfg: TrainConfig) -> TrainConfig:
     _check_bool("progress_bar", cfg.progress_bar)
     _check_bool("tensorboard", cfg.tensorboard)
     _check_int("verbose", cfg.verbose, 0, 2)
-    cfg.env = validate_env_overrides(cfg.env)
+    cfg.env = validate_env_overrides(cfg.env, cfg.backend)
     n_envs = cfg.resolved_n_envs
     if n_envs > SEGMENT_STRIDE:
         raise TrainConfigError(f"n_envs = {n_envs} (os.cpu_count()) exceeds {SEGMENT_STRIDE}; set 'n_envs' explicitly")
@@ -319,13 +325,14 @@ def _schedule(value: float, kind: str) -> float | Callable[[float], float]:
 
 
 # ---------------------------------------------------------------------------------------------- envs
-def make_env(env_config: dict | None = None, shield: bool = True, shield_penalty: float = -1.0, monitor: bool = True):
-    """The scenario as trained on: ``gym.make(ENV_ID, config=env_config)`` -> SafetyShield -> Monitor.
+def make_env(env_config: dict | None = None, shield: bool = True, shield_penalty: float = -1.0, monitor: bool = True, backend: str = "highway-env"):
+    """The scenario as trained on: ``gym.make(BACKEND_IDS[backend], config=env_config)`` -> SafetyShield -> Monitor.
 
     :param env_config: env config overrides
     :param shield: wrap in :class:`highway_lc.SafetyShield`
     :param shield_penalty: R_p of the shield
     :param monitor: wrap in SB3's ``Monitor`` (episode return/length, ``is_success``, ``crashed``)
+    :param backend: ``highway-env`` or ``sumo``
     """
     import gymnasium as gym
     from stable_baselines3.common.monitor import Monitor
@@ -333,7 +340,7 @@ def make_env(env_config: dict | None = None, shield: bool = True, shield_penalty
     import highway_lc  # noqa: F401  (registers the ids in worker processes)
     from highway_lc.shield import SafetyShield
 
-    env = gym.make(ENV_ID, config=dict(env_config or {}))
+    env = gym.make(BACKEND_IDS[backend], config=dict(env_config or {}))
     if shield:
         env = SafetyShield(env, penalty=shield_penalty)
     if monitor:
@@ -347,12 +354,16 @@ def training_seed(seed: int, segment: int, worker: int = 0) -> int:
 
 
 def make_vec_env(cfg: TrainConfig, segment: int = 0):
-    """``n_envs`` training envs (SubprocVecEnv, or DummyVecEnv for one), seeded per :func:`training_seed`."""
+    """``n_envs`` training envs (SubprocVecEnv, or DummyVecEnv for one), seeded per :func:`training_seed`.
+
+    SUMO envs always run in worker processes: libsumo runs one simulation per process, and the
+    periodic evaluation opens its own in the learner's process.
+    """
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     n_envs = cfg.resolved_n_envs
-    factory = partial(make_env, cfg.env, cfg.shield, cfg.shield_penalty)
-    vec_env = DummyVecEnv([factory]) if n_envs == 1 else SubprocVecEnv([factory] * n_envs)
+    factory = partial(make_env, cfg.env, cfg.shield, cfg.shield_penalty, backend=cfg.backend)
+    vec_env = DummyVecEnv([factory]) if n_envs == 1 and cfg.backend != "sumo" else SubprocVecEnv([factory] * n_envs)
     vec_env.seed(training_seed(cfg.seed, segment))  # VecEnv.seed gives worker i the seed + i
     return vec_env
 
@@ -366,7 +377,7 @@ def evaluate(policy, cfg: TrainConfig) -> dict:
     """
     from highway_lc.evaluation import evaluate_policy
 
-    result = evaluate_policy(policy, cfg.env, cfg.eval_episodes, cfg.eval_seed, cfg.shield, cfg.shield_penalty)
+    result = evaluate_policy(policy, cfg.env, cfg.eval_episodes, cfg.eval_seed, cfg.shield, cfg.shield_penalty, backend=cfg.backend)
     result.pop("per_episode", None)
     return result
 

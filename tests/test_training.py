@@ -92,6 +92,9 @@ def test_paper_yaml_is_the_default_config():
         ({"env": {"traffic_densty": 5}}, ["env: unknown config key 'traffic_densty'", "traffic_density"]),
         ({"env": {"traffic_density": -5}}, ["env: config key 'traffic_density'", "out of range"]),
         ({"env": [1, 2]}, ["'env' must be a mapping"]),
+        ({"backend": "carla"}, ["'backend'", "'sumo'"]),
+        ({"env": {"sumo_lateral_resolution": 0.5}}, ["env: unknown config key 'sumo_lateral_resolution'"]),
+        ({"backend": "sumo", "env": {"sumo_lateral_resolution": 50.0}}, ["env: config key 'sumo_lateral_resolution'", "out of range"]),
     ],
 )
 def test_bad_config_names_the_key(data, words):
@@ -110,6 +113,12 @@ def test_overrides_and_env_merge():
     cfg = config_from_dict({"env": {"lanes_count": 4}}, config_from_dict({"env": {"traffic_density": 10.0}}))
     assert cfg.env == {"traffic_density": 10.0, "lanes_count": 4}
     assert config_from_dict({"net_arch": [32]}).net_arch == {"pi": [32], "vf": [32]}
+
+
+def test_sumo_backend_takes_its_own_env_keys():
+    cfg = config_from_dict({"backend": "sumo", "env": {"sumo_lateral_resolution": 0.5, "traffic_density": 10.0}})
+    assert cfg.backend == "sumo" and cfg.env["sumo_lateral_resolution"] == 0.5
+    assert "backend" in training.RESUME_FIXED  # a run does not switch simulators half-way
 
 
 def test_seed_ranges_are_disjoint():
@@ -251,6 +260,17 @@ def test_two_envs_without_shield(tmp_path):
     assert metrics["evaluations"] == [] and (out / "best_model.zip").is_file()
     pytest.importorskip("tensorboard")  # TensorBoard logs are written when it is installed (the test extra has it)
     assert list((out / "tensorboard").glob("PPO_*/events.*"))
+
+
+def test_training_on_the_sumo_backend(tmp_path):
+    """One SUMO env (in a worker process: libsumo runs one simulation per process) and a periodic evaluation on SUMO."""
+    pytest.importorskip("libsumo")
+    config = write_config(tmp_path, {**TINY, "total_timesteps": 128, "eval_episodes": 1})
+    out = tmp_path / "run"
+    assert main(["train", "--config", str(config), "--out", str(out), "--backend", "sumo"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["timesteps"] == 128 and metrics["config"]["backend"] == "sumo"
+    assert [e["backend"] for e in metrics["evaluations"]] == ["sumo", "sumo"]  # at step 0 and at step 128
 
 
 @pytest.mark.slow
