@@ -180,6 +180,28 @@ def test_abort_returns_to_the_origin_lane_centre():
 
 
 @needs_sumo
+def test_ego_collisions_are_the_footprint_test_as_on_highway_env():
+    """SUMO's report of an ego collision counts only if the footprints touch (highway-env's definition)."""
+    env = hand_built(SUMO_ID, [("target", 6.0, -5.0), ("origin", 5.5, -5.0)])
+    try:
+        ego = env.vehicle
+        (beside,) = [v for v in env.road.vehicles if v is not ego and v.lane_index[2] == ego.target_lane]
+        (ahead,) = [v for v in env.road.vehicles if v is not ego and v.lane_index[2] == ego.origin_lane]
+        env.simulation.move_ego(*map(float, (*ego.position, ego.heading, ego.speed)))
+        report = env.simulation.step()
+        assert report.collisions == []
+        report.collisions.append(("ego", beside.sumo_id))  # a contact SUMO might report: the car in the next lane
+        env._mirror(report, dt=0.1)
+        assert not ego.crashed and env.sumo_stats["ego_collisions_reported"] == 1
+        ahead_state = report.vehicles[ahead.sumo_id]
+        ahead_state.x = float(ego.position[0]) + 3.0  # now the car ahead overlaps the ego's footprint
+        env._mirror(report, dt=0.1)
+        assert ego.crashed
+    finally:
+        env.close()
+
+
+@needs_sumo
 def test_keep_lane_never_succeeds():
     env = gym.make(SUMO_ID, config={"distance_to_exit": 300.0, "onramp_position": 100.0, "duration": 20.0})
     try:

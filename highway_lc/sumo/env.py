@@ -12,8 +12,9 @@ off-ramp. highway-env's road stays as a **mirror** of SUMO's state: every simula
    checks switched off for it, so SUMO's traffic reacts to it;
 3. SUMO steps;
 4. the traffic's poses, speeds and accelerations are copied into :class:`MirrorVehicle` objects in
-   ``road.vehicles``; the ego's collisions are highway-env's footprint test on the mirror plus SUMO's
-   collision list.
+   ``road.vehicles``; the ego's collisions are highway-env's footprint test on the mirror (the same
+   definition as on the highway-env backend; SUMO's reports of ego collisions are only counted, in
+   ``sumo_stats``).
 
 Observation, reward, ``info``, success, :class:`~highway_lc.SafetyShield`, baselines and the GIF
 renderer therefore run unchanged. The scene at reset is drawn by the highway-env backend's probability
@@ -271,11 +272,10 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
         crashed_traffic = set()
         for collider, victim in report.collisions:
             if EGO_ID in (collider, victim):
-                ego.crashed = True
+                # Counted, not acted on: the ego's collisions are the footprint test below, the highway-env
+                # backend's definition. SUMO's own check also reports contacts that the rotated footprints
+                # do not have (seen: a yawed ego crawling out of its lane, 1 m beside a car in the next one).
                 self.sumo_stats["ego_collisions_reported"] += 1
-                other = mirrors.get(victim if collider == EGO_ID else collider)
-                if other is not None:
-                    other.crashed = True
             else:
                 crashed_traffic.update((collider, victim))
         if crashed_traffic and not ego.crashed:
