@@ -15,11 +15,10 @@ Needs the sumo extra (``pip install "highway-lc[sumo]"``).
 from __future__ import annotations
 
 import argparse
-import json
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import gymnasium as gym
-from bench_simulation import _run  # the same timing loop as the FastRoad benchmark
+from bench_simulation import Totals, _run, markdown_table, report  # the FastRoad benchmark's timing loop and table
 
 import highway_lc  # noqa: F401  (registers the envs)
 from highway_lc.registration import BACKEND_IDS
@@ -49,38 +48,30 @@ class Result:
 
 def measure(density: float, steps: int, seeds: int) -> Result:
     """Both backends, alternating, on the same seeds and actions."""
-    totals = {backend: [0.0, 0, 0, []] for backend in BACKEND_IDS}
+    totals = {backend: Totals() for backend in BACKEND_IDS}
     for seed in range(seeds):
         for backend, env_id in BACKEND_IDS.items():
-            elapsed, sim_steps, vehicles = _run(lambda _fast: gym.make(env_id, config={"traffic_density": density}), True, seed, steps)
-            total = totals[backend]
-            total[0] += elapsed
-            total[1] += sim_steps
-            total[2] += steps
-            total[3].append(vehicles)
-    (h_t, h_sim, h_pol, h_veh), (s_t, s_sim, s_pol, s_veh) = totals["highway-env"], totals["sumo"]
+            totals[backend].add(_run(lambda _fast: gym.make(env_id, config={"traffic_density": density}), True, seed, steps), steps)
+    highway, sumo = totals["highway-env"], totals["sumo"]
     return Result(
         density=density,
-        highway_vehicles=sum(h_veh) / len(h_veh),
-        sumo_vehicles=sum(s_veh) / len(s_veh),
-        highway_sim_per_s=h_sim / h_t,
-        sumo_sim_per_s=s_sim / s_t,
-        highway_policy_per_s=h_pol / h_t,
-        sumo_policy_per_s=s_pol / s_t,
+        highway_vehicles=highway.mean_vehicles,
+        sumo_vehicles=sumo.mean_vehicles,
+        highway_sim_per_s=highway.sim_per_s,
+        sumo_sim_per_s=sumo.sim_per_s,
+        highway_policy_per_s=highway.policy_per_s,
+        sumo_policy_per_s=sumo.policy_per_s,
     )
 
 
 def markdown(results: list[Result]) -> str:
-    lines = [
-        "| traffic density (veh/km/lane) | vehicles (highway-env / SUMO mirror) | highway-env sim steps/s | SUMO sim steps/s | highway-env policy steps/s | SUMO policy steps/s | SUMO / highway-env |",
-        "|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for r in results:
-        lines.append(
-            f"| {r.density:g} | {r.highway_vehicles:.0f} / {r.sumo_vehicles:.0f} | {r.highway_sim_per_s:.1f} | {r.sumo_sim_per_s:.1f} | "
-            f"{r.highway_policy_per_s:.2f} | {r.sumo_policy_per_s:.2f} | {r.sumo_sim_per_s / r.highway_sim_per_s:.1f}x |"
-        )
-    return "\n".join(lines)
+    rows = [[f"{r.density:g}", f"{r.highway_vehicles:.0f} / {r.sumo_vehicles:.0f}", f"{r.highway_sim_per_s:.1f}", f"{r.sumo_sim_per_s:.1f}",
+             f"{r.highway_policy_per_s:.2f}", f"{r.sumo_policy_per_s:.2f}", f"{r.sumo_sim_per_s / r.highway_sim_per_s:.1f}x"] for r in results]
+    return markdown_table(
+        "traffic density (veh/km/lane) | vehicles (highway-env / SUMO mirror) | highway-env sim steps/s | SUMO sim steps/s "
+        "| highway-env policy steps/s | SUMO policy steps/s | SUMO / highway-env",
+        rows,
+    )
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -94,11 +85,7 @@ def main(argv: list[str] | None = None) -> None:
     for density in args.densities:
         results.append(measure(density, args.steps, args.seeds))
         print(f"measured: {density:g} veh/km/lane", flush=True)
-    print()
-    print(markdown(results))
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump({"steps": args.steps, "seeds": args.seeds, "results": [asdict(r) for r in results]}, f, indent=2)
+    report(results, markdown, args.json, steps=args.steps, seeds=args.seeds)
 
 
 if __name__ == "__main__":

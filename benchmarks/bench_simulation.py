@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Callable
 
 import gymnasium as gym
@@ -83,41 +83,74 @@ def _run(make: Callable[[bool], gym.Env], fast: bool, seed: int, steps: int) -> 
     return elapsed, steps * frames, float(np.mean(counts))
 
 
+@dataclass
+class Totals:
+    """Timed runs of one variant added up: seconds, simulation and policy steps, mean vehicle counts."""
+
+    seconds: float = 0.0
+    sim_steps: int = 0
+    policy_steps: int = 0
+    vehicles: list[float] = field(default_factory=list)
+
+    def add(self, run: tuple[float, int, float], policy_steps: int) -> None:
+        """Add one :func:`_run` result of ``policy_steps`` steps."""
+        elapsed, sim_steps, mean_vehicles = run
+        self.seconds += elapsed
+        self.sim_steps += sim_steps
+        self.policy_steps += policy_steps
+        self.vehicles.append(mean_vehicles)
+
+    @property
+    def sim_per_s(self) -> float:
+        return self.sim_steps / self.seconds
+
+    @property
+    def policy_per_s(self) -> float:
+        return self.policy_steps / self.seconds
+
+    @property
+    def mean_vehicles(self) -> float:
+        return float(np.mean(self.vehicles))
+
+
+def markdown_table(header: str, rows: list[list[str]]) -> str:
+    """A Markdown table: ``header`` cells separated by ``|``, the first column left-aligned, the others right."""
+    cells = [cell.strip() for cell in header.split("|")]
+    lines = ["| " + " | ".join(cells) + " |", "|" + "---|" + "---:|" * (len(cells) - 1)]
+    return "\n".join([*lines, *("| " + " | ".join(row) + " |" for row in rows)])
+
+
+def report(results: list, markdown: Callable[[list], str], json_file: str | None, **settings) -> None:
+    """Print the table; with ``json_file``, write the settings and results there too."""
+    print()
+    print(markdown(results))
+    if json_file:
+        with open(json_file, "w") as f:
+            json.dump({**settings, "results": [asdict(r) for r in results]}, f, indent=2)
+
+
 def measure(name: str, make: Callable[[bool], gym.Env], steps: int, seeds: int) -> Result:
     """Stock and fast runs, alternating, on the same seeds."""
-    totals = {False: [0.0, 0, 0], True: [0.0, 0, 0]}
-    vehicles = []
+    totals = {False: Totals(), True: Totals()}
     for seed in range(seeds):
         for fast in (False, True):
-            elapsed, sim_steps, mean_vehicles = _run(make, fast, seed, steps)
-            totals[fast][0] += elapsed
-            totals[fast][1] += sim_steps
-            totals[fast][2] += steps
-            vehicles.append(mean_vehicles)
-    stock_t, stock_sim, stock_pol = totals[False]
-    fast_t, fast_sim, fast_pol = totals[True]
+            totals[fast].add(_run(make, fast, seed, steps), steps)
+    stock, fast = totals[False], totals[True]
     return Result(
         scenario=name,
-        vehicles=float(np.mean(vehicles)),
-        stock_sim_per_s=stock_sim / stock_t,
-        fast_sim_per_s=fast_sim / fast_t,
-        stock_policy_per_s=stock_pol / stock_t,
-        fast_policy_per_s=fast_pol / fast_t,
-        speedup=stock_t / fast_t,
+        vehicles=float(np.mean(stock.vehicles + fast.vehicles)),
+        stock_sim_per_s=stock.sim_per_s,
+        fast_sim_per_s=fast.sim_per_s,
+        stock_policy_per_s=stock.policy_per_s,
+        fast_policy_per_s=fast.policy_per_s,
+        speedup=stock.seconds / fast.seconds,
     )
 
 
 def markdown(results: list[Result]) -> str:
-    lines = [
-        "| scenario | vehicles | stock sim steps/s | fast sim steps/s | stock policy steps/s | fast policy steps/s | speedup |",
-        "|---|---:|---:|---:|---:|---:|---:|",
-    ]
-    for r in results:
-        lines.append(
-            f"| {r.scenario} | {r.vehicles:.0f} | {r.stock_sim_per_s:.1f} | {r.fast_sim_per_s:.1f} | "
-            f"{r.stock_policy_per_s:.2f} | {r.fast_policy_per_s:.2f} | {r.speedup:.1f}x |"
-        )
-    return "\n".join(lines)
+    rows = [[r.scenario, f"{r.vehicles:.0f}", f"{r.stock_sim_per_s:.1f}", f"{r.fast_sim_per_s:.1f}",
+             f"{r.stock_policy_per_s:.2f}", f"{r.fast_policy_per_s:.2f}", f"{r.speedup:.1f}x"] for r in results]
+    return markdown_table("scenario | vehicles | stock sim steps/s | fast sim steps/s | stock policy steps/s | fast policy steps/s | speedup", rows)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -137,11 +170,7 @@ def main(argv: list[str] | None = None) -> None:
     for name, make in scenarios:
         results.append(measure(name, make, args.steps, args.seeds))
         print(f"measured: {name}", flush=True)
-    print()
-    print(markdown(results))
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump({"steps": args.steps, "seeds": args.seeds, "results": [asdict(r) for r in results]}, f, indent=2)
+    report(results, markdown, args.json, steps=args.steps, seeds=args.seeds)
 
 
 if __name__ == "__main__":

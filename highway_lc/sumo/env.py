@@ -230,14 +230,8 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
         self.load_scene()
 
     def add_vehicle(self, lane_id: int, x: float, speed: float, target_speed: float | None = None, wants_exit: bool = False):
-        """Place a traffic vehicle on main lane ``lane_id`` at ``x``, in SUMO too; return its mirror.
-
-        :param lane_id: main lane id (0 is the leftmost)
-        :param x: longitudinal position [m] (the ego starts at 0)
-        :param speed: initial speed [m/s]
-        :param target_speed: desired speed [m/s] (default: ``speed``)
-        :param wants_exit: whether it heads for the exit
-        """
+        """:meth:`ExitLaneChangeEnv.add_vehicle <highway_lc.env.ExitLaneChangeEnv.add_vehicle>` (same parameters),
+        in SUMO too: the scene is reloaded with the new vehicle; returns its mirror."""
         vehicle = super().add_vehicle(lane_id, x, speed, target_speed, wants_exit)
         vehicle.sumo_id = f"v{self._next_id}"
         self._next_id += 1
