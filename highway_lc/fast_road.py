@@ -128,6 +128,27 @@ def _lane_distance_with_heading(geom: tuple, lane: AbstractLane, position: np.nd
     return abs(r) + max(s - length, 0) + max(0 - s, 0) + 1.0 * angle
 
 
+def _nearest_on_lane(order: list[int], s_values: list[float], offset: float, start: int, direction: int,
+                     items: list, vehicle: object, earlier: list[set[int]]) -> tuple[float | None, int]:
+    """The first eligible object from ``start`` in ``direction`` (+1 ahead, -1 behind) on a lane's sorted list.
+
+    Returns ``(s, snapshot index)``, ``(None, -1)`` if there is none. Among objects at the same ``s`` it
+    keeps the largest snapshot index ahead and the smallest behind: the one the stock Road's linear scan
+    over ``road.vehicles`` ends with. Eligible: not ``vehicle`` itself, not on a lane searched earlier.
+    """
+    q, best, bk, n = start, None, -1, len(order)
+    while 0 <= q < n:
+        k = order[q]
+        sv = s_values[q] + offset
+        if best is not None and sv != best:
+            break
+        if items[k] is not vehicle and not any(k in e for e in earlier):
+            if best is None or (k > bk if direction > 0 else k < bk):
+                best, bk = sv, k
+        q += direction
+    return best, bk
+
+
 def _clip(x: float, low: float, high: float) -> float:
     """``np.clip`` of a scalar (NaN propagates)."""
     if x != x:
@@ -466,33 +487,11 @@ class FastRoad(Road):
                 while p < n and s_values[p] + offset < s:
                     p += 1
                 # Front: smallest s_v >= s; among equal s_v, the largest snapshot index.
-                q, best = p, None
-                while q < n:
-                    k = order[q]
-                    sv = s_values[q] + offset
-                    if best is not None and sv != best:
-                        break
-                    if items[k] is not vehicle and not any(k in e for e in earlier):
-                        if best is None:
-                            best, bk = sv, k
-                        elif k > bk:
-                            bk = k
-                    q += 1
+                best, bk = _nearest_on_lane(order, s_values, offset, p, 1, items, vehicle, earlier)
                 if best is not None and (front_s is None or best < front_s or (best == front_s and bk > front_k)):
                     front_s, front_k = best, bk
                 # Rear: largest s_v < s; among equal s_v, the smallest snapshot index.
-                q, best = p - 1, None
-                while q >= 0:
-                    k = order[q]
-                    sv = s_values[q] + offset
-                    if best is not None and sv != best:
-                        break
-                    if items[k] is not vehicle and not any(k in e for e in earlier):
-                        if best is None:
-                            best, bk = sv, k
-                        elif k < bk:
-                            bk = k
-                    q -= 1
+                best, bk = _nearest_on_lane(order, s_values, offset, p - 1, -1, items, vehicle, earlier)
                 if best is not None and (rear_s is None or best > rear_s or (best == rear_s and bk < rear_k)):
                     rear_s, rear_k = best, bk
             earlier.append(data.members)
