@@ -432,6 +432,8 @@ def build_parser() -> argparse.ArgumentParser:
     backend_option(render)
     render.set_defaults(func=cmd_render)
 
+    from highway_lc.registration import BACKEND_IDS
+
     train = sub.add_parser("train", help="train Safe PPO (paper hyperparameters); resumable, with evaluation, checkpoints, plots")
     train.add_argument("--config", help="training YAML (like configs/ppo_paper.yaml; env overrides under env:)")
     train.add_argument("--timesteps", type=int, help="total timesteps of the run (resume: the new total)")
@@ -439,7 +441,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--n-envs", type=int, help="parallel envs (default: os.cpu_count())")
     train.add_argument("--out", default="runs/safe_ppo", help="run directory (default runs/safe_ppo)")
     train.add_argument("--no-shield", action="store_true", help="train without the safety shield (ablation)")
-    train.add_argument("--backend", choices=("highway-env", "sumo"), help="simulation backend of training and its evaluations (default highway-env)")
+    train.add_argument("--backend", choices=tuple(BACKEND_IDS), help="simulation backend of training and its evaluations (default highway-env)")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
     train.add_argument("--set", action="append", metavar="KEY=VALUE", help="override any config key (YAML value), e.g. n_steps=256 or env.traffic_density=10")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
