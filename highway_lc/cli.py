@@ -348,6 +348,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from highway_lc.registration import BACKEND_IDS
+
     parser = argparse.ArgumentParser(
         prog="highway-lc",
         description="Mandatory exit lane change with abort (Ye et al., IEEE IV 2020) on highway-env.",
@@ -376,8 +378,6 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1; 0: one per core); results do not depend on it")
 
     def backend_option(p: argparse.ArgumentParser) -> None:
-        from highway_lc.registration import BACKEND_IDS
-
         p.add_argument(
             "--backend", choices=tuple(BACKEND_IDS), default="highway-env",
             help='simulation backend (default highway-env; sumo needs: pip install "highway-lc[sumo]")',
@@ -431,8 +431,6 @@ def build_parser() -> argparse.ArgumentParser:
     common(render, episodes=False)
     backend_option(render)
     render.set_defaults(func=cmd_render)
-
-    from highway_lc.registration import BACKEND_IDS
 
     train = sub.add_parser("train", help="train Safe PPO (paper hyperparameters); resumable, with evaluation, checkpoints, plots")
     train.add_argument("--config", help="training YAML (like configs/ppo_paper.yaml; env overrides under env:)")

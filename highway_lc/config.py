@@ -119,11 +119,14 @@ HIGHWAY_ENV_KEYS: dict[str, Key] = {
 ALL_KEYS: dict[str, Key] = {**SCENARIO_KEYS, **HIGHWAY_ENV_KEYS}
 
 
-def default_config() -> dict:
-    """The default configuration, as a fresh dict."""
+def default_config(extra_keys: dict[str, Key] | None = None) -> dict:
+    """The default configuration, as a fresh dict.
+
+    :param extra_keys: keys a subclass adds to the schema (their defaults are included)
+    """
     import copy
 
-    return {name: copy.deepcopy(key.default) for name, key in ALL_KEYS.items()}
+    return {name: copy.deepcopy(key.default) for name, key in {**ALL_KEYS, **(extra_keys or {})}.items()}
 
 
 def _check_value(name: str, key: Key, value: Any) -> None:

@@ -46,8 +46,8 @@ class ExitLaneChangeEnv(AbstractEnv):
 
     @classmethod
     def default_config(cls) -> dict:
-        """Every key with its default; see :mod:`highway_lc.config` for units and ranges."""
-        return config_schema.default_config()
+        """Every key with its default (and those of :attr:`EXTRA_CONFIG_KEYS`); see :mod:`highway_lc.config` for units and ranges."""
+        return config_schema.default_config(cls.EXTRA_CONFIG_KEYS)
 
     def configure(self, config: dict | None) -> None:
         """Merge ``config`` into the current configuration, after validating the result.

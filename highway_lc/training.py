@@ -186,8 +186,7 @@ def validate_env_overrides(env: Any, backend: str = "highway-env") -> dict:
     if backend == "sumo":
         from highway_lc.sumo.env import SUMO_KEYS as extra_keys  # the schema only: no SUMO import
     try:
-        defaults = {**env_schema.default_config(), **{name: key.default for name, key in extra_keys.items()}}
-        env_schema.validate_config({**defaults, **env}, extra_keys)
+        env_schema.validate_config({**env_schema.default_config(extra_keys), **env}, extra_keys)
     except ValueError as error:
         raise TrainConfigError(f"env: {error}") from None
     return dict(env)

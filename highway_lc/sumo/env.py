@@ -161,13 +161,6 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
         self._next_id = 0
         super().__init__(config, render_mode)
 
-    @classmethod
-    def default_config(cls) -> dict:
-        """The scenario's keys and the SUMO-only ones (:data:`SUMO_KEYS`)."""
-        config = super().default_config()
-        config.update({name: key.default for name, key in SUMO_KEYS.items()})
-        return config
-
     # --- scene
     def _make_road(self) -> Road:
         # The mirror runs no highway-env dynamics, so the stock road serves (its queries are by position).
