@@ -66,13 +66,12 @@ def _check_single() -> None:
 
 def _libsumo():
     """libsumo and its constants, or the clear message naming the extra."""
-    try:
-        import libsumo
-        from libsumo import constants
-    except ImportError as error:
-        from highway_lc.sumo import MISSING_SUMO_MESSAGE
+    from highway_lc.sumo import require_sumo
 
-        raise ImportError(MISSING_SUMO_MESSAGE) from error
+    require_sumo()
+    import libsumo
+    from libsumo import constants
+
     return libsumo, constants
 
 
