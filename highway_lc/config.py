@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable
 
 Number = (int, float)
@@ -210,18 +211,33 @@ def validate_config(config: dict, extra_keys: dict[str, Key] | None = None) -> N
     _cross_checks(config)
 
 
+#: The YAML configs shipped inside the package (the docs' ``configs/NAME.yaml``).
+CONFIGS_DIR = Path(__file__).resolve().parent / "configs"
+
+
+def resolve_config_path(path) -> Path:
+    """``path``, or the shipped ``CONFIGS_DIR / NAME.yaml`` when ``path`` is ``configs/NAME.yaml`` and
+    no such file exists: the docs' ``--config configs/ppo_paper.yaml`` works from any directory, also
+    from an installed wheel (a local file of that name still takes precedence).
+
+    :param path: a config file path as the user gave it
+    """
+    file = Path(path)
+    if not file.is_file() and file.parent == Path("configs") and (CONFIGS_DIR / file.name).is_file():
+        return CONFIGS_DIR / file.name
+    return file
+
+
 def read_yaml_mapping(path, what: str = "config") -> dict:
     """The mapping held by a YAML file (an empty file is an empty mapping).
 
-    :param path: the file
+    :param path: the file (``configs/NAME.yaml``: see :func:`resolve_config_path`)
     :param what: what the file holds, for the messages (e.g. ``"training config"``)
     :raises ValueError: missing file, invalid YAML, not a mapping
     """
-    from pathlib import Path
-
     import yaml
 
-    file = Path(path)
+    file = resolve_config_path(path)
     if not file.is_file():
         raise ValueError(f"{what} file not found: {path}")
     try:

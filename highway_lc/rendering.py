@@ -3,7 +3,10 @@
 Frames come from highway-env's own viewer, drawn off-screen (``render_mode="rgb_array"``,
 ``offscreen_rendering=True``). highway-env 1.12 silently disables its viewer when
 ``SDL_VIDEODRIVER=dummy`` (every frame black); off-screen drawing needs no video driver, so we re-enable
-the viewer in that case rather than ask users to unset the variable.
+the viewer in that case rather than ask users to unset the variable. On a machine without a display
+(no ``DISPLAY`` / ``WAYLAND_DISPLAY``) and without a user choice of ``SDL_VIDEODRIVER``, SDL's own
+``offscreen`` driver is selected before pygame's display starts: SDL would otherwise probe X11 and
+Wayland and print ``error: XDG_RUNTIME_DIR is invalid or not set`` in a successful run.
 
 Frames at the simulation rate (10 Hz, not only at the 2 Hz decisions): the env calls
 ``_automatic_rendering`` after every intermediate simulation sub-step, which hands over to the object
@@ -52,6 +55,16 @@ def short_action(action: int) -> str:
     return f"{action} {LATERAL_NAMES[lateral]}/{SHORT_LONGITUDINAL[longitudinal]}"
 
 
+def use_offscreen_sdl_when_headless() -> None:
+    """Select SDL's ``offscreen`` video driver if there is no display and the user chose no driver.
+
+    Must run before pygame's display is initialised (SDL reads the variable then). Frames are drawn
+    off-screen whichever driver runs; this only avoids SDL probing (and complaining about) X11/Wayland.
+    """
+    if "SDL_VIDEODRIVER" not in os.environ and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+        os.environ["SDL_VIDEODRIVER"] = "offscreen"
+
+
 class EpisodeRecorder:
     """Captures annotated frames of an env at every simulation step.
 
@@ -59,6 +72,7 @@ class EpisodeRecorder:
     """
 
     def __init__(self, env) -> None:
+        use_offscreen_sdl_when_headless()
         import pygame
 
         self.env = env

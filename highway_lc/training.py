@@ -62,7 +62,7 @@ REWARD_COMPONENTS = ("comfort", "efficiency", "safety")
 
 STATE_FILE = "checkpoint.json"
 CHECKPOINT_DIR = "checkpoints"
-PAPER_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "ppo_paper.yaml"
+PAPER_CONFIG = env_schema.CONFIGS_DIR / "ppo_paper.yaml"
 
 
 class TrainConfigError(ValueError):

@@ -94,3 +94,26 @@ def test_gif_round_trip(tmp_path, recorded):
 def test_short_action_names():
     assert short_action(3) == "3 change/follow C1"
     assert short_action(4) == "4 abort/follow C0"
+
+
+def test_headless_render_prints_no_sdl_error_and_draws():
+    """On a machine without a display, SDL must not probe X11/Wayland (it prints ``error:
+    XDG_RUNTIME_DIR is invalid...``): a fresh process with none of SDL's or the desktop's variables."""
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "from highway_lc.baselines import GapBaseline\n"
+        "from highway_lc.rendering import record_episode\n"
+        f"config = {QUICK!r}\n"
+        "frames, _ = record_episode(GapBaseline(10.0, config), config, seed=0, max_seconds=0.5, hold_seconds=0.0)\n"
+        "print(len(frames), float(frames[-1].mean()))\n"
+    )
+    scrubbed = ("SDL_VIDEODRIVER", "SDL_AUDIODRIVER", "DISPLAY", "WAYLAND_DISPLAY", "XDG_RUNTIME_DIR")
+    env = {k: v for k, v in os.environ.items() if k not in scrubbed}
+    result = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert "error" not in (result.stdout + result.stderr).lower(), result.stderr
+    count, mean = result.stdout.split()
+    assert int(count) > 1 and float(mean) > 10.0  # real frames, not the black ones of a disabled viewer

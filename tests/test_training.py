@@ -67,12 +67,24 @@ def write_config(tmp_path: Path, data: dict, name: str = "train.yaml") -> Path:
 
 # ------------------------------------------------------------------------------------------ config
 def test_paper_yaml_is_the_default_config():
-    cfg = config_from_dict(load_config_file(ROOT / "configs" / "ppo_paper.yaml"))
+    cfg = config_from_dict(load_config_file(ROOT / "highway_lc" / "configs" / "ppo_paper.yaml"))
     assert cfg == training.validate_train_config(TrainConfig())
     # Table I
     assert (cfg.n_steps, cfg.batch_size, cfg.n_epochs, cfg.learning_rate) == (512, 64, 10, 1e-4)
     assert (cfg.gamma, cfg.gae_lambda, cfg.clip_range, cfg.lr_schedule) == (0.99, 0.95, 0.2, "linear")
     assert cfg.shield and cfg.shield_penalty == -1.0
+
+
+def test_docs_config_paths_name_the_shipped_configs_from_any_directory(tmp_path, monkeypatch):
+    """``--config configs/ppo_paper.yaml`` (the README's) works outside the repo, as from a wheel;
+    a local file of that name wins, and other missing paths stay an error."""
+    monkeypatch.chdir(tmp_path)
+    assert load_config_file("configs/ppo_paper.yaml") == load_config_file(training.PAPER_CONFIG)
+    (tmp_path / "configs").mkdir()
+    (tmp_path / "configs" / "ppo_paper.yaml").write_text("seed: 7\n")
+    assert load_config_file("configs/ppo_paper.yaml") == {"seed": 7}
+    with pytest.raises(TrainConfigError, match="not found: configs/nope.yaml"):
+        load_config_file("configs/nope.yaml")
 
 
 @pytest.mark.parametrize(
