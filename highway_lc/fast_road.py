@@ -1,4 +1,4 @@
-"""A fast drop-in replacement of highway-env's ``Road``, with bit-identical results.
+"""A fast drop-in replacement of highway-env's ``Road``, with the same results up to rounding.
 
 highway-env's stock :class:`~highway_env.road.road.Road` spends nearly all of a dense simulation in
 O(N^2) Python: ``neighbour_vehicles`` projects every vehicle on every searched lane for every query,
@@ -21,10 +21,23 @@ order, but
   the vehicle's class inherits unchanged from highway-env are replaced, so subclass overrides (such as
   ``TrafficVehicle.change_lane_policy``) still run.
 
-Every replaced formula performs the same IEEE-754 operations in the same order as the stock one (the
-identities used, e.g. ``np.dot(a, b) == a[0] * b[0] + a[1] * b[1]`` for 2-vectors or
-``np.power(x, 2) == x * x``, are checked in ``tests/test_fast_road.py``), so trajectories are
-bit-identical to the stock road's.
+Every replaced formula performs the same IEEE-754 operations in the same order as the stock one
+when NumPy evaluates ``np.dot(a, b)`` of 2-vectors as ``a[0] * b[0] + a[1] * b[1]`` and its scalar
+``sin``, ``tan``, ``arctan``, ``arctan2``, ``power`` ... as the C library does. What that buys, on
+every CPU NumPy supports:
+
+- FastRoad's own arithmetic is the same everywhere (Python floats and ``math``: one rounding per
+  operation, never a fused multiply-add);
+- against a stock road whose NumPy computes that way (no FMA, no SIMD maths), trajectories are
+  bit-identical;
+- where NumPy rounds differently (BLAS dot products with fused multiply-add on x86-64 with FMA3 and
+  ARM64, NumPy's SIMD ``tan`` / ``arctan`` / ``power`` on AVX-512), states differ in the last bits
+  (below 1e-13 after 300 steps) and all discrete events (vehicles, lanes, lane changes, crashes,
+  episode ends) are the same on the tested seeds. A decision exactly at a threshold could in principle
+  go the other way; none has been observed.
+
+``tests/test_fast_road.py`` checks exactly that, with stock references computing in both float
+behaviours (``tests/float_reference.py``), and mutation tests show the checks catch a wrong fast road.
 
 Assumptions (the stock simulation loop satisfies them): positions do not change while
 :meth:`FastRoad.act` runs; lanes are not mutated after they are added to the network.
@@ -241,7 +254,7 @@ class FastRoad(Road):
         return entry[1]
 
     def local_coordinates(self, lane: AbstractLane, position: np.ndarray) -> tuple[float, float]:
-        """``lane.local_coordinates(position)``, bit-identical, faster for straight, sine and circular lanes.
+        """``lane.local_coordinates(position)`` (same operations), faster for straight, sine and circular lanes.
 
         :param lane: a lane of this road's network
         :param position: a world position
@@ -249,7 +262,7 @@ class FastRoad(Road):
         return _local(self._geometry(lane), lane, position)
 
     def closest_lane_index(self, position: np.ndarray, heading: float | None = None) -> LaneIndex:
-        """``network.get_closest_lane_index(position, heading)``, bit-identical (first minimum).
+        """``network.get_closest_lane_index(position, heading)`` (same operations, first minimum).
 
         :param position: a world position [m]
         :param heading: a heading [rad], or None
@@ -401,7 +414,7 @@ class FastRoad(Road):
         items, xs, ys, landmark = snap["items"], snap["xs"], snap["ys"], snap["landmark"]
         geom = self._geometry(lane)
         if geom[0] == _STRAIGHT and len(items):
-            # Vectorised: elementwise products and sums are the same IEEE operations as np.dot.
+            # Vectorised: elementwise products and sums, as np.dot computes without fused multiply-add.
             dx = xs - geom[1]
             dy = ys - geom[2]
             s = dx * geom[3] + dy * geom[4]
@@ -650,7 +663,7 @@ def _road_local(road: Road, lane: AbstractLane, position: np.ndarray) -> tuple[f
 
 
 class _FastVehicleMixin:
-    """Scalar versions of highway-env's vehicle methods (each bit-identical to the stock one)."""
+    """Scalar versions of highway-env's vehicle methods (each the stock one's operations, in order)."""
 
     _is_fast_vehicle = True
 
@@ -781,7 +794,7 @@ class _FastVehicleMixin:
             ex, ey = _velocity(ego_vehicle)
             fx, fy = _velocity(front_vehicle)
             cx, cy = _direction(ego_vehicle)
-            dv = (ex - fx) * cx + (ey - fy) * cy  # == np.dot of the 2-vectors
+            dv = (ex - fx) * cx + (ey - fy) * cy  # np.dot of the 2-vectors, without fused multiply-add
         else:
             dv = ego_vehicle.speed - front_vehicle.speed
         return d0 + ego_vehicle.speed * tau + ego_vehicle.speed * dv / (2 * math.sqrt(ab))
@@ -844,7 +857,7 @@ def _new_instance(cls: type) -> Any:
 
 
 def accelerate(env: Any) -> Any:
-    """Make a highway-env environment simulate on a :class:`FastRoad` (same results, faster).
+    """Make a highway-env environment simulate on a :class:`FastRoad` (same results up to rounding, faster).
 
     Only this environment instance is changed: its ``_reset`` is wrapped so that after every reset
     ``env.unwrapped.road`` is converted in place to a FastRoad (same network, vehicles, objects,

@@ -1,0 +1,49 @@
+#!/usr/bin/env bash
+# Build the wheel, install it into a fresh venv outside the repo and run the CLI from an empty
+# directory, as a user of the package would: the shipped model and configs must be inside the wheel,
+# and neither the build nor a clean run may print a deprecation warning or an "error:" line.
+# Usage: bash scripts/check_wheel.sh   (needs python3 with venv; about 2 minutes)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PYTHON=${PYTHON:-python3}
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+log="$work/log"
+
+fail() { echo "check_wheel: $*" >&2; exit 1; }
+clean() {  # fail if a log holds a warning or error line (the user would read it in a good run)
+  if grep -Ein "deprecat|warning|error" "$1"; then fail "$2 printed the lines above"; fi
+}
+
+"$PYTHON" -m venv "$work/venv"
+venv="$work/venv/bin"
+"$venv/python" -m pip install --quiet "torch==2.13.0"  # the local CPU wheel (see scripts/setup.sh)
+"$venv/python" -m pip wheel --no-deps --verbose --wheel-dir "$work/dist" . > "$log" 2>&1 || { cat "$log"; fail "wheel build failed"; }
+grep -i "SetuptoolsDeprecationWarning" "$log" && fail "the wheel build warns (above)"
+wheel=$(ls "$work"/dist/highway_lc-*.whl)
+"$venv/python" - "$wheel" <<'PY'
+import sys, zipfile
+names = set(zipfile.ZipFile(sys.argv[1]).namelist())
+need = ["highway_lc/py.typed", "highway_lc/models/safe_ppo.zip", "highway_lc/configs/ppo_paper.yaml", "highway_lc/configs/dense.yaml"]
+missing = [n for n in need if n not in names]
+if missing or not any(n.endswith("licenses/LICENSE") for n in names):
+    sys.exit(f"check_wheel: the wheel lacks {missing or 'LICENSE'}")
+PY
+"$venv/python" -m pip install --quiet "$wheel"
+
+mkdir "$work/user" && cd "$work/user"
+# A headless user: none of SDL's or the desktop's variables (CI's own SDL_AUDIODRIVER included).
+run() { env -u SDL_VIDEODRIVER -u SDL_AUDIODRIVER -u DISPLAY -u WAYLAND_DISPLAY -u XDG_RUNTIME_DIR "$venv/highway-lc" "$@"; }
+run evaluate --policy pretrained --shield --episodes 2 --json out.json > table.txt 2> stderr.txt || { cat stderr.txt; fail "evaluate failed"; }
+clean stderr.txt "highway-lc evaluate"
+run render --policy pretrained --shield --config configs/dense.yaml --out episode.gif --max-seconds 3 > render.json 2> stderr.txt \
+  || { cat stderr.txt; fail "render failed"; }
+clean stderr.txt "highway-lc render"
+"$venv/python" - <<'PY'
+import json
+import imageio.v3 as iio
+evaluation, render = json.load(open("out.json")), json.load(open("render.json"))
+frames = iio.imread("episode.gif")
+assert len(frames) == render["frames"] > 1 and frames.mean() > 10, "the GIF is empty or black"
+print(f"check_wheel: ok (evaluate: success rate {evaluation['success_rate']:.2f}; render: {render['frames']} frames)")
+PY
