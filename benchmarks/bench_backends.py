@@ -21,7 +21,7 @@ import gymnasium as gym
 from bench_simulation import Totals, _run, markdown_table, report  # the FastRoad benchmark's timing loop and table
 
 import highway_lc  # noqa: F401  (registers the envs)
-from highway_lc.registration import BACKEND_IDS
+from highway_lc.envs.registration import BACKEND_IDS
 
 
 @dataclass

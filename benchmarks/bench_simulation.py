@@ -1,7 +1,7 @@
 """Simulation speed of the stock highway-env Road vs FastRoad, measured side by side on the same seeds.
 
 Prints a Markdown table of simulation steps/s and policy steps/s, and the speedups, for our exit
-scenario at three traffic densities and for highway-v0 (through ``highway_lc.fast_road.accelerate``)::
+scenario at three traffic densities and for highway-v0 (through ``highway_lc.backends.fast_road.accelerate``)::
 
     python benchmarks/bench_simulation.py                 # about 3-5 minutes on 2 cores
     python benchmarks/bench_simulation.py --steps 10 --seeds 1 --json bench.json
@@ -23,7 +23,7 @@ import highway_env  # noqa: F401  (registers highway-env's envs)
 import numpy as np
 
 import highway_lc  # noqa: F401  (registers our env)
-from highway_lc.fast_road import accelerate
+from highway_lc.backends.fast_road import accelerate
 
 
 @dataclass

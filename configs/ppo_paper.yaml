@@ -2,7 +2,7 @@
 # Usage: highway-lc train --config configs/ppo_paper.yaml --out runs/safe_ppo
 # Every key can be overridden on the command line: --set KEY=VALUE (env keys: --set env.KEY=VALUE),
 # and --timesteps / --seed / --n-envs / --no-shield. These values are also the built-in defaults
-# (highway_lc.training.TrainConfig; a test keeps the two in sync).
+# (highway_lc.experiments.training.TrainConfig; a test keeps the two in sync).
 
 # --- run
 total_timesteps: 500000     # not given in the paper (our choice)

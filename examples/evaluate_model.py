@@ -3,7 +3,7 @@
     python examples/evaluate_model.py safe_ppo.zip --episodes 50
 
 Seeds from 20,000,000 on are reserved for final evaluations: no training or training-time evaluation
-uses them (see highway_lc.training). ``highway-lc evaluate`` does the same with confidence intervals.
+uses them (see highway_lc.experiments.training). ``highway-lc evaluate`` does the same with confidence intervals.
 """
 
 import argparse

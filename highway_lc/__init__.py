@@ -6,16 +6,18 @@
 
 from __future__ import annotations
 
-from highway_lc.baselines import ChangePolicy, GapBaseline, KeepPolicy, TTCBaseline, make_policy
-from highway_lc.env import ExitLaneChangeEnv
-from highway_lc.fast_road import FastRoad, accelerate
-from highway_lc.registration import ENV_IDS, register_envs
-from highway_lc.evaluation import evaluate_policy
-from highway_lc.shield import SafetyShield, TrajectoryPredictor
+from highway_lc import _moved
+from highway_lc.policies.baselines import ChangePolicy, GapBaseline, KeepPolicy, TTCBaseline, make_policy
+from highway_lc.envs.env import ExitLaneChangeEnv
+from highway_lc.backends.fast_road import FastRoad, accelerate
+from highway_lc.envs.registration import ENV_IDS, register_envs
+from highway_lc.experiments.evaluation import evaluate_policy
+from highway_lc.policies.shield import SafetyShield, TrajectoryPredictor
 
 __version__ = "0.1.0"
 
 register_envs()
+_moved.install()
 
 __all__ = [
     "ChangePolicy",

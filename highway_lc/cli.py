@@ -11,7 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-from highway_lc.training import FINAL_EVAL_SEED
+from highway_lc.experiments.training import FINAL_EVAL_SEED
 
 
 class CliError(Exception):
@@ -42,7 +42,7 @@ def make_env(config: dict, render_mode: str | None = None, backend: str = "highw
     import gymnasium as gym
 
     import highway_lc  # noqa: F401  (registers the ids)
-    from highway_lc.registration import env_id_for
+    from highway_lc.envs.registration import env_id_for
 
     try:
         return gym.make(env_id_for(backend), config=config, render_mode=render_mode)
@@ -75,7 +75,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-# --- evaluation, comparison, sweeps and rendering (highway_lc.evaluation, highway_lc.rendering)
+# --- evaluation, comparison, sweeps and rendering (highway_lc.experiments.evaluation, highway_lc.experiments.rendering)
 def check_output_file(path: str, what: str = "output file") -> Path:
     """Make sure ``path`` can be written, before any long run: creates missing parent directories.
 
@@ -127,7 +127,7 @@ def _jobs(value: int) -> int:
 
 
 def _resolve(spec: str, threshold: float | None, env_config: dict):
-    from highway_lc.evaluation import EvaluationError, resolve_policy
+    from highway_lc.experiments.evaluation import EvaluationError, resolve_policy
 
     try:
         return resolve_policy(spec, threshold, env_config)
@@ -150,7 +150,7 @@ def _write_json(file: Path | None, data: dict) -> None:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Evaluate one policy on seeded episodes; print a table, optionally write JSON."""
-    from highway_lc.evaluation import evaluate_policy, format_summary, policy_label
+    from highway_lc.experiments.evaluation import evaluate_policy, format_summary, policy_label
 
     episodes = _episodes(args.episodes)
     json_file = check_output_file(args.json, "--json file") if args.json else None
@@ -187,7 +187,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         results, config, episodes, seed, backend = _saved_evaluations(args.from_json)
     else:
         results, config, episodes, seed, backend = _run_comparison(args)
-    from highway_lc.evaluation import table_markdown, write_table_csv
+    from highway_lc.experiments.evaluation import table_markdown, write_table_csv
 
     markdown = table_markdown(results)
     (out / "table2.md").write_text(
@@ -201,7 +201,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _run_comparison(args: argparse.Namespace) -> tuple[dict, dict, int, int, str]:
-    from highway_lc.evaluation import evaluate_policy, policy_label
+    from highway_lc.experiments.evaluation import evaluate_policy, policy_label
 
     if not args.policies:
         raise CliError("give --policies ENTRY ... (or --from-json FILE ...)")
@@ -230,7 +230,7 @@ _SAME_EPISODES = ("config", "seed", "episodes", "backend")
 
 def _saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int, str]:
     """``{label: metrics}`` from ``evaluate --json`` files, which must cover the same episodes."""
-    from highway_lc.evaluation import EvaluationError, read_evaluation_json
+    from highway_lc.experiments.evaluation import EvaluationError, read_evaluation_json
 
     results, first = {}, None
     for name in files:
@@ -256,8 +256,8 @@ def _saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int, str]:
 
 def cmd_sim_to_sim(args: argparse.Namespace) -> int:
     """The cross-simulator table: policies evaluated on both backends, paired by seed."""
-    from highway_lc.crosssim import check_same_scenario, merge_results, sim_to_sim_markdown, sim_to_sim_rows
-    from highway_lc.sumo.env import SUMO_KEYS
+    from highway_lc.experiments.crosssim import check_same_scenario, merge_results, sim_to_sim_markdown, sim_to_sim_rows
+    from highway_lc.backends.sumo.env import SUMO_KEYS
 
     out = check_output_dir(args.out) if args.out else None
     try:
@@ -279,7 +279,7 @@ def cmd_sim_to_sim(args: argparse.Namespace) -> int:
 
 def cmd_sweep_baseline(args: argparse.Namespace) -> int:
     """Evaluate a rule-based baseline at several thresholds and report the best."""
-    from highway_lc.evaluation import sweep_baseline
+    from highway_lc.experiments.evaluation import sweep_baseline
 
     episodes = _episodes(args.episodes)
     json_file = check_output_file(args.json, "--json file") if args.json else None
@@ -300,7 +300,7 @@ def cmd_sweep_baseline(args: argparse.Namespace) -> int:
 
 def cmd_render(args: argparse.Namespace) -> int:
     """Render one episode off-screen to an annotated GIF."""
-    from highway_lc.rendering import record_episode, save_gif
+    from highway_lc.experiments.rendering import record_episode, save_gif
 
     if not args.out.lower().endswith(".gif"):
         raise CliError(f"--out must be a .gif file, got {args.out}")
@@ -321,7 +321,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     Precedence: defaults (``configs/ppo_paper.yaml``) or the resumed run's saved config < ``--config``
     < ``--set KEY=VALUE`` < the named flags.
     """
-    from highway_lc.training import TrainConfigError, load_config_file, parse_override, resolve_run_config, train
+    from highway_lc.experiments.training import TrainConfigError, load_config_file, parse_override, resolve_run_config, train
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -348,7 +348,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from highway_lc.registration import BACKEND_IDS
+    from highway_lc.envs.registration import BACKEND_IDS
 
     parser = argparse.ArgumentParser(
         prog="highway-lc",

@@ -113,7 +113,7 @@ HIGHWAY_ENV_KEYS: dict[str, Key] = {
     "neighbour_vehicles_connected_lanes": _k(True, bool, "-", "search leaders across road segments (highway-env >= 1.12)"),
     "observation": _k({"type": "LaneChangeObservation"}, dict, "-", "fixed: the paper's 21 features"),
     "action": _k({"type": "LaneChangeAction"}, dict, "-", "fixed: the paper's 6 actions"),
-    "other_vehicles_type": _k("highway_lc.traffic.TrafficVehicle", str, "-", "class path of traffic vehicles"),
+    "other_vehicles_type": _k("highway_lc.road.traffic.TrafficVehicle", str, "-", "class path of traffic vehicles"),
 }
 
 ALL_KEYS: dict[str, Key] = {**SCENARIO_KEYS, **HIGHWAY_ENV_KEYS}

@@ -18,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 import highway_lc  # noqa: F401  (registers the ids)
-from highway_lc.registration import env_id_for
+from highway_lc.envs.registration import env_id_for
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--seeds", type=int, default=4, help="episodes per backend (seeds SEED..SEED+N-1)")

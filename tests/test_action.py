@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from highway_lc.action import describe_action, split_action
+from highway_lc.envs.action import describe_action, split_action
 
 
 @pytest.mark.parametrize("action, expected", [(0, (0, 0)), (1, (0, 1)), (2, (1, 0)), (3, (1, 1)), (4, (2, 0)), (5, (2, 1))])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from highway_lc.baselines import (
+from highway_lc.policies.baselines import (
     ChangePolicy,
     GapBaseline,
     KeepPolicy,
@@ -14,7 +14,7 @@ from highway_lc.baselines import (
     observation_scales,
     time_to_collision,
 )
-from highway_lc.observation import OBSERVATION_SIZE
+from highway_lc.envs.observation import OBSERVATION_SIZE
 from conftest import make_empty_env
 
 SCALES = observation_scales()

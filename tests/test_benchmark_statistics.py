@@ -6,7 +6,7 @@ README's numbers for these policies come from ``highway-lc evaluate`` with the s
 
 import pytest
 
-from highway_lc.evaluation import evaluate_policy
+from highway_lc.experiments.evaluation import evaluate_policy
 
 EPISODES, SEED = 100, 30_000_000
 

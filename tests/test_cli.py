@@ -69,7 +69,7 @@ def test_bad_input_is_one_line(argv, message, tmp_path, monkeypatch, capsys):
 
 
 def test_pretrained_missing(monkeypatch, capsys, tmp_path):
-    import highway_lc.evaluation as evaluation
+    import highway_lc.experiments.evaluation as evaluation
 
     monkeypatch.setattr(evaluation, "PRETRAINED_MODEL", tmp_path / "safe_ppo.zip")
     assert main(["evaluate", "--policy", "pretrained", "--episodes", "1"]) == 2
@@ -89,7 +89,7 @@ def test_incompatible_and_corrupt_models(tmp_path, capsys):
 
 
 def test_unwritable_outputs_fail_before_running(tmp_path, capsys, monkeypatch):
-    import highway_lc.evaluation as evaluation
+    import highway_lc.experiments.evaluation as evaluation
 
     def must_not_run(*args, **kwargs):
         raise AssertionError("episodes ran before the output path was checked")

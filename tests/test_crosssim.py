@@ -9,9 +9,9 @@ import random
 
 import pytest
 
-from highway_lc import crosssim
+from highway_lc.experiments import crosssim
 from highway_lc.cli import main
-from highway_lc.crosssim import (
+from highway_lc.experiments.crosssim import (
     PairedOutcomes,
     check_same_scenario,
     merge_results,
@@ -19,7 +19,7 @@ from highway_lc.crosssim import (
     read_results,
     sim_to_sim_rows,
 )
-from highway_lc.evaluation import wilson_interval
+from highway_lc.experiments.evaluation import wilson_interval
 
 
 def test_module_docstring_example():

@@ -24,7 +24,7 @@ def test_check_env_passes():
 def test_registration_is_idempotent_and_exports_the_class():
     highway_lc.register_envs()
     highway_lc.register_envs()
-    assert gym.spec("exit-lane-change-v0").entry_point == "highway_lc.env:ExitLaneChangeEnv"
+    assert gym.spec("exit-lane-change-v0").entry_point == "highway_lc.envs.env:ExitLaneChangeEnv"
     assert isinstance(gym.make(ENV_ID).unwrapped, ExitLaneChangeEnv)
 
 

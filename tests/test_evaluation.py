@@ -9,8 +9,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from highway_lc.baselines import GapBaseline, KeepPolicy
-from highway_lc.evaluation import (
+from highway_lc.policies.baselines import GapBaseline, KeepPolicy
+from highway_lc.experiments.evaluation import (
     EvaluationError,
     best_threshold,
     evaluate_policy,
@@ -112,7 +112,7 @@ def test_resolve_policy_errors(tmp_path):
 
 
 def test_pretrained_missing_is_a_clear_error(monkeypatch, tmp_path):
-    import highway_lc.evaluation as evaluation
+    import highway_lc.experiments.evaluation as evaluation
 
     monkeypatch.setattr(evaluation, "PRETRAINED_MODEL", tmp_path / "safe_ppo.zip")
     with pytest.raises(EvaluationError, match="no pretrained model"):

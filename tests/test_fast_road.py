@@ -20,7 +20,7 @@ from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.objects import Landmark, Obstacle
 
 import highway_lc  # noqa: F401  (registers our env)
-from highway_lc.fast_road import FastRoad, _power, accelerate, fast_vehicle_class
+from highway_lc.backends.fast_road import FastRoad, _power, accelerate, fast_vehicle_class
 
 # --------------------------------------------------------------------------- numeric identities
 

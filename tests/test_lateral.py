@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from highway_lc.lateral import QuinticProfile, plan_lateral
+from highway_lc.vehicle.lateral import QuinticProfile, plan_lateral
 
 
 @pytest.mark.parametrize("y0, v0, a0, y1, T", [(0, 0, 0, 3.75, 4.0), (1.5, 1.2, -0.4, 0.0, 3.0), (2.0, -0.8, 0.9, 3.75, 2.5)])

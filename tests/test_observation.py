@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from highway_lc.observation import FEATURE_NAMES, OBSERVATION_SIZE
+from highway_lc.envs.observation import FEATURE_NAMES, OBSERVATION_SIZE
 
 from conftest import make_empty_env
 

@@ -3,7 +3,7 @@
 import gymnasium as gym
 import numpy as np
 
-from highway_lc.evaluation import PRETRAINED_MODEL, evaluate_policy, resolve_policy
+from highway_lc.experiments.evaluation import PRETRAINED_MODEL, evaluate_policy, resolve_policy
 
 
 def test_shipped_model_loads_and_acts():

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from conftest import EMPTY_ROAD
 
-from highway_lc.baselines import GapBaseline
-from highway_lc.evaluation import make_eval_env
-from highway_lc.rendering import (
+from highway_lc.policies.baselines import GapBaseline
+from highway_lc.experiments.evaluation import make_eval_env
+from highway_lc.experiments.rendering import (
     ALERT_COLOUR,
     BANNER_HEIGHT,
     EGO_COLOUR,

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from highway_lc.reward import JerkAccumulator, near_collision_penalty, near_collision_term, reward_components
+from highway_lc.envs.reward import JerkAccumulator, near_collision_penalty, near_collision_term, reward_components
 
 from conftest import make_empty_env
 

@@ -5,7 +5,7 @@ import pytest
 from highway_env.road.lane import CircularLane, SineLane, StraightLane
 
 from highway_lc.config import default_config
-from highway_lc.road import build_network, geometry_from_config
+from highway_lc.road.geometry import build_network, geometry_from_config
 
 
 @pytest.fixture

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from highway_lc import SafetyShield
-from highway_lc.shield import footprint_half_extents
-from highway_lc.vehicle import CHANGING
+from highway_lc.policies.shield import footprint_half_extents
+from highway_lc.vehicle.ego import CHANGING
 
 from conftest import make_empty_env
 

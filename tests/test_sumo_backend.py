@@ -18,8 +18,8 @@ import pytest
 from conftest import EMPTY_ROAD
 
 import highway_lc
-from highway_lc.baselines import GapBaseline, KeepPolicy, TTCBaseline
-from highway_lc.sumo import MISSING_SUMO_MESSAGE
+from highway_lc.policies.baselines import GapBaseline, KeepPolicy, TTCBaseline
+from highway_lc.backends.sumo import MISSING_SUMO_MESSAGE
 
 try:
     import libsumo  # noqa: F401
@@ -74,7 +74,7 @@ def test_registration_does_not_import_sumo():
 
 
 def test_backend_ids():
-    from highway_lc.registration import env_id_for
+    from highway_lc.envs.registration import env_id_for
 
     assert env_id_for("sumo") == SUMO_ID and env_id_for("highway-env") == HIGHWAY_ID
     with pytest.raises(ValueError, match="unknown backend 'carla'"):
@@ -85,8 +85,8 @@ def test_backend_ids():
 @needs_sumo
 def test_network_has_the_configured_geometry(tmp_path):
     from highway_lc.config import default_config
-    from highway_lc.road import geometry_from_config
-    from highway_lc.sumo.network import build_sumo_network
+    from highway_lc.road.geometry import geometry_from_config
+    from highway_lc.backends.sumo.network import build_sumo_network
 
     config = {**default_config(), "lanes_count": 4, "distance_to_exit": 900.0}
     g = geometry_from_config(config)
@@ -302,8 +302,8 @@ def test_bad_sumo_config_names_the_key():
 
 @needs_sumo
 def test_gap_baseline_evaluation_and_render_on_sumo(tmp_path):
-    from highway_lc.evaluation import evaluate_policy
-    from highway_lc.rendering import record_episode
+    from highway_lc.experiments.evaluation import evaluate_policy
+    from highway_lc.experiments.rendering import record_episode
 
     config = {"distance_to_exit": 300.0, "onramp_position": 100.0, "traffic_density": 15.0}
     metrics = evaluate_policy(GapBaseline(10.0, config), config, episodes=1, seed=20_000_000, backend="sumo")

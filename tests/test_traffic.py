@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from highway_lc.traffic import MIN_SPACING, TrafficVehicle, equilibrium_speed
+from highway_lc.road.traffic import MIN_SPACING, TrafficVehicle, equilibrium_speed
 
 ENV_ID = "highway_lc:exit-lane-change-v0"
 

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import yaml
 
-from highway_lc import training
+from highway_lc.experiments import training
 from highway_lc.cli import main
-from highway_lc.training import (
+from highway_lc.experiments.training import (
     EVAL_SEED,
     FINAL_EVAL_SEED,
     LinearAnneal,

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from highway_lc.vehicle import ABORTING, CHANGING, IDLE, FOLLOW_CURRENT, FOLLOW_TARGET
+from highway_lc.vehicle.ego import ABORTING, CHANGING, IDLE, FOLLOW_CURRENT, FOLLOW_TARGET
 
 from conftest import make_empty_env
 

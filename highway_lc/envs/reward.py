@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from highway_lc.vehicle import ABORT, CHANGE, KEEP
+from highway_lc.vehicle.ego import ABORT, CHANGE, KEEP
 
 
 def near_collision_term(ego_x: float, other_x: float) -> float:

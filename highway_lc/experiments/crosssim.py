@@ -1,6 +1,6 @@
 """Cross-simulator comparison: the same policies on the same seeds, on the highway-env and SUMO backends.
 
-Both backends start episode ``seed`` from the same scene (:mod:`highway_lc.sumo.env`), so the two
+Both backends start episode ``seed`` from the same scene (:mod:`highway_lc.backends.sumo.env`), so the two
 evaluations are *paired* by seed: the sim-to-sim gap of a rate is estimated on the seeds both runs
 share, with Newcombe's interval for a difference of paired proportions and the exact McNemar test on
 the seeds whose outcome differs between the backends.
@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from highway_lc.evaluation import read_evaluation_json, wilson_interval
+from highway_lc.experiments.evaluation import read_evaluation_json, wilson_interval
 
 #: Backends of a cross-simulator comparison, in table order.
 BACKENDS = ("highway-env", "sumo")

@@ -1,8 +1,8 @@
 """One libsumo simulation of the scenario: vehicle types, routes, flows, the ego's pose, stepping.
 
-Everything that crosses this module's interface is in **our** frame (:mod:`highway_lc.road`): vehicle
+Everything that crosses this module's interface is in **our** frame (:mod:`highway_lc.road.geometry`): vehicle
 *centres*, x along the road, y to the right, headings in radians with y to the right. SUMO's frame
-differs in three ways, all handled here: its y points left (:mod:`highway_lc.sumo.network` flips it),
+differs in three ways, all handled here: its y points left (:mod:`highway_lc.backends.sumo.network` flips it),
 a vehicle's position is its **front bumper**, and angles are compass degrees (0 north, clockwise).
 
 Scene and ordering. A scene (the traffic and the ego at one instant) is loaded by writing it as a route
@@ -34,9 +34,9 @@ from pathlib import Path
 
 from highway_env.vehicle.kinematics import Vehicle
 
-from highway_lc.road import ExitRampGeometry
-from highway_lc.sumo.network import MAIN_EDGES, VCLASS, build_sumo_network
-from highway_lc.vehicle import IDM_DELTA, IDM_DISTANCE_WANTED, IDM_TIME_WANTED
+from highway_lc.road.geometry import ExitRampGeometry
+from highway_lc.backends.sumo.network import MAIN_EDGES, VCLASS, build_sumo_network
+from highway_lc.vehicle.ego import IDM_DELTA, IDM_DISTANCE_WANTED, IDM_TIME_WANTED
 
 #: Vehicle length and width [m], as highway-env's.
 LENGTH, WIDTH = Vehicle.LENGTH, Vehicle.WIDTH
@@ -66,7 +66,7 @@ def _check_single() -> None:
 
 def _libsumo():
     """libsumo and its constants, or the clear message naming the extra."""
-    from highway_lc.sumo import require_sumo
+    from highway_lc.backends.sumo import require_sumo
 
     require_sumo()
     import libsumo

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from highway_lc.action import LATERAL_NAMES, split_action
+from highway_lc.envs.action import LATERAL_NAMES, split_action
 
 #: Colours (RGB) of the ego and of its neighbours C0..C3.
 EGO_COLOUR = (50, 200, 0)
@@ -176,7 +176,7 @@ def outcome_text(info: dict, terminated: bool) -> str:
 def record_episode(policy: Any, env_config: dict | None = None, seed: int = 0, shield: bool = False, max_seconds: float | None = None, hold_seconds: float = 1.0, backend: str = "highway-env") -> tuple[list[np.ndarray], dict]:
     """Run one episode of ``policy`` and capture its annotated frames at the simulation rate.
 
-    :param policy: anything with SB3's ``predict`` (see :func:`highway_lc.evaluation.resolve_policy`)
+    :param policy: anything with SB3's ``predict`` (see :func:`highway_lc.experiments.evaluation.resolve_policy`)
     :param env_config: config overrides of the scenario
     :param seed: reset seed
     :param shield: wrap the env in the safety shield
@@ -185,7 +185,7 @@ def record_episode(policy: Any, env_config: dict | None = None, seed: int = 0, s
     :param backend: simulation backend, ``highway-env`` or ``sumo`` (SUMO's state drawn on the mirror road)
     :return: the frames and a summary (``steps``, ``time``, ``success``, ``collision``, ``interventions``, ``fps``)
     """
-    from highway_lc.evaluation import act, make_eval_env
+    from highway_lc.experiments.evaluation import act, make_eval_env
 
     config = {**(env_config or {}), "offscreen_rendering": True}
     env = make_eval_env(config, shield=shield, render_mode="rgb_array", backend=backend)

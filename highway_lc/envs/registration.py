@@ -12,8 +12,8 @@ ENV_IDS: dict[str, dict] = {
 }
 #: Entry points of the ids that are not the highway-env backend. The string keeps registration free of
 #: SUMO: the SUMO env (and libsumo) is imported only by ``gym.make``.
-ENTRY_POINTS: dict[str, str] = {"exit-lane-change-sumo-v0": "highway_lc.sumo.env:SumoExitLaneChangeEnv"}
-DEFAULT_ENTRY_POINT = "highway_lc.env:ExitLaneChangeEnv"
+ENTRY_POINTS: dict[str, str] = {"exit-lane-change-sumo-v0": "highway_lc.backends.sumo.env:SumoExitLaneChangeEnv"}
+DEFAULT_ENTRY_POINT = "highway_lc.envs.env:ExitLaneChangeEnv"
 #: Registered id of each simulation backend (``--backend`` of the command line).
 BACKEND_IDS: dict[str, str] = {"highway-env": "highway_lc:exit-lane-change-v0", "sumo": "highway_lc:exit-lane-change-sumo-v0"}
 

@@ -33,12 +33,12 @@ import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
 
 from highway_lc import config as config_schema
-from highway_lc.observation import OBSERVATION_SIZE, LaneChangeObservation
+from highway_lc.envs.observation import OBSERVATION_SIZE, LaneChangeObservation
 
 #: Vehicle length used to turn centre-to-centre distances into bumper-to-bumper gaps [m].
 VEHICLE_LENGTH = float(Vehicle.LENGTH)  # 5 m, every vehicle of the scenario
 
-# Indices of the features the rules use (see :mod:`highway_lc.observation`).
+# Indices of the features the rules use (see :mod:`highway_lc.envs.observation`).
 EGO_SPEED = 1
 C1_DISTANCE, C1_SPEED = 9, 10
 C3_DISTANCE, C3_SPEED = 17, 18

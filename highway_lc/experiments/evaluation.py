@@ -5,7 +5,7 @@ with the same seed meet the same initial traffic (the traffic then reacts to eac
 Models act deterministically (``deterministic=True``).
 
 A *policy* is anything with Stable-Baselines3's ``predict(observation, deterministic=True)``: a
-:mod:`highway_lc.baselines` policy or an SB3 model. :func:`resolve_policy` builds one from a name
+:mod:`highway_lc.policies.baselines` policy or an SB3 model. :func:`resolve_policy` builds one from a name
 (``keep``, ``change``, ``gap``, ``ttc``, ``pretrained``) or a model file.
 
 SB3 model files are pickles: loading one runs code from it, so load only files you trust.
@@ -22,12 +22,12 @@ from typing import Any
 
 import numpy as np
 
-from highway_lc.action import ACTIONS_COUNT
-from highway_lc.baselines import POLICIES, make_policy
-from highway_lc.observation import OBSERVATION_SIZE
+from highway_lc.envs.action import ACTIONS_COUNT
+from highway_lc.policies.baselines import POLICIES, make_policy
+from highway_lc.envs.observation import OBSERVATION_SIZE
 
 #: The model shipped with the package (trained by ``highway-lc train``).
-PRETRAINED_MODEL = Path(__file__).resolve().parent / "models" / "safe_ppo.zip"
+PRETRAINED_MODEL = Path(__file__).resolve().parent.parent / "policies" / "models" / "safe_ppo.zip"
 #: Reward components summed over an episode and averaged over episodes.
 REWARD_COMPONENTS = ("comfort", "efficiency", "safety")
 
@@ -122,11 +122,11 @@ def make_eval_env(env_config: dict | None = None, shield: bool = False, shield_p
     import gymnasium as gym
 
     import highway_lc  # noqa: F401  (registers the ids, also in worker processes)
-    from highway_lc.registration import env_id_for
+    from highway_lc.envs.registration import env_id_for
 
     env = gym.make(env_id_for(backend), config=dict(env_config or {}), render_mode=render_mode)
     if shield:
-        from highway_lc.shield import SafetyShield
+        from highway_lc.policies.shield import SafetyShield
 
         env = SafetyShield(env, penalty=shield_penalty)
     return env

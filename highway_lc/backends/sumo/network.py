@@ -1,7 +1,7 @@
 """The scenario's road as a SUMO network: plain-XML nodes, edges and connections, built by netconvert.
 
-The network is generated from the same :class:`~highway_lc.road.ExitRampGeometry` as highway-env's
-(:mod:`highway_lc.road`), in SUMO's coordinates: x the same, y flipped (SUMO's y points left, ours to
+The network is generated from the same :class:`~highway_lc.road.geometry.ExitRampGeometry` as highway-env's
+(:mod:`highway_lc.road.geometry`), in SUMO's coordinates: x the same, y flipped (SUMO's y points left, ours to
 the right), so our lane ``i`` is centred at SUMO ``y = -i * lane_width``. SUMO numbers lanes from the
 right: main lane ``i`` is SUMO lane ``lanes_count - 1 - i``, shifted by one on the two edges that carry
 a ramp lane (SUMO lane 0 there).
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from highway_lc.road import (
+from highway_lc.road.geometry import (
     EXIT_CURVE_ANGLE,
     EXIT_CURVE_RADIUS,
     RAMP_APPROACH_LENGTH,
@@ -125,7 +125,7 @@ def netconvert_binary() -> str:
         pass
     found = shutil.which("netconvert")
     if found is None:
-        from highway_lc.sumo import MISSING_SUMO_MESSAGE
+        from highway_lc.backends.sumo import MISSING_SUMO_MESSAGE
 
         raise ImportError(MISSING_SUMO_MESSAGE)
     return found

@@ -49,7 +49,7 @@ import numpy as np
 import yaml
 
 from highway_lc import config as env_schema
-from highway_lc.registration import BACKEND_IDS
+from highway_lc.envs.registration import BACKEND_IDS
 
 #: Training env seeds are below this; periodic evaluation seeds start here.
 EVAL_SEED = 10_000_000
@@ -62,7 +62,7 @@ REWARD_COMPONENTS = ("comfort", "efficiency", "safety")
 
 STATE_FILE = "checkpoint.json"
 CHECKPOINT_DIR = "checkpoints"
-PAPER_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "ppo_paper.yaml"
+PAPER_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "ppo_paper.yaml"
 
 
 class TrainConfigError(ValueError):
@@ -184,7 +184,7 @@ def validate_env_overrides(env: Any, backend: str = "highway-env") -> dict:
         raise TrainConfigError(f"training config key 'env' must be a mapping of env config keys, got {env!r}")
     extra_keys = {}
     if backend == "sumo":
-        from highway_lc.sumo.env import SUMO_KEYS as extra_keys  # the schema only: no SUMO import
+        from highway_lc.backends.sumo.env import SUMO_KEYS as extra_keys  # the schema only: no SUMO import
     try:
         env_schema.validate_config({**env_schema.default_config(extra_keys), **env}, extra_keys)
     except ValueError as error:
@@ -337,7 +337,7 @@ def make_env(env_config: dict | None = None, shield: bool = True, shield_penalty
     from stable_baselines3.common.monitor import Monitor
 
     import highway_lc  # noqa: F401  (registers the ids in worker processes)
-    from highway_lc.shield import SafetyShield
+    from highway_lc.policies.shield import SafetyShield
 
     env = gym.make(BACKEND_IDS[backend], config=dict(env_config or {}))
     if shield:
@@ -369,12 +369,12 @@ def make_vec_env(cfg: TrainConfig, segment: int = 0):
 
 # ---------------------------------------------------------------------------------------- evaluation
 def evaluate(policy, cfg: TrainConfig) -> dict:
-    """Periodic evaluation: :func:`highway_lc.evaluation.evaluate_policy` on the fixed evaluation seeds.
+    """Periodic evaluation: :func:`highway_lc.experiments.evaluation.evaluate_policy` on the fixed evaluation seeds.
 
     With the shield when training uses it (the paper's training curves are those of the shielded agent).
     The per-episode rows are left out (the training history keeps only the aggregates).
     """
-    from highway_lc.evaluation import evaluate_policy
+    from highway_lc.experiments.evaluation import evaluate_policy
 
     result = evaluate_policy(policy, cfg.env, cfg.eval_episodes, cfg.eval_seed, cfg.shield, cfg.shield_penalty, backend=cfg.backend)
     result.pop("per_episode", None)

@@ -5,7 +5,7 @@ sublane lane-change model SL2015, Poisson inflows as SUMO flows (``period="exp(r
 upstream end of every main lane and at the on-ramp, 20 % (``exit_fraction``) of them routed to the
 off-ramp. highway-env's road stays as a **mirror** of SUMO's state: every simulation step
 
-1. the ego, the unchanged :class:`~highway_lc.vehicle.LaneChangeVehicle`, decides and moves in Python
+1. the ego, the unchanged :class:`~highway_lc.vehicle.ego.LaneChangeVehicle`, decides and moves in Python
    exactly as in the highway-env backend (modified IDM on the mirrored traffic, quintic lateral plan);
 2. its pose and speed go to SUMO (``moveToXY``, exact lateral position: SUMO's sublane model sees a
    change, an abort or a resume as the continuous motion it is), with SUMO's lane changing and speed
@@ -18,7 +18,7 @@ off-ramp. highway-env's road stays as a **mirror** of SUMO's state: every simula
 
 Observation, reward, ``info``, success, :class:`~highway_lc.SafetyShield`, baselines and the GIF
 renderer therefore run unchanged. The scene at reset is drawn by the highway-env backend's probability
-model (:mod:`highway_lc.traffic`: exponential spacings, equilibrium speeds) with the same random
+model (:mod:`highway_lc.road.traffic`: exponential spacings, equilibrium speeds) with the same random
 stream, then placed into SUMO: with the same seed, both backends start from the same scene.
 ``road.act()`` / ``road.step()`` are never called: the traffic's dynamics are SUMO's.
 
@@ -40,9 +40,9 @@ from highway_env.vehicle.graphics import VehicleGraphics
 from highway_env.vehicle.kinematics import Vehicle
 
 from highway_lc import config as config_schema
-from highway_lc.env import ExitLaneChangeEnv
-from highway_lc.road import RAMP_CONVERGE_LENGTH, ExitRampGeometry, build_network
-from highway_lc.sumo import require_sumo
+from highway_lc.envs.env import ExitLaneChangeEnv
+from highway_lc.road.geometry import RAMP_CONVERGE_LENGTH, ExitRampGeometry, build_network
+from highway_lc.backends.sumo import require_sumo
 
 #: SUMO-only configuration keys (validated with the scenario's schema).
 SUMO_KEYS: dict[str, config_schema.Key] = {
@@ -131,7 +131,7 @@ class MirrorVehicle(Vehicle):
         self._color = value
 
     def update(self, state, locator: LaneLocator) -> None:
-        """Copy a :class:`~highway_lc.sumo.simulation.VehicleState` (our frame)."""
+        """Copy a :class:`~highway_lc.backends.sumo.simulation.VehicleState` (our frame)."""
         self.position = np.array([state.x, state.y])
         self.heading, self.speed = state.heading, state.speed
         self.action = {"steering": 0.0, "acceleration": state.acceleration}
@@ -174,7 +174,7 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
 
     def _simulation(self):
         """The SUMO simulation (a new network only when the geometry or the speed limit changes)."""
-        from highway_lc.sumo.simulation import SumoSimulation
+        from highway_lc.backends.sumo.simulation import SumoSimulation
 
         sim = self.simulation
         if sim is not None and (sim.geometry != self.geometry or sim.speed_limit != float(self.config["speed_limit"])):
@@ -196,7 +196,7 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
         Called at reset and by :meth:`clear_traffic` / :meth:`add_vehicle`; also for a scene edited by hand
         on ``road.vehicles`` (positions, speeds, ``target_speed``).
         """
-        from highway_lc.sumo.simulation import EGO_ID, SceneVehicle
+        from highway_lc.backends.sumo.simulation import EGO_ID, SceneVehicle
 
         ego = self.vehicle
         scene = []
@@ -223,7 +223,7 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
         self.load_scene()
 
     def add_vehicle(self, lane_id: int, x: float, speed: float, target_speed: float | None = None, wants_exit: bool = False):
-        """:meth:`ExitLaneChangeEnv.add_vehicle <highway_lc.env.ExitLaneChangeEnv.add_vehicle>` (same parameters),
+        """:meth:`ExitLaneChangeEnv.add_vehicle <highway_lc.envs.env.ExitLaneChangeEnv.add_vehicle>` (same parameters),
         in SUMO too: the scene is reloaded with the new vehicle; returns its mirror."""
         vehicle = super().add_vehicle(lane_id, x, speed, target_speed, wants_exit)
         vehicle.sumo_id = f"v{self._next_id}"
@@ -243,10 +243,10 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
     def _mirror(self, report, dt: float) -> None:
         """Copy SUMO's traffic into the mirror road and handle collisions.
 
-        :param report: the :class:`~highway_lc.sumo.simulation.StepReport` of the last SUMO step
+        :param report: the :class:`~highway_lc.backends.sumo.simulation.StepReport` of the last SUMO step
         :param dt: its duration [s] (0 for a freshly loaded scene: no look-ahead in the footprint test)
         """
-        from highway_lc.sumo.simulation import EGO_ID
+        from highway_lc.backends.sumo.simulation import EGO_ID
 
         cfg, ego = self.config, self.vehicle
         mirrors = {}

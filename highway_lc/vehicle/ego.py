@@ -1,7 +1,7 @@
 """The ego vehicle: an abort-capable lane-changing vehicle driven by a modified IDM.
 
 **Lateral** (the paper's lateral commands). The vehicle is always executing a lateral *plan*, a
-jerk-bounded quintic to a lane centre (:mod:`highway_lc.lateral`); its mode says which:
+jerk-bounded quintic to a lane centre (:mod:`highway_lc.vehicle.lateral`); its mode says which:
 
 ======================  ==========================  ==============================  ======================
 command \\ mode          idle (centred in a lane)    changing (origin -> target)     aborting (back to origin)
@@ -36,9 +36,9 @@ import numpy as np
 from highway_env.vehicle.controller import ControlledVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
-from highway_lc.lateral import QuinticProfile, plan_lateral
-from highway_lc.neighbours import Surroundings, find_surroundings
-from highway_lc.road import ExitRampGeometry
+from highway_lc.vehicle.lateral import QuinticProfile, plan_lateral
+from highway_lc.vehicle.neighbours import Surroundings, find_surroundings
+from highway_lc.road.geometry import ExitRampGeometry
 
 IDLE, CHANGING, ABORTING = "idle", "changing", "aborting"
 KEEP, CHANGE, ABORT = 0, 1, 2

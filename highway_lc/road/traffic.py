@@ -32,7 +32,7 @@ from highway_env.road.road import LaneIndex, Road
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.objects import Obstacle
 
-from highway_lc.road import ExitRampGeometry
+from highway_lc.road.geometry import ExitRampGeometry
 
 #: Jam spacing, centre to centre, of the initial placement [m] (vehicle length 5 m + 2 m).
 MIN_SPACING = 7.0

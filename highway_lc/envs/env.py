@@ -1,10 +1,10 @@
 """``ExitLaneChangeEnv``: the mandatory lane change to an exit, in dense traffic (Ye et al., IV 2020).
 
 The ego starts ``start_lane_offset`` lanes left of the target lane, ``distance_to_exit`` metres before
-the exit point, in dense IDM/MOBIL traffic (:mod:`highway_lc.traffic`) on a highway with an on-ramp and
-an off-ramp (:mod:`highway_lc.road`). It must complete its change into the target lane before the
-exit point. Actions: :mod:`highway_lc.action`; observation: :mod:`highway_lc.observation`; reward:
-:mod:`highway_lc.reward`; ego vehicle: :mod:`highway_lc.vehicle`.
+the exit point, in dense IDM/MOBIL traffic (:mod:`highway_lc.road.traffic`) on a highway with an on-ramp and
+an off-ramp (:mod:`highway_lc.road.geometry`). It must complete its change into the target lane before the
+exit point. Actions: :mod:`highway_lc.envs.action`; observation: :mod:`highway_lc.envs.observation`; reward:
+:mod:`highway_lc.envs.reward`; ego vehicle: :mod:`highway_lc.vehicle.ego`.
 
 Episode end: *terminated* on a collision of the ego or when it passes the exit point; *truncated* at
 ``duration`` seconds. ``info["is_success"]``: the ego completed its change into the target lane before
@@ -18,12 +18,12 @@ from highway_env.envs.common.abstract import AbstractEnv
 from highway_env.road.road import Road
 
 from highway_lc import config as config_schema
-from highway_lc.action import LaneChangeAction, split_action
-from highway_lc.fast_road import FastRoad
-from highway_lc.observation import LaneChangeObservation
-from highway_lc.reward import JerkAccumulator, reward_components
-from highway_lc.road import ExitRampGeometry, build_network, geometry_from_config
-from highway_lc.traffic import TrafficModel, equilibrium_speed
+from highway_lc.envs.action import LaneChangeAction, split_action
+from highway_lc.backends.fast_road import FastRoad
+from highway_lc.envs.observation import LaneChangeObservation
+from highway_lc.envs.reward import JerkAccumulator, reward_components
+from highway_lc.road.geometry import ExitRampGeometry, build_network, geometry_from_config
+from highway_lc.road.traffic import TrafficModel, equilibrium_speed
 
 #: No traffic is placed closer than this to the ego in its lane at reset [m].
 EGO_CLEARANCE = 15.0

@@ -20,7 +20,7 @@ import numpy as np
 from gymnasium import spaces
 from highway_env.envs.common.action import ActionType
 
-from highway_lc.vehicle import LaneChangeVehicle
+from highway_lc.vehicle.ego import LaneChangeVehicle
 
 ACTIONS_COUNT = 6
 LATERAL_NAMES = ("keep", "change", "abort")

@@ -2,7 +2,7 @@
 
 :class:`SumoExitLaneChangeEnv` (id ``exit-lane-change-sumo-v0``) runs the traffic in SUMO (libsumo) and
 keeps highway-env's road as a mirror of SUMO's state, so the ego, observation, reward, shield,
-baselines and renderer are the highway-env backend's, unchanged. See :mod:`highway_lc.sumo.env`.
+baselines and renderer are the highway-env backend's, unchanged. See :mod:`highway_lc.backends.sumo.env`.
 
 Importing this package does not import SUMO; constructing the env does, and without SUMO it raises
 an ``ImportError`` with :data:`MISSING_SUMO_MESSAGE`.
@@ -26,9 +26,9 @@ def require_sumo() -> None:
 
 
 def __getattr__(name: str):
-    # Lazy: ``import highway_lc.sumo`` stays free of SUMO (and of the env module) until it is used.
+    # Lazy: ``import highway_lc.backends.sumo`` stays free of SUMO (and of the env module) until it is used.
     if name == "SumoExitLaneChangeEnv":
-        from highway_lc.sumo.env import SumoExitLaneChangeEnv
+        from highway_lc.backends.sumo.env import SumoExitLaneChangeEnv
 
         return SumoExitLaneChangeEnv
     raise AttributeError(name)

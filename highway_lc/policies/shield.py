@@ -32,9 +32,9 @@ import gymnasium as gym
 import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
 
-from highway_lc.action import ACTIONS_COUNT, split_action
-from highway_lc.neighbours import PHYSICAL_CORRIDOR
-from highway_lc.vehicle import ABORT, CHANGING, KEEP, idm_acceleration
+from highway_lc.envs.action import ACTIONS_COUNT, split_action
+from highway_lc.vehicle.neighbours import PHYSICAL_CORRIDOR
+from highway_lc.vehicle.ego import ABORT, CHANGING, KEEP, idm_acceleration
 
 #: Vehicle length and width [m] (highway-env's).
 LENGTH, WIDTH = Vehicle.LENGTH, Vehicle.WIDTH

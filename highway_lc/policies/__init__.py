@@ -1,0 +1,30 @@
+"""What drives the ego: the rule-based baselines with the agent's action space
+(:mod:`~highway_lc.policies.baselines`), the safety shield that vets every action
+(:mod:`~highway_lc.policies.shield`), and the shipped Safe PPO model (``models/safe_ppo.zip``)."""
+
+from __future__ import annotations
+
+from highway_lc.policies.baselines import (
+    POLICIES,
+    ChangePolicy,
+    GapBaseline,
+    KeepPolicy,
+    Policy,
+    RuleBaseline,
+    TTCBaseline,
+    make_policy,
+)
+from highway_lc.policies.shield import SafetyShield, TrajectoryPredictor
+
+__all__ = [
+    "POLICIES",
+    "ChangePolicy",
+    "GapBaseline",
+    "KeepPolicy",
+    "Policy",
+    "RuleBaseline",
+    "SafetyShield",
+    "TTCBaseline",
+    "TrajectoryPredictor",
+    "make_policy",
+]

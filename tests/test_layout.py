@@ -1,0 +1,62 @@
+"""The package layout: old flat module paths still import (deprecated), subpackages re-export."""
+
+import importlib
+import subprocess
+import sys
+
+import pytest
+
+
+def test_old_module_paths_are_the_moved_modules_with_a_warning():
+    # A fresh interpreter: in this one an alias may already be in sys.modules (warned once, then cached).
+    code = (
+        "import importlib, warnings\n"
+        "from highway_lc._moved import MOVED_MODULES\n"
+        "for old, new in MOVED_MODULES.items():\n"
+        "    with warnings.catch_warnings(record=True) as caught:\n"
+        "        warnings.simplefilter('always')\n"
+        "        module = importlib.import_module(old)\n"
+        "    assert module is importlib.import_module(new), old\n"
+        "    assert any(issubclass(w.category, DeprecationWarning) and new in str(w.message) for w in caught), old\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_old_class_paths_resolve_to_the_same_classes():
+    from highway_env import utils
+
+    from highway_lc.road.traffic import TrafficVehicle
+
+    with pytest.warns(DeprecationWarning):
+        importlib.import_module("highway_lc.traffic")
+    assert utils.class_from_path("highway_lc.traffic.TrafficVehicle") is TrafficVehicle
+
+
+def test_road_and_vehicle_packages_keep_the_old_module_names():
+    from highway_lc.road import ExitRampGeometry, geometry_from_config
+    from highway_lc.road.geometry import ExitRampGeometry as geometry_class
+    from highway_lc.vehicle import CHANGE, KEEP, LaneChangeVehicle
+    from highway_lc.vehicle.ego import LaneChangeVehicle as ego_class
+
+    assert ExitRampGeometry is geometry_class and callable(geometry_from_config)
+    assert LaneChangeVehicle is ego_class and (KEEP, CHANGE) == (0, 1)
+
+
+def test_subpackages_export_what_they_list():
+    for name in ("envs", "road", "vehicle", "policies", "experiments"):
+        package = importlib.import_module(f"highway_lc.{name}")
+        assert package.__doc__, name
+        for exported in package.__all__:
+            assert hasattr(package, exported), f"highway_lc.{name}.{exported}"
+
+
+def test_registered_entry_points_and_shipped_model_exist():
+    import gymnasium as gym
+
+    import highway_lc
+    from highway_lc.experiments.evaluation import PRETRAINED_MODEL
+
+    for env_id in highway_lc.ENV_IDS:
+        module, _, attr = gym.spec(env_id).entry_point.partition(":")
+        assert hasattr(importlib.import_module(module), attr), env_id
+    assert PRETRAINED_MODEL.is_file()
