@@ -18,13 +18,15 @@ clean() {  # fail if a log holds a warning or error line (the user would read it
 "$PYTHON" -m venv "$work/venv"
 venv="$work/venv/bin"
 "$venv/python" -m pip install --quiet "torch==2.13.0"  # the local CPU wheel (see scripts/setup.sh)
-"$venv/python" -m pip wheel --no-deps --verbose --wheel-dir "$work/dist" . > "$log" 2>&1 || { cat "$log"; fail "wheel build failed"; }
+# Build from a copy of the tracked files: a stale build/ or stray file in the work tree must not reach the wheel.
+mkdir "$work/src" && git ls-files -z | xargs -0 cp --parents -t "$work/src"
+"$venv/python" -m pip wheel --no-deps --verbose --wheel-dir "$work/dist" "$work/src" > "$log" 2>&1 || { cat "$log"; fail "wheel build failed"; }
 grep -i "SetuptoolsDeprecationWarning" "$log" && fail "the wheel build warns (above)"
 wheel=$(ls "$work"/dist/highway_lc-*.whl)
 "$venv/python" - "$wheel" <<'PY'
 import sys, zipfile
 names = set(zipfile.ZipFile(sys.argv[1]).namelist())
-need = ["highway_lc/py.typed", "highway_lc/models/safe_ppo.zip", "highway_lc/configs/ppo_paper.yaml", "highway_lc/configs/dense.yaml"]
+need = ["highway_lc/py.typed", "highway_lc/policies/models/safe_ppo.zip", "highway_lc/configs/ppo_paper.yaml", "highway_lc/configs/dense.yaml"]
 missing = [n for n in need if n not in names]
 if missing or not any(n.endswith("licenses/LICENSE") for n in names):
     sys.exit(f"check_wheel: the wheel lacks {missing or 'LICENSE'}")

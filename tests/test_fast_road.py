@@ -30,8 +30,8 @@ from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.objects import Landmark, Obstacle
 
 import highway_lc  # noqa: F401  (registers our env)
-from highway_lc import fast_road
-from highway_lc.fast_road import FastRoad, _power, accelerate, fast_vehicle_class
+from highway_lc.backends import fast_road
+from highway_lc.backends.fast_road import FastRoad, _power, accelerate, fast_vehicle_class
 
 #: Largest difference [m, m/s, rad, reward, observation units] allowed between the fast and the stock
 #: road at any step when their NumPy rounds differently. Measured differences over 300 steps are

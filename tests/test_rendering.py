@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from conftest import EMPTY_ROAD
 
-from highway_lc.baselines import GapBaseline
-from highway_lc.evaluation import make_eval_env
-from highway_lc.rendering import (
+from highway_lc.policies.baselines import GapBaseline
+from highway_lc.experiments.evaluation import make_eval_env
+from highway_lc.experiments.rendering import (
     ALERT_COLOUR,
     BANNER_HEIGHT,
     EGO_COLOUR,
@@ -104,8 +104,8 @@ def test_headless_render_prints_no_sdl_error_and_draws():
     import sys
 
     script = (
-        "from highway_lc.baselines import GapBaseline\n"
-        "from highway_lc.rendering import record_episode\n"
+        "from highway_lc.policies.baselines import GapBaseline\n"
+        "from highway_lc.experiments.rendering import record_episode\n"
         f"config = {QUICK!r}\n"
         "frames, _ = record_episode(GapBaseline(10.0, config), config, seed=0, max_seconds=0.5, hold_seconds=0.0)\n"
         "print(len(frames), float(frames[-1].mean()))\n"
