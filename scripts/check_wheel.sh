@@ -46,6 +46,7 @@ import json
 import imageio.v3 as iio
 evaluation, render = json.load(open("out.json")), json.load(open("render.json"))
 frames = iio.imread("episode.gif")
-assert len(frames) == render["frames"] > 1 and frames.mean() > 10, "the GIF is empty or black"
+# (the GIF writer may merge identical consecutive frames, e.g. the held last one)
+assert 1 < len(frames) <= render["frames"] and frames.mean() > 10, f"the GIF is empty or black: {len(frames)} frames, mean {frames.mean():.1f}"
 print(f"check_wheel: ok (evaluate: success rate {evaluation['success_rate']:.2f}; render: {render['frames']} frames)")
 PY

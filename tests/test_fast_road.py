@@ -34,8 +34,8 @@ from highway_lc.backends import fast_road
 from highway_lc.backends.fast_road import FastRoad, _power, accelerate, fast_vehicle_class
 
 #: Largest difference [m, m/s, rad, reward, observation units] allowed between the fast and the stock
-#: road at any step when their NumPy rounds differently. Measured differences over 300 steps are
-#: below 1e-13; a wrong model parameter or formula moves vehicles by millimetres.
+#: road at any step when their NumPy rounds differently: last-bit roundings (a few 1e-14 m on the
+#: seeds tried) pass with a wide margin; a wrong model parameter or formula moves vehicles by millimetres.
 TOLERANCE = 1e-9
 
 # --------------------------------------------------------------------------- numeric identities

@@ -32,7 +32,7 @@ every CPU NumPy supports:
   bit-identical;
 - where NumPy rounds differently (BLAS dot products with fused multiply-add on x86-64 with FMA3 and
   ARM64, NumPy's SIMD ``tan`` / ``arctan`` / ``power`` on AVX-512), states differ in the last bits
-  (below 1e-13 after 300 steps) and all discrete events (vehicles, lanes, lane changes, crashes,
+  (the tests bound them by 1e-9 over 300 steps) and all discrete events (vehicles, lanes, lane changes, crashes,
   episode ends) are the same on the tested seeds. A decision exactly at a threshold could in principle
   go the other way; none has been observed.
 
