@@ -321,11 +321,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     Precedence: defaults (``configs/ppo_paper.yaml``) or the resumed run's saved config < ``--config``
     < ``--set KEY=VALUE`` < the named flags.
     """
-    from highway_lc.training import TrainConfigError, load_config_file, parse_override, resolve_run_config, train
+    from highway_lc.training import RUN_OUTPUTS, TrainConfigError, load_config_file, parse_override, resolve_run_config, train
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CliError(f"--out must be a directory, got the file {args.out}")
+    if args.config and any(Path(args.config).resolve().is_relative_to((out / name).resolve()) for name in RUN_OUTPUTS):
+        raise CliError(f"--config {args.config} is an output of the run in {args.out} (training would overwrite it); copy it elsewhere")
     flags = {
         "total_timesteps": args.timesteps,
         "seed": args.seed,
@@ -338,10 +340,10 @@ def cmd_train(args: argparse.Namespace) -> int:
         overrides = [load_config_file(args.config)] if args.config else []
         overrides += [parse_override(text) for text in args.set or []]
         overrides.append({k: v for k, v in flags.items() if v is not None})  # only what was given (resume keeps the rest)
-        cfg, changed = resolve_run_config(out, args.resume, overrides)
+        cfg, changed = resolve_run_config(out, args.resume, overrides, args.overwrite, on_message=lambda note: print(f"highway-lc: {note}", file=sys.stderr))
         if changed:
             print(f"highway-lc: resuming with changed settings: {', '.join(changed)}", file=sys.stderr)
-        train(cfg, out, resume=args.resume)
+        train(cfg, out, resume=args.resume, overwrite=args.overwrite)
     except TrainConfigError as error:
         raise CliError(str(error)) from None
     return 0
@@ -441,6 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--no-shield", action="store_true", help="train without the safety shield (ablation)")
     train.add_argument("--backend", choices=tuple(BACKEND_IDS), help="simulation backend of training and its evaluations (default highway-env)")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
+    train.add_argument("--overwrite", action="store_true", help="start afresh in --out, first removing an earlier run's outputs there")
     train.add_argument("--set", action="append", metavar="KEY=VALUE", help="override any config key (YAML value), e.g. n_steps=256 or env.traffic_density=10")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.set_defaults(func=cmd_train)
@@ -458,9 +461,9 @@ def main(argv: list[str] | None = None) -> int:
     except CliError as error:
         print(f"highway-lc: error: {error}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as interrupt:
         print("highway-lc: interrupted", file=sys.stderr)
-        return 130
+        return 128 + getattr(interrupt, "signum", 2)  # the shell's convention: 130 for Ctrl-C, 143 for SIGTERM
 
 
 if __name__ == "__main__":

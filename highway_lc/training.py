@@ -35,11 +35,16 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
+import importlib.util
 import io
 import json
 import os
+import shutil
+import signal
+import threading
 import time
 import warnings
+import zipfile
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
@@ -62,11 +67,26 @@ REWARD_COMPONENTS = ("comfort", "efficiency", "safety")
 
 STATE_FILE = "checkpoint.json"
 CHECKPOINT_DIR = "checkpoints"
+#: Everything a run writes into its directory (``--overwrite`` removes these, and nothing else).
+RUN_OUTPUTS = ("config.yaml", STATE_FILE, CHECKPOINT_DIR, "best_model.zip", "final_model.zip", "metrics.json", "plots", "tensorboard")
+#: The state JSONs kept next to the newest checkpoint zips (the fallbacks of a damaged ``checkpoint.json``).
+STATE_COPIES_KEPT = 3
 PAPER_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "ppo_paper.yaml"
 
 
 class TrainConfigError(ValueError):
     """An invalid training configuration (unknown key or bad value); the message names the key."""
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM during training (after the checkpoint is written).
+
+    :param signum: the signal (``SIGINT`` for Ctrl-C)
+    """
+
+    def __init__(self, signum: int = signal.SIGINT):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = int(signum)
 
 
 # ---------------------------------------------------------------------------------------------- config
@@ -396,6 +416,19 @@ def _write_atomic(path: Path, data: bytes) -> None:
         file.flush()
         os.fsync(file.fileno())
     os.replace(tmp, path)
+    # The rename itself is durable only once the directory entry is on disk.
+    directory = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(directory)
+    finally:
+        os.close(directory)
+
+
+def _remove_stale_temp_files(out_dir: Path) -> None:
+    """Temporary files of :func:`_write_atomic` left by a killed run (never a finished output)."""
+    for folder in (out_dir, out_dir / CHECKPOINT_DIR, out_dir / "plots"):
+        for tmp in folder.glob(".*.tmp[0-9]*"):
+            tmp.unlink(missing_ok=True)
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
@@ -434,12 +467,106 @@ class TrainingState:
     finished: bool = False
 
     @classmethod
-    def load(cls, out_dir: Path) -> "TrainingState":
-        data = json.loads((out_dir / STATE_FILE).read_text())
-        return cls(**{k: v for k, v in data.items() if k in {f.name for f in dataclasses.fields(cls)}})
+    def read(cls, path: Path, out_dir: Path) -> "TrainingState":
+        """The state in ``path`` (``checkpoint.json`` or a copy in ``checkpoints/``), checked with its model zip.
+
+        :param path: the state JSON
+        :param out_dir: the run's directory (the model path in the state is relative to it)
+        :raises TrainConfigError: one line naming the file and what is wrong with it
+        """
+        try:
+            text = path.read_text()
+        except (OSError, UnicodeDecodeError) as error:
+            raise TrainConfigError(f"cannot read {path}: {getattr(error, 'strerror', None) or error}") from None
+        if not text.strip():
+            raise TrainConfigError(f"{path} is empty")
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as error:
+            raise TrainConfigError(f"{path} is not valid JSON (truncated?): {error.msg} at line {error.lineno} column {error.colno}") from None
+        if not isinstance(data, dict):
+            raise TrainConfigError(f"{path} must hold a JSON object, got a JSON {type(data).__name__}")
+        for name, (types, expected) in _STATE_SCHEMA.items():
+            if name not in data:
+                raise TrainConfigError(f"{path} is missing the key {name!r}")
+            value = data[name]
+            if not isinstance(value, types) or (isinstance(value, bool) and bool not in types) or (expected == "a count >= 0" and value < 0):
+                raise TrainConfigError(f"{path}: key {name!r} must be {expected}, got {type(value).__name__} {value!r:.60}")
+        for name in ("episodes", "rollouts", "evaluations"):
+            if not all(isinstance(row, dict) and isinstance(row.get("timesteps"), int) for row in data[name]):
+                raise TrainConfigError(f"{path}: key {name!r} must be a list of rows with integer 'timesteps'")
+        try:
+            config_from_dict(data["config"], source=f"{path} (key 'config')")
+        except TrainConfigError as error:
+            raise TrainConfigError(str(error)) from None
+        model = out_dir / data["model"]
+        if not model.is_file():
+            raise TrainConfigError(f"{path}: its model {model} is missing")
+        problem = _zip_problem(model)
+        if problem:
+            raise TrainConfigError(f"{path}: its model {model} is {problem}")
+        return cls(**{k: data[k] for k in _STATE_SCHEMA})
 
     def save(self, out_dir: Path) -> None:
-        write_json_atomic(out_dir / STATE_FILE, dataclasses.asdict(self))
+        """``checkpoint.json``, and its copy next to the model zip (the fallback if one gets damaged)."""
+        data = dataclasses.asdict(self)
+        copy_path = (out_dir / self.model).with_suffix(".json")
+        write_json_atomic(copy_path, data)
+        write_json_atomic(out_dir / STATE_FILE, data)
+        for old in sorted((out_dir / CHECKPOINT_DIR).glob("model_*.json"))[:-STATE_COPIES_KEPT]:
+            old.unlink(missing_ok=True)
+
+
+#: The keys of ``checkpoint.json``: accepted types, and what the error says they must be.
+_STATE_SCHEMA: dict[str, tuple[tuple, str]] = {
+    "config": ((dict,), "a mapping of training config keys"),
+    "num_timesteps": ((int,), "a count >= 0"),
+    "segment": ((int,), "a count >= 0"),
+    "wall_time": ((int, float), "a number of seconds"),
+    "model": ((str,), "the path of a checkpoint zip"),
+    "episodes": ((list,), "a list"),
+    "rollouts": ((list,), "a list"),
+    "evaluations": ((list,), "a list"),
+    "best": ((dict, type(None)), "an evaluation row or null"),
+    "finished": ((bool,), "true or false"),
+}
+
+
+def _zip_problem(path: Path) -> str | None:
+    """What is wrong with a model zip (``None``: it is a complete zip archive)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            damaged = archive.testzip()  # reads every member and checks its CRC
+    except (zipfile.BadZipFile, OSError, EOFError) as error:
+        return f"not a complete zip archive (truncated?): {error}"
+    return f"damaged (member {damaged!r} fails its CRC check)" if damaged else None
+
+
+def checkpoint_exists(out_dir: str | Path) -> bool:
+    """``out_dir`` holds a run to resume (``checkpoint.json`` or one of its copies)."""
+    out = Path(out_dir)
+    return (out / STATE_FILE).is_file() or any((out / CHECKPOINT_DIR).glob("model_*.json"))
+
+
+def load_checkpoint(out_dir: str | Path) -> tuple[TrainingState, str | None]:
+    """The run's latest intact checkpoint: ``checkpoint.json``, else the newest intact copy in ``checkpoints/``.
+
+    :param out_dir: the run's directory
+    :return: the state and, when it fell back to an earlier checkpoint, a one-line note saying why
+    :raises TrainConfigError: no intact checkpoint (the message names the file and its problem)
+    """
+    out = Path(out_dir)
+    try:
+        return TrainingState.read(out / STATE_FILE, out), None
+    except TrainConfigError as error:
+        problem = error
+    for candidate in sorted((out / CHECKPOINT_DIR).glob("model_*.json"), reverse=True):
+        try:
+            state = TrainingState.read(candidate, out)
+        except TrainConfigError:
+            continue
+        return state, f"{problem}; falling back to the checkpoint {candidate} ({state.num_timesteps} timesteps)"
+    raise problem
 
 
 def _callback_class():
@@ -464,6 +591,7 @@ def _callback_class():
             self._last_eval = last_eval
             self._last_checkpoint = state.num_timesteps
             self._episodes_at_rollout = len(state.episodes)
+            self._snapshot: tuple | None = None  # the model at the last rollout boundary (see rewind_to_boundary)
 
         # --- helpers
         def wall_time(self) -> float:
@@ -512,9 +640,37 @@ def _callback_class():
             self.state.save(self.out_dir)
             self._last_checkpoint = self.num_timesteps
 
+        def take_snapshot(self) -> None:
+            """Remember the model at this rollout boundary: parameters, optimizer, step and update counts."""
+            policy = self.model.policy
+            self._snapshot = (
+                int(self.model.num_timesteps),
+                copy.deepcopy(policy.state_dict()),
+                copy.deepcopy(policy.optimizer.state_dict()),
+                self.model._n_updates,
+            )
+
+        def rewind_to_boundary(self) -> None:
+            """After an interrupt: back to the last rollout boundary, dropping the unfinished rollout.
+
+            Its samples were never trained on (or the update was cut short), so the checkpoint is the
+            model as it was after the last complete update, at that step count: a resume then collects
+            whole rollouts again and ends at ``total_timesteps``, and the interrupted rollout's episodes
+            are neither in the history nor in a rollout row.
+            """
+            if self._snapshot is not None:
+                steps, params, optimizer, n_updates = self._snapshot
+                self.model.policy.load_state_dict(params)
+                self.model.policy.optimizer.load_state_dict(optimizer)
+                self.model.num_timesteps, self.model._n_updates = steps, n_updates
+            self.num_timesteps = steps = int(self.model.num_timesteps)
+            for name in ("episodes", "rollouts", "evaluations"):
+                setattr(self.state, name, [row for row in getattr(self.state, name) if row["timesteps"] <= steps])
+
         # --- SB3 hooks
         def _on_training_start(self) -> None:
             self._sums = np.zeros((self.training_env.num_envs, len(REWARD_COMPONENTS) + 1))
+            self.take_snapshot()
             if self.cfg.eval_freq and self.cfg.eval_at_start and not self.state.evaluations:
                 self.evaluate_now()
 
@@ -544,6 +700,7 @@ def _callback_class():
         def _on_rollout_start(self) -> None:
             # Called after each PPO update (and before the first rollout): the boundary where nothing is pending.
             self._record_update()
+            self.take_snapshot()
             self.boundary()
 
         def boundary(self) -> None:
@@ -598,21 +755,46 @@ def _policy_kwargs(cfg: TrainConfig) -> dict:
 
 
 # ------------------------------------------------------------------------------------------ train
-def resolve_run_config(out_dir: str | Path, resume: bool, overrides: list[dict]) -> tuple[TrainConfig, list[str]]:
+def existing_outputs(out_dir: str | Path) -> list[str]:
+    """The names of :data:`RUN_OUTPUTS` present in ``out_dir``."""
+    out = Path(out_dir)
+    return [name for name in RUN_OUTPUTS if (out / name).exists()]
+
+
+def clear_run_outputs(out_dir: str | Path) -> list[str]:
+    """Remove an earlier run's outputs (only :data:`RUN_OUTPUTS`; other files stay); returns their names."""
+    out = Path(out_dir)
+    removed = existing_outputs(out)
+    for name in removed:
+        path = out / name
+        shutil.rmtree(path) if path.is_dir() and not path.is_symlink() else path.unlink()
+    return removed
+
+
+def resolve_run_config(
+    out_dir: str | Path, resume: bool, overrides: list[dict], overwrite: bool = False, on_message: Callable[[str], None] | None = None
+) -> tuple[TrainConfig, list[str]]:
     """The configuration of a run: defaults (fresh) or the saved one (resume), updated by ``overrides``.
 
     :param out_dir: the run's directory
     :param resume: continue the run in ``out_dir``
     :param overrides: mappings applied in order (a config file, then command-line values)
+    :param overwrite: a fresh run may replace the outputs of an earlier one in ``out_dir``
+    :param on_message: where a note goes when the resume falls back to an earlier checkpoint
     :return: the configuration and the names of keys a resume changed
-    :raises TrainConfigError: bad keys/values, no run to resume, a fixed key changed on resume,
-        or a fresh run into a directory that holds one
+    :raises TrainConfigError: bad keys/values, no (intact) run to resume, a fixed key changed on resume,
+        or a fresh run into a directory that holds a run's outputs (without ``overwrite``)
     """
     out = Path(out_dir)
     if resume:
-        if not (out / STATE_FILE).is_file():
+        if overwrite:
+            raise TrainConfigError("--overwrite starts a new run; it cannot be combined with --resume")
+        if not checkpoint_exists(out):
             raise TrainConfigError(f"nothing to resume: no {STATE_FILE} in {out}")
-        saved = config_from_dict(TrainingState.load(out).config, source=f"{out / STATE_FILE}")
+        state, note = load_checkpoint(out)
+        if note and on_message:
+            on_message(note)
+        saved = config_from_dict(state.config)
         cfg = saved
         for i, data in enumerate(overrides):
             cfg = config_from_dict(data, cfg, source=f"override {i}")
@@ -621,23 +803,32 @@ def resolve_run_config(out_dir: str | Path, resume: bool, overrides: list[dict])
         if fixed:
             raise TrainConfigError(f"--resume cannot change {', '.join(fixed)} (saved run: {', '.join(f'{k}={getattr(saved, k)!r}' for k in fixed)})")
         return cfg, changed
-    if (out / STATE_FILE).exists():
-        raise TrainConfigError(f"{out} already holds a training run; use --resume to continue it or another --out")
+    if not overwrite:
+        if checkpoint_exists(out):
+            raise TrainConfigError(f"{out} already holds a training run; use --resume to continue it, --overwrite to replace it, or another --out")
+        found = existing_outputs(out)
+        if found:
+            raise TrainConfigError(
+                f"{out} holds the outputs of an earlier run ({', '.join(found)}) but no {STATE_FILE} to resume; "
+                "use --overwrite to replace them, or another --out"
+            )
     cfg = TrainConfig()
     for i, data in enumerate(overrides):
         cfg = config_from_dict(data, cfg, source=f"override {i}")
     return validate_train_config(cfg), []
 
 
-def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_message: Callable[[str], None] = print) -> dict:
+def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_message: Callable[[str], None] = print, overwrite: bool = False) -> dict:
     """Train (or continue training) Safe PPO; write checkpoints, models, metrics and plots into ``out_dir``.
 
     :param cfg: a validated configuration (:func:`resolve_run_config`)
     :param out_dir: the run's directory
-    :param resume: continue from ``out_dir``'s latest checkpoint
+    :param resume: continue from ``out_dir``'s latest intact checkpoint
     :param on_message: where progress messages go
+    :param overwrite: first remove an earlier run's outputs from ``out_dir`` (a fresh run only)
     :return: the metrics written to ``metrics.json``
-    :raises KeyboardInterrupt: after writing a checkpoint, when interrupted
+    :raises TrainingInterrupted: after writing a checkpoint, on Ctrl-C or SIGTERM
+    :raises TrainConfigError: no intact checkpoint to resume from
     """
     import torch
     from stable_baselines3 import PPO
@@ -645,10 +836,15 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_messag
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    if overwrite and not resume:
+        removed = clear_run_outputs(out)
+        if removed:
+            on_message(f"--overwrite: removed the earlier run's {', '.join(removed)} from {out}")
+    _remove_stale_temp_files(out)
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     if resume:
-        state = TrainingState.load(out)
+        state, _ = load_checkpoint(out)  # resolve_run_config already reported a fallback
         state.segment += 1
         state.finished = False
         if state.segment >= SEGMENT_STRIDE:
@@ -662,7 +858,12 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_messag
     vec_env = make_vec_env(cfg, state.segment)
     kwargs = _ppo_kwargs(cfg, out)
     if resume and state.model:
-        model = PPO.load(out / state.model, env=vec_env, device=cfg.device, **kwargs)
+        # From the bytes: SB3 given a path appends ".zip" when it cannot open it (model_x.zip.zip).
+        try:
+            model = PPO.load(io.BytesIO((out / state.model).read_bytes()), env=vec_env, device=cfg.device, **kwargs)
+        except Exception as error:  # a complete zip that is not an SB3 PPO model of this run
+            _close(vec_env)
+            raise TrainConfigError(f"cannot load the checkpoint {out / state.model}: {type(error).__name__}: {error}") from None
         on_message(f"resuming {out} at {model.num_timesteps} timesteps (segment {state.segment})")
     else:
         model = PPO("MlpPolicy", vec_env, policy_kwargs=_policy_kwargs(cfg), device=cfg.device, **kwargs)
@@ -673,23 +874,30 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_messag
     callback = _callback_class()(cfg, state, out)
     remaining = cfg.total_timesteps - model.num_timesteps
     try:
-        if remaining > 0:
-            model.learn(
-                total_timesteps=remaining,
-                callback=callback,
-                reset_num_timesteps=not resume,
-                tb_log_name="PPO",
-                progress_bar=cfg.progress_bar,
-            )
-        else:
-            _attach(callback, model)
-    except KeyboardInterrupt:
+        with _sigterm_as_interrupt():
+            if remaining > 0:
+                model.learn(
+                    total_timesteps=remaining,
+                    callback=callback,
+                    reset_num_timesteps=not resume,
+                    tb_log_name="PPO",
+                    progress_bar=cfg.progress_bar and _progress_bar_available(),
+                )
+            else:
+                _attach(callback, model)
+    except KeyboardInterrupt as interrupt:
         _attach(callback, model)
+        callback.rewind_to_boundary()
         callback.checkpoint()
         write_outputs(state, out, cfg, interrupted=True)
-        on_message(f"interrupted at {model.num_timesteps} timesteps; checkpoint saved; continue with --resume --out {out}")
+        on_message(
+            f"interrupted; checkpoint saved at the last complete update, {model.num_timesteps} timesteps "
+            f"(the unfinished rollout is dropped); continue with --resume --out {out}"
+        )
         _close(vec_env)
-        raise
+        if isinstance(interrupt, TrainingInterrupted):
+            raise
+        raise TrainingInterrupted(signal.SIGINT) from None
     # The curves end at the final model: evaluate it unless the last evaluation already did.
     if cfg.eval_freq and (not state.evaluations or state.evaluations[-1]["timesteps"] != model.num_timesteps):
         callback.evaluate_now()
@@ -702,6 +910,34 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_messag
     metrics = write_outputs(state, out, cfg)
     on_message(f"trained {model.num_timesteps} timesteps in {state.wall_time:.0f} s; outputs in {out}")
     return metrics
+
+
+class _sigterm_as_interrupt:
+    """SIGTERM (a scheduler's or ``timeout``'s stop) raises :class:`TrainingInterrupted`, as Ctrl-C does.
+
+    Only in the main thread (Python delivers signals there); the previous handler is restored on exit.
+    """
+
+    def __enter__(self) -> None:
+        self._previous = None
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGTERM, self._raise)
+
+    @staticmethod
+    def _raise(signum: int, frame) -> None:
+        raise TrainingInterrupted(signum)
+
+    def __exit__(self, *exc) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGTERM, self._previous)
+
+
+def _progress_bar_available() -> bool:
+    """SB3's progress bar needs tqdm and rich (dependencies of highway-lc): without them, train without it."""
+    missing = [name for name in ("tqdm", "rich") if importlib.util.find_spec(name) is None]
+    if missing:
+        warnings.warn(f"no progress bar: {' and '.join(missing)} not installed (pip install {' '.join(missing)})", stacklevel=2)
+    return not missing
 
 
 def _attach(callback, model) -> None:
@@ -786,8 +1022,7 @@ def plot_training(state: TrainingState, plot_dir: Path) -> list[Path]:
         ax.set_xlabel("timesteps")
     fig.tight_layout()
     written.append(plot_dir / "rewards.png")
-    fig.savefig(written[-1], dpi=100)
-    plt.close(fig)
+    _save_figure_atomic(fig, written[-1])
 
     fig, axes = plt.subplots(1, 3, figsize=(14, 4))
     rx = [r["timesteps"] for r in state.rollouts if "loss" in r]
@@ -805,6 +1040,15 @@ def plot_training(state: TrainingState, plot_dir: Path) -> list[Path]:
         ax.set_ylim(-0.05, 1.05)
     fig.tight_layout()
     written.append(plot_dir / "training.png")
-    fig.savefig(written[-1], dpi=100)
-    plt.close(fig)
+    _save_figure_atomic(fig, written[-1])
     return written
+
+
+def _save_figure_atomic(fig, path: Path) -> None:
+    """A PNG rendered in memory, then written atomically (a kill never leaves half an image)."""
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=100)
+    plt.close(fig)
+    _write_atomic(path, buffer.getvalue())
