@@ -1,0 +1,282 @@
+"""Training under faults: the default command as typed, earlier outputs, damaged run dirs, signals, kill -9.
+
+The runs use the tiny scenario of test_training.py. Subprocess runs go through tests/fault_driver.py,
+which injects one fault (a SIGKILL mid-write or mid-rollout, a SIGTERM) into ``highway-lc train``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+import torch
+from test_training import TINY, write_config
+
+from highway_lc import training
+from highway_lc.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+DRIVER = Path(__file__).resolve().parent / "fault_driver.py"
+HIGHWAY_LC = Path(sys.executable).parent / "highway-lc"
+#: Every boundary checkpointed, a 1-episode evaluation every other update, so every fault hits some write;
+#: the default progress bar.
+FAULT_RUN = {**{k: v for k, v in TINY.items() if k != "progress_bar"}, "total_timesteps": 320, "checkpoint_freq": 64, "eval_freq": 128, "eval_episodes": 1}
+
+
+def run_driver(fault: str, k: int, args: list[str], timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(DRIVER), fault, str(k), "train", *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+
+
+def assert_no_half_written_file(out: Path) -> None:
+    """Every output (not the hidden temporary files of an interrupted write) is complete."""
+    for path in out.rglob("[!.]*.json"):
+        json.loads(path.read_text())
+    for path in out.rglob("[!.]*.zip"):
+        with zipfile.ZipFile(path) as archive:
+            assert archive.testzip() is None, path
+    for path in (out / "plots").glob("[!.]*.png"):
+        data = path.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and data[-8:-4] == b"IEND", path
+
+
+def assert_run_consistent(out: Path, total: int, evaluated: bool = True, rollout: int = 64) -> None:
+    """A finished run: exact step count, every update and every episode exactly once, no half-written file."""
+    assert not [p for p in out.rglob(".*.tmp*")], "temporary files left"
+    assert_no_half_written_file(out)
+    state = json.loads((out / "checkpoint.json").read_text())
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert state["num_timesteps"] == metrics["timesteps"] == total and state["finished"] and metrics["finished"]
+    assert [r["timesteps"] for r in state["rollouts"]] == list(range(rollout, total + 1, rollout))
+    assert metrics["rollouts"] == state["rollouts"] and metrics["episodes"] == len(state["episodes"])
+    steps = [e["timesteps"] for e in state["episodes"]]
+    assert steps == sorted(steps) and all(0 < t <= total for t in steps)
+    previous = 0
+    for row in state["rollouts"]:  # each finished episode in exactly one rollout row
+        assert row["episodes"] == sum(previous < t <= row["timesteps"] for t in steps), row
+        previous = row["timesteps"]
+    evaluations = [e["timesteps"] for e in state["evaluations"]]
+    assert evaluations == sorted(set(evaluations)) and (evaluations[-1] == total if evaluated else evaluations == [])
+
+
+# ------------------------------------------------------------------------------ the default command
+def test_train_command_as_typed_with_its_progress_bar(tmp_path):
+    """``highway-lc train`` with the default progress bar (the issue: it needed rich, not a dependency)."""
+    config = {k: v for k, v in TINY.items() if k != "progress_bar"}
+    write_config(tmp_path, {**config, "total_timesteps": 64, "eval_freq": 0})
+    done = subprocess.run([str(HIGHWAY_LC), "train", "--config", "train.yaml", "--out", "run"], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr and "no progress bar" not in done.stderr
+    assert json.loads((tmp_path / "run" / "metrics.json").read_text())["timesteps"] == 64
+
+
+# ------------------------------------------------------------------------------ earlier outputs
+def test_out_with_an_earlier_runs_files_is_refused_unless_overwrite(tmp_path, capsys):
+    out = tmp_path / "run"
+    (out / "checkpoints").mkdir(parents=True)
+    (out / "config.yaml").write_text("old: run\n")
+    (out / "final_model.zip").write_bytes(b"old model")
+    (out / "checkpoints" / "model_000009999.zip").write_bytes(b"old checkpoint")
+    (out / "notes.txt").write_text("mine")
+    config = write_config(tmp_path, {**TINY, "total_timesteps": 64, "eval_freq": 0})
+    assert main(["train", "--config", str(config), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "config.yaml" in err and "--overwrite" in err
+    assert (out / "final_model.zip").read_bytes() == b"old model"  # untouched
+    # An input is never an output: --config pointing at the run's own config.yaml.
+    for extra in ([], ["--overwrite"], ["--resume"]):
+        assert main(["train", "--config", str(out / "config.yaml"), "--out", str(out), *extra]) == 2
+        assert "would overwrite it" in capsys.readouterr().err
+    assert (out / "config.yaml").read_text() == "old: run\n"
+    assert main(["train", "--config", str(config), "--out", str(out), "--overwrite", "--resume"]) == 2
+    assert "cannot be combined" in capsys.readouterr().err
+    # --overwrite: the old run's files go first (no old checkpoint mixed in); other files stay.
+    assert main(["train", "--config", str(config), "--out", str(out), "--overwrite"]) == 0
+    assert sorted(p.name for p in (out / "checkpoints").glob("*.zip")) == ["model_000000064.zip"]
+    assert (out / "notes.txt").read_text() == "mine" and (out / "final_model.zip").read_bytes() != b"old model"
+    assert "removed the earlier run's" in capsys.readouterr().out
+
+
+# ------------------------------------------------------------------------------ damaged run dirs
+@pytest.fixture(scope="module")
+def two_checkpoints(tmp_path_factory):
+    """A finished 128-step run with checkpoints at 64 and 128."""
+    tmp = tmp_path_factory.mktemp("damaged")
+    out = tmp / "run"
+    config = write_config(tmp, {**TINY, "total_timesteps": 128, "checkpoint_freq": 64, "eval_freq": 0})
+    assert main(["train", "--config", str(config), "--out", str(out)]) == 0
+    return out
+
+
+def _edit_state(out: Path, edit) -> None:
+    path = out / "checkpoint.json"
+    data = json.loads(path.read_text())
+    path.write_text(json.dumps(edit(data)))
+
+
+DAMAGE = {
+    "empty": (lambda out: (out / "checkpoint.json").write_text(""), "checkpoint.json is empty", 128),
+    "truncated": (lambda out: (out / "checkpoint.json").write_text((out / "checkpoint.json").read_text()[:500]), "is not valid JSON", 128),
+    "list": (lambda out: (out / "checkpoint.json").write_text("[1, 2]"), "must hold a JSON object, got a JSON list", 128),
+    "no config": (lambda out: _edit_state(out, lambda d: {k: v for k, v in d.items() if k != "config"}), "missing the key 'config'", 128),
+    "segment str": (lambda out: _edit_state(out, lambda d: {**d, "segment": "1"}), "key 'segment' must be a count >= 0, got str '1'", 128),
+    "zip deleted": (lambda out: (out / "checkpoints" / "model_000000128.zip").unlink(), "model_000000128.zip is missing", 64),
+    "zip truncated": (
+        lambda out: (out / "checkpoints" / "model_000000128.zip").write_bytes((out / "checkpoints" / "model_000000128.zip").read_bytes()[:3000]),
+        "model_000000128.zip is not a complete zip archive",
+        64,
+    ),
+}
+
+
+@pytest.mark.parametrize("damage", list(DAMAGE))
+def test_damaged_run_dir_on_resume(two_checkpoints, tmp_path, capsys, damage):
+    """One line naming the file and the problem, exit 2; with an intact earlier checkpoint, a fallback to it."""
+    apply, words, fallback_steps = DAMAGE[damage]
+    out = tmp_path / "run"
+    shutil.copytree(two_checkpoints, out)
+    apply(out)
+    copies = tmp_path / "copies"
+    copies.mkdir()
+    for path in (out / "checkpoints").glob("*.json"):
+        path.rename(copies / path.name)
+    assert main(["train", "--resume", "--out", str(out)]) == 2  # no intact checkpoint left
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and words in err and ".zip.zip" not in err, err
+    for path in copies.iterdir():
+        path.rename(out / "checkpoints" / path.name)
+    assert main(["train", "--resume", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert words in err and f"falling back to the checkpoint {out / 'checkpoints'}/model_{fallback_steps:09d}.json" in err
+    assert json.loads((out / "checkpoint.json").read_text())["num_timesteps"] == 128
+    assert_run_consistent(out, 128, evaluated=False)
+
+
+# ------------------------------------------------------------------------------ interrupts
+@pytest.mark.parametrize("where", ["rollout", "update", "sigterm"])
+def test_interrupt_rewinds_to_the_last_complete_update(tmp_path, monkeypatch, where):
+    """Ctrl-C mid-rollout or mid-update, or SIGTERM mid-rollout: the checkpoint is the model after the last
+    complete update, at its step count; --resume ends at exactly total_timesteps with every episode counted once."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    calls, captured = [0], {}
+    if where in ("rollout", "sigterm"):  # the 100th env step: inside the second rollout (64..128)
+        real = DummyVecEnv.step_wait
+
+        def patched(self):
+            calls[0] += 1
+            if calls[0] == 100:
+                if where == "sigterm":
+                    os.kill(os.getpid(), signal.SIGTERM)  # what `timeout` or a scheduler sends
+                else:
+                    raise KeyboardInterrupt
+            return real(self)
+
+        monkeypatch.setattr(DummyVecEnv, "step_wait", patched)
+    else:  # 4 minibatch steps per update: capture the params entering the second update, interrupt it half-way
+        real = torch.nn.utils.clip_grad_norm_
+
+        def patched(parameters, *args, **kwargs):
+            parameters = list(parameters)
+            calls[0] += 1
+            if calls[0] == 5:
+                captured["params"] = [p.detach().clone() for p in parameters]
+            if calls[0] == 7:
+                raise KeyboardInterrupt
+            return real(parameters, *args, **kwargs)
+
+        monkeypatch.setattr(torch.nn.utils, "clip_grad_norm_", patched)
+    out = tmp_path / "run"
+    cfg, _ = training.resolve_run_config(out, False, [{**TINY, "total_timesteps": 192, "checkpoint_freq": 0, "eval_freq": 0}])
+    with pytest.raises(training.TrainingInterrupted) as interrupt:
+        training.train(cfg, out, on_message=lambda _: None)
+    assert interrupt.value.signum == (signal.SIGTERM if where == "sigterm" else signal.SIGINT)
+    state = json.loads((out / "checkpoint.json").read_text())
+    assert state["num_timesteps"] == 64 and state["model"] == "checkpoints/model_000000064.zip"
+    assert [r["timesteps"] for r in state["rollouts"]] == [64] and all(e["timesteps"] <= 64 for e in state["episodes"])
+    if where == "update":
+        from stable_baselines3 import PPO
+
+        saved = list(PPO.load(out / state["model"], device="cpu").policy.parameters())
+        assert all(torch.equal(a, b) for a, b in zip(saved, captured["params"]))  # not the half-updated params
+    monkeypatch.undo()
+    cfg, _ = training.resolve_run_config(out, True, [])
+    training.train(cfg, out, resume=True, on_message=lambda _: None)
+    assert_run_consistent(out, 192, evaluated=False)
+
+
+# ------------------------------------------------------------------------------ kill -9 and SIGTERM
+def _fault_run(tmp_path: Path, faults: list[tuple[str, int]]) -> tuple[Path, list[subprocess.CompletedProcess]]:
+    """Start the run, hit it with each fault in turn (resuming after each), then finish it as a user would."""
+    write_config(tmp_path, FAULT_RUN)
+    out = tmp_path / "run"
+    runs = []
+    for fault, k in faults:
+        args = _next_args(tmp_path, out)
+        done = run_driver(fault, k, args)
+        runs.append(done)
+        expected = 143 if fault == "sigterm-step" else -9
+        assert done.returncode in (expected, 0), (fault, k, done.returncode, done.stderr[-2000:])
+        assert "Traceback" not in done.stderr, done.stderr[-2000:]
+        if out.exists():
+            assert_no_half_written_file(out)
+        if fault == "sigterm-step" and done.returncode == 143:
+            assert "checkpoint saved at the last complete update" in done.stdout
+            assert json.loads((out / "checkpoint.json").read_text())["num_timesteps"] % 64 == 0
+        if done.returncode == 0:  # the fault point lay beyond the end of the run
+            break
+    done = subprocess.run([str(HIGHWAY_LC), "train", *_next_args(tmp_path, out)], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return out, runs
+
+
+def _next_args(tmp_path: Path, out: Path) -> list[str]:
+    """--resume when a checkpoint survived, else start again (--overwrite: a kill may leave outputs but no checkpoint)."""
+    if training.checkpoint_exists(out):
+        return ["--out", str(out), "--resume"]
+    return ["--out", str(out), "--config", str(tmp_path / "train.yaml"), "--overwrite"]
+
+
+def test_kill_during_a_checkpoint_write_then_resume(tmp_path):
+    """kill -9 while checkpoint.json is half-written (its second write: the 128-step checkpoint), then
+    ``highway-lc train --resume``: the finished run is consistent."""
+    out, runs = _fault_run(tmp_path, [("kill-write=checkpoint.json", 2)])
+    assert f"SIGKILL while writing {out}/.checkpoint.json.tmp" in runs[0].stderr
+    assert json.loads((out / "checkpoint.json").read_text())["num_timesteps"] == 320  # (the resumed, finished run)
+    assert_run_consistent(out, FAULT_RUN["total_timesteps"])
+
+
+@pytest.mark.slow
+def test_kill_at_random_points_then_resume(tmp_path):
+    """Twelve faults at seeded random points (file writes, rollout steps; SIGKILL or SIGTERM), each then resumed."""
+    rng = random.Random(16)
+    faults = [(rng.choice(["kill-write", "kill-step", "sigterm-step"]), rng.randint(1, 40)) for _ in range(12)]
+    out, _ = _fault_run(tmp_path, faults)
+    assert_run_consistent(out, FAULT_RUN["total_timesteps"])
+
+
+@pytest.mark.slow
+def test_sigterm_by_timing_then_resume(tmp_path):
+    """SIGTERM from outside, as `timeout` sends it, once the first checkpoint exists: exit 143, then resume."""
+    import time
+
+    write_config(tmp_path, {**FAULT_RUN, "total_timesteps": 2048})
+    out = tmp_path / "run"
+    process = subprocess.Popen([str(HIGHWAY_LC), "train", "--config", "train.yaml", "--out", "run"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    while not (out / "checkpoint.json").exists() and time.time() < deadline and process.poll() is None:
+        time.sleep(0.2)
+    time.sleep(random.Random(6).uniform(0.0, 2.0))
+    process.send_signal(signal.SIGTERM)
+    stdout, stderr = process.communicate(timeout=300)
+    assert process.returncode == 143 and "checkpoint saved" in stdout and "Traceback" not in stderr, stderr[-2000:]
+    done = subprocess.run([str(HIGHWAY_LC), "train", "--resume", "--out", "run"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert_run_consistent(out, 2048)
