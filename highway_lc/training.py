@@ -5,7 +5,7 @@ One run lives in one output directory::
     out/
       config.yaml              the resolved training configuration
       checkpoint.json          the training state (steps, histories, best evaluation) -> latest checkpoint
-      checkpoints/model_<steps>.zip
+      checkpoints/model_<steps>.zip, and model_<steps>.json (that checkpoint's state; the last 3 are kept)
       best_model.zip           best periodic evaluation (success rate, then lower collision rate)
       final_model.zip          the model at the end of training
       metrics.json             wall time, timesteps, final/best evaluation, per-rollout and evaluation history
@@ -17,7 +17,11 @@ One run lives in one output directory::
 schedule (a function of the *global* progress ``num_timesteps / total_timesteps``, as SB3 computes it
 when ``learn(..., reset_num_timesteps=False)`` is given the remaining steps) and every history. The
 checkpoint is written at rollout boundaries (after a PPO update), so nothing trained is lost; an
-interrupt (Ctrl-C) also writes one, from which only the unfinished rollout's samples are missing.
+interrupt (Ctrl-C or SIGTERM) also writes one, of the model after the last complete update at that
+update's step count: the unfinished rollout (or a half-done update) is dropped with its episodes, so a
+resumed run ends at ``total_timesteps`` and counts every episode once. Every file is written atomically
+(temporary file, fsync, rename); a damaged ``checkpoint.json`` or checkpoint zip is reported in one line
+and the resume falls back to the newest intact checkpoint whose state copy is kept in ``checkpoints/``.
 
 **Seeds** (all env seeds are disjoint by construction):
 
