@@ -20,7 +20,7 @@ import pytest
 import torch
 from test_training import TINY, write_config
 
-from highway_lc import training
+from highway_lc.experiments import training
 from highway_lc.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
