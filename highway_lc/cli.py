@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -52,6 +53,7 @@ def make_env(config: dict, render_mode: str | None = None, backend: str = "highw
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Run one episode of a constant action and print its metrics as JSON."""
+    _episodes(args)  # the seed
     env = make_env(load_env_config(args.config))
     obs, info = env.reset(seed=args.seed)
     total, steps = 0.0, 0
@@ -76,12 +78,47 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 # --- evaluation, comparison, sweeps and rendering (highway_lc.evaluation, highway_lc.rendering)
-def check_output_file(path: str, what: str = "output file") -> Path:
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and a.samefile(b))
+    except OSError:
+        return False
+
+
+def check_not_input(file: Path, inputs: dict[str, str | None], what: str = "output file") -> None:
+    """Refuse to write ``file`` over one of the command's inputs (a model, a config, a saved evaluation).
+
+    :param inputs: ``{description: path}`` of the inputs (``None``: not given)
+    :raises CliError: naming the output and the input
+    """
+    for description, path in inputs.items():
+        if path is not None and _same_file(file, Path(path)):
+            raise CliError(f"{what} {file} is the {description}: it would be overwritten; choose another file")
+
+
+def command_inputs(args: argparse.Namespace) -> dict[str, str]:
+    """The files a command reads (``--config``, model files, saved evaluations), ``{description: path}``."""
+    inputs = {}
+    if getattr(args, "config", None):
+        inputs["--config file"] = args.config
+    candidates = [getattr(args, "policy", None)] + [parse_policy_entry(e)[0] for e in getattr(args, "policies", None) or []]
+    for name in candidates:
+        if name is not None and Path(name).is_file():
+            inputs[f"model {name}"] = name
+    for option in ("from_json", "highway_env", "sumo"):
+        for name in getattr(args, option, None) or []:
+            inputs[f"input file {name}"] = name
+    return inputs
+
+
+def check_output_file(path: str, what: str = "output file", inputs: dict[str, str] | None = None) -> Path:
     """Make sure ``path`` can be written, before any long run: creates missing parent directories.
 
-    :raises CliError: when it cannot be written
+    :param inputs: the command's input files, which it must not overwrite (see :func:`command_inputs`)
+    :raises CliError: when it cannot be written, or is an input
     """
     file = Path(path)
+    check_not_input(file, inputs or {}, what)
     if file.is_dir():
         raise CliError(f"{what} {path} is a directory")
     existed = file.exists()
@@ -101,9 +138,14 @@ def check_output_file(path: str, what: str = "output file") -> Path:
     return file
 
 
-def check_output_dir(path: str) -> Path:
-    """Create ``path`` if needed and make sure files can be written in it."""
+def check_output_dir(path: str, files: tuple[str, ...] = (), inputs: dict[str, str] | None = None) -> Path:
+    """Create ``path`` if needed and make sure files can be written in it.
+
+    :param files: the names the command writes in it, which must not be among its ``inputs``
+    """
     directory = Path(path)
+    for name in files:
+        check_not_input(directory / name, inputs or {}, "output file")
     try:
         directory.mkdir(parents=True, exist_ok=True)
         probe = directory / ".highway-lc-write-test"
@@ -114,16 +156,16 @@ def check_output_dir(path: str) -> Path:
     return directory
 
 
-def _episodes(value: int) -> int:
-    if value < 1:
-        raise CliError(f"--episodes must be >= 1, got {value}")
-    return value
+def _episodes(args: argparse.Namespace) -> int:
+    """``--episodes``, checked with ``--seed`` and ``--jobs`` (when the command has them)."""
+    from highway_lc.evaluation import check_evaluation_size
 
-
-def _jobs(value: int) -> int:
-    if value < 0:
-        raise CliError(f"--jobs must be >= 0 (0: one per core), got {value}")
-    return value
+    episodes = getattr(args, "episodes", 1)
+    try:
+        check_evaluation_size(episodes, args.seed, getattr(args, "jobs", 1))
+    except ValueError as error:
+        raise CliError(f"--{error}") from None
+    return episodes
 
 
 def _resolve(spec: str, threshold: float | None, env_config: dict):
@@ -142,25 +184,70 @@ def _validated_config(path: str | None, backend: str = "highway-env") -> dict:
     return config
 
 
+def _finite(value):
+    """``value`` with non-finite floats as ``None``: JSON has no NaN or Infinity."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
+def json_text(data: dict) -> str:
+    """Strict JSON (no NaN/Infinity: they become null) of ``data``, numpy numbers included."""
+    def plain(value):
+        return value.item() if hasattr(value, "item") else float(value)
+
+    return json.dumps(_finite(json.loads(json.dumps(data, default=plain))), indent=2, allow_nan=False) + "\n"
+
+
+def write_outputs(files: dict[Path, str], results: dict) -> None:
+    """Write each file's text; if one cannot be written, save ``results`` as JSON in a fallback file and say where.
+
+    :raises CliError: naming the file that failed and the fallback (the work is never lost silently)
+    """
+    import tempfile
+
+    for file, text in files.items():
+        try:
+            file.write_text(text)
+        except OSError as error:
+            reason = error.strerror or str(error)
+            try:
+                handle, fallback = tempfile.mkstemp(prefix="highway-lc-results-", suffix=".json")
+                with open(handle, "w") as out:
+                    out.write(json_text(results))
+            except OSError as second:
+                raise CliError(f"cannot write {file} ({reason}), nor a fallback file ({second.strerror or second}): the results are lost") from None
+            raise CliError(f"cannot write {file} ({reason}); the results are saved in {fallback}") from None
+        print(f"wrote {file}", file=sys.stderr)
+
+
 def _write_json(file: Path | None, data: dict) -> None:
     if file is not None:
-        file.write_text(json.dumps(data, indent=2, default=float) + "\n")
-        print(f"wrote {file}", file=sys.stderr)
+        write_outputs({file: json_text(data)}, data)
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Evaluate one policy on seeded episodes; print a table, optionally write JSON."""
-    from highway_lc.evaluation import evaluate_policy, format_summary, policy_label
+    from highway_lc.evaluation import EvaluationInterrupted, evaluate_policy, format_summary, policy_label
 
-    episodes = _episodes(args.episodes)
-    json_file = check_output_file(args.json, "--json file") if args.json else None
+    episodes = _episodes(args)
+    json_file = check_output_file(args.json, "--json file", command_inputs(args)) if args.json else None
     config = _validated_config(args.config, args.backend)
     policy = _resolve(args.policy, args.threshold, config)
     label = policy_label(args.policy, getattr(policy, "threshold", None), args.shield)
-    metrics = evaluate_policy(policy, config, episodes, args.seed, args.shield, progress=not args.no_progress, description=label, jobs=_jobs(args.jobs), backend=args.backend)
+    code = 0
+    try:
+        metrics = evaluate_policy(policy, config, episodes, args.seed, args.shield, progress=not args.no_progress, description=label, jobs=args.jobs, backend=args.backend)
+    except EvaluationInterrupted as stop:
+        metrics, code = stop.metrics, 130
+        print(f"highway-lc: interrupted after {metrics['episodes']} of {episodes} episodes" + (": writing those" if json_file else ""), file=sys.stderr)
     print(format_summary(label, metrics))
     _write_json(json_file, {"policy": label, "config": config, **metrics})
-    return 0
+    return code
 
 
 def parse_policy_entry(entry: str) -> tuple[str, float | None, bool]:
@@ -182,31 +269,39 @@ def parse_policy_entry(entry: str) -> tuple[str, float | None, bool]:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """Evaluate several policies on the same seeds (or read saved evaluations); write Table II as Markdown and CSV."""
-    out = check_output_dir(args.out)
+    out = check_output_dir(args.out, COMPARE_FILES, command_inputs(args))
+    code = 0
     if args.from_json:
         results, config, episodes, seed, backend = _saved_evaluations(args.from_json)
     else:
-        results, config, episodes, seed, backend = _run_comparison(args)
-    from highway_lc.evaluation import table_markdown, write_table_csv
+        results, config, episodes, seed, backend, code = _run_comparison(args)
+    from highway_lc.evaluation import table_csv, table_markdown
 
     markdown = table_markdown(results)
-    (out / "table2.md").write_text(
-        f"Evaluation on {episodes} episodes, seeds {seed}..{seed + episodes - 1}, backend {backend}; "
-        "95% Wilson confidence intervals.\n\n" + markdown + "\n"
-    )
-    write_table_csv(results, out / "table2.csv")
-    _write_json(out / "results.json", {"config": config, "backend": backend, "results": results})
+    interrupted = " (interrupted: the last policy has fewer episodes)" if code else ""
+    data = {"config": config, "backend": backend, "results": results}
+    files = {
+        out / "table2.md": f"Evaluation on {episodes} episodes, seeds {seed}..{seed + episodes - 1}, backend {backend}; "
+        f"95% Wilson confidence intervals{interrupted}.\n\n" + markdown + "\n",
+        out / "table2.csv": table_csv(results),
+        out / "results.json": json_text(data),
+    }
+    write_outputs(files, data)
     print(markdown)
-    return 0
+    return code
 
 
-def _run_comparison(args: argparse.Namespace) -> tuple[dict, dict, int, int, str]:
-    from highway_lc.evaluation import evaluate_policy, policy_label
+#: The files ``compare`` writes in ``--out``.
+COMPARE_FILES = ("table2.md", "table2.csv", "results.json")
+
+
+def _run_comparison(args: argparse.Namespace) -> tuple[dict, dict, int, int, str, int]:
+    """Evaluate ``--policies``; on Ctrl-C, those finished (the last one partially) and exit code 130."""
+    from highway_lc.evaluation import EvaluationInterrupted, evaluate_policy, policy_label
 
     if not args.policies:
         raise CliError("give --policies ENTRY ... (or --from-json FILE ...)")
-    episodes = _episodes(args.episodes)
-    jobs = _jobs(args.jobs)
+    episodes = _episodes(args)
     config = _validated_config(args.config, args.backend)
     shield_for = {name for item in (args.shield_for or []) for name in item.split(",") if name}
     planned = {}  # everything is resolved (models loaded) before the first episode runs
@@ -220,8 +315,13 @@ def _run_comparison(args: argparse.Namespace) -> tuple[dict, dict, int, int, str
         planned[label] = (policy, shield)
     results = {}
     for label, (policy, shield) in planned.items():
-        results[label] = evaluate_policy(policy, config, episodes, args.seed, shield, progress=not args.no_progress, description=label, jobs=jobs, backend=args.backend)
-    return results, config, episodes, args.seed, args.backend
+        try:
+            results[label] = evaluate_policy(policy, config, episodes, args.seed, shield, progress=not args.no_progress, description=label, jobs=args.jobs, backend=args.backend)
+        except EvaluationInterrupted as stop:
+            results[label] = stop.metrics
+            print(f"highway-lc: interrupted in {label} after {stop.metrics['episodes']} of {episodes} episodes: writing the finished ones", file=sys.stderr)
+            return results, config, episodes, args.seed, args.backend, 130
+    return results, config, episodes, args.seed, args.backend, 0
 
 
 #: What saved evaluations must share to sit in one table: the same episodes of the same scenario.
@@ -259,7 +359,7 @@ def cmd_sim_to_sim(args: argparse.Namespace) -> int:
     from highway_lc.crosssim import check_same_scenario, merge_results, sim_to_sim_markdown, sim_to_sim_rows
     from highway_lc.sumo.env import SUMO_KEYS
 
-    out = check_output_dir(args.out) if args.out else None
+    out = check_output_dir(args.out, ("sim_to_sim.md", "sim_to_sim.json"), command_inputs(args)) if args.out else None
     try:
         highway_config, highway = merge_results(args.highway_env, "highway-env")
         sumo_config, sumo = merge_results(args.sumo, "sumo")
@@ -272,8 +372,8 @@ def cmd_sim_to_sim(args: argparse.Namespace) -> int:
     markdown = sim_to_sim_markdown(rows)
     print(markdown)
     if out is not None:
-        (out / "sim_to_sim.md").write_text(markdown + "\n")
-        _write_json(out / "sim_to_sim.json", {"highway_env": args.highway_env, "sumo": args.sumo, "rows": rows})
+        data = {"highway_env": args.highway_env, "sumo": args.sumo, "rows": rows}
+        write_outputs({out / "sim_to_sim.md": markdown + "\n", out / "sim_to_sim.json": json_text(data)}, data)
     return 0
 
 
@@ -281,12 +381,12 @@ def cmd_sweep_baseline(args: argparse.Namespace) -> int:
     """Evaluate a rule-based baseline at several thresholds and report the best."""
     from highway_lc.evaluation import sweep_baseline
 
-    episodes = _episodes(args.episodes)
-    json_file = check_output_file(args.json, "--json file") if args.json else None
+    episodes = _episodes(args)
+    json_file = check_output_file(args.json, "--json file", command_inputs(args)) if args.json else None
     config = _validated_config(args.config)
     for threshold in args.thresholds:
         _resolve(args.baseline, threshold, config)  # a bad threshold fails before any episode
-    sweep = sweep_baseline(args.baseline, args.thresholds, config, episodes, args.seed, args.shield, progress=not args.no_progress, jobs=_jobs(args.jobs))
+    sweep = sweep_baseline(args.baseline, args.thresholds, config, episodes, args.seed, args.shield, progress=not args.no_progress, jobs=args.jobs)
     unit = "m" if args.baseline == "gap" else "s"
     print(f"| {args.baseline} threshold ({unit}) | success rate (%) | collision rate (%) | average return |")
     print("|---:|---:|---:|---:|")
@@ -304,9 +404,10 @@ def cmd_render(args: argparse.Namespace) -> int:
 
     if not args.out.lower().endswith(".gif"):
         raise CliError(f"--out must be a .gif file, got {args.out}")
-    if args.max_seconds is not None and args.max_seconds <= 0:
-        raise CliError(f"--max-seconds must be > 0, got {args.max_seconds}")
-    out = check_output_file(args.out, "--out file")
+    if args.max_seconds is not None and not (math.isfinite(args.max_seconds) and args.max_seconds > 0):
+        raise CliError(f"--max-seconds must be a finite number > 0, got {args.max_seconds}")
+    _episodes(args)  # the seed
+    out = check_output_file(args.out, "--out file", command_inputs(args))
     config = _validated_config(args.config, args.backend)
     policy = _resolve(args.policy, args.threshold, config)
     frames, summary = record_episode(policy, config, args.seed, args.shield, args.max_seconds, backend=args.backend)

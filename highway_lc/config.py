@@ -8,10 +8,17 @@ message naming it, instead of deep inside a step.
 from __future__ import annotations
 
 import difflib
+import math
+import re
 from dataclasses import dataclass
 from typing import Any, Callable
 
+import numpy as np
+import yaml
+
 Number = (int, float)
+#: Bound of the reward weights: any larger is no longer a weighting, and sums over an episode stay finite.
+MAX_WEIGHT = 1e6
 
 
 @dataclass(frozen=True)
@@ -77,7 +84,7 @@ SCENARIO_KEYS: dict[str, Key] = {
     "cull_distance": _k(200.0, Number, "m", "vehicles this far behind the ego are removed (they can no longer reach it)", 60.0, 2000.0),
     "min_insertion_gap": _k(15.0, Number, "m", "free distance needed to insert an arriving vehicle (it waits otherwise)", 8.0, 100.0),
     # --- ego and MDP
-    "ego_initial_speed": _k(None, Number, "m/s", "ego speed at reset; null: the equilibrium speed of its gap", 0.0, 45.0, nullable=True),
+    "ego_initial_speed": _k(None, Number, "m/s", "ego speed at reset, capped by the speed from which it can still stop behind its leader (a feasible scene); null: the equilibrium speed of its gap", 0.0, 45.0, nullable=True),
     "ego_desired_speed": _k(25.0, Number, "m/s", "V_desired of the speed reward and of the ego's IDM", 5.0, 45.0),
     "lane_change_duration": _k(4.0, Number, "s", "duration of a full lane change (quintic lateral profile)", 1.0, 10.0),
     "max_lateral_acceleration": _k(3.0, Number, "m/s^2", "bound on lateral acceleration (a normal 4 s change peaks at 1.35; aborts use more)", 0.5, 5.0),
@@ -87,14 +94,14 @@ SCENARIO_KEYS: dict[str, Key] = {
     "terminate_on_success": _k(False, bool, "-", "end the episode when the change into the target lane completes (a training speed-up: afterwards no action changes anything laterally)"),
     "fast_simulation": _k(True, bool, "-", "use the fast road (same results, many times faster)"),
     # --- reward
-    "comfort_lateral_weight": _k(0.05, Number, "1/(m/s^3)^2", "alpha: weight of squared lateral jerk", 0.0, None),
-    "comfort_longitudinal_weight": _k(0.02, Number, "1/(m/s^3)^2", "beta: weight of squared longitudinal jerk", 0.0, None),
-    "time_weight": _k(1.0, Number, "1/s", "w_t: weight of R_time = -dt", 0.0, None),
-    "lane_weight": _k(0.2, Number, "1/m", "w_l: weight of R_lane = -|lateral - target lateral|", 0.0, None),
-    "speed_weight": _k(0.05, Number, "1/(m/s)", "w_s: weight of R_speed = -|v - V_desired|", 0.0, None),
-    "collision_reward": _k(-100.0, Number, "-", "R_collision on a collision", None, 0.0),
+    "comfort_lateral_weight": _k(0.05, Number, "1/(m/s^3)^2", "alpha: weight of squared lateral jerk", 0.0, MAX_WEIGHT),
+    "comfort_longitudinal_weight": _k(0.02, Number, "1/(m/s^3)^2", "beta: weight of squared longitudinal jerk", 0.0, MAX_WEIGHT),
+    "time_weight": _k(1.0, Number, "1/s", "w_t: weight of R_time = -dt", 0.0, MAX_WEIGHT),
+    "lane_weight": _k(0.2, Number, "1/m", "w_l: weight of R_lane = -|lateral - target lateral|", 0.0, MAX_WEIGHT),
+    "speed_weight": _k(0.05, Number, "1/(m/s)", "w_s: weight of R_speed = -|v - V_desired|", 0.0, MAX_WEIGHT),
+    "collision_reward": _k(-100.0, Number, "-", "R_collision on a collision", -MAX_WEIGHT, 0.0),
     "near_collision_distance": _k(10.0, Number, "m", "d_s: near-collision penalty applies closer than this", 0.0, 100.0),
-    "near_collision_weight": _k(1.0, Number, "-", "weight of the near-collision penalty F", 0.0, None),
+    "near_collision_weight": _k(1.0, Number, "-", "weight of the near-collision penalty F", 0.0, MAX_WEIGHT),
 }
 
 # highway-env's own keys that our env understands (rendering and simulation rates).
@@ -103,7 +110,7 @@ HIGHWAY_ENV_KEYS: dict[str, Key] = {
     "policy_frequency": _k(2, int, "Hz", "decision rate: 2 Hz gives 8 decisions per 4 s lane change", 1, 100),
     "screen_width": _k(900, int, "px", "render width", 64, 4096),
     "screen_height": _k(200, int, "px", "render height", 32, 4096),
-    "centering_position": _k([0.3, 0.5], (list, tuple), "-", "ego position on screen (fractions)"),
+    "centering_position": _k([0.3, 0.5], (list, tuple), "-", "ego position on screen: a pair [x, y] of fractions in [0, 1]"),
     "scaling": _k(6.0, Number, "px/m", "render scale", 0.5, 50.0),
     "show_trajectories": _k(False, bool, "-", "draw vehicle trails"),
     "render_agent": _k(True, bool, "-", "highway-env viewer flag"),
@@ -113,7 +120,7 @@ HIGHWAY_ENV_KEYS: dict[str, Key] = {
     "neighbour_vehicles_connected_lanes": _k(True, bool, "-", "search leaders across road segments (highway-env >= 1.12)"),
     "observation": _k({"type": "LaneChangeObservation"}, dict, "-", "fixed: the paper's 21 features"),
     "action": _k({"type": "LaneChangeAction"}, dict, "-", "fixed: the paper's 6 actions"),
-    "other_vehicles_type": _k("highway_lc.traffic.TrafficVehicle", str, "-", "class path of traffic vehicles"),
+    "other_vehicles_type": _k("highway_lc.traffic.TrafficVehicle", str, "-", "fixed: the traffic model places its own IDM/MOBIL vehicles", choices=("highway_lc.traffic.TrafficVehicle",)),
 }
 
 ALL_KEYS: dict[str, Key] = {**SCENARIO_KEYS, **HIGHWAY_ENV_KEYS}
@@ -129,7 +136,25 @@ def default_config(extra_keys: dict[str, Key] | None = None) -> dict:
     return {name: copy.deepcopy(key.default) for name, key in {**ALL_KEYS, **(extra_keys or {})}.items()}
 
 
+def plain_value(value: Any) -> Any:
+    """``value`` with numpy scalars (``np.int64``, ``np.float32``, ``np.bool_``) as Python ones, also inside lists.
+
+    Configs built with numpy (e.g. a sweep over ``np.linspace``) are accepted, and stay YAML/JSON-serialisable.
+    """
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (list, tuple)):
+        return type(value)(plain_value(v) for v in value)
+    return value
+
+
+def plain_config(config: dict) -> dict:
+    """A copy of ``config`` whose values are :func:`plain_value`."""
+    return {name: plain_value(value) for name, value in config.items()}
+
+
 def _check_value(name: str, key: Key, value: Any) -> None:
+    value = plain_value(value)
     if value is None:
         if key.nullable:
             return
@@ -143,8 +168,8 @@ def _check_value(name: str, key: Key, value: Any) -> None:
             f"got {type(value).__name__} {value!r}"
         )
     if numeric and not isinstance(value, bool):
-        if value != value:  # NaN
-            raise ValueError(f"config key {name!r} is NaN; allowed: {key.range_text()}")
+        if not math.isfinite(value):  # inf passes the range checks of open-ended keys, NaN passes every comparison
+            raise ValueError(f"config key {name!r} = {value!r} is not a finite number; allowed: {key.range_text()} {key.unit}")
         if (key.low is not None and value < key.low) or (key.high is not None and value > key.high):
             raise ValueError(
                 f"config key {name!r} = {value!r} is out of range; allowed: {key.range_text()} {key.unit}"
@@ -188,8 +213,11 @@ def _cross_checks(config: dict) -> None:
         raise ValueError("config key 'action' is fixed to {'type': 'LaneChangeAction'}")
     if config["manual_control"]:
         raise ValueError("config key 'manual_control' is not supported by this environment")
-    if len(config["centering_position"]) != 2:
-        raise ValueError("config key 'centering_position' must be a pair [x, y]")
+    centering = plain_value(config["centering_position"])
+    if len(centering) != 2 or not all(
+        isinstance(c, (int, float)) and not isinstance(c, bool) and 0.0 <= c <= 1.0 for c in centering  # NaN fails too
+    ):
+        raise ValueError(f"config key 'centering_position' must be a pair [x, y] of numbers in [0, 1], got {centering!r}")
 
 
 def validate_config(config: dict, extra_keys: dict[str, Key] | None = None) -> None:
@@ -200,6 +228,8 @@ def validate_config(config: dict, extra_keys: dict[str, Key] | None = None) -> N
     """
     keys = {**ALL_KEYS, **(extra_keys or {})}
     for name in config:
+        if not isinstance(name, str):
+            raise ValueError(f"config key {name!r} must be a string, got {type(name).__name__} (in YAML, quote it)")
         if name not in keys:
             close = difflib.get_close_matches(name, list(keys), n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
@@ -210,24 +240,72 @@ def validate_config(config: dict, extra_keys: dict[str, Key] | None = None) -> N
     _cross_checks(config)
 
 
+class _YamlLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, reading numbers as YAML 1.2 (and a user) writes them.
+
+    YAML 1.1's float pattern needs a dot, so PyYAML reads ``3e-4`` and ``1e5`` as strings.
+    """
+
+
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+_YamlLoader.yaml_implicit_resolvers = {
+    first: [(tag, regexp) for tag, regexp in resolvers if tag != _FLOAT_TAG]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_YamlLoader.add_implicit_resolver(
+    _FLOAT_TAG,
+    re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+        |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
+
+
+def load_yaml(text: str) -> Any:
+    """Parse YAML text safely, with numbers as written (``3e-4`` is a float).
+
+    :raises yaml.YAMLError: invalid YAML
+    """
+    return yaml.load(text, Loader=_YamlLoader)  # noqa: S506 - a SafeLoader subclass
+
+
+def yaml_error_line(error: yaml.YAMLError) -> str:
+    """One line for a YAML error: where (line, column) and what."""
+    mark = getattr(error, "problem_mark", None) or getattr(error, "context_mark", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    what = " ".join(str(getattr(error, "problem", None) or error).split())
+    return where + what
+
+
 def read_yaml_mapping(path, what: str = "config") -> dict:
     """The mapping held by a YAML file (an empty file is an empty mapping).
 
     :param path: the file
     :param what: what the file holds, for the messages (e.g. ``"training config"``)
-    :raises ValueError: missing file, invalid YAML, not a mapping
+    :raises ValueError: missing or unreadable file, not UTF-8, invalid YAML, not a mapping (one line, naming the file)
     """
     from pathlib import Path
-
-    import yaml
 
     file = Path(path)
     if not file.is_file():
         raise ValueError(f"{what} file not found: {path}")
     try:
-        data = yaml.safe_load(file.read_text()) or {}
+        text = file.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{what} file {path} is not UTF-8 text (byte {error.start}: {error.reason})") from None
+    except OSError as error:
+        raise ValueError(f"cannot read {what} file {path}: {error.strerror or error}") from None
+    try:
+        data = load_yaml(text)
     except yaml.YAMLError as error:
-        raise ValueError(f"{what} file {path} is not valid YAML: {error}") from None
+        raise ValueError(f"{what} file {path} is not valid YAML ({yaml_error_line(error)})") from None
+    if data is None:
+        return {}
     if not isinstance(data, dict):
         raise ValueError(f"{what} file {path} must hold a mapping of {what} keys")
     return data

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 from highway_env.envs.common.abstract import AbstractEnv
 from highway_env.road.road import Road
+from highway_env.vehicle.behavior import IDMVehicle
 
 from highway_lc import config as config_schema
 from highway_lc.action import LaneChangeAction, split_action
@@ -27,6 +28,20 @@ from highway_lc.traffic import TrafficModel, equilibrium_speed
 
 #: No traffic is placed closer than this to the ego in its lane at reset [m].
 EGO_CLEARANCE = 15.0
+
+
+def brakable_speed(gap: float, leader_speed: float, braking: float) -> float:
+    """The highest speed from which braking at ``braking`` stops behind a leader that brakes as hard.
+
+    The bumper gap left at the end is IDM's minimum distance plus one decision period of margin at the
+    leader's speed, so that the ego's IDM (which brakes at most ``braking``) can react in time.
+
+    :param gap: centre-to-centre distance to the leader [m]
+    :param leader_speed: the leader's speed [m/s]
+    :param braking: braking limit of both [m/s^2]
+    """
+    free = gap - IDMVehicle.DISTANCE_WANTED - 0.5 * leader_speed
+    return float(np.sqrt(leader_speed**2 + 2.0 * braking * max(free, 0.0)))
 
 
 class ExitLaneChangeEnv(AbstractEnv):
@@ -57,6 +72,7 @@ class ExitLaneChangeEnv(AbstractEnv):
         if config:
             if not isinstance(config, dict):
                 raise ValueError(f"config must be a dict, got {type(config).__name__}")
+            config = config_schema.plain_config(config)  # numpy scalars are accepted, stored as Python numbers
             merged = {**self.config, **config}
             config_schema.validate_config(merged, self.EXTRA_CONFIG_KEYS)
         super().configure(config)
@@ -98,13 +114,16 @@ class ExitLaneChangeEnv(AbstractEnv):
         lane = self.road.network.get_lane(g.main_lane_index(0.0, lane_id))
         position = np.array([0.0, g.lane_center(lane_id)])
         speed = cfg["ego_initial_speed"]
+        ahead = [v for v in self.road.vehicles if abs(v.position[1] - position[1]) < g.lane_width / 2 and v.position[0] > 0]
+        leader = min(ahead, key=lambda v: v.position[0]) if ahead else None
         if speed is None:
             # As the traffic: the equilibrium speed of the gap, at most 2 m/s faster than the leader.
-            ahead = [v for v in self.road.vehicles if abs(v.position[1] - position[1]) < g.lane_width / 2 and v.position[0] > 0]
-            leader = min(ahead, key=lambda v: v.position[0]) if ahead else None
             speed = min(cfg["ego_desired_speed"], cfg["speed_limit"])
             if leader is not None:
                 speed = min(equilibrium_speed(leader.position[0], speed), leader.speed + 2.0)
+        elif leader is not None:
+            # A scene must be feasible at reset: at most the speed from which the ego still stops behind its leader.
+            speed = min(speed, brakable_speed(leader.position[0], leader.speed, cfg["max_braking"]))
         ego = self.action_type.vehicle_class(self.road, position, lane.heading_at(0.0), speed)
         ego.configure_behaviour(g, cfg, lane_id)
         # The vehicle behind the ego was placed for the gap to its old leader: slow it for the new one.

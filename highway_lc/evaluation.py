@@ -32,8 +32,28 @@ PRETRAINED_MODEL = Path(__file__).resolve().parent / "models" / "safe_ppo.zip"
 REWARD_COMPONENTS = ("comfort", "efficiency", "safety")
 
 
+#: Most episodes of one evaluation (their per-episode results are kept in memory and in the JSON).
+MAX_EPISODES = 1_000_000
+#: Most worker processes of one evaluation.
+MAX_JOBS = 256
+#: Seeds must be below this (gymnasium and numpy seed with a 64-bit value).
+SEED_LIMIT = 2**63
+
+
 class EvaluationError(ValueError):
     """A policy or model that cannot be evaluated (unknown name, missing or incompatible model file)."""
+
+
+class EvaluationInterrupted(KeyboardInterrupt):
+    """Ctrl-C during an evaluation; carries the episodes that finished.
+
+    :param results: the finished episodes, by seed
+    """
+
+    def __init__(self, results: list["EpisodeResult"]):
+        super().__init__()
+        self.results = results
+        self.metrics: dict | None = None  # set by evaluate_policy: the summary of ``results``
 
 
 # --- policies and models
@@ -243,6 +263,10 @@ def summarize(results: list[EpisodeResult]) -> dict:
 
 
 def _run_episodes(policy: Any, env_config: dict | None, seeds: list[int], shield: bool, shield_penalty: float, on_episode=None, backend: str = "highway-env") -> list[EpisodeResult]:
+    """The episodes of ``seeds`` in this process.
+
+    :raises EvaluationInterrupted: on Ctrl-C, with the episodes that finished
+    """
     env = make_eval_env(env_config, shield, shield_penalty, backend=backend)
     results = []
     try:
@@ -250,12 +274,19 @@ def _run_episodes(policy: Any, env_config: dict | None, seeds: list[int], shield
             results.append(run_episode(env, policy, seed))
             if on_episode is not None:
                 on_episode()
+    except KeyboardInterrupt:
+        raise EvaluationInterrupted(results) from None
     finally:
         env.close()
     return results
 
 
 def _worker_init() -> None:
+    import signal
+
+    # Ctrl-C reaches the whole process group: only the parent handles it (and terminates the workers), so
+    # that a worker does not turn it into a failed episode and carry on with the next one.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         import torch
 
@@ -264,33 +295,60 @@ def _worker_init() -> None:
         pass
 
 
-def _worker_episodes(policy: Any, env_config: dict | None, seeds: list[int], shield: bool, shield_penalty: float, backend: str = "highway-env") -> list[EpisodeResult]:
+#: A worker's env and model, kept across its episodes: ``(key, env, model path, model)``.
+_worker_state: dict = {}
+
+
+def _worker_episode(policy: Any, env_config: dict | None, shield: bool, shield_penalty: float, backend: str, seed: int) -> EpisodeResult:
+    """One episode in a worker process, in the env (and with the model) of the worker's previous one."""
+    import json
+    import multiprocessing.util
+
+    state = _worker_state
+    key = (json.dumps(env_config, sort_keys=True, default=str), shield, shield_penalty, backend)
+    if state.get("key") != key:
+        if state.get("env") is not None:
+            state["env"].close()
+        state.update(key=key, env=make_eval_env(env_config, shield, shield_penalty, backend=backend))
+        multiprocessing.util.Finalize(None, state["env"].close, exitpriority=10)  # closed at the worker's exit (SUMO's logs)
     if isinstance(policy, Path):
-        policy = load_model(policy)
-    return _run_episodes(policy, env_config, seeds, shield, shield_penalty, backend=backend)
+        if state.get("model_path") != policy:
+            state.update(model_path=policy, model=load_model(policy))
+        policy = state["model"]
+    return run_episode(state["env"], policy, seed)
 
 
 def _run_parallel(policy: Any, env_config, seeds: list[int], shield: bool, shield_penalty: float, jobs: int, progress, backend: str = "highway-env") -> list[EpisodeResult]:
-    """Episodes in ``jobs`` worker processes, in chunks; each episode's result does not depend on its worker."""
+    """Episodes in ``jobs`` worker processes, one task per episode; each episode's result does not depend on its worker.
+
+    :raises EvaluationInterrupted: on Ctrl-C (the workers are terminated at once), with the episodes that finished
+    """
     import multiprocessing
     import tempfile
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from functools import partial
 
-    chunk = max(1, math.ceil(len(seeds) / (4 * jobs)))  # several chunks per worker balance uneven episodes
-    chunks = [seeds[i : i + chunk] for i in range(0, len(seeds), chunk)]
+    results: list[EpisodeResult] = []
     with tempfile.TemporaryDirectory(prefix="highway_lc_eval_") as tmp:
         if _is_sb3_model(policy):
             # SB3 models travel as their own save file (a model object does not pickle reliably).
             file = Path(tmp) / "policy.zip"
             policy.save(file)
             policy = file
-        context = multiprocessing.get_context("spawn")
-        results: list[EpisodeResult] = []
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_worker_init) as pool:
-            futures = [pool.submit(_worker_episodes, policy, env_config, c, shield, shield_penalty, backend) for c in chunks]
-            for future in as_completed(futures):
-                results.extend(future.result())
-                progress.update(len(results) - progress.n)
+        pool = multiprocessing.get_context("spawn").Pool(jobs, initializer=_worker_init)
+        try:
+            for result in pool.imap_unordered(partial(_worker_episode, policy, env_config, shield, shield_penalty, backend), seeds):
+                results.append(result)
+                progress.update(1)
+        except KeyboardInterrupt:
+            pool.terminate()
+            pool.join()
+            raise EvaluationInterrupted(sorted(results, key=lambda r: r.seed)) from None
+        except BaseException:
+            pool.terminate()
+            pool.join()
+            raise
+        pool.close()
+        pool.join()
     return sorted(results, key=lambda r: r.seed)
 
 
@@ -320,24 +378,41 @@ def evaluate_policy(
         any number of jobs: every episode is reset with its own seed.
     :param backend: simulation backend, ``highway-env`` or ``sumo`` (libsumo: one simulation per worker process)
     :return: :func:`summarize`'s metrics, plus ``seed`` and ``shield``
-    :raises ValueError: ``episodes < 1``, ``jobs < 0``, an invalid config; :class:`EvaluationError` for a bad policy
+    :raises ValueError: ``episodes`` not in [1, MAX_EPISODES], ``jobs`` not in [0, MAX_JOBS], a seed < 0, an
+        invalid config; :class:`EvaluationError` for a bad policy
+    :raises EvaluationInterrupted: on Ctrl-C, with the finished episodes and their summary (``metrics``)
     """
-    if int(episodes) < 1:
-        raise ValueError(f"episodes must be >= 1, got {episodes}")
-    if int(jobs) < 0:
-        raise ValueError(f"jobs must be >= 0 (0: one per core), got {jobs}")
+    check_evaluation_size(episodes, seed, jobs)
     if isinstance(policy, (str, Path)):
         policy = resolve_policy(str(policy), env_config=env_config)
     from tqdm import tqdm
 
     seeds = [int(seed) + i for i in range(int(episodes))]
     jobs = min(int(jobs) or (os.cpu_count() or 1), len(seeds))
+    head = {"seed": int(seed), "shield": bool(shield), "backend": backend}
     with tqdm(total=len(seeds), desc=description, unit="ep", disable=not progress, leave=False) as bar:
-        if jobs <= 1:
-            results = _run_episodes(policy, env_config, seeds, shield, shield_penalty, on_episode=lambda: bar.update(1), backend=backend)
-        else:
-            results = _run_parallel(policy, env_config, seeds, shield, shield_penalty, jobs, bar, backend=backend)
-    return {"seed": int(seed), "shield": bool(shield), "backend": backend, **summarize(results)}
+        try:
+            if jobs <= 1:
+                results = _run_episodes(policy, env_config, seeds, shield, shield_penalty, on_episode=lambda: bar.update(1), backend=backend)
+            else:
+                results = _run_parallel(policy, env_config, seeds, shield, shield_penalty, jobs, bar, backend=backend)
+        except EvaluationInterrupted as stop:
+            stop.metrics = {**head, "interrupted": True, "episodes_planned": len(seeds), **summarize(stop.results)}
+            raise
+    return {**head, **summarize(results)}
+
+
+def check_evaluation_size(episodes: int, seed: int, jobs: int = 1) -> None:
+    """Check an evaluation's episodes, first seed and jobs before anything runs.
+
+    :raises ValueError: naming the bad value and its allowed range
+    """
+    if not 1 <= int(episodes) <= MAX_EPISODES:
+        raise ValueError(f"episodes must be in [1, {MAX_EPISODES:,}], got {episodes}")
+    if not 0 <= int(seed) <= SEED_LIMIT - int(episodes):
+        raise ValueError(f"seed must be in [0, 2**63 - episodes], got {seed}")
+    if not 0 <= int(jobs) <= MAX_JOBS:
+        raise ValueError(f"jobs must be in [0, {MAX_JOBS}] (0: one per core), got {jobs}")
 
 
 # --- reports
@@ -348,7 +423,8 @@ def format_summary(name: str, metrics: dict) -> str:
     comps = metrics["reward_components"]
     rows = [
         ("policy", name),
-        ("episodes", f"{metrics['episodes']} (seeds {metrics['seed']}..{metrics['seed'] + metrics['episodes'] - 1})"),
+        ("episodes", f"{metrics['episodes']} of {metrics['episodes_planned']} (interrupted)" if metrics.get("interrupted")
+         else f"{metrics['episodes']} (seeds {metrics['seed']}..{metrics['seed'] + metrics['episodes'] - 1})"),
         ("success rate", f"{100 * metrics['success_rate']:.1f}%  [95% CI {100 * s_lo:.1f}, {100 * s_hi:.1f}]"),
         ("collision rate", f"{100 * metrics['collision_rate']:.1f}%  [95% CI {100 * c_lo:.1f}, {100 * c_hi:.1f}]"),
         ("average return", f"{metrics['average_return']:.2f}  (std {metrics['return_std']:.2f})"),
@@ -398,15 +474,23 @@ def table_markdown(results: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
-def write_table_csv(results: dict[str, dict], path: str | Path) -> None:
-    """Write :func:`table_rows` as CSV."""
+def table_csv(results: dict[str, dict]) -> str:
+    """:func:`table_rows` as CSV text."""
     import csv
+    import io
 
     rows = table_rows(results)
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=list(rows[0]) if rows else ["policy"])
+    writer.writeheader()
+    writer.writerows(rows)
+    return text.getvalue()
+
+
+def write_table_csv(results: dict[str, dict], path: str | Path) -> None:
+    """Write :func:`table_rows` as CSV."""
     with open(path, "w", newline="") as file:
-        writer = csv.DictWriter(file, fieldnames=list(rows[0]) if rows else ["policy"])
-        writer.writeheader()
-        writer.writerows(rows)
+        file.write(table_csv(results))
 
 
 def best_threshold(sweep: dict[float, dict]) -> float:

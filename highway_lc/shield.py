@@ -209,6 +209,12 @@ class SafetyShield(gym.Wrapper):
         self.penalty = float(penalty)
         self.predictor = predictor or TrajectoryPredictor()
         self._scores: np.ndarray | None = None
+        # highway-env builds a throw-away scene in __init__: the user's scene exists once gymnasium's order
+        # enforcer has seen a reset (a bare env, e.g. a hand-built scene, is taken as it is).
+        try:
+            self._has_scene = bool(env.get_wrapper_attr("has_reset"))
+        except AttributeError:
+            self._has_scene = True
 
     def _current_scores(self) -> np.ndarray:
         if self._scores is None:
@@ -216,7 +222,12 @@ class SafetyShield(gym.Wrapper):
         return self._scores
 
     def action_masks(self) -> np.ndarray:
-        """Boolean mask of the safe actions (at least one True: the least catastrophic if none is safe)."""
+        """Boolean mask of the safe actions (at least one True: the least catastrophic if none is safe).
+
+        :raises RuntimeError: before the first ``reset()``
+        """
+        if not self._has_scene:
+            raise RuntimeError("SafetyShield.action_masks() needs a scene: call reset() first")
         scores = self._current_scores()
         mask = scores >= 0.0
         if not mask.any():
@@ -243,7 +254,9 @@ class SafetyShield(gym.Wrapper):
 
     def reset(self, **kwargs):
         self._scores = None
-        return self.env.reset(**kwargs)
+        result = self.env.reset(**kwargs)
+        self._has_scene = True
+        return result
 
     def step(self, action):
         lateral, longitudinal = split_action(action)

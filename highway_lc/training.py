@@ -57,6 +57,8 @@ EVAL_SEED = 10_000_000
 FINAL_EVAL_SEED = 20_000_000
 #: Training seed layout: ``seed * SEED_STRIDE + segment * SEGMENT_STRIDE + worker``.
 SEED_STRIDE, SEGMENT_STRIDE = 10_000, 100
+#: Most samples of one rollout (n_steps * n_envs): its buffers are allocated up front (~0.2 KB a sample).
+MAX_ROLLOUT_SAMPLES = 2**22
 #: The reward components of ``info["rewards"]`` summed per episode (Fig. 5).
 REWARD_COMPONENTS = ("comfort", "efficiency", "safety")
 
@@ -147,6 +149,8 @@ def _check_int(name: str, value: Any, low: int | None = None, high: int | None =
 def _check_float(name: str, value: Any, low: float | None = None, high: float | None = None) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or value != value:
         raise _type_error(name, "a number", value)
+    if not np.isfinite(value):
+        raise TrainConfigError(f"training config key {name!r} = {value!r} is not a finite number")
     if (low is not None and value < low) or (high is not None and value > high):
         raise TrainConfigError(f"training config key {name!r} = {value!r} is out of range; allowed: [{low}, {high if high is not None else 'inf'}]")
 
@@ -189,7 +193,7 @@ def validate_env_overrides(env: Any, backend: str = "highway-env") -> dict:
         env_schema.validate_config({**env_schema.default_config(extra_keys), **env}, extra_keys)
     except ValueError as error:
         raise TrainConfigError(f"env: {error}") from None
-    return dict(env)
+    return env_schema.plain_config(env)
 
 
 def validate_train_config(cfg: TrainConfig) -> TrainConfig:
@@ -197,7 +201,7 @@ def validate_train_config(cfg: TrainConfig) -> TrainConfig:
 
     :raises TrainConfigError: naming the first bad key
     """
-    _check_int("total_timesteps", cfg.total_timesteps, 1)
+    _check_int("total_timesteps", cfg.total_timesteps, 1, 10**10)
     if cfg.n_envs is not None:
         _check_int("n_envs", cfg.n_envs, 1, SEGMENT_STRIDE)
     _check_int("seed", cfg.seed, 0, EVAL_SEED // SEED_STRIDE - 1)
@@ -206,9 +210,9 @@ def validate_train_config(cfg: TrainConfig) -> TrainConfig:
     _check_choice("backend", cfg.backend, tuple(BACKEND_IDS))
     cfg.net_arch = _check_net_arch(cfg.net_arch)
     _check_choice("activation", cfg.activation, ("tanh", "relu"))
-    _check_int("n_steps", cfg.n_steps, 2)
-    _check_int("batch_size", cfg.batch_size, 2)
-    _check_int("n_epochs", cfg.n_epochs, 1)
+    _check_int("n_steps", cfg.n_steps, 2, MAX_ROLLOUT_SAMPLES)
+    _check_int("batch_size", cfg.batch_size, 2, MAX_ROLLOUT_SAMPLES)
+    _check_int("n_epochs", cfg.n_epochs, 1, 1000)
     _check_float("learning_rate", cfg.learning_rate, 0.0, 1.0)
     if cfg.learning_rate <= 0:
         raise TrainConfigError("training config key 'learning_rate' must be > 0")
@@ -217,12 +221,12 @@ def validate_train_config(cfg: TrainConfig) -> TrainConfig:
     _check_float("gae_lambda", cfg.gae_lambda, 0.0, 1.0)
     _check_float("clip_range", cfg.clip_range, 0.0, 10.0)
     _check_choice("clip_range_schedule", cfg.clip_range_schedule, ("linear", "constant"))
-    _check_float("ent_coef", cfg.ent_coef, 0.0)
-    _check_float("vf_coef", cfg.vf_coef, 0.0)
-    _check_float("max_grad_norm", cfg.max_grad_norm, 0.0)
+    _check_float("ent_coef", cfg.ent_coef, 0.0, 100.0)
+    _check_float("vf_coef", cfg.vf_coef, 0.0, 100.0)
+    _check_float("max_grad_norm", cfg.max_grad_norm, 0.0, 1e6)
     _check_bool("normalize_advantage", cfg.normalize_advantage)
     _check_bool("shield", cfg.shield)
-    _check_float("shield_penalty", cfg.shield_penalty, None, 0.0)
+    _check_float("shield_penalty", cfg.shield_penalty, -env_schema.MAX_WEIGHT, 0.0)
     _check_int("eval_freq", cfg.eval_freq, 0)  # 0: no periodic evaluation
     _check_int("eval_episodes", cfg.eval_episodes, 1, 100_000)
     _check_int("eval_seed", cfg.eval_seed, EVAL_SEED, FINAL_EVAL_SEED - 1)
@@ -240,6 +244,8 @@ def validate_train_config(cfg: TrainConfig) -> TrainConfig:
     n_envs = cfg.resolved_n_envs
     if n_envs > SEGMENT_STRIDE:
         raise TrainConfigError(f"n_envs = {n_envs} (os.cpu_count()) exceeds {SEGMENT_STRIDE}; set 'n_envs' explicitly")
+    if cfg.n_steps * n_envs > MAX_ROLLOUT_SAMPLES:
+        raise TrainConfigError(f"training config keys 'n_steps' * 'n_envs' = {cfg.n_steps * n_envs} samples per rollout exceed {MAX_ROLLOUT_SAMPLES} (its buffers would not fit in memory)")
     if cfg.n_steps * n_envs < cfg.batch_size:
         raise TrainConfigError(f"training config key 'batch_size' = {cfg.batch_size} exceeds a rollout of n_steps * n_envs = {cfg.n_steps * n_envs} samples")
     return cfg
@@ -291,7 +297,7 @@ def parse_override(text: str) -> dict:
     if not sep or not key.strip():
         raise TrainConfigError(f"override {text!r} must look like KEY=VALUE (e.g. n_steps=256 or env.traffic_density=10)")
     try:
-        value = yaml.safe_load(raw)
+        value = env_schema.load_yaml(raw)  # numbers as written: 3e-4 is a float
     except yaml.YAMLError:
         value = raw
     key = key.strip()

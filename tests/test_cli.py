@@ -48,9 +48,9 @@ def test_evaluate_with_shield(quick_config, capsys):
     "argv, message",
     [
         (["evaluate", "--policy", "nope"], "unknown policy 'nope'"),
-        (["evaluate", "--policy", "gap", "--episodes", "0"], "--episodes must be >= 1"),
-        (["evaluate", "--policy", "gap", "--episodes", "-3"], "--episodes must be >= 1"),
-        (["evaluate", "--policy", "gap", "--jobs", "-1"], "--jobs must be >= 0"),
+        (["evaluate", "--policy", "gap", "--episodes", "0"], "--episodes must be in [1,"),
+        (["evaluate", "--policy", "gap", "--episodes", "-3"], "--episodes must be in [1,"),
+        (["evaluate", "--policy", "gap", "--jobs", "-1"], "--jobs must be in [0,"),
         (["evaluate", "--policy", "missing.zip"], "model file not found"),
         (["evaluate", "--policy", "gap", "--threshold", "-1"], "threshold must be"),
         (["evaluate", "--policy", "gap", "--config", "missing.yaml"], "config file not found"),

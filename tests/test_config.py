@@ -21,7 +21,7 @@ ENV_ID = "highway_lc:exit-lane-change-v0"
         ({"distance_to_exit": 200.0, "start_lane_offset": 2}, "'distance_to_exit' = 200.0 m is too short"),
         ({"distance_to_exit": 100.0}, r"'distance_to_exit' = 100.0 is out of range"),
         ({"fast_simulation": "yes"}, "'fast_simulation' must be of type bool"),
-        ({"duration": float("nan")}, "'duration' is NaN"),
+        ({"duration": float("nan")}, "'duration' = nan is not a finite number"),
         ({"policy_frequency": 3}, "'policy_frequency' must divide 'simulation_frequency'"),
         ({"observation": {"type": "Kinematics"}}, "'observation' is fixed"),
     ],

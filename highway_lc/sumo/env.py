@@ -232,6 +232,11 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
         return self._mirrors[vehicle.sumo_id]
 
     # --- dynamics
+    def step(self, action):
+        if self.simulation is None:  # closed (or never reset): there is no SUMO simulation to advance
+            raise RuntimeError("the SUMO env has no simulation (closed, or never reset): call reset() before step()")
+        return super().step(action)
+
     def _advance(self, dt: float) -> None:
         """The ego moves in Python, SUMO moves the traffic (reacting to the ego), the mirror follows."""
         ego = self.vehicle
