@@ -12,7 +12,7 @@ import math
 import sys
 from pathlib import Path
 
-from highway_lc.training import FINAL_EVAL_SEED
+from highway_lc.experiments.training import FINAL_EVAL_SEED
 
 
 class CliError(Exception):
@@ -43,7 +43,7 @@ def make_env(config: dict, render_mode: str | None = None, backend: str = "highw
     import gymnasium as gym
 
     import highway_lc  # noqa: F401  (registers the ids)
-    from highway_lc.registration import env_id_for
+    from highway_lc.envs.registration import env_id_for
 
     try:
         return gym.make(env_id_for(backend), config=config, render_mode=render_mode)
@@ -77,7 +77,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-# --- evaluation, comparison, sweeps and rendering (highway_lc.evaluation, highway_lc.rendering)
+# --- evaluation, comparison, sweeps and rendering (highway_lc.experiments.evaluation, highway_lc.experiments.rendering)
 def _same_file(a: Path, b: Path) -> bool:
     try:
         return a.resolve() == b.resolve() or (a.exists() and b.exists() and a.samefile(b))
@@ -158,7 +158,7 @@ def check_output_dir(path: str, files: tuple[str, ...] = (), inputs: dict[str, s
 
 def _episodes(args: argparse.Namespace) -> int:
     """``--episodes``, checked with ``--seed`` and ``--jobs`` (when the command has them)."""
-    from highway_lc.evaluation import check_evaluation_size
+    from highway_lc.experiments.evaluation import check_evaluation_size
 
     episodes = getattr(args, "episodes", 1)
     try:
@@ -169,7 +169,7 @@ def _episodes(args: argparse.Namespace) -> int:
 
 
 def _resolve(spec: str, threshold: float | None, env_config: dict):
-    from highway_lc.evaluation import EvaluationError, resolve_policy
+    from highway_lc.experiments.evaluation import EvaluationError, resolve_policy
 
     try:
         return resolve_policy(spec, threshold, env_config)
@@ -232,7 +232,7 @@ def _write_json(file: Path | None, data: dict) -> None:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Evaluate one policy on seeded episodes; print a table, optionally write JSON."""
-    from highway_lc.evaluation import EvaluationInterrupted, evaluate_policy, format_summary, policy_label
+    from highway_lc.experiments.evaluation import EvaluationInterrupted, evaluate_policy, format_summary, policy_label
 
     episodes = _episodes(args)
     json_file = check_output_file(args.json, "--json file", command_inputs(args)) if args.json else None
@@ -275,7 +275,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         results, config, episodes, seed, backend = _saved_evaluations(args.from_json)
     else:
         results, config, episodes, seed, backend, code = _run_comparison(args)
-    from highway_lc.evaluation import table_csv, table_markdown
+    from highway_lc.experiments.evaluation import table_csv, table_markdown
 
     markdown = table_markdown(results)
     interrupted = " (interrupted: the last policy has fewer episodes)" if code else ""
@@ -297,7 +297,7 @@ COMPARE_FILES = ("table2.md", "table2.csv", "results.json")
 
 def _run_comparison(args: argparse.Namespace) -> tuple[dict, dict, int, int, str, int]:
     """Evaluate ``--policies``; on Ctrl-C, those finished (the last one partially) and exit code 130."""
-    from highway_lc.evaluation import EvaluationInterrupted, evaluate_policy, policy_label
+    from highway_lc.experiments.evaluation import EvaluationInterrupted, evaluate_policy, policy_label
 
     if not args.policies:
         raise CliError("give --policies ENTRY ... (or --from-json FILE ...)")
@@ -330,7 +330,7 @@ _SAME_EPISODES = ("config", "seed", "episodes", "backend")
 
 def _saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int, str]:
     """``{label: metrics}`` from ``evaluate --json`` files, which must cover the same episodes."""
-    from highway_lc.evaluation import EvaluationError, read_evaluation_json
+    from highway_lc.experiments.evaluation import EvaluationError, read_evaluation_json
 
     results, first = {}, None
     for name in files:
@@ -356,8 +356,8 @@ def _saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int, str]:
 
 def cmd_sim_to_sim(args: argparse.Namespace) -> int:
     """The cross-simulator table: policies evaluated on both backends, paired by seed."""
-    from highway_lc.crosssim import check_same_scenario, merge_results, sim_to_sim_markdown, sim_to_sim_rows
-    from highway_lc.sumo.env import SUMO_KEYS
+    from highway_lc.experiments.crosssim import check_same_scenario, merge_results, sim_to_sim_markdown, sim_to_sim_rows
+    from highway_lc.backends.sumo.env import SUMO_KEYS
 
     out = check_output_dir(args.out, ("sim_to_sim.md", "sim_to_sim.json"), command_inputs(args)) if args.out else None
     try:
@@ -379,7 +379,7 @@ def cmd_sim_to_sim(args: argparse.Namespace) -> int:
 
 def cmd_sweep_baseline(args: argparse.Namespace) -> int:
     """Evaluate a rule-based baseline at several thresholds and report the best."""
-    from highway_lc.evaluation import sweep_baseline
+    from highway_lc.experiments.evaluation import sweep_baseline
 
     episodes = _episodes(args)
     json_file = check_output_file(args.json, "--json file", command_inputs(args)) if args.json else None
@@ -400,7 +400,7 @@ def cmd_sweep_baseline(args: argparse.Namespace) -> int:
 
 def cmd_render(args: argparse.Namespace) -> int:
     """Render one episode off-screen to an annotated GIF."""
-    from highway_lc.rendering import record_episode, save_gif
+    from highway_lc.experiments.rendering import record_episode, save_gif
 
     if not args.out.lower().endswith(".gif"):
         raise CliError(f"--out must be a .gif file, got {args.out}")
@@ -422,11 +422,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     Precedence: defaults (``configs/ppo_paper.yaml``) or the resumed run's saved config < ``--config``
     < ``--set KEY=VALUE`` < the named flags.
     """
-    from highway_lc.training import TrainConfigError, load_config_file, parse_override, resolve_run_config, train
+    from highway_lc.experiments.training import RUN_OUTPUTS, TrainConfigError, load_config_file, parse_override, resolve_run_config, train
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CliError(f"--out must be a directory, got the file {args.out}")
+    if args.config and any(Path(args.config).resolve().is_relative_to((out / name).resolve()) for name in RUN_OUTPUTS):
+        raise CliError(f"--config {args.config} is an output of the run in {args.out} (training would overwrite it); copy it elsewhere")
     flags = {
         "total_timesteps": args.timesteps,
         "seed": args.seed,
@@ -439,17 +441,17 @@ def cmd_train(args: argparse.Namespace) -> int:
         overrides = [load_config_file(args.config)] if args.config else []
         overrides += [parse_override(text) for text in args.set or []]
         overrides.append({k: v for k, v in flags.items() if v is not None})  # only what was given (resume keeps the rest)
-        cfg, changed = resolve_run_config(out, args.resume, overrides)
+        cfg, changed = resolve_run_config(out, args.resume, overrides, args.overwrite, on_message=lambda note: print(f"highway-lc: {note}", file=sys.stderr))
         if changed:
             print(f"highway-lc: resuming with changed settings: {', '.join(changed)}", file=sys.stderr)
-        train(cfg, out, resume=args.resume)
+        train(cfg, out, resume=args.resume, overwrite=args.overwrite)
     except TrainConfigError as error:
         raise CliError(str(error)) from None
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from highway_lc.registration import BACKEND_IDS
+    from highway_lc.envs.registration import BACKEND_IDS
 
     parser = argparse.ArgumentParser(
         prog="highway-lc",
@@ -542,6 +544,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--no-shield", action="store_true", help="train without the safety shield (ablation)")
     train.add_argument("--backend", choices=tuple(BACKEND_IDS), help="simulation backend of training and its evaluations (default highway-env)")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
+    train.add_argument("--overwrite", action="store_true", help="start afresh in --out, first removing an earlier run's outputs there")
     train.add_argument("--set", action="append", metavar="KEY=VALUE", help="override any config key (YAML value), e.g. n_steps=256 or env.traffic_density=10")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.set_defaults(func=cmd_train)
@@ -559,9 +562,9 @@ def main(argv: list[str] | None = None) -> int:
     except CliError as error:
         print(f"highway-lc: error: {error}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as interrupt:
         print("highway-lc: interrupted", file=sys.stderr)
-        return 130
+        return 128 + getattr(interrupt, "signum", 2)  # the shell's convention: 130 for Ctrl-C, 143 for SIGTERM
 
 
 if __name__ == "__main__":

@@ -23,8 +23,8 @@ import yaml
 from highway_lc import SafetyShield
 from highway_lc import config as schema
 from highway_lc.cli import json_text, main
-from highway_lc.env import brakable_speed
-from highway_lc.training import MAX_ROLLOUT_SAMPLES, TrainConfigError, config_from_dict, parse_override
+from highway_lc.envs.env import brakable_speed
+from highway_lc.experiments.training import MAX_ROLLOUT_SAMPLES, TrainConfigError, config_from_dict, parse_override
 
 QUICK = {"traffic_density": 10.0, "onramp_flow": 200.0, "duration": 10.0}
 FLOAT_KEYS = [name for name, key in schema.ALL_KEYS.items() if float in key.kind]
@@ -211,7 +211,7 @@ def test_json_output_is_strict():
 
 # --- Ctrl-C and lifecycle (item 6)
 def test_ctrl_c_writes_the_finished_episodes(tmp_path, quick_config, capsys, monkeypatch):
-    import highway_lc.evaluation as evaluation
+    import highway_lc.experiments.evaluation as evaluation
 
     calls = []
     real = evaluation.run_episode

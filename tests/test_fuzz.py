@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from highway_lc import SafetyShield
 from highway_lc import config as schema
-from highway_lc.action import ACTIONS_COUNT
+from highway_lc.envs.action import ACTIONS_COUNT
 
 #: The ``info`` keys the README documents (section "The scenario"), on reset and on every step.
 INFO_KEYS = {"is_success", "crashed", "distance_to_exit", "lane_change_mode", "current_lane", "target_lane",
