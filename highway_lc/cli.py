@@ -179,9 +179,15 @@ def _resolve(spec: str, threshold: float | None, env_config: dict):
 
 def _validated_config(path: str | None, backend: str = "highway-env") -> dict:
     """Config overrides from ``--config``, validated now (not in the first episode) on the backend."""
+    from highway_lc.config import validate_overrides
+    from highway_lc.envs.registration import env_class_for
+
     config = load_env_config(path)
-    make_env(config, backend=backend).close()
-    return config
+    try:
+        env_class_for(backend).check_simulator()
+        return validate_overrides(config, backend)  # by the schema: no env is built
+    except (ValueError, ImportError) as error:
+        raise CliError(str(error)) from None
 
 
 def _finite(value):
@@ -357,13 +363,13 @@ def _saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int, str]:
 def cmd_sim_to_sim(args: argparse.Namespace) -> int:
     """The cross-simulator table: policies evaluated on both backends, paired by seed."""
     from highway_lc.experiments.crosssim import check_same_scenario, merge_results, sim_to_sim_markdown, sim_to_sim_rows
-    from highway_lc.backends.sumo.env import SUMO_KEYS
+    from highway_lc.config import backend_keys
 
     out = check_output_dir(args.out, ("sim_to_sim.md", "sim_to_sim.json"), command_inputs(args)) if args.out else None
     try:
         highway_config, highway = merge_results(args.highway_env, "highway-env")
         sumo_config, sumo = merge_results(args.sumo, "sumo")
-        check_same_scenario(highway_config, sumo_config, SUMO_KEYS)
+        check_same_scenario(highway_config, sumo_config, backend_keys("sumo"))
     except ValueError as error:
         raise CliError(str(error)) from None
     rows = sim_to_sim_rows(highway, sumo)

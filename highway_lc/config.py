@@ -10,9 +10,9 @@ from __future__ import annotations
 import difflib
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import yaml
@@ -24,10 +24,10 @@ MAX_WEIGHT = 1e6
 
 @dataclass(frozen=True)
 class Key:
-    """One configuration key.
+    """One configuration key (of the env's schema here, or of another schema such as the training config's).
 
     :param default: default value
-    :param kind: accepted Python types (``bool`` is never accepted where a number is expected)
+    :param kind: accepted Python type or types (``bool`` is never accepted where a number is expected)
     :param unit: physical unit, for the docs
     :param doc: one-line description
     :param low: inclusive lower bound (numbers)
@@ -37,91 +37,101 @@ class Key:
     """
 
     default: Any
-    kind: tuple
-    unit: str
-    doc: str
+    kind: type | tuple
+    unit: str = "-"
+    doc: str = ""
+    _: KW_ONLY
     low: float | None = None
     high: float | None = None
     nullable: bool = False
     choices: tuple | None = None
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.kind, tuple):
+            object.__setattr__(self, "kind", (self.kind,))  # frozen: the one normalisation, at construction
+
     def range_text(self) -> str:
         if self.choices:
             return "one of " + ", ".join(map(repr, self.choices))
         if self.low is not None or self.high is not None:
-            low = "-inf" if self.low is None else f"{self.low:g}"
-            high = "inf" if self.high is None else f"{self.high:g}"
-            return f"[{low}, {high}]"
+            return f"[{_bound(self.low, '-inf')}, {_bound(self.high, 'inf')}]"
         return "any " + "/".join(t.__name__ for t in self.kind)
 
+    def type_text(self) -> str:
+        """The accepted types, as a message shows them: ``int`` (an integer), ``bool`` (true or false), ..."""
+        names = "/".join(t.__name__ for t in self.kind)
+        plain = {"int": "an integer", "int/float": "a number", "bool": "true or false"}.get(names)
+        return f"{names} ({plain})" if plain else names
 
-def _k(default, kind, unit, doc, low=None, high=None, nullable=False, choices=None) -> Key:
-    kind = kind if isinstance(kind, tuple) else (kind,)
-    return Key(default, kind, unit, doc, low, high, nullable, choices)
+
+def _bound(value: float | None, missing: str) -> str:
+    if value is None:
+        return missing
+    return str(value) if isinstance(value, int) else f"{value:g}"  # integers in full: 10000000000, not 1e+10
 
 
 # Scenario, traffic, MDP and reward keys. Grouped as in the README table.
 SCENARIO_KEYS: dict[str, Key] = {
     # --- road geometry
-    "lanes_count": _k(3, int, "lanes", "main-road lanes; the rightmost one leads to the exit", 2, 6),
-    "lane_width": _k(3.75, Number, "m", "lane width (the paper's 3.75 m)", 2.5, 5.0),
-    "start_lane_offset": _k(1, int, "lanes", "lanes between the ego's start lane and the target lane", 1, 5),
-    "distance_to_exit": _k(800.0, Number, "m", "distance from the ego's start to the exit point", 150.0, 5000.0),
-    "upstream_length": _k(250.0, Number, "m", "main road upstream of the ego's start (traffic behind it)", 50.0, 2000.0),
-    "downstream_length": _k(250.0, Number, "m", "main road downstream of the exit point", 50.0, 2000.0),
-    "onramp_position": _k(250.0, Number, "m", "where the on-ramp's acceleration lane starts, from the ego's start", 0.0, 5000.0),
-    "onramp_length": _k(120.0, Number, "m", "length of the on-ramp's acceleration lane", 40.0, 500.0),
-    "deceleration_lane_length": _k(80.0, Number, "m", "parallel exit lane after the exit point, before the ramp curve", 20.0, 300.0),
-    "speed_limit": _k(30.0, Number, "m/s", "speed limit of the main road", 5.0, 45.0),
+    "lanes_count": Key(3, int, "lanes", "main-road lanes; the rightmost one leads to the exit", low=2, high=6),
+    "lane_width": Key(3.75, Number, "m", "lane width (the paper's 3.75 m)", low=2.5, high=5.0),
+    "start_lane_offset": Key(1, int, "lanes", "lanes between the ego's start lane and the target lane", low=1, high=5),
+    "distance_to_exit": Key(800.0, Number, "m", "distance from the ego's start to the exit point", low=150.0, high=5000.0),
+    "upstream_length": Key(250.0, Number, "m", "main road upstream of the ego's start (traffic behind it)", low=50.0, high=2000.0),
+    "downstream_length": Key(250.0, Number, "m", "main road downstream of the exit point", low=50.0, high=2000.0),
+    "onramp_position": Key(250.0, Number, "m", "where the on-ramp's acceleration lane starts, from the ego's start", low=0.0, high=5000.0),
+    "onramp_length": Key(120.0, Number, "m", "length of the on-ramp's acceleration lane", low=40.0, high=500.0),
+    "deceleration_lane_length": Key(80.0, Number, "m", "parallel exit lane after the exit point, before the ramp curve", low=20.0, high=300.0),
+    "speed_limit": Key(30.0, Number, "m/s", "speed limit of the main road", low=5.0, high=45.0),
     # --- traffic model
-    "traffic_density": _k(25.0, Number, "veh/km/lane", "initial density on the main road", 1.0, 80.0),
-    "upstream_flow": _k(None, Number, "veh/h/lane", "Poisson inflow at the upstream boundary; null: density x equilibrium speed", 0.0, 3600.0, nullable=True),
-    "onramp_flow": _k(400.0, Number, "veh/h", "Poisson inflow at the on-ramp", 0.0, 2400.0),
-    "exit_fraction": _k(0.2, Number, "-", "fraction of main-road traffic that wants the exit (and changes toward it)", 0.0, 1.0),
-    "desired_speed_mean": _k(25.0, Number, "m/s", "mean desired speed of traffic (normal distribution)", 5.0, 45.0),
-    "desired_speed_std": _k(3.0, Number, "m/s", "standard deviation of traffic's desired speed", 0.0, 15.0),
-    "max_acceleration": _k(2.5, Number, "m/s^2", "IDM maximum acceleration, all vehicles (paper: 2.5)", 0.5, 6.0),
-    "max_braking": _k(4.5, Number, "m/s^2", "braking limit, all vehicles (paper: 4.5, applied as -4.5)", 1.0, 10.0),
-    "cull_distance": _k(200.0, Number, "m", "vehicles this far behind the ego are removed (they can no longer reach it)", 60.0, 2000.0),
-    "min_insertion_gap": _k(15.0, Number, "m", "free distance needed to insert an arriving vehicle (it waits otherwise)", 8.0, 100.0),
+    "traffic_density": Key(25.0, Number, "veh/km/lane", "initial density on the main road", low=1.0, high=80.0),
+    "upstream_flow": Key(None, Number, "veh/h/lane", "Poisson inflow at the upstream boundary; null: density x equilibrium speed", low=0.0, high=3600.0, nullable=True),
+    "onramp_flow": Key(400.0, Number, "veh/h", "Poisson inflow at the on-ramp", low=0.0, high=2400.0),
+    "exit_fraction": Key(0.2, Number, "-", "fraction of main-road traffic that wants the exit (and changes toward it)", low=0.0, high=1.0),
+    "desired_speed_mean": Key(25.0, Number, "m/s", "mean desired speed of traffic (normal distribution)", low=5.0, high=45.0),
+    "desired_speed_std": Key(3.0, Number, "m/s", "standard deviation of traffic's desired speed", low=0.0, high=15.0),
+    "max_acceleration": Key(2.5, Number, "m/s^2", "IDM maximum acceleration, all vehicles (paper: 2.5)", low=0.5, high=6.0),
+    "max_braking": Key(4.5, Number, "m/s^2", "braking limit, all vehicles (paper: 4.5, applied as -4.5)", low=1.0, high=10.0),
+    "cull_distance": Key(200.0, Number, "m", "vehicles this far behind the ego are removed (they can no longer reach it)", low=60.0, high=2000.0),
+    "min_insertion_gap": Key(15.0, Number, "m", "free distance needed to insert an arriving vehicle (it waits otherwise)", low=8.0, high=100.0),
     # --- ego and MDP
-    "ego_initial_speed": _k(None, Number, "m/s", "ego speed at reset, capped by the speed from which it can still stop behind its leader (a feasible scene); null: the equilibrium speed of its gap", 0.0, 45.0, nullable=True),
-    "ego_desired_speed": _k(25.0, Number, "m/s", "V_desired of the speed reward and of the ego's IDM", 5.0, 45.0),
-    "lane_change_duration": _k(4.0, Number, "s", "duration of a full lane change (quintic lateral profile)", 1.0, 10.0),
-    "max_lateral_acceleration": _k(3.0, Number, "m/s^2", "bound on lateral acceleration (a normal 4 s change peaks at 1.35; aborts use more)", 0.5, 5.0),
-    "max_lateral_jerk": _k(8.0, Number, "m/s^3", "bound on lateral jerk (a normal 4 s change peaks at 3.5)", 0.5, 20.0),
-    "perception_distance": _k(100.0, Number, "m", "range of the neighbour search and of distance normalisation", 20.0, 300.0),
-    "duration": _k(100.0, Number, "s", "time limit (truncation); reaching the exit at 8 m/s takes 100 s", 10.0, 1000.0),
-    "terminate_on_success": _k(False, bool, "-", "end the episode when the change into the target lane completes (a training speed-up: afterwards no action changes anything laterally)"),
-    "fast_simulation": _k(True, bool, "-", "use the fast road (same results, many times faster)"),
+    "ego_initial_speed": Key(None, Number, "m/s", "ego speed at reset, capped by the speed from which it can still stop behind its leader (a feasible scene); null: the equilibrium speed of its gap", low=0.0, high=45.0, nullable=True),
+    "ego_desired_speed": Key(25.0, Number, "m/s", "V_desired of the speed reward and of the ego's IDM", low=5.0, high=45.0),
+    "lane_change_duration": Key(4.0, Number, "s", "duration of a full lane change (quintic lateral profile)", low=1.0, high=10.0),
+    "max_lateral_acceleration": Key(3.0, Number, "m/s^2", "bound on lateral acceleration (a normal 4 s change peaks at 1.35; aborts use more)", low=0.5, high=5.0),
+    "max_lateral_jerk": Key(8.0, Number, "m/s^3", "bound on lateral jerk (a normal 4 s change peaks at 3.5)", low=0.5, high=20.0),
+    "perception_distance": Key(100.0, Number, "m", "range of the neighbour search and of distance normalisation", low=20.0, high=300.0),
+    "duration": Key(100.0, Number, "s", "time limit (truncation); reaching the exit at 8 m/s takes 100 s", low=10.0, high=1000.0),
+    "terminate_on_success": Key(False, bool, "-", "end the episode when the change into the target lane completes (a training speed-up: afterwards no action changes anything laterally)"),
+    "fast_simulation": Key(True, bool, "-", "use the fast road (same results, many times faster)"),
     # --- reward
-    "comfort_lateral_weight": _k(0.05, Number, "1/(m/s^3)^2", "alpha: weight of squared lateral jerk", 0.0, MAX_WEIGHT),
-    "comfort_longitudinal_weight": _k(0.02, Number, "1/(m/s^3)^2", "beta: weight of squared longitudinal jerk", 0.0, MAX_WEIGHT),
-    "time_weight": _k(1.0, Number, "1/s", "w_t: weight of R_time = -dt", 0.0, MAX_WEIGHT),
-    "lane_weight": _k(0.2, Number, "1/m", "w_l: weight of R_lane = -|lateral - target lateral|", 0.0, MAX_WEIGHT),
-    "speed_weight": _k(0.05, Number, "1/(m/s)", "w_s: weight of R_speed = -|v - V_desired|", 0.0, MAX_WEIGHT),
-    "collision_reward": _k(-100.0, Number, "-", "R_collision on a collision", -MAX_WEIGHT, 0.0),
-    "near_collision_distance": _k(10.0, Number, "m", "d_s: near-collision penalty applies closer than this", 0.0, 100.0),
-    "near_collision_weight": _k(1.0, Number, "-", "weight of the near-collision penalty F", 0.0, MAX_WEIGHT),
+    "comfort_lateral_weight": Key(0.05, Number, "1/(m/s^3)^2", "alpha: weight of squared lateral jerk", low=0.0, high=MAX_WEIGHT),
+    "comfort_longitudinal_weight": Key(0.02, Number, "1/(m/s^3)^2", "beta: weight of squared longitudinal jerk", low=0.0, high=MAX_WEIGHT),
+    "time_weight": Key(1.0, Number, "1/s", "w_t: weight of R_time = -dt", low=0.0, high=MAX_WEIGHT),
+    "lane_weight": Key(0.2, Number, "1/m", "w_l: weight of R_lane = -|lateral - target lateral|", low=0.0, high=MAX_WEIGHT),
+    "speed_weight": Key(0.05, Number, "1/(m/s)", "w_s: weight of R_speed = -|v - V_desired|", low=0.0, high=MAX_WEIGHT),
+    "collision_reward": Key(-100.0, Number, "-", "R_collision on a collision", low=-MAX_WEIGHT, high=0.0),
+    "near_collision_distance": Key(10.0, Number, "m", "d_s: near-collision penalty applies closer than this", low=0.0, high=100.0),
+    "near_collision_weight": Key(1.0, Number, "-", "weight of the near-collision penalty F", low=0.0, high=MAX_WEIGHT),
 }
 
 # highway-env's own keys that our env understands (rendering and simulation rates).
 HIGHWAY_ENV_KEYS: dict[str, Key] = {
-    "simulation_frequency": _k(10, int, "Hz", "simulation rate (SUMO's default step is 0.1 s)", 1, 100),
-    "policy_frequency": _k(2, int, "Hz", "decision rate: 2 Hz gives 8 decisions per 4 s lane change", 1, 100),
-    "screen_width": _k(900, int, "px", "render width", 64, 4096),
-    "screen_height": _k(200, int, "px", "render height", 32, 4096),
-    "centering_position": _k([0.3, 0.5], (list, tuple), "-", "ego position on screen: a pair [x, y] of fractions in [0, 1]"),
-    "scaling": _k(6.0, Number, "px/m", "render scale", 0.5, 50.0),
-    "show_trajectories": _k(False, bool, "-", "draw vehicle trails"),
-    "render_agent": _k(True, bool, "-", "highway-env viewer flag"),
-    "offscreen_rendering": _k(None, bool, "-", "null: off-screen unless render_mode='human'", nullable=True),
-    "manual_control": _k(False, bool, "-", "highway-env manual control (not supported by our action)"),
-    "real_time_rendering": _k(False, bool, "-", "highway-env viewer flag"),
-    "neighbour_vehicles_connected_lanes": _k(True, bool, "-", "search leaders across road segments (highway-env >= 1.12)"),
-    "observation": _k({"type": "LaneChangeObservation"}, dict, "-", "fixed: the paper's 21 features"),
-    "action": _k({"type": "LaneChangeAction"}, dict, "-", "fixed: the paper's 6 actions"),
-    "other_vehicles_type": _k("highway_lc.road.traffic.TrafficVehicle", str, "-", "fixed: the traffic model places its own IDM/MOBIL vehicles", choices=("highway_lc.road.traffic.TrafficVehicle", "highway_lc.traffic.TrafficVehicle")),  # the old path: highway_lc._moved
+    "simulation_frequency": Key(10, int, "Hz", "simulation rate (SUMO's default step is 0.1 s)", low=1, high=100),
+    "policy_frequency": Key(2, int, "Hz", "decision rate: 2 Hz gives 8 decisions per 4 s lane change", low=1, high=100),
+    "screen_width": Key(900, int, "px", "render width", low=64, high=4096),
+    "screen_height": Key(200, int, "px", "render height", low=32, high=4096),
+    "centering_position": Key([0.3, 0.5], (list, tuple), "-", "ego position on screen: a pair [x, y] of fractions in [0, 1]"),
+    "scaling": Key(6.0, Number, "px/m", "render scale", low=0.5, high=50.0),
+    "show_trajectories": Key(False, bool, "-", "draw vehicle trails"),
+    "render_agent": Key(True, bool, "-", "highway-env viewer flag"),
+    "offscreen_rendering": Key(None, bool, "-", "null: off-screen unless render_mode='human'", nullable=True),
+    "manual_control": Key(False, bool, "-", "highway-env manual control (not supported by our action)"),
+    "real_time_rendering": Key(False, bool, "-", "highway-env viewer flag"),
+    "neighbour_vehicles_connected_lanes": Key(True, bool, "-", "search leaders across road segments (highway-env >= 1.12)"),
+    "observation": Key({"type": "LaneChangeObservation"}, dict, "-", "fixed: the paper's 21 features"),
+    "action": Key({"type": "LaneChangeAction"}, dict, "-", "fixed: the paper's 6 actions"),
+    "other_vehicles_type": Key("highway_lc.road.traffic.TrafficVehicle", str, "-", "fixed: the traffic model places its own IDM/MOBIL vehicles", choices=("highway_lc.road.traffic.TrafficVehicle", "highway_lc.traffic.TrafficVehicle")),  # the old path: highway_lc._moved
 }
 
 ALL_KEYS: dict[str, Key] = {**SCENARIO_KEYS, **HIGHWAY_ENV_KEYS}
@@ -154,32 +164,58 @@ def plain_config(config: dict) -> dict:
     return {name: plain_value(value) for name, value in config.items()}
 
 
-def _check_value(name: str, key: Key, value: Any) -> None:
+def check_value(name: str, key: Key, value: Any, what: str = "config") -> None:
+    """Raise ``ValueError`` if ``value`` is not allowed by ``key``; the message names ``what`` key ``name``.
+
+    :param name: the key's name
+    :param key: its schema row
+    :param value: the value to check (numpy scalars count as Python ones)
+    :param what: the schema's name in messages (``config``, ``training config``)
+    """
     value = plain_value(value)
+    label = f"{what} key {name!r}"
     if value is None:
         if key.nullable:
             return
-        raise ValueError(f"config key {name!r} must not be null; allowed: {key.range_text()}")
+        raise ValueError(f"{label} must not be null; allowed: {key.range_text()}")
     numeric = any(t in (int, float) for t in key.kind)
     if isinstance(value, bool) and bool not in key.kind:
-        raise ValueError(f"config key {name!r} must be {key.range_text()}, got the boolean {value!r}")
+        raise ValueError(f"{label} must be {key.range_text()}, got the boolean {value!r}")
     if not isinstance(value, key.kind):
-        raise ValueError(
-            f"config key {name!r} must be of type {'/'.join(t.__name__ for t in key.kind)}, "
-            f"got {type(value).__name__} {value!r}"
-        )
+        raise ValueError(f"{label} must be of type {key.type_text()}, got {type(value).__name__} {value!r}")
     if numeric and not isinstance(value, bool):
+        unit = f" {key.unit}" if key.unit != "-" else ""  # "-": dimensionless
         if not math.isfinite(value):  # inf passes the range checks of open-ended keys, NaN passes every comparison
-            raise ValueError(f"config key {name!r} = {value!r} is not a finite number; allowed: {key.range_text()} {key.unit}")
+            raise ValueError(f"{label} = {value!r} is not a finite number; allowed: {key.range_text()}{unit}")
         if (key.low is not None and value < key.low) or (key.high is not None and value > key.high):
-            raise ValueError(
-                f"config key {name!r} = {value!r} is out of range; allowed: {key.range_text()} {key.unit}"
-            )
+            raise ValueError(f"{label} = {value!r} is out of range; allowed: {key.range_text()}{unit}")
     if key.choices and value not in key.choices:
-        raise ValueError(f"config key {name!r} = {value!r}; allowed: {key.range_text()}")
+        raise ValueError(f"{label} = {value!r}; allowed: {key.range_text()}")
 
 
-Check = Callable[[dict], None]
+def check_names(names, keys: dict[str, Key], what: str = "config", source: str | None = None) -> None:
+    """Raise ``ValueError`` naming the first name that is not a key of ``keys`` (with a "did you mean").
+
+    :param names: the names to check (a config's keys)
+    :param keys: the schema
+    :param what: the schema's name in messages
+    :param source: where the names come from (a file), for the message
+    """
+    for name in names:
+        if not isinstance(name, str):
+            raise ValueError(f"{what} key {name!r} must be a string, got {type(name).__name__} (in YAML, quote it)")
+        if name not in keys:
+            close = difflib.get_close_matches(name, list(keys), n=1)
+            where = f" in {source}" if source else ""
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ValueError(f"unknown {what} key {name!r}{where}{hint}")
+
+
+def check_values(config: dict, keys: dict[str, Key], what: str = "config") -> None:
+    """:func:`check_value` for every key of ``keys`` that ``config`` sets, in the schema's order."""
+    for name, key in keys.items():
+        if name in config:
+            check_value(name, key, config[name], what)
 
 
 def _cross_checks(config: dict) -> None:
@@ -228,17 +264,36 @@ def validate_config(config: dict, extra_keys: dict[str, Key] | None = None) -> N
     :param extra_keys: keys a subclass adds to the schema
     """
     keys = {**ALL_KEYS, **(extra_keys or {})}
-    for name in config:
-        if not isinstance(name, str):
-            raise ValueError(f"config key {name!r} must be a string, got {type(name).__name__} (in YAML, quote it)")
-        if name not in keys:
-            close = difflib.get_close_matches(name, list(keys), n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ValueError(f"unknown config key {name!r}{hint}")
-    for name, key in keys.items():
-        if name in config:
-            _check_value(name, key, config[name])
+    check_names(config, keys)
+    check_values(config, keys)
     _cross_checks(config)
+
+
+def backend_keys(backend: str = "highway-env") -> dict[str, Key]:
+    """The keys a backend adds to the schema: its env class's ``EXTRA_CONFIG_KEYS``.
+
+    :param backend: ``highway-env`` or ``sumo`` (imports the env's module, not SUMO)
+    :raises ValueError: unknown backend
+    """
+    from highway_lc.envs.registration import env_class_for  # lazy: the env modules import this one
+
+    return dict(env_class_for(backend).EXTRA_CONFIG_KEYS)
+
+
+def validate_overrides(overrides: Any, backend: str = "highway-env") -> dict:
+    """Check config overrides as the backend's env would at ``gym.make``, without building one.
+
+    :param overrides: the overrides (e.g. a ``--config`` file's mapping)
+    :param backend: ``highway-env`` or ``sumo``
+    :return: the overrides with numpy scalars as Python numbers
+    :raises ValueError: unknown backend, not a mapping, or naming the first unknown key or invalid value
+    """
+    if not isinstance(overrides, dict):
+        raise ValueError(f"config must be a dict, got {type(overrides).__name__}")
+    extra_keys = backend_keys(backend)
+    overrides = plain_config(overrides)
+    validate_config({**default_config(extra_keys), **overrides}, extra_keys)
+    return overrides
 
 
 #: The YAML configs shipped inside the package (the docs' ``configs/NAME.yaml``).

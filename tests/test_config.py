@@ -65,3 +65,43 @@ def test_readme_config_table_is_up_to_date():
 
     readme = (Path(__file__).parent.parent / "README.md").read_text()
     assert config_table_markdown() in readme, "regenerate the README table with highway_lc.config.config_table_markdown()"
+
+
+def test_backend_keys_come_from_the_backend_env_class():
+    from highway_lc.backends.sumo.env import SumoExitLaneChangeEnv
+    from highway_lc.config import backend_keys, validate_overrides
+
+    assert backend_keys("highway-env") == {}
+    assert backend_keys("sumo") == SumoExitLaneChangeEnv.EXTRA_CONFIG_KEYS
+    assert validate_overrides({"sumo_lateral_resolution": 0.5}, "sumo") == {"sumo_lateral_resolution": 0.5}
+    with pytest.raises(ValueError, match="unknown config key 'sumo_lateral_resolution'"):
+        validate_overrides({"sumo_lateral_resolution": 0.5})
+    with pytest.raises(ValueError, match="unknown backend 'carla'"):
+        validate_overrides({}, "carla")
+
+
+def test_command_line_configs_are_validated_by_the_schema_without_building_an_env(tmp_path, monkeypatch):
+    from highway_lc import cli
+    from highway_lc.envs.env import ExitLaneChangeEnv
+
+    def no_env(*args, **kwargs):
+        raise AssertionError("validation built an env")
+
+    monkeypatch.setattr(ExitLaneChangeEnv, "__init__", no_env)
+    good, bad = tmp_path / "good.yaml", tmp_path / "bad.yaml"
+    good.write_text("traffic_density: 10\n")
+    bad.write_text("traffic_density: -5\n")
+    assert cli._validated_config(str(good)) == {"traffic_density": 10}
+    with pytest.raises(cli.CliError, match="'traffic_density' = -5 is out of range"):
+        cli._validated_config(str(bad))
+
+
+def test_one_message_format_for_env_and_training_keys():
+    from highway_lc.config import Key, check_value
+
+    key = Key(1, int, low=0, high=5)
+    for what in ("config", "training config"):
+        with pytest.raises(ValueError, match=f"^{what} key 'n' = 9 is out of range; allowed: \\[0, 5\\]$"):
+            check_value("n", key, 9, what)
+        with pytest.raises(ValueError, match=f"^{what} key 'n' must be of type int \\(an integer\\), got str 'x'$"):
+            check_value("n", key, "x", what)

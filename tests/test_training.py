@@ -15,6 +15,7 @@ import yaml
 
 from highway_lc.experiments import training
 from highway_lc.cli import main
+from highway_lc.config import CONFIGS_DIR
 from highway_lc.experiments.training import (
     EVAL_SEED,
     FINAL_EVAL_SEED,
@@ -79,7 +80,7 @@ def test_docs_config_paths_name_the_shipped_configs_from_any_directory(tmp_path,
     """``--config configs/ppo_paper.yaml`` (the README's) works outside the repo, as from a wheel;
     a local file of that name wins, and other missing paths stay an error."""
     monkeypatch.chdir(tmp_path)
-    assert load_config_file("configs/ppo_paper.yaml") == load_config_file(training.PAPER_CONFIG)
+    assert load_config_file("configs/ppo_paper.yaml") == load_config_file(CONFIGS_DIR / "ppo_paper.yaml")
     (tmp_path / "configs").mkdir()
     (tmp_path / "configs" / "ppo_paper.yaml").write_text("seed: 7\n")
     assert load_config_file("configs/ppo_paper.yaml") == {"seed": 7}

@@ -60,6 +60,10 @@ class ExitLaneChangeEnv(AbstractEnv):
     EXTRA_CONFIG_KEYS: dict = {}
 
     @classmethod
+    def check_simulator(cls) -> None:
+        """Raise ``ImportError``, naming what to install, when this backend's simulator is missing (highway-env's never is)."""
+
+    @classmethod
     def default_config(cls) -> dict:
         """Every key with its default (and those of :attr:`EXTRA_CONFIG_KEYS`); see :mod:`highway_lc.config` for units and ranges."""
         return config_schema.default_config(cls.EXTRA_CONFIG_KEYS)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib
+
 import gymnasium as gym
 
 #: Registered ids and the config overrides they stand for.
@@ -27,6 +29,19 @@ def env_id_for(backend: str) -> str:
     if backend not in BACKEND_IDS:
         raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKEND_IDS)}")
     return BACKEND_IDS[backend]
+
+
+def env_class_for(backend: str) -> type:
+    """The env class of a backend, imported from its entry point (the class's module, not its simulator).
+
+    Its ``EXTRA_CONFIG_KEYS`` are the backend's own config keys (see :func:`highway_lc.config.validate_overrides`).
+
+    :param backend: ``highway-env`` or ``sumo``
+    :raises ValueError: unknown backend
+    """
+    env_id = env_id_for(backend).split(":", 1)[1]
+    module, _, name = ENTRY_POINTS.get(env_id, DEFAULT_ENTRY_POINT).partition(":")
+    return getattr(importlib.import_module(module), name)
 
 
 def register_envs() -> None:

@@ -23,22 +23,13 @@ resumed run ends at ``total_timesteps`` and counts every episode once. Every fil
 (temporary file, fsync, rename); a damaged ``checkpoint.json`` or checkpoint zip is reported in one line
 and the resume falls back to the newest intact checkpoint whose state copy is kept in ``checkpoints/``.
 
-**Seeds** (all env seeds are disjoint by construction):
-
-- training: worker ``i`` of run seed ``s`` resets first with env seed ``s * 10_000 + segment * 100 + i``
-  (``segment``: 0 for a fresh run, +1 per resume) and then follows its env's own RNG stream, as
-  gymnasium does; hence ``s`` in [0, 999] and ``n_envs`` <= 100, and every training seed is < 10_000_000;
-- periodic evaluation during training: episode ``k`` uses env seed ``eval_seed + k``, the same seeds at
-  every evaluation, with ``eval_seed`` in [10_000_000, 20_000_000) (default 10_000_000);
-- reserved for final evaluations (README numbers, ``highway-lc evaluate``): seeds >= 20_000_000
-  (:data:`FINAL_EVAL_SEED`), never used by training or by periodic evaluation.
+**Seeds**: training and periodic evaluation use the disjoint ranges of :mod:`highway_lc.experiments.seeds`.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
-import difflib
 import importlib.util
 import io
 import json
@@ -59,13 +50,15 @@ import yaml
 
 from highway_lc import config as env_schema
 from highway_lc.envs.registration import BACKEND_IDS
+from highway_lc.experiments.seeds import (  # noqa: F401  (re-exported: the seed layout is part of this module's API)
+    EVAL_SEED,
+    FINAL_EVAL_SEED,
+    MAX_RUN_SEEDS,
+    SEED_STRIDE,
+    SEGMENT_STRIDE,
+    training_seed,
+)
 
-#: Training env seeds are below this; periodic evaluation seeds start here.
-EVAL_SEED = 10_000_000
-#: Seeds from here on are reserved for final evaluations (the README's numbers).
-FINAL_EVAL_SEED = 20_000_000
-#: Training seed layout: ``seed * SEED_STRIDE + segment * SEGMENT_STRIDE + worker``.
-SEED_STRIDE, SEGMENT_STRIDE = 10_000, 100
 #: Most samples of one rollout (n_steps * n_envs): its buffers are allocated up front (~0.2 KB a sample).
 MAX_ROLLOUT_SAMPLES = 2**22
 #: The reward components of ``info["rewards"]`` summed per episode (Fig. 5).
@@ -77,7 +70,6 @@ CHECKPOINT_DIR = "checkpoints"
 RUN_OUTPUTS = ("config.yaml", STATE_FILE, CHECKPOINT_DIR, "best_model.zip", "final_model.zip", "metrics.json", "plots", "tensorboard")
 #: The state JSONs kept next to the newest checkpoint zips (the fallbacks of a damaged ``checkpoint.json``).
 STATE_COPIES_KEPT = 3
-PAPER_CONFIG = env_schema.CONFIGS_DIR / "ppo_paper.yaml"
 
 
 class TrainConfigError(ValueError):
@@ -159,34 +151,47 @@ _FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
 RESUME_FIXED = ("seed", "backend", "net_arch", "activation", "shield", "shield_penalty", "env", "eval_seed", "eval_episodes")
 
 
-def _type_error(name: str, expected: str, value: Any) -> TrainConfigError:
-    return TrainConfigError(f"training config key {name!r} must be {expected}, got {type(value).__name__} {value!r}")
-
-
-def _check_int(name: str, value: Any, low: int | None = None, high: int | None = None) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise _type_error(name, "an integer", value)
-    if (low is not None and value < low) or (high is not None and value > high):
-        raise TrainConfigError(f"training config key {name!r} = {value!r} is out of range; allowed: [{low}, {high if high is not None else 'inf'}]")
-
-
-def _check_float(name: str, value: Any, low: float | None = None, high: float | None = None) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or value != value:
-        raise _type_error(name, "a number", value)
-    if not np.isfinite(value):
-        raise TrainConfigError(f"training config key {name!r} = {value!r} is not a finite number")
-    if (low is not None and value < low) or (high is not None and value > high):
-        raise TrainConfigError(f"training config key {name!r} = {value!r} is out of range; allowed: [{low}, {high if high is not None else 'inf'}]")
-
-
-def _check_choice(name: str, value: Any, choices: tuple) -> None:
-    if value not in choices:
-        raise TrainConfigError(f"training config key {name!r} = {value!r}; allowed: {', '.join(map(repr, choices))}")
-
-
-def _check_bool(name: str, value: Any) -> None:
-    if not isinstance(value, bool):
-        raise _type_error(name, "true or false", value)
+_DEFAULTS = TrainConfig().to_dict()
+#: The schema of the training keys (the defaults are :class:`TrainConfig`'s); ``net_arch`` and ``env`` have
+#: their own checks (a layer list, the env's schema).
+TRAIN_KEYS: dict[str, env_schema.Key] = {
+    name: env_schema.Key(_DEFAULTS[name], kind, **bounds)
+    for name, kind, bounds in [
+        ("total_timesteps", int, dict(low=1, high=10**10)),
+        ("n_envs", int, dict(low=1, high=SEGMENT_STRIDE, nullable=True)),  # null: os.cpu_count()
+        ("seed", int, dict(low=0, high=MAX_RUN_SEEDS - 1)),
+        ("device", str, dict(choices=("cpu", "cuda", "auto"))),
+        ("torch_threads", int, dict(low=0, high=256)),  # 0: leave torch's default
+        ("backend", str, dict(choices=tuple(BACKEND_IDS))),
+        ("net_arch", (dict, list, tuple), {}),
+        ("activation", str, dict(choices=("tanh", "relu"))),
+        ("n_steps", int, dict(low=2, high=MAX_ROLLOUT_SAMPLES)),
+        ("batch_size", int, dict(low=2, high=MAX_ROLLOUT_SAMPLES)),
+        ("n_epochs", int, dict(low=1, high=1000)),
+        ("learning_rate", env_schema.Number, dict(low=0.0, high=1.0)),  # and > 0: see _cross_checks
+        ("lr_schedule", str, dict(choices=("linear", "constant"))),
+        ("gamma", env_schema.Number, dict(low=0.0, high=1.0)),
+        ("gae_lambda", env_schema.Number, dict(low=0.0, high=1.0)),
+        ("clip_range", env_schema.Number, dict(low=0.0, high=10.0)),
+        ("clip_range_schedule", str, dict(choices=("linear", "constant"))),
+        ("ent_coef", env_schema.Number, dict(low=0.0, high=100.0)),
+        ("vf_coef", env_schema.Number, dict(low=0.0, high=100.0)),
+        ("max_grad_norm", env_schema.Number, dict(low=0.0, high=1e6)),
+        ("normalize_advantage", bool, {}),
+        ("shield", bool, {}),
+        ("shield_penalty", env_schema.Number, dict(low=-env_schema.MAX_WEIGHT, high=0.0)),
+        ("eval_freq", int, dict(low=0)),  # 0: no periodic evaluation
+        ("eval_episodes", int, dict(low=1, high=100_000)),
+        ("eval_seed", int, dict(low=EVAL_SEED, high=FINAL_EVAL_SEED - 1)),
+        ("eval_at_start", bool, {}),
+        ("checkpoint_freq", int, dict(low=0)),  # 0: only at the end (and on interrupt)
+        ("progress_bar", bool, {}),
+        ("tensorboard", bool, {}),
+        ("verbose", int, dict(low=0, high=2)),
+        ("env", dict, {}),
+    ]
+}
+assert set(TRAIN_KEYS) == set(_FIELDS), "every TrainConfig field has one schema row"
 
 
 def _check_net_arch(value: Any) -> dict:
@@ -210,14 +215,10 @@ def validate_env_overrides(env: Any, backend: str = "highway-env") -> dict:
     """
     if not isinstance(env, dict):
         raise TrainConfigError(f"training config key 'env' must be a mapping of env config keys, got {env!r}")
-    extra_keys = {}
-    if backend == "sumo":
-        from highway_lc.backends.sumo.env import SUMO_KEYS as extra_keys  # the schema only: no SUMO import
     try:
-        env_schema.validate_config({**env_schema.default_config(extra_keys), **env}, extra_keys)
+        return env_schema.validate_overrides(env, backend)
     except ValueError as error:
         raise TrainConfigError(f"env: {error}") from None
-    return env_schema.plain_config(env)
 
 
 def validate_train_config(cfg: TrainConfig) -> TrainConfig:
@@ -225,45 +226,24 @@ def validate_train_config(cfg: TrainConfig) -> TrainConfig:
 
     :raises TrainConfigError: naming the first bad key
     """
-    _check_int("total_timesteps", cfg.total_timesteps, 1, 10**10)
-    if cfg.n_envs is not None:
-        _check_int("n_envs", cfg.n_envs, 1, SEGMENT_STRIDE)
-    _check_int("seed", cfg.seed, 0, EVAL_SEED // SEED_STRIDE - 1)
-    _check_choice("device", cfg.device, ("cpu", "cuda", "auto"))
-    _check_int("torch_threads", cfg.torch_threads, 0, 256)  # 0: leave torch's default
-    _check_choice("backend", cfg.backend, tuple(BACKEND_IDS))
+    values = {name: env_schema.plain_value(value) for name, value in cfg.to_dict().items()}
+    if not isinstance(values["env"], dict):  # the message says what the mapping holds
+        raise TrainConfigError(f"training config key 'env' must be a mapping of env config keys, got {values['env']!r}")
+    try:
+        env_schema.check_values(values, TRAIN_KEYS, what="training config")
+    except ValueError as error:
+        raise TrainConfigError(str(error)) from None
+    for name in TRAIN_KEYS:
+        if name not in ("net_arch", "env"):  # numpy scalars as Python numbers: the saved config.yaml stays plain
+            setattr(cfg, name, values[name])
     cfg.net_arch = _check_net_arch(cfg.net_arch)
-    _check_choice("activation", cfg.activation, ("tanh", "relu"))
-    _check_int("n_steps", cfg.n_steps, 2, MAX_ROLLOUT_SAMPLES)
-    _check_int("batch_size", cfg.batch_size, 2, MAX_ROLLOUT_SAMPLES)
-    _check_int("n_epochs", cfg.n_epochs, 1, 1000)
-    _check_float("learning_rate", cfg.learning_rate, 0.0, 1.0)
     if cfg.learning_rate <= 0:
         raise TrainConfigError("training config key 'learning_rate' must be > 0")
-    _check_choice("lr_schedule", cfg.lr_schedule, ("linear", "constant"))
-    _check_float("gamma", cfg.gamma, 0.0, 1.0)
-    _check_float("gae_lambda", cfg.gae_lambda, 0.0, 1.0)
-    _check_float("clip_range", cfg.clip_range, 0.0, 10.0)
-    _check_choice("clip_range_schedule", cfg.clip_range_schedule, ("linear", "constant"))
-    _check_float("ent_coef", cfg.ent_coef, 0.0, 100.0)
-    _check_float("vf_coef", cfg.vf_coef, 0.0, 100.0)
-    _check_float("max_grad_norm", cfg.max_grad_norm, 0.0, 1e6)
-    _check_bool("normalize_advantage", cfg.normalize_advantage)
-    _check_bool("shield", cfg.shield)
-    _check_float("shield_penalty", cfg.shield_penalty, -env_schema.MAX_WEIGHT, 0.0)
-    _check_int("eval_freq", cfg.eval_freq, 0)  # 0: no periodic evaluation
-    _check_int("eval_episodes", cfg.eval_episodes, 1, 100_000)
-    _check_int("eval_seed", cfg.eval_seed, EVAL_SEED, FINAL_EVAL_SEED - 1)
     if cfg.eval_seed + cfg.eval_episodes > FINAL_EVAL_SEED:
         raise TrainConfigError(
             f"training config keys 'eval_seed' + 'eval_episodes' = {cfg.eval_seed + cfg.eval_episodes} must not reach "
             f"{FINAL_EVAL_SEED} (seeds from there on are reserved for final evaluations)"
         )
-    _check_bool("eval_at_start", cfg.eval_at_start)
-    _check_int("checkpoint_freq", cfg.checkpoint_freq, 0)  # 0: only at the end (and on interrupt)
-    _check_bool("progress_bar", cfg.progress_bar)
-    _check_bool("tensorboard", cfg.tensorboard)
-    _check_int("verbose", cfg.verbose, 0, 2)
     cfg.env = validate_env_overrides(cfg.env, cfg.backend)
     n_envs = cfg.resolved_n_envs
     if n_envs > SEGMENT_STRIDE:
@@ -287,11 +267,10 @@ def config_from_dict(data: dict, base: TrainConfig | None = None, source: str = 
     """
     if not isinstance(data, dict):
         raise TrainConfigError(f"{source} must be a mapping of training config keys, got {type(data).__name__}")
-    for name in data:
-        if name not in _FIELDS:
-            close = difflib.get_close_matches(str(name), list(_FIELDS), n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise TrainConfigError(f"unknown training config key {name!r} in {source}{hint}")
+    try:
+        env_schema.check_names(data, TRAIN_KEYS, what="training config", source=source)
+    except ValueError as error:
+        raise TrainConfigError(str(error)) from None
     values = copy.deepcopy((base or TrainConfig()).to_dict())
     for name, value in data.items():
         if name == "env" and isinstance(value, dict) and isinstance(values["env"], dict):
@@ -375,11 +354,6 @@ def make_env(env_config: dict | None = None, shield: bool = True, shield_penalty
     if monitor:
         env = Monitor(env, info_keywords=("is_success", "crashed"))
     return env
-
-
-def training_seed(seed: int, segment: int, worker: int = 0) -> int:
-    """The env seed of the first reset of ``worker`` in run ``seed``, training segment ``segment``."""
-    return seed * SEED_STRIDE + segment * SEGMENT_STRIDE + worker
 
 
 def make_vec_env(cfg: TrainConfig, segment: int = 0):

@@ -47,10 +47,12 @@ from highway_lc.backends.sumo import require_sumo
 #: SUMO-only configuration keys (validated with the scenario's schema).
 SUMO_KEYS: dict[str, config_schema.Key] = {
     "sumo_lateral_resolution": config_schema.Key(
-        0.75, config_schema.Number, "m", "SUMO's sublane width (--lateral-resolution); the ego's lateral motion needs the sublane model", 0.1, 5.0
+        0.75, config_schema.Number, "m", "SUMO's sublane width (--lateral-resolution); the ego's lateral motion needs the sublane model",
+        low=0.1, high=5.0,
     ),
     "sumo_traffic_max_lateral_speed": config_schema.Key(
-        1.5, config_schema.Number, "m/s", "SL2015 maxSpeedLat of SUMO's traffic (a lane change takes about lane_width / this)", 0.1, 5.0
+        1.5, config_schema.Number, "m/s", "SL2015 maxSpeedLat of SUMO's traffic (a lane change takes about lane_width / this)",
+        low=0.1, high=5.0,
     ),
 }
 #: Lateral speed above which a mirrored vehicle counts as changing lanes [m/s] (SL2015 also drifts slowly within its lane).
@@ -152,8 +154,13 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
 
     EXTRA_CONFIG_KEYS = SUMO_KEYS
 
+    @classmethod
+    def check_simulator(cls) -> None:
+        """Raise ``ImportError`` naming the ``sumo`` extra when SUMO's Python packages are missing."""
+        require_sumo()
+
     def __init__(self, config: dict | None = None, render_mode: str | None = None) -> None:
-        require_sumo()  # the clear message, before anything else
+        self.check_simulator()  # the clear message, before anything else
         self.simulation = None
         self._closed_log = ""  # warnings of the simulations this env closed
         self.sumo_stats = {"teleports": 0, "ego_collisions_reported": 0}
