@@ -29,3 +29,19 @@ def test_env_rejects_bad_action_before_simulating(empty_env):
 def test_describe():
     assert describe_action(3) == "change + follow target-lane leader"
     assert describe_action(4) == "abort + follow current-lane leader"
+
+
+def test_encode_is_the_inverse_of_split_action():
+    from highway_lc.envs.action import ABORT, ACTIONS_COUNT, CHANGE, FOLLOW_TARGET, check_action, encode
+
+    assert [encode(*split_action(action)) for action in range(ACTIONS_COUNT)] == list(range(ACTIONS_COUNT))
+    assert encode(np.array([CHANGE, ABORT]), FOLLOW_TARGET).tolist() == [3, 5]  # the baselines' batched use
+    assert type(check_action(np.int64(4))) is int
+
+
+def test_baselines_read_the_features_the_observation_table_documents():
+    from highway_lc.policies import baselines
+
+    # The table in highway_lc/envs/observation.py: 1 ego speed, 5+4k distance, 6+4k speed of Ck.
+    assert (baselines.EGO_SPEED, baselines.C1_DISTANCE, baselines.C1_SPEED) == (1, 9, 10)
+    assert (baselines.C3_DISTANCE, baselines.C3_SPEED) == (17, 18)

@@ -20,15 +20,36 @@ import numpy as np
 from gymnasium import spaces
 from highway_env.envs.common.action import ActionType
 
-from highway_lc.vehicle.ego import LaneChangeVehicle
+from highway_lc.vehicle.ego import ABORT, CHANGE, FOLLOW_CURRENT, FOLLOW_TARGET, KEEP, LaneChangeVehicle
 
-ACTIONS_COUNT = 6
-LATERAL_NAMES = ("keep", "change", "abort")
-LONGITUDINAL_NAMES = ("follow current-lane leader", "follow target-lane leader")
+LATERAL_NAMES = ("keep", "change", "abort")  # indexed by KEEP, CHANGE, ABORT (the ego's lateral commands)
+LONGITUDINAL_NAMES = ("follow current-lane leader", "follow target-lane leader")  # FOLLOW_CURRENT, FOLLOW_TARGET
+ACTIONS_COUNT = len(LATERAL_NAMES) * len(LONGITUDINAL_NAMES)  # 6
+__all__ = ["ABORT", "ACTIONS_COUNT", "CHANGE", "FOLLOW_CURRENT", "FOLLOW_TARGET", "KEEP", "LaneChangeAction",
+           "check_action", "describe_action", "encode", "split_action"]
+
+
+def encode(lateral, longitudinal):
+    """The action of a lateral and a longitudinal command (the inverse of :func:`split_action`).
+
+    :param lateral: ``KEEP``, ``CHANGE`` or ``ABORT`` (an int or an integer array)
+    :param longitudinal: ``FOLLOW_CURRENT`` or ``FOLLOW_TARGET`` (an int or an integer array)
+    :return: ``2 * lateral + longitudinal``, of the arguments' type
+    """
+    return len(LONGITUDINAL_NAMES) * lateral + longitudinal
 
 
 def split_action(action) -> tuple[int, int]:
     """Validate an action and split it into (lateral, longitudinal).
+
+    :param action: an integer in 0..5 (Python or NumPy integer, or a 0-d integer array)
+    :raises ValueError: for anything else
+    """
+    return divmod(check_action(action), len(LONGITUDINAL_NAMES))
+
+
+def check_action(action) -> int:
+    """Validate an action: the Python int of an integer in 0..5.
 
     :param action: an integer in 0..5 (Python or NumPy integer, or a 0-d integer array)
     :raises ValueError: for anything else
@@ -43,7 +64,7 @@ def split_action(action) -> tuple[int, int]:
         raise ValueError(f"action must be an integer in 0..5, got {type(action).__name__} {action!r}")
     if not 0 <= int(action) < ACTIONS_COUNT:
         raise ValueError(f"action must be an integer in 0..5, got {int(action)}")
-    return divmod(int(action), 2)
+    return int(action)
 
 
 def describe_action(action: int) -> str:
@@ -67,8 +88,15 @@ class LaneChangeAction(ActionType):
         return LaneChangeVehicle
 
     def act(self, action) -> None:
-        lateral, longitudinal = split_action(action)
-        self.last_action = 2 * lateral + longitudinal
+        self.command(*split_action(action))
+
+    def command(self, lateral: int, longitudinal: int) -> None:
+        """Give the ego a validated command pair (the env splits each step's action once, in ``step``).
+
+        :param lateral: ``KEEP``, ``CHANGE`` or ``ABORT``
+        :param longitudinal: ``FOLLOW_CURRENT`` or ``FOLLOW_TARGET``
+        """
+        self.last_action = encode(lateral, longitudinal)
         # The road's act() that follows computes the acceleration for the new command.
         self.controlled_vehicle.command(lateral, longitudinal)
 

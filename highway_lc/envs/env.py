@@ -22,7 +22,7 @@ from highway_lc import config as config_schema
 from highway_lc.envs.action import LaneChangeAction, split_action
 from highway_lc.backends.fast_road import FastRoad
 from highway_lc.envs.observation import LaneChangeObservation
-from highway_lc.envs.reward import JerkAccumulator, reward_components
+from highway_lc.envs.reward import REWARD_COMPONENTS, JerkAccumulator, reward_components
 from highway_lc.road.geometry import ExitRampGeometry, build_network, geometry_from_config
 from highway_lc.road.traffic import TrafficModel, equilibrium_speed
 
@@ -101,7 +101,7 @@ class ExitLaneChangeEnv(AbstractEnv):
         self._jerks = JerkAccumulator()
         self._last_rewards = None
         self._reached_target = False
-        self._last_lateral = 0
+        self._command = (0, 0)  # (lateral, longitudinal) of the last step: keep, follow the current-lane leader
 
     def _make_road(self) -> Road:
         network = build_network(self.geometry, self.config["speed_limit"])
@@ -163,7 +163,7 @@ class ExitLaneChangeEnv(AbstractEnv):
 
     # --- dynamics
     def step(self, action):
-        self._last_lateral = split_action(action)[0]  # a bad action fails here, before anything is simulated
+        self._command = split_action(action)  # once per step; a bad action fails here, before anything is simulated
         self._jerks = JerkAccumulator()
         self._last_rewards = None
         return super().step(action)
@@ -173,7 +173,7 @@ class ExitLaneChangeEnv(AbstractEnv):
         dt = 1 / self.config["simulation_frequency"]
         for frame in range(frames):
             if action is not None and self.steps % frames == 0:
-                self.action_type.act(action)
+                self.action_type.command(*self._command)
             self._advance(dt)
             self.steps += 1
             ego = self.vehicle
@@ -193,12 +193,12 @@ class ExitLaneChangeEnv(AbstractEnv):
     # --- MDP hooks
     def _rewards(self, action) -> dict[str, float]:
         if self._last_rewards is None:
-            self._last_rewards = reward_components(self, self._last_lateral, self._jerks)
+            self._last_rewards = reward_components(self, self._command[0], self._jerks)
         return self._last_rewards
 
     def _reward(self, action) -> float:
         r = self._rewards(action)
-        return float(r["comfort"] + r["efficiency"] + r["safety"])
+        return float(sum(r[name] for name in REWARD_COMPONENTS))
 
     def _is_terminated(self) -> bool:
         if self.config["terminate_on_success"] and self._is_success():

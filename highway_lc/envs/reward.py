@@ -21,6 +21,10 @@ from dataclasses import dataclass
 
 from highway_lc.vehicle.ego import ABORT, CHANGE, KEEP
 
+#: The components summed into the reward (``info["rewards"]`` also holds their parts): per episode in
+#: evaluations and training logs (Fig. 5).
+REWARD_COMPONENTS = ("comfort", "efficiency", "safety")
+
 
 def near_collision_term(ego_x: float, other_x: float) -> float:
     """The paper's ``F(Ce, Ci) = -1 / (|Py_e - Py_i| + 0.1)`` (longitudinal positions)."""

@@ -25,11 +25,10 @@ import numpy as np
 from highway_lc.envs.action import ACTIONS_COUNT
 from highway_lc.policies.baselines import POLICIES, make_policy
 from highway_lc.envs.observation import OBSERVATION_SIZE
+from highway_lc.envs.reward import REWARD_COMPONENTS  # summed over an episode and averaged over episodes
 
 #: The model shipped with the package (trained by ``highway-lc train``).
 PRETRAINED_MODEL = Path(__file__).resolve().parent.parent / "policies" / "models" / "safe_ppo.zip"
-#: Reward components summed over an episode and averaged over episodes.
-REWARD_COMPONENTS = ("comfort", "efficiency", "safety")
 
 
 #: Most episodes of one evaluation (their per-episode results are kept in memory and in the JSON).

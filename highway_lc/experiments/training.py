@@ -50,6 +50,7 @@ import yaml
 
 from highway_lc import config as env_schema
 from highway_lc.envs.registration import BACKEND_IDS
+from highway_lc.envs.reward import REWARD_COMPONENTS  # summed per episode (Fig. 5)
 from highway_lc.experiments.seeds import (  # noqa: F401  (re-exported: the seed layout is part of this module's API)
     EVAL_SEED,
     FINAL_EVAL_SEED,
@@ -61,8 +62,6 @@ from highway_lc.experiments.seeds import (  # noqa: F401  (re-exported: the seed
 
 #: Most samples of one rollout (n_steps * n_envs): its buffers are allocated up front (~0.2 KB a sample).
 MAX_ROLLOUT_SAMPLES = 2**22
-#: The reward components of ``info["rewards"]`` summed per episode (Fig. 5).
-REWARD_COMPONENTS = ("comfort", "efficiency", "safety")
 
 STATE_FILE = "checkpoint.json"
 CHECKPOINT_DIR = "checkpoints"

@@ -13,13 +13,9 @@ leader C1 and follower C3:
 - criterion fails  -> lateral 2 *abort* (returns to the origin lane while changing; while idle it is a
   no-op, i.e. the ego keeps its lane and waits).
 
-Longitudinally they follow the current-lane leader (longitudinal 0) by default, in both cases. We
-measured the alternative, following the target-lane leader C1 so the ego adjusts its speed to the gap
-it is waiting for (``follow_target=True``), on 20 episodes of the default dense scenario (seeds
-100..119): the gap baseline (10 m) succeeded in 75% with 10% collisions that way, against 100% and 0%
-following the current-lane leader; the TTC baseline (3 s) succeeded in 100% without collisions either
-way, with an average return of -195.6 following C1 against -130.8 following C0. (Small samples, and we
-have not analysed why following C1 does worse.)
+Longitudinally they follow the current-lane leader (longitudinal 0) by default, in both cases;
+``follow_target=True`` follows the target-lane leader C1 instead, so that the ego adjusts its speed to
+the gap it is waiting for (the README's "Baselines" section compares the two).
 A missing neighbour is observed as a vehicle at the edge of perception moving with the ego, so it never
 blocks a change.
 """
@@ -33,17 +29,16 @@ import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
 
 from highway_lc import config as config_schema
-from highway_lc.envs.observation import OBSERVATION_SIZE, LaneChangeObservation
+from highway_lc.envs.action import ABORT, CHANGE, FOLLOW_CURRENT, FOLLOW_TARGET, KEEP, encode
+from highway_lc.envs.observation import FEATURE_NAMES, OBSERVATION_SIZE, LaneChangeObservation
 
 #: Vehicle length used to turn centre-to-centre distances into bumper-to-bumper gaps [m].
 VEHICLE_LENGTH = float(Vehicle.LENGTH)  # 5 m, every vehicle of the scenario
 
 # Indices of the features the rules use (see :mod:`highway_lc.envs.observation`).
-EGO_SPEED = 1
-C1_DISTANCE, C1_SPEED = 9, 10
-C3_DISTANCE, C3_SPEED = 17, 18
-
-CHANGE, ABORT = 1, 2
+EGO_SPEED = FEATURE_NAMES.index("speed")
+C1_DISTANCE, C1_SPEED = FEATURE_NAMES.index("C1_relative_distance"), FEATURE_NAMES.index("C1_speed")
+C3_DISTANCE, C3_SPEED = FEATURE_NAMES.index("C3_relative_distance"), FEATURE_NAMES.index("C3_speed")
 
 
 def observation_scales(env_config: dict | None = None) -> np.ndarray:
@@ -108,7 +103,7 @@ class KeepPolicy(Policy):
     name = "keep"
 
     def decide(self, observations: np.ndarray) -> np.ndarray:
-        return np.zeros(len(observations), dtype=np.int64)
+        return np.full(len(observations), encode(KEEP, FOLLOW_CURRENT), dtype=np.int64)
 
 
 class ChangePolicy(Policy):
@@ -117,7 +112,7 @@ class ChangePolicy(Policy):
     name = "change"
 
     def decide(self, observations: np.ndarray) -> np.ndarray:
-        return np.full(len(observations), 2, dtype=np.int64)
+        return np.full(len(observations), encode(CHANGE, FOLLOW_CURRENT), dtype=np.int64)
 
 
 class RuleBaseline(Policy):
@@ -142,7 +137,7 @@ class RuleBaseline(Policy):
     def decide(self, observations: np.ndarray) -> np.ndarray:
         si = observations * self.scales
         lateral = np.where(self.is_safe(si), CHANGE, ABORT)
-        return 2 * lateral + int(self.follow_target)
+        return encode(lateral, FOLLOW_TARGET if self.follow_target else FOLLOW_CURRENT)
 
     def is_safe(self, si: np.ndarray) -> np.ndarray:
         """Whether changing is safe, for observations in SI units, shape (n, 21) -> (n,) bool."""

@@ -32,7 +32,7 @@ import gymnasium as gym
 import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
 
-from highway_lc.envs.action import ACTIONS_COUNT, split_action
+from highway_lc.envs.action import ACTIONS_COUNT, FOLLOW_CURRENT, check_action, encode, split_action
 from highway_lc.vehicle.neighbours import PHYSICAL_CORRIDOR
 from highway_lc.vehicle.ego import ABORT, CHANGING, KEEP, idm_acceleration
 
@@ -115,7 +115,7 @@ class TrajectoryPredictor:
             lateral, longitudinal = split_action(action)
             shadow = copy.copy(ego)  # the ego's own command logic, on a copy: its plan is what it will do
             shadow.command(lateral, longitudinal)
-            chosen = leaders.get(id(s.current_leader if longitudinal == 0 else s.target_leader))
+            chosen = leaders.get(id(s.current_leader if longitudinal == FOLLOW_CURRENT else s.target_leader))
             # Actions that lead to the same plan and leader (e.g. keep and abort when idle) share a rollout.
             key = (shadow.plan, chosen)
             if key not in done:
@@ -246,7 +246,7 @@ class SafetyShield(gym.Wrapper):
         leaders = [s.current_leader, s.target_leader]
         gaps = [v.position[0] - ego.position[0] if v is not None else np.inf for v in leaders]
         closer = int(np.argmin(gaps))  # follow the closer leader: the more cautious speed
-        for candidate in (2 * lateral + closer, 2 * lateral + 1 - closer):
+        for candidate in (encode(lateral, closer), encode(lateral, 1 - closer)):
             if mask[candidate]:
                 return candidate
         safe = np.flatnonzero(mask)
@@ -259,8 +259,7 @@ class SafetyShield(gym.Wrapper):
         return result
 
     def step(self, action):
-        lateral, longitudinal = split_action(action)
-        proposed = 2 * lateral + longitudinal
+        proposed = check_action(action)  # the env splits the executed action
         executed = self.replacement(proposed)
         intervened = executed != proposed
         penalty = self.penalty if intervened else 0.0
