@@ -12,7 +12,7 @@ import math
 import sys
 from pathlib import Path
 
-from highway_lc.experiments.training import FINAL_EVAL_SEED
+from highway_lc.experiments.seeds import FINAL_EVAL_SEED
 
 
 class CliError(Exception):

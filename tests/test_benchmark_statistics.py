@@ -7,8 +7,10 @@ README's numbers for these policies come from ``highway-lc evaluate`` with the s
 import pytest
 
 from highway_lc.experiments.evaluation import evaluate_policy
+from highway_lc.experiments.seeds import TUNING_SEED
 
-EPISODES, SEED = 100, 30_000_000
+EPISODES, SEED = 100, TUNING_SEED  # the README's reference points: tuning seeds, never the final evaluations'
+
 
 pytestmark = pytest.mark.slow
 

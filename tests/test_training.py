@@ -298,3 +298,11 @@ def test_training_improves_success_over_untrained(tmp_path):
     metrics = training.train(cfg, tmp_path / "run", on_message=lambda _: None)
     start, end = metrics["evaluations"][0], metrics["evaluations"][-1]
     assert end["success_rate"] - end["collision_rate"] > start["success_rate"] - start["collision_rate"]
+
+
+def test_seed_ranges_are_disjoint_and_ordered():
+    from highway_lc.experiments import seeds
+
+    assert training_seed(seeds.MAX_RUN_SEEDS - 1, seeds.SEGMENT_STRIDE - 1, seeds.SEGMENT_STRIDE - 1) < seeds.EVAL_SEED
+    assert seeds.EVAL_SEED < seeds.FINAL_EVAL_SEED < seeds.TUNING_SEED
+    assert TrainConfig().eval_seed == seeds.EVAL_SEED
