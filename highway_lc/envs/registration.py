@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import importlib
+from typing import TYPE_CHECKING
 
 import gymnasium as gym
+
+if TYPE_CHECKING:
+    from highway_lc.envs.env import ExitLaneChangeEnv
 
 #: Registered ids and the config overrides they stand for.
 ENV_IDS: dict[str, dict] = {
@@ -31,7 +35,7 @@ def env_id_for(backend: str) -> str:
     return BACKEND_IDS[backend]
 
 
-def env_class_for(backend: str) -> type:
+def env_class_for(backend: str) -> type[ExitLaneChangeEnv]:
     """The env class of a backend, imported from its entry point (the class's module, not its simulator).
 
     Its ``EXTRA_CONFIG_KEYS`` are the backend's own config keys (see :func:`highway_lc.config.validate_overrides`).

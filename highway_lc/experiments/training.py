@@ -151,44 +151,45 @@ RESUME_FIXED = ("seed", "backend", "net_arch", "activation", "shield", "shield_p
 
 
 _DEFAULTS = TrainConfig().to_dict()
-#: The schema of the training keys (the defaults are :class:`TrainConfig`'s); ``net_arch`` and ``env`` have
-#: their own checks (a layer list, the env's schema).
+#: (name, accepted types, bounds) of each training key; ``net_arch`` and ``env`` also have their own checks
+#: (a layer list, the env's schema).
+_TRAIN_RULES: list[tuple[str, type | tuple, dict[str, Any]]] = [
+    ("total_timesteps", int, dict(low=1, high=10**10)),
+    ("n_envs", int, dict(low=1, high=SEGMENT_STRIDE, nullable=True)),  # null: os.cpu_count()
+    ("seed", int, dict(low=0, high=MAX_RUN_SEEDS - 1)),
+    ("device", str, dict(choices=("cpu", "cuda", "auto"))),
+    ("torch_threads", int, dict(low=0, high=256)),  # 0: leave torch's default
+    ("backend", str, dict(choices=tuple(BACKEND_IDS))),
+    ("net_arch", (dict, list, tuple), {}),
+    ("activation", str, dict(choices=("tanh", "relu"))),
+    ("n_steps", int, dict(low=2, high=MAX_ROLLOUT_SAMPLES)),
+    ("batch_size", int, dict(low=2, high=MAX_ROLLOUT_SAMPLES)),
+    ("n_epochs", int, dict(low=1, high=1000)),
+    ("learning_rate", env_schema.Number, dict(low=0.0, high=1.0)),  # and > 0: see validate_train_config
+    ("lr_schedule", str, dict(choices=("linear", "constant"))),
+    ("gamma", env_schema.Number, dict(low=0.0, high=1.0)),
+    ("gae_lambda", env_schema.Number, dict(low=0.0, high=1.0)),
+    ("clip_range", env_schema.Number, dict(low=0.0, high=10.0)),
+    ("clip_range_schedule", str, dict(choices=("linear", "constant"))),
+    ("ent_coef", env_schema.Number, dict(low=0.0, high=100.0)),
+    ("vf_coef", env_schema.Number, dict(low=0.0, high=100.0)),
+    ("max_grad_norm", env_schema.Number, dict(low=0.0, high=1e6)),
+    ("normalize_advantage", bool, {}),
+    ("shield", bool, {}),
+    ("shield_penalty", env_schema.Number, dict(low=-env_schema.MAX_WEIGHT, high=0.0)),
+    ("eval_freq", int, dict(low=0)),  # 0: no periodic evaluation
+    ("eval_episodes", int, dict(low=1, high=100_000)),
+    ("eval_seed", int, dict(low=EVAL_SEED, high=FINAL_EVAL_SEED - 1)),
+    ("eval_at_start", bool, {}),
+    ("checkpoint_freq", int, dict(low=0)),  # 0: only at the end (and on interrupt)
+    ("progress_bar", bool, {}),
+    ("tensorboard", bool, {}),
+    ("verbose", int, dict(low=0, high=2)),
+    ("env", dict, {}),
+]
+#: The schema of the training keys (the defaults are :class:`TrainConfig`'s), checked as the env's keys are.
 TRAIN_KEYS: dict[str, env_schema.Key] = {
-    name: env_schema.Key(_DEFAULTS[name], kind, **bounds)
-    for name, kind, bounds in [
-        ("total_timesteps", int, dict(low=1, high=10**10)),
-        ("n_envs", int, dict(low=1, high=SEGMENT_STRIDE, nullable=True)),  # null: os.cpu_count()
-        ("seed", int, dict(low=0, high=MAX_RUN_SEEDS - 1)),
-        ("device", str, dict(choices=("cpu", "cuda", "auto"))),
-        ("torch_threads", int, dict(low=0, high=256)),  # 0: leave torch's default
-        ("backend", str, dict(choices=tuple(BACKEND_IDS))),
-        ("net_arch", (dict, list, tuple), {}),
-        ("activation", str, dict(choices=("tanh", "relu"))),
-        ("n_steps", int, dict(low=2, high=MAX_ROLLOUT_SAMPLES)),
-        ("batch_size", int, dict(low=2, high=MAX_ROLLOUT_SAMPLES)),
-        ("n_epochs", int, dict(low=1, high=1000)),
-        ("learning_rate", env_schema.Number, dict(low=0.0, high=1.0)),  # and > 0: see _cross_checks
-        ("lr_schedule", str, dict(choices=("linear", "constant"))),
-        ("gamma", env_schema.Number, dict(low=0.0, high=1.0)),
-        ("gae_lambda", env_schema.Number, dict(low=0.0, high=1.0)),
-        ("clip_range", env_schema.Number, dict(low=0.0, high=10.0)),
-        ("clip_range_schedule", str, dict(choices=("linear", "constant"))),
-        ("ent_coef", env_schema.Number, dict(low=0.0, high=100.0)),
-        ("vf_coef", env_schema.Number, dict(low=0.0, high=100.0)),
-        ("max_grad_norm", env_schema.Number, dict(low=0.0, high=1e6)),
-        ("normalize_advantage", bool, {}),
-        ("shield", bool, {}),
-        ("shield_penalty", env_schema.Number, dict(low=-env_schema.MAX_WEIGHT, high=0.0)),
-        ("eval_freq", int, dict(low=0)),  # 0: no periodic evaluation
-        ("eval_episodes", int, dict(low=1, high=100_000)),
-        ("eval_seed", int, dict(low=EVAL_SEED, high=FINAL_EVAL_SEED - 1)),
-        ("eval_at_start", bool, {}),
-        ("checkpoint_freq", int, dict(low=0)),  # 0: only at the end (and on interrupt)
-        ("progress_bar", bool, {}),
-        ("tensorboard", bool, {}),
-        ("verbose", int, dict(low=0, high=2)),
-        ("env", dict, {}),
-    ]
+    name: env_schema.Key(_DEFAULTS[name], kind, **bounds) for name, kind, bounds in _TRAIN_RULES
 }
 assert set(TRAIN_KEYS) == set(_FIELDS), "every TrainConfig field has one schema row"
 
