@@ -1,0 +1,195 @@
+"""``BatchSimulator``: N envs of the scenario in one struct-of-arrays state, one compiled call per decision.
+
+Resets build the initial scene with the highway-env backend's own code (``ExitLaneChangeEnv._reset``
+on a template env, seeded as that backend is) and copy it into the arrays, so a seed gives the same
+scene on both backends; the env's random generator then drives the compiled inflows (Numba's
+``Generator`` methods make NumPy's draws), so the random stream goes on as on the highway-env backend.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import typed
+
+from highway_lc import config as config_schema
+from highway_lc.backends.batched import simulation
+from highway_lc.backends.batched.geometry import lane_table, road_arrays
+from highway_lc.backends.batched.state import MODE_NAMES, BatchState, parameters
+from highway_lc.observation import OBSERVATION_SIZE
+
+#: Keys whose non-default values the kernels do not implement, with the reason.
+UNSUPPORTED = {
+    "show_trajectories": (False, "the batched backend records no vehicle history"),
+    "neighbour_vehicles_connected_lanes": (True, "the kernels implement the connected-lane neighbour search only"),
+    "other_vehicles_type": ("highway_lc.traffic.TrafficVehicle", "the kernels implement TrafficVehicle only"),
+}
+#: Vehicle slots per env beyond the initial scene (arrivals; the batch grows when they fill up).
+SPARE_SLOTS = 48
+
+
+def batched_config(config: dict | None) -> dict:
+    """The full config of the batched backend: defaults merged with ``config``, validated.
+
+    :raises ValueError: an unknown key, an invalid value, or a key the batched backend cannot honour
+    """
+    if config is not None and not isinstance(config, dict):
+        raise ValueError(f"config must be a dict, got {type(config).__name__}")
+    merged = {**config_schema.default_config(), **(config or {})}
+    config_schema.validate_config(merged)
+    for key, (supported, reason) in UNSUPPORTED.items():
+        if merged[key] != supported:
+            raise ValueError(f"config key {key!r} = {merged[key]!r} is not supported by the batched backend: {reason}")
+    return merged
+
+
+class BatchSimulator:
+    """The scenario for ``num_envs`` envs at once (no autoreset: see the vector envs for that).
+
+    :param num_envs: number of envs
+    :param config: config overrides (same schema as the other backends)
+    """
+
+    def __init__(self, num_envs: int, config: dict | None = None) -> None:
+        from highway_lc.env import ExitLaneChangeEnv
+
+        if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        self.num_envs = int(num_envs)
+        self.config = batched_config(config)
+        self.template = ExitLaneChangeEnv(config=dict(self.config))
+        self.template.reset(seed=0)
+        network = self.template.road.network
+        self.geometry = self.template.geometry
+        self.table = lane_table(network)
+        self.road = road_arrays(self.table, self.geometry)
+        onramp_x0 = float(network.get_lane(self.geometry.onramp_entry).position(0.0, 0.0)[0])
+        self.cfg, self.ids = parameters(self.config, self.geometry, self.table, onramp_x0)
+        self.weights = simulation.reward_weights(self.config)
+        traffic = self.template.traffic
+        self.source_names = list(traffic.sources)
+        self.rates = np.array([rate for _, rate in traffic.sources.values()], dtype=np.float64)
+        self.frames = int(self.config["simulation_frequency"] // self.config["policy_frequency"])
+        self.scales = self.template.observation_type.scales()
+        self.state = BatchState(self.num_envs, len(self.template.road.vehicles) + 1 + SPARE_SLOTS, len(self.source_names))
+        self._scratch()
+        self.rngs = typed.List([np.random.default_rng(0) for _ in range(self.num_envs)])
+        self._seeded = np.zeros(self.num_envs, dtype=bool)
+        self.episode = np.zeros((self.num_envs, simulation.EPISODE_SIZE))
+        self.obs_si = np.zeros((self.num_envs, OBSERVATION_SIZE))
+        self.obs = np.zeros((self.num_envs, OBSERVATION_SIZE), dtype=np.float64)
+        self.rewards = np.zeros((self.num_envs, len(simulation.REWARD_KEYS)))
+        self.last_actions = np.zeros(self.num_envs, dtype=np.int64)
+
+    def _scratch(self) -> None:
+        shape = (self.num_envs, self.state.capacity)
+        self.xorder = np.zeros(shape, dtype=np.int64)
+        self.xpos = np.zeros(shape, dtype=np.int64)
+
+    def _grow(self) -> None:
+        """Double the vehicle slots of every env (keeps the state)."""
+        old, cap = self.state, self.state.capacity
+        new = BatchState(self.num_envs, 2 * cap, old.sources)
+        slot_fields = BatchState.FLOAT_FIELDS + BatchState.INT_FIELDS + BatchState.BOOL_FIELDS + ("order",)
+        for name, value in vars(old).items():
+            if name in slot_fields:
+                getattr(new, name)[:, :cap] = value
+            elif isinstance(value, np.ndarray):
+                setattr(new, name, value.copy())
+        self.state = new
+        self._scratch()
+
+    # --- episodes
+    def reset_envs(self, envs, seeds=None) -> None:
+        """Start a new episode in each of ``envs`` (a seed each, or None to continue its random stream).
+
+        :param envs: env numbers
+        :param seeds: one seed (int or None) per env, or None
+        """
+        envs = [int(e) for e in envs]
+        seeds = [None] * len(envs) if seeds is None else list(seeds)
+        if len(seeds) != len(envs):
+            raise ValueError(f"got {len(seeds)} seeds for {len(envs)} envs")
+        template = self.template
+        for e, seed in zip(envs, seeds):
+            if seed is None:
+                if not self._seeded[e]:
+                    self.rngs[e] = np.random.default_rng()
+                template._np_random = self.rngs[e]  # an unseeded reset goes on with the env's own stream
+                template.reset()
+            else:
+                template.reset(seed=int(seed))
+            self.rngs[e] = template.np_random
+            self._seeded[e] = True
+            while len(template.road.vehicles) + 1 + 4 > self.state.capacity:
+                self._grow()
+            self.state.load_env(e, template.unwrapped, self.table)
+            self.episode[e] = 0.0
+        simulation.observe_all(self.cfg, self.ids, self.state.vehicles(), self.state.ego(), self.scales,
+                               np.array(envs, dtype=np.int64), self.obs_si, self.obs)
+
+    def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> None:
+        """One decision of every active env (results in ``obs``, ``rewards``, ``terminated()`` ...).
+
+        :param actions: one action in 0..5 per env
+        :param active: envs to step (default: all)
+        :raises ValueError: a bad action array
+        """
+        actions = np.asarray(actions)
+        if actions.shape != (self.num_envs,) or not np.issubdtype(actions.dtype, np.integer):
+            raise ValueError(f"actions must be {self.num_envs} integers in 0..5, got shape {actions.shape} dtype {actions.dtype}")
+        if actions.size and (actions.min() < 0 or actions.max() > 5):
+            raise ValueError(f"actions must be integers in 0..5, got {actions.min()}..{actions.max()}")
+        active = np.ones(self.num_envs, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
+        # At most one arrival per source and step enters: room for one decision's arrivals.
+        while int(self.state.count.max()) + 1 + self.frames * len(self.source_names) > self.state.capacity:
+            self._grow()
+        self.last_actions = actions.astype(np.int64)
+        simulation.decide(self.cfg, self.weights, self.road, self.ids, self.state.vehicles(), self.state.ego(),
+                          self.state.traffic(), self.rates, self.rngs, self.xorder, self.xpos, self.episode,
+                          self.scales, self.last_actions, active, self.frames, self.obs_si, self.obs, self.rewards)
+
+    # --- episode status, per env
+    def crashed(self) -> np.ndarray:
+        s = self.state
+        return s.crashed[np.arange(self.num_envs), s.ego_slot]
+
+    def success(self) -> np.ndarray:
+        return (self.episode[:, simulation.E_REACHED] > 0) & ~self.crashed()
+
+    def terminated(self) -> np.ndarray:
+        s = self.state
+        x = s.x[np.arange(self.num_envs), s.ego_slot]
+        done = self.crashed() | (x >= self.geometry.x_exit)
+        if self.config["terminate_on_success"]:
+            done |= self.success()
+        return done
+
+    def truncated(self) -> np.ndarray:
+        return self.episode[:, simulation.E_TIME] >= self.config["duration"]
+
+    def reward(self) -> np.ndarray:
+        return self.rewards[:, 0] + self.rewards[:, 1] + self.rewards[:, 2]
+
+    def info(self, e: int, action=None) -> dict:
+        """``ExitLaneChangeEnv``'s info dict of env ``e``."""
+        s, q = self.state, int(self.state.ego_slot[e])
+        origin = int(s.origin_lane[e])
+        return {
+            "speed": float(s.speed[e, q]),
+            "crashed": bool(s.crashed[e, q]),
+            "action": action,
+            "rewards": dict(zip(simulation.REWARD_KEYS, self.rewards[e].tolist())),
+            "is_success": bool(self.success()[e]),
+            "distance_to_exit": float(self.geometry.x_exit - s.x[e, q]),
+            "lane_change_mode": MODE_NAMES[int(s.mode[e])],
+            "current_lane": origin,
+            "target_lane": min(origin + 1, self.geometry.target_lane),
+            "completed_changes": int(s.completed_changes[e]),
+            "completed_aborts": int(s.completed_aborts[e]),
+            "vehicles_count": int(s.count[e]),
+            "traffic_collisions": int(s.traffic_collisions[e]),
+        }
+
+    def observations(self) -> np.ndarray:
+        """The normalised observations, float32 as the other backends'."""
+        return self.obs.astype(np.float32)
