@@ -127,6 +127,29 @@ class BatchSimulator:
         simulation.observe_all(self.cfg, self.ids, self.state.vehicles(), self.state.ego(), self.scales,
                                np.array(envs, dtype=np.int64), self.obs_si, self.obs)
 
+    def load_scene(self, e: int, env) -> None:
+        """Copy the current scene of a highway-env backend env (e.g. a hand-built one) into env ``e``.
+
+        The env's random generator is copied too (same state, separate object), so both go on with the
+        same draws.
+
+        :param e: env number
+        :param env: an ``ExitLaneChangeEnv`` with the same config as this batch
+        """
+        env = env.unwrapped
+        while len(env.road.vehicles) + 1 + 4 > self.state.capacity:
+            self._grow()
+        self.state.load_env(e, env, self.table)
+        rng = np.random.default_rng()
+        rng.bit_generator.state = env.np_random.bit_generator.state
+        self.rngs[e] = rng
+        self._seeded[e] = True
+        self.episode[e] = 0.0
+        self.episode[e, simulation.E_TIME] = env.time
+        self.episode[e, simulation.E_REACHED] = float(env._reached_target)
+        simulation.observe_all(self.cfg, self.ids, self.state.vehicles(), self.state.ego(), self.scales,
+                               np.array([e], dtype=np.int64), self.obs_si, self.obs)
+
     def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> None:
         """One decision of every active env (results in ``obs``, ``rewards``, ``terminated()`` ...).
 

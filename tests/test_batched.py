@@ -1,0 +1,195 @@
+"""The batched backend against the object model (the highway-env backend): same scene, same steps.
+
+Each rule of the traffic and the ego gets a hand-built scene in which it must fire (the test checks
+that it did), run on both backends with the same actions; every vehicle's position, speed and heading,
+the observation and the reward must agree within tolerances (not bit for bit: FMA differs by CPU).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from highway_lc.backends.batched.batch import BatchSimulator, batched_config
+from highway_lc.env import ExitLaneChangeEnv
+from tests.conftest import EMPTY_ROAD
+
+TOLERANCE = 1e-6
+
+
+def object_scene(env) -> np.ndarray:
+    return np.array([[v.position[0], v.position[1], v.speed, v.heading] for v in env.road.vehicles])
+
+
+def batch_scene(sim: BatchSimulator, e: int) -> np.ndarray:
+    s = sim.state
+    slots = s.order[e, : s.count[e]]
+    return np.stack([s.x[e, slots], s.y[e, slots], s.speed[e, slots], s.heading[e, slots]], axis=1)
+
+
+def assert_same(env, sim: BatchSimulator, e: int, obs, reward: float, terminated: bool, info: dict) -> None:
+    a, b = object_scene(env), batch_scene(sim, e)
+    assert a.shape == b.shape, f"{len(a)} vehicles on the highway-env backend, {len(b)} batched"
+    np.testing.assert_allclose(b, a, rtol=0, atol=TOLERANCE)
+    np.testing.assert_allclose(sim.obs[e], obs, rtol=0, atol=1e-5)  # the object model's is float32
+    assert sim.reward()[e] == pytest.approx(reward, abs=TOLERANCE)
+    assert bool(sim.terminated()[e]) == terminated
+    batch_info = sim.info(e)
+    for key in ("is_success", "crashed", "lane_change_mode", "current_lane", "target_lane", "completed_changes",
+                "completed_aborts", "vehicles_count", "traffic_collisions"):
+        assert batch_info[key] == info[key], key
+    for key, value in info["rewards"].items():
+        assert batch_info["rewards"][key] == pytest.approx(value, abs=TOLERANCE), key
+
+
+def run_both(env, sim: BatchSimulator, actions, e: int = 0) -> None:
+    """Step the object model and the batch with the same actions, comparing after every decision."""
+    for action in actions:
+        obs, reward, terminated, _, info = env.step(int(action))
+        batch_actions = np.zeros(sim.num_envs, dtype=np.int64)
+        batch_actions[e] = action
+        active = np.zeros(sim.num_envs, dtype=bool)
+        active[e] = True
+        sim.step(batch_actions, active)
+        assert_same(env, sim, e, obs, reward, terminated, info)
+
+
+@pytest.fixture(scope="module")
+def empty_sim():
+    return BatchSimulator(1, EMPTY_ROAD)
+
+
+def hand_built(**overrides) -> ExitLaneChangeEnv:
+    env = ExitLaneChangeEnv(config={**EMPTY_ROAD, **overrides})
+    env.reset(seed=0)
+    env.clear_traffic()
+    return env
+
+
+def test_first_observation_and_scene_equal_the_highway_env_backend():
+    seeds = [0, 1, 2]
+    sim = BatchSimulator(len(seeds))
+    sim.reset_envs(range(len(seeds)), seeds)
+    for e, seed in enumerate(seeds):
+        env = ExitLaneChangeEnv()
+        obs, _ = env.reset(seed=seed)
+        np.testing.assert_allclose(sim.obs[e], obs, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(batch_scene(sim, e), object_scene(env), rtol=0, atol=1e-9)
+
+
+def test_dense_traffic_with_inflows_and_random_actions_matches_for_ten_seconds():
+    sim = BatchSimulator(1)
+    sim.reset_envs([0], [7])
+    env = ExitLaneChangeEnv()
+    env.reset(seed=7)
+    actions = np.random.default_rng(7).integers(0, 6, 20)
+    run_both(env, sim, actions)
+    assert sim.state.inserted[0].sum() > 0 and sim.state.removed_behind[0] > 0  # inflow and culling happened
+
+
+def _slot(sim: BatchSimulator, vehicle_index: int) -> int:
+    return int(sim.state.order[0, vehicle_index])
+
+
+def test_idm_follower_brakes_behind_a_slow_leader(empty_sim):
+    env = hand_built()
+    env.add_vehicle(0, 60.0, 10.0, target_speed=10.0)
+    env.add_vehicle(0, 35.0, 22.0, target_speed=25.0)
+    empty_sim.load_scene(0, env)
+    run_both(env, empty_sim, [0, 0])
+    assert empty_sim.state.acceleration[0, _slot(empty_sim, 2)] < -1.0
+
+
+def test_mobil_changes_for_an_incentive_and_not_when_unsafe(empty_sim):
+    env = hand_built()
+    env.add_vehicle(0, 200.0, 10.0, target_speed=10.0)
+    env.add_vehicle(0, 182.0, 20.0, target_speed=28.0)
+    empty_sim.load_scene(0, env)
+    run_both(env, empty_sim, [0, 0, 0])
+    slot = _slot(empty_sim, 2)
+    assert empty_sim.table.indexes[empty_sim.state.target_lane[0, slot]][2] == 1  # changes to lane 1
+
+    env = hand_built()
+    env.add_vehicle(0, 200.0, 10.0, target_speed=10.0)
+    env.add_vehicle(0, 182.0, 20.0, target_speed=28.0)
+    env.add_vehicle(1, 160.0, 28.0, target_speed=28.0)  # fast, close behind in lane 1: MOBIL's safety says no
+    empty_sim.load_scene(0, env)
+    run_both(env, empty_sim, [0, 0, 0])
+    slot = _slot(empty_sim, 2)
+    assert empty_sim.table.indexes[empty_sim.state.target_lane[0, slot]][2] == 0
+
+
+def test_exit_traffic_changes_toward_the_target_lane(empty_sim):
+    env = hand_built()
+    env.add_vehicle(1, 120.0, 22.0, wants_exit=True)
+    empty_sim.load_scene(0, env)
+    run_both(env, empty_sim, [0] * 8)
+    slot = _slot(empty_sim, 1)
+    assert empty_sim.table.indexes[empty_sim.state.lane[0, slot]][2] == 2
+
+
+def test_onramp_vehicle_merges(empty_sim):
+    env = hand_built()
+    g = env.geometry
+    ramp = env.traffic.make_vehicle(("b", "c", g.ramp_lane), 10.0, 20.0, wants_exit=False)
+    env.road.vehicles.append(ramp)
+    empty_sim.load_scene(0, env)
+    run_both(env, empty_sim, [0] * 8)
+    slot = _slot(empty_sim, 1)
+    assert empty_sim.table.indexes[empty_sim.state.lane[0, slot]][2] == g.target_lane
+
+
+def test_ego_quintic_change_abort_and_resume(empty_sim):
+    env = hand_built()
+    env.add_vehicle(1, 40.0, 20.0)
+    empty_sim.load_scene(0, env)
+    run_both(env, empty_sim, [2, 0, 4, 0, 3, 0])
+    assert empty_sim.state.completed_aborts[0] == 0 and empty_sim.state.mode[0] == 1  # resumed: changing
+    np.testing.assert_allclose(empty_sim.state.plan[0, 2:], env.vehicle.plan.coefficients, atol=1e-9)
+    run_both(env, empty_sim, [0] * 10)
+    assert empty_sim.state.completed_changes[0] == 1
+
+
+def test_ego_abort_returns_to_the_origin_lane(empty_sim):
+    env = hand_built()
+    empty_sim.load_scene(0, env)
+    run_both(env, empty_sim, [2, 0, 4, 0, 0, 0, 0, 0, 0])
+    assert empty_sim.state.completed_aborts[0] == 1
+
+
+def test_collision_of_the_ego_with_a_stopped_car(empty_sim):
+    env = hand_built(ego_initial_speed=20.0)
+    env.vehicle.speed = 20.0
+    env.add_vehicle(1, 9.0, 0.0, target_speed=0.0)
+    empty_sim.load_scene(0, env)
+    run_both(env, empty_sim, [0])
+    assert empty_sim.crashed()[0] and empty_sim.terminated()[0]
+
+
+def test_culling_behind_the_ego_and_inflow_draws(empty_sim):
+    env = hand_built()
+    env.add_vehicle(0, -195.0, 0.0, target_speed=0.0)
+    empty_sim.load_scene(0, env)
+    run_both(env, empty_sim, [0] * 4)
+    assert empty_sim.state.removed_behind[0] == 1
+
+    config = {"traffic_density": 1.0, "upstream_flow": 1800.0, "onramp_flow": 900.0}
+    env = hand_built(**config)
+    sim = BatchSimulator(1, config)
+    sim.load_scene(0, env)
+    run_both(env, sim, [0] * 12)
+    assert sim.state.inserted[0].sum() >= 3 and sim.state.inserted[0, -1] >= 1
+
+
+def test_unsupported_config_is_refused_by_name():
+    with pytest.raises(ValueError, match="show_trajectories"):
+        batched_config({"show_trajectories": True})
+    with pytest.raises(ValueError, match="unknown config key 'trafic_density'"):
+        batched_config({"trafic_density": 3})
+
+
+def test_bad_actions_are_refused(empty_sim):
+    with pytest.raises(ValueError, match="0..5"):
+        empty_sim.step(np.array([7]))
+    with pytest.raises(ValueError, match="integers"):
+        empty_sim.step(np.array([0.5]))
