@@ -82,8 +82,13 @@ class BatchSimulator:
 
     def _scratch(self) -> None:
         shape = (self.num_envs, self.state.capacity)
-        self.xorder = np.zeros(shape, dtype=np.int64)
-        self.xpos = np.zeros(shape, dtype=np.int64)
+        lanes = len(self.table.indexes)
+        # x-sorted items and their positions in that order; each item's lanes with its coordinate on them;
+        # the sorted count; a flag per slot; collision hits (pair, flags, translation); polygon corners.
+        self.scratch = (np.zeros(shape, dtype=np.int64), np.zeros(shape, dtype=np.int64),
+                        np.zeros((*shape, lanes)), np.zeros((*shape, lanes), dtype=np.bool_),
+                        np.zeros(self.num_envs, dtype=np.int64), np.zeros(shape, dtype=np.bool_),
+                        np.zeros((self.num_envs, 64, 4)), np.zeros((self.num_envs, 2, 5, 2)))
 
     def _grow(self) -> None:
         """Double the vehicle slots of every env (keeps the state)."""
@@ -123,6 +128,7 @@ class BatchSimulator:
             while len(template.road.vehicles) + 1 + 4 > self.state.capacity:
                 self._grow()
             self.state.load_env(e, template.unwrapped, self.table)
+            self.scratch[4][e] = 0  # a new scene: no previous x order
             self.episode[e] = 0.0
         simulation.observe_all(self.cfg, self.ids, self.state.vehicles(), self.state.ego(), self.scales,
                                np.array(envs, dtype=np.int64), self.obs_si, self.obs)
@@ -140,6 +146,7 @@ class BatchSimulator:
         while len(env.road.vehicles) + 1 + 4 > self.state.capacity:
             self._grow()
         self.state.load_env(e, env, self.table)
+        self.scratch[4][e] = 0
         rng = np.random.default_rng()
         rng.bit_generator.state = env.np_random.bit_generator.state
         self.rngs[e] = rng
@@ -168,7 +175,7 @@ class BatchSimulator:
             self._grow()
         self.last_actions = actions.astype(np.int64)
         simulation.decide(self.cfg, self.weights, self.road, self.ids, self.state.vehicles(), self.state.ego(),
-                          self.state.traffic(), self.rates, self.rngs, self.xorder, self.xpos, self.episode,
+                          self.state.traffic(), self.rates, self.rngs, self.scratch, self.episode,
                           self.scales, self.last_actions, active, self.frames, self.obs_si, self.obs, self.rewards)
 
     # --- episode status, per env

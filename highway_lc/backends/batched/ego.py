@@ -10,9 +10,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from highway_lc.backends.batched.geometry import closest_lane, main_lane
+from highway_lc.backends.batched.geometry import closest_lane, kernel, main_lane
 from highway_lc.backends.batched.state import (
     ABORTING,
     C_ACC,
@@ -40,7 +39,7 @@ EGO_CRASHED_MIN_SPEED = -40.0
 # --------------------------------------------------------------------------- quintic plans
 
 
-@njit(cache=True)
+@kernel
 def plan_state(plan, e: int, t: float):
     """``QuinticProfile.state(t)``: lateral position, speed, acceleration, jerk."""
     t0, duration = plan[e, 0], plan[e, 1]
@@ -55,64 +54,59 @@ def plan_state(plan, e: int, t: float):
     return y, v, a, j
 
 
-@njit(cache=True)
-def _between(T: float, y0: float, v0: float, a0: float, y1: float, out) -> None:
-    """``QuinticProfile.between``'s coefficients c0..c5 into ``out``."""
+@kernel
+def _between(T: float, y0: float, v0: float, a0: float, y1: float):
+    """``QuinticProfile.between``'s coefficients c0..c5."""
     d = y1 - y0 - v0 * T - 0.5 * a0 * T**2
     dv = -v0 - a0 * T
     da = -a0
-    out[0], out[1], out[2] = y0, v0, 0.5 * a0
-    out[3] = (10 * d - 4 * dv * T + 0.5 * da * T**2) / T**3
-    out[4] = (-15 * d + 7 * dv * T - da * T**2) / T**4
-    out[5] = (6 * d - 3 * dv * T + 0.5 * da * T**2) / T**5
+    c3 = (10 * d - 4 * dv * T + 0.5 * da * T**2) / T**3
+    c4 = (-15 * d + 7 * dv * T - da * T**2) / T**4
+    c5 = (6 * d - 3 * dv * T + 0.5 * da * T**2) / T**5
+    return y0, v0, 0.5 * a0, c3, c4, c5
 
 
-@njit(cache=True)
-def _peaks(T: float, c) -> tuple:
+@kernel
+def _peaks(T: float, c2: float, c3: float, c4: float, c5: float):
     """``QuinticProfile.peaks``: peak |acceleration| and |jerk| on CHECK_SAMPLES samples."""
     acc, jerk = 0.0, 0.0
     for m in range(CHECK_SAMPLES):
         tau = T * m / (CHECK_SAMPLES - 1)
-        a = 2 * c[2] + tau * (6 * c[3] + tau * (12 * c[4] + tau * 20 * c[5]))
-        j = 6 * c[3] + tau * (24 * c[4] + tau * 60 * c[5])
+        a = 2 * c2 + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
+        j = 6 * c3 + tau * (24 * c4 + tau * 60 * c5)
         acc, jerk = max(acc, abs(a)), max(jerk, abs(j))
     return acc, jerk
 
 
-@njit(cache=True)
+@kernel
 def plan_lateral(plan, e: int, t0: float, y0: float, v0: float, a0: float, y1: float, nominal: float,
                  max_acceleration: float, max_jerk: float) -> None:
     """``lateral.plan_lateral`` into ``plan[e]``: the shortest quintic within the bounds."""
     duration = max(nominal, DURATION_STEP)
-    c = np.empty(6)
-    best_c = np.empty(6)
     best_duration, best_excess = duration, np.inf
     for _ in range(int(4 * nominal / DURATION_STEP) + 40):
-        _between(duration, y0, v0, a0, y1, c)
-        acc, jerk = _peaks(duration, c)
+        c = _between(duration, y0, v0, a0, y1)
+        acc, jerk = _peaks(duration, c[2], c[3], c[4], c[5])
         excess = max(acc / max_acceleration, jerk / max_jerk)
-        if excess <= 1.0:
-            best_c[:] = c
-            best_duration = duration
-            break
-        if excess < best_excess:
-            best_c[:] = c
+        if excess < best_excess or excess <= 1.0:
             best_duration, best_excess = duration, excess
+            plan[e, 2], plan[e, 3], plan[e, 4], plan[e, 5], plan[e, 6], plan[e, 7] = c
+        if excess <= 1.0:
+            break
         duration += DURATION_STEP
     plan[e, 0], plan[e, 1] = t0, best_duration
-    plan[e, 2:] = best_c
 
 
 # --------------------------------------------------------------------------- commands
 
 
-@njit(cache=True)
+@kernel
 def target_lane_id(ids, origin: int) -> int:
     """``LaneChangeVehicle.target_lane``: the next lane toward the exit lane."""
     return min(origin + 1, ids[I_TARGET_LANE])
 
 
-@njit(cache=True)
+@kernel
 def sync_lane_indices(cfg, road, ids, veh, ego_state, e: int) -> None:
     """``LaneChangeVehicle._sync_lane_indices``: the ego's highway-env target lane index."""
     x, target_lane = veh[0], veh[14]
@@ -122,7 +116,7 @@ def sync_lane_indices(cfg, road, ids, veh, ego_state, e: int) -> None:
     target_lane[e, q] = main_lane(road[4], road[10], road[11], x[e, q], destination)
 
 
-@njit(cache=True)
+@kernel
 def _replan(cfg, ego_state, e: int, lane: int) -> None:
     clock, plan = ego_state[1], ego_state[4]
     y, v, a, _ = plan_state(plan, e, clock[e])
@@ -131,7 +125,7 @@ def _replan(cfg, ego_state, e: int, lane: int) -> None:
     plan_lateral(plan, e, clock[e], y, v, a, y1, nominal, cfg[C_MAX_LAT_ACC], cfg[C_MAX_LAT_JERK])
 
 
-@njit(cache=True)
+@kernel
 def command(cfg, road, ids, veh, ego_state, e: int, lateral: int, longitudinal: int) -> None:
     """``LaneChangeVehicle.command(lateral, longitudinal)``."""
     mode, origin_lane, longitudinal_command = ego_state[2], ego_state[3], ego_state[5]
@@ -149,7 +143,7 @@ def command(cfg, road, ids, veh, ego_state, e: int, lateral: int, longitudinal: 
 # --------------------------------------------------------------------------- surroundings and IDM
 
 
-@njit(cache=True)
+@kernel
 def _lane_neighbours(veh, e: int, q: int, px: float, y_lane: float, half_width: float, distance: float):
     """``neighbours._lane_neighbours``: nearest vehicle ahead and behind in a lateral band."""
     x, y, order, count = veh[0], veh[1], veh[21], veh[22]
@@ -167,7 +161,7 @@ def _lane_neighbours(veh, e: int, q: int, px: float, y_lane: float, half_width: 
     return leader, follower
 
 
-@njit(cache=True)
+@kernel
 def observe_surroundings(cfg, ids, veh, ego_state, e: int) -> None:
     """``LaneChangeVehicle.observe_surroundings`` into ``surroundings[e] = (C0, C1, C2, C3, physical)``."""
     x, y = veh[0], veh[1]
@@ -185,7 +179,7 @@ def observe_surroundings(cfg, ids, veh, ego_state, e: int) -> None:
     surroundings[e, 0], surroundings[e, 1], surroundings[e, 2], surroundings[e, 3], surroundings[e, 4] = c0, c1, c2, c3, ahead
 
 
-@njit(cache=True)
+@kernel
 def ego_idm(cfg, veh, e: int, q: int, front: int) -> float:
     """``LaneChangeVehicle.idm_acceleration(front)`` (vehicle.idm_acceleration, centre gap along x)."""
     x, heading, speed = veh[0], veh[2], veh[3]
@@ -199,7 +193,7 @@ def ego_idm(cfg, veh, e: int, q: int, front: int) -> float:
     return acceleration - a * (desired_gap / max(gap, 1e-3)) ** 2
 
 
-@njit(cache=True)
+@kernel
 def ego_act(cfg, ids, veh, ego_state, e: int) -> None:
     """``LaneChangeVehicle.act()``: the modified IDM (chosen leader and physical leader)."""
     speed, steering, acceleration, crashed = veh[3], veh[6], veh[7], veh[19]
@@ -218,7 +212,7 @@ def ego_act(cfg, ids, veh, ego_state, e: int) -> None:
     acceleration[e, q] = min(max(a, -cfg[C_BRAKE]), cfg[C_ACC])
 
 
-@njit(cache=True)
+@kernel
 def ego_step(cfg, road, ids, veh, ego_state, e: int) -> None:
     """``LaneChangeVehicle.step(dt)``: x by Euler, y from the plan, heading along the velocity."""
     kind, p = road[0], road[1]
@@ -249,5 +243,5 @@ def ego_step(cfg, road, ids, veh, ego_state, e: int) -> None:
         else:
             completed_aborts[e] += 1
         mode[e] = IDLE
-    lane[e, q] = closest_lane(kind, p, x[e, q], y[e, q], heading[e, q])
+    lane[e, q] = closest_lane(kind, p, road[12], x[e, q], y[e, q], heading[e, q])
     sync_lane_indices(cfg, road, ids, veh, ego_state, e)

@@ -28,6 +28,11 @@ LANE_VEHICLE_LENGTH = 5.0
 MAX_SEARCH = 8
 MAX_SUCCESSORS = 4
 
+#: The kernels' decorator: compiled once and cached, and without Numba's reference counting, whose
+#: atomic increments on every array taken from a tuple cost more than the kernels' arithmetic. So the
+#: kernels allocate nothing: every buffer is preallocated by the Python driver.
+kernel = njit(cache=True, _nrt=False)
+
 
 @dataclass
 class LaneTable:
@@ -146,13 +151,13 @@ def lane_table(network: RoadNetwork) -> LaneTable:
     )
 
 
-@njit(cache=True)
+@kernel
 def wrap_to_pi(x: float) -> float:
     """highway-env's ``utils.wrap_to_pi``."""
     return ((x + math.pi) % (2 * math.pi)) - math.pi
 
 
-@njit(cache=True)
+@kernel
 def local_coordinates(kind, p, k: int, x: float, y: float):
     """``lane.local_coordinates((x, y))`` of flat lane ``k``: (longitudinal, lateral)."""
     if kind[k] == CIRCULAR:
@@ -170,7 +175,7 @@ def local_coordinates(kind, p, k: int, x: float, y: float):
     return s, r
 
 
-@njit(cache=True)
+@kernel
 def heading_at(kind, p, k: int, s: float) -> float:
     """``lane.heading_at(s)``."""
     if kind[k] == CIRCULAR:
@@ -181,7 +186,7 @@ def heading_at(kind, p, k: int, s: float) -> float:
     return p[k, P_HEADING]
 
 
-@njit(cache=True)
+@kernel
 def position(kind, p, k: int, s: float, r: float):
     """``lane.position(s, r)``: world (x, y)."""
     if kind[k] == CIRCULAR:
@@ -193,33 +198,63 @@ def position(kind, p, k: int, s: float, r: float):
     return p[k, P_X] + s * p[k, P_D0] + r * p[k, P_L0], p[k, P_Y] + s * p[k, P_D1] + r * p[k, P_L1]
 
 
-@njit(cache=True)
+@kernel
 def on_lane(p, k: int, s: float, r: float, margin: float) -> bool:
     """``lane.on_lane(position, s, r, margin)``."""
     return abs(r) <= p[k, P_WIDTH] / 2 + margin and -LANE_VEHICLE_LENGTH <= s < p[k, P_LENGTH] + LANE_VEHICLE_LENGTH
 
 
-@njit(cache=True)
+@kernel
 def lane_distance(kind, p, k: int, x: float, y: float) -> float:
     """``lane.distance(position)``."""
     s, r = local_coordinates(kind, p, k, x, y)
     return abs(r) + max(s - p[k, P_LENGTH], 0.0) + max(0.0 - s, 0.0)
 
 
-@njit(cache=True)
-def closest_lane(kind, p, x: float, y: float, heading: float) -> int:
-    """``network.get_closest_lane_index(position, heading)`` (first minimum), as a flat lane."""
+@kernel
+def _lane_distance_with_heading(kind, p, k: int, x: float, y: float, heading: float, best: float) -> float:
+    """``lane.distance_with_heading(position, heading)``, or +inf once it cannot be below ``best``."""
+    s, r = local_coordinates(kind, p, k, x, y)
+    d = abs(r) + max(s - p[k, P_LENGTH], 0.0) + max(0.0 - s, 0.0)
+    if not d < best:
+        return np.inf  # the heading term is >= 0: this lane cannot be strictly closer
+    return d + abs(wrap_to_pi(heading - heading_at(kind, p, k, s)))
+
+
+@kernel
+def closest_lane(kind, p, boxes, x: float, y: float, heading: float) -> int:
+    """``network.get_closest_lane_index(position, heading)`` (first minimum), as a flat lane.
+
+    A position outside a lane's box (:func:`lane_boxes`) is more than half a width + 1 m from it
+    laterally or 5 m beyond an end, so its distance exceeds :func:`min_half_width_margin`: when a lane whose box
+    holds the position is closer than that, the lanes of the other boxes cannot be the first minimum.
+    """
+    best, best_k = np.inf, -1
+    for k in range(kind.shape[0]):
+        if boxes[k, 0] <= x <= boxes[k, 1] and boxes[k, 2] <= y <= boxes[k, 3]:
+            d = _lane_distance_with_heading(kind, p, k, x, y, heading, best)
+            if d < best:
+                best, best_k = d, k
+    if best_k >= 0 and best < min_half_width_margin(p):
+        return best_k  # (almost always)
     best, best_k = np.inf, 0
     for k in range(kind.shape[0]):
-        s, r = local_coordinates(kind, p, k, x, y)
-        angle = abs(wrap_to_pi(heading - heading_at(kind, p, k, s)))
-        d = abs(r) + max(s - p[k, P_LENGTH], 0.0) + max(0.0 - s, 0.0) + angle
+        d = _lane_distance_with_heading(kind, p, k, x, y, heading, best)
         if d < best:
             best, best_k = d, k
     return best_k
 
 
-@njit(cache=True)
+@kernel
+def min_half_width_margin(p) -> float:
+    """A lower bound of the distance from any lane to a position outside its box."""
+    width = np.inf
+    for k in range(p.shape[0]):
+        width = min(width, p[k, P_WIDTH])
+    return min(width / 2 + 1.0, LANE_VEHICLE_LENGTH)
+
+
+@kernel
 def next_lane(kind, p, segment, lane_id, segment_first, segment_count, successors, k: int, x: float, y: float) -> int:
     """``network.next_lane(lane, route=None, position)``: the lane to follow after lane ``k``."""
     seg = segment[k]
@@ -252,7 +287,7 @@ def road_arrays(table: LaneTable, geometry) -> tuple:
     :param table: the lane table
     :param geometry: the scenario's :class:`~highway_lc.road.ExitRampGeometry`
     :return: ``(kind, params, segment, lane_id, segment_first, segment_count, successors, search_lane,
-        search_offset, exit_segment, main_segment, main_x1)``: ``exit_segment[s]`` marks the segments
+        search_offset, exit_segment, main_segment, main_x1, boxes)``: ``exit_segment[s]`` marks the segments
         where exit traffic heads for the target lane; ``main_segment`` / ``main_x1`` are the main road's
         segments along x and their downstream ends (``ExitRampGeometry.segment_at``)
     """
@@ -263,10 +298,27 @@ def road_arrays(table: LaneTable, geometry) -> tuple:
     main_segment = np.array([table.segment_of(_from, _to) for _from, _to, _, _ in main], dtype=np.int64)
     main_x1 = np.array([x1 for _, _, _, x1 in main], dtype=np.float64)
     return (table.kind, table.params, table.segment, table.lane_id, table.segment_first, table.segment_count,
-            table.successors, table.search_lane, table.search_offset, exit_segment, main_segment, main_x1)
+            table.successors, table.search_lane, table.search_offset, exit_segment, main_segment, main_x1,
+            lane_boxes(table))
 
 
-@njit(cache=True)
+def lane_boxes(table: LaneTable) -> np.ndarray:
+    """Axis-aligned boxes ``(x_min, x_max, y_min, y_max)`` containing every point ``on_lane(margin=1)``
+    of each lane: dense samples of the region's edges, padded by more than the sampling's chord error
+    (the same bound as ``FastRoad``'s)."""
+    boxes = np.zeros((len(table.indexes), 4))
+    for k in range(len(table.indexes)):
+        length, half = table.params[k, P_LENGTH], table.params[k, P_WIDTH] / 2 + 1.0
+        points = [position(table.kind, table.params, k, s, r)
+                  for s in np.linspace(-LANE_VEHICLE_LENGTH - 1.0, length + LANE_VEHICLE_LENGTH + 1.0, 400)
+                  for r in (-half - 0.5, half + 0.5)]
+        xs, ys = np.array(points).T
+        pad = 2.0 + (length + 12.0) / 400
+        boxes[k] = xs.min() - pad, xs.max() + pad, ys.min() - pad, ys.max() + pad
+    return boxes
+
+
+@kernel
 def main_lane(segment_first, main_segment, main_x1, x: float, lane_id: int) -> int:
     """Flat lane of ``geometry.main_lane_index(x, lane_id)``."""
     for j in range(main_segment.shape[0]):

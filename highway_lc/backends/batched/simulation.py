@@ -4,16 +4,20 @@ the observation (:mod:`highway_lc.observation`) and the reward terms (:mod:`high
 A simulation step of one env is the object model's: the ego's command (first step of a decision),
 ``road.act()`` (every vehicle in list order), ``road.step(dt)`` (every vehicle, then the collision
 pairs), ``traffic.step`` (removal, inflow), then the jerk accumulator and the success flag.
+:func:`decide` (and the inflow it calls) keeps Numba's runtime for the random generators; the
+kernels it calls run without it (see ``geometry.kernel``).
 """
 
 from __future__ import annotations
 
 import numpy as np
+
 from numba import njit
 
+from highway_lc.backends.batched.geometry import kernel
 from highway_lc.backends.batched.ego import command, ego_act, ego_step, observe_surroundings, target_lane_id
 from highway_lc.backends.batched.state import C_DT, C_LANE_WIDTH, C_PERCEPTION, C_X_EXIT, EGO, I_TARGET_LANE, IDLE
-from highway_lc.backends.batched.traffic import collisions, inflow, remove_vehicles, sort_by_x, traffic_act, traffic_step
+from highway_lc.backends.batched.traffic import collisions, inflow, prepare_scene, remove_vehicles, traffic_act, traffic_step
 from highway_lc.observation import CLIP, OBSERVATION_SIZE
 
 # Columns of the per-env episode accumulators (``BatchSimulator.episode``).
@@ -27,31 +31,35 @@ REWARD_KEYS = ("comfort", "efficiency", "safety", "jerk_lateral_sq", "jerk_longi
  W_LANE_WIDTH) = range(11)
 
 
-@njit(cache=True)
-def simulation_step(cfg, road, ids, veh, ego_state, traffic, rates, rng, xorder, xpos, episode, e: int, action: int) -> None:
-    """One simulation step of env ``e``; ``action`` >= 0 is applied first (a decision's first step)."""
-    x, kind, crashed, order, count = veh[0], veh[15], veh[19], veh[21], veh[22]
-    ego_slot, mode, origin_lane, lateral_jerk, longitudinal_jerk = ego_state[0], ego_state[2], ego_state[3], ego_state[7], ego_state[9]
-    q = ego_slot[e]
+@kernel
+def move(cfg, road, ids, veh, ego_state, scratch, e: int, action: int) -> None:
+    """The ego's command (``action`` >= 0), ``road.act()``, ``road.step(dt)`` and its collisions, in env ``e``."""
+    kind, order, count = veh[15], veh[21], veh[22]
     dt = cfg[C_DT]
     if action >= 0:
         command(cfg, road, ids, veh, ego_state, e, action // 2, action % 2)
-    n = sort_by_x(veh, e, xorder, xpos)
+    n = prepare_scene(road, veh, e, scratch)
     for a in range(count[e]):
         i = order[e, a]
         if kind[e, i] == EGO:
             ego_act(cfg, ids, veh, ego_state, e)
         else:
-            traffic_act(cfg, road, ids, veh, xorder, xpos, n, e, i)
+            traffic_act(cfg, road, ids, veh, scratch, n, e, i)
     for a in range(count[e]):
         i = order[e, a]
         if kind[e, i] == EGO:
             ego_step(cfg, road, ids, veh, ego_state, e)
         else:
             traffic_step(road, veh, e, i, dt)
-    collisions(veh, xorder, xpos, e, dt)
-    remove_vehicles(cfg, road, ids, veh, traffic, e, q)
-    inflow(cfg, road, ids, veh, traffic, rates, rng, e, q)
+    collisions(veh, scratch, e, dt)
+
+
+@kernel
+def account(cfg, ids, veh, ego_state, episode, e: int) -> None:
+    """The decision's jerk accumulator and the success flag, after a simulation step."""
+    x, crashed = veh[0], veh[19]
+    ego_slot, mode, origin_lane, lateral_jerk, longitudinal_jerk = ego_state[0], ego_state[2], ego_state[3], ego_state[7], ego_state[9]
+    q = ego_slot[e]
     episode[e, E_JERK_LAT] += lateral_jerk[e] ** 2
     episode[e, E_JERK_LONG] += longitudinal_jerk[e] ** 2
     episode[e, E_JERK_STEPS] += 1
@@ -59,7 +67,7 @@ def simulation_step(cfg, road, ids, veh, ego_state, traffic, rates, rng, xorder,
         episode[e, E_REACHED] = 1.0
 
 
-@njit(cache=True)
+@kernel
 def observe(cfg, ids, veh, ego_state, scales, e: int, si, normalised) -> None:
     """``LaneChangeObservation.observe`` of env ``e``: surroundings now, the 21 features (SI and normalised)."""
     x, y, heading, speed, acceleration = veh[0], veh[1], veh[2], veh[3], veh[7]
@@ -94,7 +102,7 @@ def observe(cfg, ids, veh, ego_state, scales, e: int, si, normalised) -> None:
         normalised[e, c] = min(max(value, -CLIP), CLIP)
 
 
-@njit(cache=True)
+@kernel
 def reward_terms(weights, ids, veh, ego_state, episode, e: int, lateral: int, out) -> None:
     """``reward.reward_components`` of env ``e`` for the decision just simulated (no shield: R_p = 0)."""
     x, y, speed, crashed = veh[0], veh[1], veh[3], veh[19]
@@ -130,7 +138,7 @@ def reward_terms(weights, ids, veh, ego_state, episode, e: int, lateral: int, ou
 
 
 @njit(cache=True)
-def decide(cfg, weights, road, ids, veh, ego_state, traffic, rates, rngs, xorder, xpos, episode, scales,
+def decide(cfg, weights, road, ids, veh, ego_state, traffic, rates, rngs, scratch, episode, scales,
            actions, active, frames: int, si, normalised, rewards) -> None:
     """One decision of every active env: ``frames`` simulation steps, then observation and reward terms."""
     for e in range(actions.shape[0]):
@@ -138,9 +146,12 @@ def decide(cfg, weights, road, ids, veh, ego_state, traffic, rates, rngs, xorder
             continue
         episode[e, E_JERK_LAT] = episode[e, E_JERK_LONG] = episode[e, E_JERK_STEPS] = 0.0
         rng = rngs[e]
+        q = ego_state[0][e]
         for frame in range(frames):
-            simulation_step(cfg, road, ids, veh, ego_state, traffic, rates, rng, xorder, xpos, episode, e,
-                            actions[e] if frame == 0 else -1)
+            move(cfg, road, ids, veh, ego_state, scratch, e, actions[e] if frame == 0 else -1)
+            remove_vehicles(cfg, road, ids, veh, traffic, e, q)
+            inflow(cfg, road, ids, veh, traffic, rates, rng, e, q)
+            account(cfg, ids, veh, ego_state, episode, e)
         episode[e, E_TIME] += weights[W_POLICY_DT]
         observe(cfg, ids, veh, ego_state, scales, e, si, normalised)
         reward_terms(weights, ids, veh, ego_state, episode, e, actions[e] // 2, rewards)

@@ -20,6 +20,7 @@ from numba import njit
 
 from highway_lc.backends.batched.geometry import (
     MAX_SEARCH,
+    kernel,
     P_LENGTH,
     P_WIDTH,
     closest_lane,
@@ -75,7 +76,7 @@ SCAN_STRETCH = 0.05
 TRAFFIC_MIN_SPEED = 0.0
 
 
-@njit(cache=True)
+@kernel
 def not_zero(x: float) -> float:
     """highway-env's ``utils.not_zero`` (eps 1e-2)."""
     if abs(x) > 1e-2:
@@ -83,12 +84,12 @@ def not_zero(x: float) -> float:
     return 1e-2 if x >= 0 else -1e-2
 
 
-@njit(cache=True)
+@kernel
 def clip(x: float, low: float, high: float) -> float:
     return low if x < low else (high if x > high else x)
 
 
-@njit(cache=True)
+@kernel
 def velocity(veh, e: int, i: int):
     """``vehicle.velocity``: the ego's is (speed, lateral speed), others' speed along the heading."""
     x, y, heading, speed = veh[0], veh[1], veh[2], veh[3]
@@ -101,47 +102,96 @@ def velocity(veh, e: int, i: int):
 # --------------------------------------------------------------------------- neighbours
 
 
-@njit(cache=True)
-def sort_by_x(veh, e: int, xorder, xpos) -> int:
+@kernel
+def sort_by_x(veh, e: int, scratch) -> int:
     """Sort env ``e``'s vehicles and its obstacle (slot 0) by x into ``xorder[e]``; ``xpos`` is the inverse.
+
+    Starts from the previous step's order (kept slots, then new ones in list order) and insertion-sorts:
+    the order barely changes between steps. The order among equal x does not matter: neighbour ties
+    are broken by list order, collision pairs are handled in list order.
 
     :return: the number of items sorted
     """
-    x, order, count = veh[0], veh[21], veh[22]
-    n = count[e] + 1
-    keys = np.empty(n)
-    slots = np.empty(n, dtype=np.int64)
-    slots[0] = 0
-    keys[0] = x[e, 0]
+    x, alive, order, count = veh[0], veh[17], veh[21], veh[22]
+    xorder, xpos, sorted_count, seen = scratch[0], scratch[1], scratch[4], scratch[5]
+    n = 0
+    for a in range(sorted_count[e]):
+        slot = xorder[e, a]
+        if slot == 0 or alive[e, slot]:
+            xorder[e, n] = slot
+            seen[e, slot] = True
+            n += 1
+    if not seen[e, 0]:
+        xorder[e, n] = 0
+        seen[e, 0] = True
+        n += 1
     for a in range(count[e]):
-        slots[a + 1] = order[e, a]
-        keys[a + 1] = x[e, order[e, a]]
-    perm = np.argsort(keys, kind="mergesort")
+        slot = order[e, a]
+        if not seen[e, slot]:
+            xorder[e, n] = slot
+            n += 1
     for a in range(n):
-        xorder[e, a] = slots[perm[a]]
-        xpos[e, slots[perm[a]]] = a
+        seen[e, xorder[e, a]] = False
+    for a in range(1, n):
+        slot = xorder[e, a]
+        key = x[e, slot]
+        b = a - 1
+        while b >= 0 and x[e, xorder[e, b]] > key:
+            xorder[e, b + 1] = xorder[e, b]
+            b -= 1
+        xorder[e, b + 1] = slot
+    for a in range(n):
+        xpos[e, xorder[e, a]] = a
+    sorted_count[e] = n
     return n
 
 
-@njit(cache=True)
-def _searched_s(road, k: int, px: float, py: float):
-    """Longitudinal coordinate of a position in lane ``k``'s frame, on the first searched lane it is on."""
-    kind, p, search_lane, search_offset = road[0], road[1], road[7], road[8]
+@kernel
+def prepare_scene(road, veh, e: int, scratch) -> int:
+    """Before the vehicles act (positions are fixed until they step): sort by x, and find every item's
+    lanes (``on_lane(margin=1)``) with its longitudinal coordinate on each, for the neighbour queries.
+
+    :return: the number of items
+    """
+    kind, p, boxes = road[0], road[1], road[12]
+    x, y = veh[0], veh[1]
+    on_lane_s, on_lane_mask = scratch[2], scratch[3]
+    n = sort_by_x(veh, e, scratch)
+    xorder = scratch[0]
+    for a in range(n):
+        i = xorder[e, a]
+        px, py = x[e, i], y[e, i]
+        for k in range(kind.shape[0]):
+            inside = False
+            if boxes[k, 0] <= px <= boxes[k, 1] and boxes[k, 2] <= py <= boxes[k, 3]:
+                sv, rv = local_coordinates(kind, p, k, px, py)
+                if on_lane(p, k, sv, rv, 1.0):
+                    inside = True
+                    on_lane_s[e, i, k] = sv
+            on_lane_mask[e, i, k] = inside
+    return n
+
+
+@kernel
+def _searched_s(road, scratch, e: int, k: int, i: int):
+    """Item i's longitudinal coordinate in lane ``k``'s frame, on the first searched lane it is on."""
+    search_lane, search_offset = road[7], road[8]
+    on_lane_s, on_lane_mask = scratch[2], scratch[3]
     for j in range(MAX_SEARCH):
         lane = search_lane[k, j]
         if lane < 0:
             break
-        s, r = local_coordinates(kind, p, lane, px, py)
-        if on_lane(p, lane, s, r, 1.0):
-            return True, s + search_offset[k, j]
+        if on_lane_mask[e, i, lane]:
+            return True, on_lane_s[e, i, lane] + search_offset[k, j]
     return False, 0.0
 
 
-@njit(cache=True)
-def neighbours(road, veh, xorder, xpos, n: int, e: int, q: int, k: int):
+@kernel
+def neighbours(road, veh, scratch, n: int, e: int, q: int, k: int):
     """``road.neighbour_vehicles(vehicle q, lane k)``: (front slot, rear slot), -1 for none."""
     kind, p = road[0], road[1]
     x, y, serial = veh[0], veh[1], veh[16]
+    xorder, xpos = scratch[0], scratch[1]
     xq = x[e, q]
     s, _ = local_coordinates(kind, p, k, xq, y[e, q])
     if s != s:
@@ -158,7 +208,7 @@ def neighbours(road, veh, xorder, xpos, n: int, e: int, q: int, k: int):
             continue
         if front >= 0 and x[e, i] - xq > (front_s - s) * (1.0 + SCAN_STRETCH) + SCAN_SLACK:
             break
-        found, sv = _searched_s(road, k, x[e, i], y[e, i])
+        found, sv = _searched_s(road, scratch, e, k, i)
         if found and s <= sv and (front < 0 or sv < front_s or (sv == front_s and serial[e, i] > serial[e, front])):
             front, front_s = i, sv
     rear, rear_s = -1, 0.0
@@ -172,7 +222,7 @@ def neighbours(road, veh, xorder, xpos, n: int, e: int, q: int, k: int):
             continue
         if rear >= 0 and xq - x[e, i] > (s - rear_s) * (1.0 + SCAN_STRETCH) + SCAN_SLACK:
             break
-        found, sv = _searched_s(road, k, x[e, i], y[e, i])
+        found, sv = _searched_s(road, scratch, e, k, i)
         if found and sv < s and (rear < 0 or sv > rear_s or (sv == rear_s and serial[e, i] < serial[e, rear])):
             rear, rear_s = i, sv
     return front, rear
@@ -181,7 +231,7 @@ def neighbours(road, veh, xorder, xpos, n: int, e: int, q: int, k: int):
 # --------------------------------------------------------------------------- IDM / MOBIL
 
 
-@njit(cache=True)
+@kernel
 def lane_distance_to(road, veh, e: int, i: int, j: int) -> float:
     """``vehicle_i.lane_distance_to(vehicle_j)`` along i's lane."""
     kind, p = road[0], road[1]
@@ -190,7 +240,7 @@ def lane_distance_to(road, veh, e: int, i: int, j: int) -> float:
     return local_coordinates(kind, p, k, x[e, j], y[e, j])[0] - local_coordinates(kind, p, k, x[e, i], y[e, i])[0]
 
 
-@njit(cache=True)
+@kernel
 def desired_gap(cfg, veh, e: int, i: int, j: int) -> float:
     """``IDMVehicle.desired_gap(i, j)`` (projected relative velocity)."""
     heading, speed = veh[2], veh[3]
@@ -201,7 +251,7 @@ def desired_gap(cfg, veh, e: int, i: int, j: int) -> float:
     return DISTANCE_WANTED + speed[e, i] * TIME_WANTED + speed[e, i] * dv / (2 * math.sqrt(ab))
 
 
-@njit(cache=True)
+@kernel
 def idm(cfg, road, veh, e: int, i: int, j: int) -> float:
     """``IDMVehicle.acceleration(ego_vehicle=i, front_vehicle=j)`` of the traffic's IDM (-1: none)."""
     speed, target_speed, kind = veh[3], veh[4], veh[15]
@@ -217,7 +267,7 @@ def idm(cfg, road, veh, e: int, i: int, j: int) -> float:
     return acceleration
 
 
-@njit(cache=True)
+@kernel
 def preferred_lane(road, ids, veh, e: int, i: int) -> int:
     """``TrafficVehicle.preferred_lane``: lane id to reach on the current segment, -1 for none."""
     segment, lane_id, exit_segment = road[2], road[3], road[9]
@@ -235,7 +285,7 @@ def preferred_lane(road, ids, veh, e: int, i: int) -> int:
     return -1
 
 
-@njit(cache=True)
+@kernel
 def _allowed(ids, seg: int, lid: int, side: int, preferred: int) -> bool:
     """One side lane of ``TrafficVehicle.allowed_lanes``."""
     ramp = ids[I_RAMP_LANE]
@@ -247,10 +297,10 @@ def _allowed(ids, seg: int, lid: int, side: int, preferred: int) -> bool:
     return True
 
 
-@njit(cache=True)
-def _is_safe_change(cfg, road, veh, xorder, xpos, n, e: int, i: int, k: int) -> bool:
+@kernel
+def _is_safe_change(cfg, road, veh, scratch, n, e: int, i: int, k: int) -> bool:
     """``TrafficVehicle._is_safe_change``: MOBIL's safety criterion for the new follower and for i."""
-    front, rear = neighbours(road, veh, xorder, xpos, n, e, i, k)
+    front, rear = neighbours(road, veh, scratch, n, e, i, k)
     if rear >= 0 and idm(cfg, road, veh, e, rear, i) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
         return False
     if front >= 0 and idm(cfg, road, veh, e, i, front) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
@@ -258,20 +308,20 @@ def _is_safe_change(cfg, road, veh, xorder, xpos, n, e: int, i: int, k: int) -> 
     return True
 
 
-@njit(cache=True)
-def _mobil(cfg, road, veh, xorder, xpos, n, e: int, i: int, k: int) -> bool:
+@kernel
+def _mobil(cfg, road, veh, scratch, n, e: int, i: int, k: int) -> bool:
     """``IDMVehicle.mobil`` without a route (politeness 0, as highway-env's default)."""
     lane = veh[13]
-    new_front, new_rear = neighbours(road, veh, xorder, xpos, n, e, i, k)
+    new_front, new_rear = neighbours(road, veh, scratch, n, e, i, k)
     if idm(cfg, road, veh, e, new_rear, i) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
         return False
-    old_front, old_rear = neighbours(road, veh, xorder, xpos, n, e, i, lane[e, i])
+    old_front, old_rear = neighbours(road, veh, scratch, n, e, i, lane[e, i])
     gain = idm(cfg, road, veh, e, i, new_front) - idm(cfg, road, veh, e, i, old_front)
     return not gain < LANE_CHANGE_MIN_ACC_GAIN  # as the stock test: a NaN gain passes
 
 
-@njit(cache=True)
-def change_lane_policy(cfg, road, ids, veh, xorder, xpos, n, e: int, i: int) -> None:
+@kernel
+def change_lane_policy(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
     """``TrafficVehicle.change_lane_policy`` (with highway-env's abort of a contested change)."""
     segment, lane_id, segment_first, segment_count = road[2], road[3], road[4], road[5]
     speed, timer, lane, target_lane, kind = veh[3], veh[5], veh[13], veh[14], veh[15]
@@ -300,15 +350,15 @@ def change_lane_policy(cfg, road, ids, veh, xorder, xpos, n, e: int, i: int) -> 
         if speed[e, i] < cfg[C_DISCRETIONARY] and preferred < 0:
             continue
         k = segment_first[seg] + side
-        if preferred >= 0 and _is_safe_change(cfg, road, veh, xorder, xpos, n, e, i, k):
+        if preferred >= 0 and _is_safe_change(cfg, road, veh, scratch, n, e, i, k):
             target_lane[e, i] = k
             return
-        if preferred < 0 and _mobil(cfg, road, veh, xorder, xpos, n, e, i, k):
+        if preferred < 0 and _mobil(cfg, road, veh, scratch, n, e, i, k):
             target_lane[e, i] = k
             return
 
 
-@njit(cache=True)
+@kernel
 def steering_control(road, veh, e: int, i: int, k: int) -> float:
     """``ControlledVehicle.steering_control(lane k)``, clipped to the steering limit."""
     kind, p = road[0], road[1]
@@ -322,8 +372,8 @@ def steering_control(road, veh, e: int, i: int, k: int) -> float:
     return clip(math.atan(2 * math.tan(slip)), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
 
 
-@njit(cache=True)
-def traffic_act(cfg, road, ids, veh, xorder, xpos, n, e: int, i: int) -> None:
+@kernel
+def traffic_act(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
     """``IDMVehicle.act`` of a traffic vehicle: follow the road, MOBIL, steering, IDM."""
     kind, p, segment, lane_id, segment_first, segment_count, successors = road[0], road[1], road[2], road[3], road[4], road[5], road[6]
     x, y, steering, acceleration, lane, target_lane, crashed = veh[0], veh[1], veh[6], veh[7], veh[13], veh[14], veh[19]
@@ -333,12 +383,12 @@ def traffic_act(cfg, road, ids, veh, xorder, xpos, n, e: int, i: int) -> None:
     s, _ = local_coordinates(kind, p, k, x[e, i], y[e, i])
     if s > p[k, P_LENGTH] - 5.0 / 2:  # follow_road: the lane's after_end
         target_lane[e, i] = next_lane(kind, p, segment, lane_id, segment_first, segment_count, successors, k, x[e, i], y[e, i])
-    change_lane_policy(cfg, road, ids, veh, xorder, xpos, n, e, i)
+    change_lane_policy(cfg, road, ids, veh, scratch, n, e, i)
     steering[e, i] = steering_control(road, veh, e, i, target_lane[e, i])
-    front, _ = neighbours(road, veh, xorder, xpos, n, e, i, lane[e, i])
+    front, _ = neighbours(road, veh, scratch, n, e, i, lane[e, i])
     a = idm(cfg, road, veh, e, i, front)
     if lane[e, i] != target_lane[e, i]:
-        front, _ = neighbours(road, veh, xorder, xpos, n, e, i, target_lane[e, i])
+        front, _ = neighbours(road, veh, scratch, n, e, i, target_lane[e, i])
         a = min(a, idm(cfg, road, veh, e, i, front))
     acceleration[e, i] = clip(a, -cfg[C_BRAKE], cfg[C_BRAKE])
 
@@ -346,7 +396,7 @@ def traffic_act(cfg, road, ids, veh, xorder, xpos, n, e: int, i: int) -> None:
 # --------------------------------------------------------------------------- kinematics
 
 
-@njit(cache=True)
+@kernel
 def kinematics_step(road, veh, e: int, i: int, dt: float, min_speed: float) -> None:
     """``Vehicle.step``: clip the action, bicycle model, impact, relocate on the closest lane."""
     kind, p = road[0], road[1]
@@ -370,10 +420,10 @@ def kinematics_step(road, veh, e: int, i: int, dt: float, min_speed: float) -> N
         has_impact[e, i] = False
     heading[e, i] = h + v * math.sin(beta) / (length[e, i] / 2) * dt
     speed[e, i] = v + acceleration[e, i] * dt
-    lane[e, i] = closest_lane(kind, p, x[e, i], y[e, i], heading[e, i])
+    lane[e, i] = closest_lane(kind, p, road[12], x[e, i], y[e, i], heading[e, i])
 
 
-@njit(cache=True)
+@kernel
 def traffic_step(road, veh, e: int, i: int, dt: float) -> None:
     """``IDMVehicle.step`` (timer, then kinematics) with the traffic's no-reversing limit."""
     timer = veh[5]
@@ -384,7 +434,7 @@ def traffic_step(road, veh, e: int, i: int, dt: float) -> None:
 # --------------------------------------------------------------------------- collisions
 
 
-@njit(cache=True)
+@kernel
 def _corners(veh, e: int, i: int, out) -> None:
     """``RoadObject.polygon()``: the rotated rectangle's corners, closed (5 points)."""
     x, y, heading, length, width = veh[0], veh[1], veh[2], veh[10], veh[11]
@@ -398,7 +448,7 @@ def _corners(veh, e: int, i: int, out) -> None:
     out[4, 0], out[4, 1] = out[0, 0], out[0, 1]
 
 
-@njit(cache=True)
+@kernel
 def _project(poly, nx: float, ny: float):
     low, high = np.inf, -np.inf
     for m in range(5):
@@ -408,12 +458,12 @@ def _project(poly, nx: float, ny: float):
     return low, high
 
 
-@njit(cache=True)
+@kernel
 def _interval_distance(min_a: float, max_a: float, min_b: float, max_b: float) -> float:
     return min_b - max_a if min_a < min_b else min_a - max_b
 
 
-@njit(cache=True)
+@kernel
 def polygons_intersecting(a, b, dax: float, day: float, dbx: float, dby: float):
     """``utils.are_polygons_intersecting``: (intersecting, will intersect, translation x, y)."""
     intersecting = will_intersect = True
@@ -449,76 +499,92 @@ def polygons_intersecting(a, b, dax: float, day: float, dbx: float, dby: float):
     return intersecting, False, 0.0, 0.0
 
 
-@njit(cache=True)
-def handle_collision(veh, e: int, i: int, j: int, dt: float, a, b) -> None:
-    """``RoadObject.handle_collisions(i, j, dt)`` (i before j in highway-env's loop; j may be the obstacle)."""
-    x, y, speed, impact_x, impact_y, length, width = veh[0], veh[1], veh[3], veh[8], veh[9], veh[10], veh[11]
-    kind, crashed, has_impact = veh[15], veh[19], veh[20]
+@kernel
+def _test_collision(veh, e: int, i: int, j: int, dt: float, a, b):
+    """``RoadObject._is_colliding(i, j, dt)`` with its spherical pre-check: (intersecting, will, tx, ty)."""
+    x, y, speed, length, width = veh[0], veh[1], veh[3], veh[10], veh[11]
     dx, dy = x[e, j] - x[e, i], y[e, j] - y[e, i]
     diag_i = math.sqrt(length[e, i] ** 2 + width[e, i] ** 2)
     diag_j = math.sqrt(length[e, j] ** 2 + width[e, j] ** 2)
     if math.sqrt(dx * dx + dy * dy) > (diag_i + diag_j) / 2 + speed[e, i] * dt:
-        return
+        return False, False, 0.0, 0.0
     _corners(veh, e, i, a)
     _corners(veh, e, j, b)
     vix, viy = velocity(veh, e, i)
     vjx, vjy = velocity(veh, e, j)
-    intersecting, will, tx, ty = polygons_intersecting(a, b, vix * dt, viy * dt, vjx * dt, vjy * dt)
-    if will:
-        if kind[e, j] == OBSTACLE:
-            impact_x[e, i], impact_y[e, i], has_impact[e, i] = tx, ty, True
-        else:
-            impact_x[e, i], impact_y[e, i], has_impact[e, i] = tx / 2, ty / 2, True
-            impact_x[e, j], impact_y[e, j], has_impact[e, j] = -tx / 2, -ty / 2, True
-    if intersecting:
-        crashed[e, i] = True
-        crashed[e, j] = True
+    return polygons_intersecting(a, b, vix * dt, viy * dt, vjx * dt, vjy * dt)
 
 
-@njit(cache=True)
-def collisions(veh, xorder, xpos, e: int, dt: float) -> None:
-    """``Road.step``'s collision loop: every pair (i < j in list order, objects last) that can touch."""
-    x, speed, length, width, order, count = veh[0], veh[3], veh[10], veh[11], veh[21], veh[22]
-    n = sort_by_x(veh, e, xorder, xpos)
+@kernel
+def collisions(veh, scratch, e: int, dt: float) -> None:
+    """``Road.step``'s collision loop: every pair (i < j in list order, objects last) that can touch.
+
+    The tests depend on positions only, so they run in x order (sort and sweep); the few pairs that
+    touch then act (``handle_collisions``: impacts, crashes) in highway-env's pair order.
+    """
+    x, speed, length, width, impact_x, impact_y = veh[0], veh[3], veh[10], veh[11], veh[8], veh[9]
+    kind, crashed, has_impact, order, count = veh[15], veh[19], veh[20], veh[21], veh[22]
+    xorder, xpos, hits, corners = scratch[0], scratch[1], scratch[6], scratch[7]
+    n = sort_by_x(veh, e, scratch)
     m = count[e]
-    rank = np.empty(n, dtype=np.int64)  # position in highway-env's loop, by x-sorted index
     reach, diag = 0.0, 0.0
     for a in range(n):
         slot = xorder[e, a]
-        rank[a] = m  # the obstacle, after every vehicle
         diag = max(diag, math.sqrt(length[e, slot] ** 2 + width[e, slot] ** 2))
         reach = max(reach, speed[e, slot] * dt)
     for a in range(m):
-        rank[xpos[e, order[e, a]]] = a
+        xpos[e, order[e, a]] = a  # now the rank in list order (the obstacle: m)
+    xpos[e, 0] = m
     radius = diag + reach + 1e-6
-    pairs = []
+    pa, pb = corners[e, 0], corners[e, 1]
+    found = 0
     for a in range(n):
         b = a + 1
         while b < n and x[e, xorder[e, b]] - x[e, xorder[e, a]] <= radius:
-            ra, rb = rank[a], rank[b]
-            pairs.append(min(ra, rb) * (m + 1) + max(ra, rb))
+            ra, rb = xpos[e, xorder[e, a]], xpos[e, xorder[e, b]]
+            i, j = (xorder[e, a], xorder[e, b]) if ra < rb else (xorder[e, b], xorder[e, a])
+            intersecting, will, tx, ty = _test_collision(veh, e, i, j, dt, pa, pb)
+            if (intersecting or will) and found < hits.shape[1]:
+                hits[e, found, 0] = min(ra, rb) * (m + 1) + max(ra, rb)
+                hits[e, found, 1] = (1 if intersecting else 0) + (2 if will else 0)
+                hits[e, found, 2], hits[e, found, 3] = tx, ty
+                found += 1
             b += 1
-    if not pairs:
-        return
-    codes = np.sort(np.array(pairs))
-    pa, pb = np.empty((5, 2)), np.empty((5, 2))
-    for code in codes:
+    # Hits are rare (a crash ends the episode): sort them by pair order, then act.
+    for a in range(1, found):
+        row0, row1, row2, row3 = hits[e, a, 0], hits[e, a, 1], hits[e, a, 2], hits[e, a, 3]
+        b = a - 1
+        while b >= 0 and hits[e, b, 0] > row0:
+            for c in range(4):
+                hits[e, b + 1, c] = hits[e, b, c]
+            b -= 1
+        hits[e, b + 1, 0], hits[e, b + 1, 1], hits[e, b + 1, 2], hits[e, b + 1, 3] = row0, row1, row2, row3
+    for a in range(found):
+        code, flags, tx, ty = int(hits[e, a, 0]), int(hits[e, a, 1]), hits[e, a, 2], hits[e, a, 3]
         ra, rb = code // (m + 1), code % (m + 1)
         i = order[e, ra]
         j = 0 if rb == m else order[e, rb]
-        handle_collision(veh, e, i, j, dt, pa, pb)
+        if flags & 2:
+            if kind[e, j] == OBSTACLE:
+                impact_x[e, i], impact_y[e, i], has_impact[e, i] = tx, ty, True
+            else:
+                impact_x[e, i], impact_y[e, i], has_impact[e, i] = tx / 2, ty / 2, True
+                impact_x[e, j], impact_y[e, j], has_impact[e, j] = -tx / 2, -ty / 2, True
+        if flags & 1:
+            crashed[e, i] = True
+            crashed[e, j] = True
 
 
 # --------------------------------------------------------------------------- removal and inflow
 
 
-@njit(cache=True)
+@kernel
 def equilibrium_speed(gap: float, desired_speed: float) -> float:
     """``traffic.equilibrium_speed``."""
     return clip((gap - DISTANCE_WANTED) / TIME_WANTED, 0.0, desired_speed)
 
 
-@njit(cache=True)
+@kernel
 def remove_vehicles(cfg, road, ids, veh, traffic, e: int, ego: int) -> None:
     """``TrafficModel._remove``: crashed traffic (unless the ego crashed), far behind the ego, off the road's end."""
     kind, p, segment = road[0], road[1], road[2]
@@ -548,7 +614,7 @@ def remove_vehicles(cfg, road, ids, veh, traffic, e: int, ego: int) -> None:
     count[e] = kept
 
 
-@njit(cache=True)
+@kernel
 def _entry(cfg, road, ids, veh, e: int, ego: int, source: int, sources: int):
     """``TrafficModel.entry_point``: (flat lane, s) where an arrival of ``source`` enters, lane -1 for none."""
     kind, p, segment_first, main_segment, main_x1 = road[0], road[1], road[4], road[10], road[11]
@@ -563,7 +629,7 @@ def _entry(cfg, road, ids, veh, e: int, ego: int, source: int, sources: int):
     return k, local_coordinates(kind, p, k, xe, 0.0)[0]
 
 
-@njit(cache=True)
+@kernel
 def _free_slot(veh, e: int) -> int:
     alive = veh[17]
     for slot in range(1, alive.shape[1]):
@@ -572,7 +638,7 @@ def _free_slot(veh, e: int) -> int:
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True)  # Numba's Generator methods need its runtime
 def try_insert(cfg, road, ids, veh, traffic, rng, e: int, ego: int, source: int, sources: int) -> None:
     """``TrafficModel._try_insert``: one waiting arrival enters if the entry is free (same draws)."""
     kind, p = road[0], road[1]
@@ -613,7 +679,7 @@ def try_insert(cfg, road, ids, veh, traffic, rng, e: int, ego: int, source: int,
     timer[e, slot] = ((px + py) * math.pi) % LANE_CHANGE_DELAY
     steering[e, slot] = acceleration[e, slot] = lateral_speed[e, slot] = 0.0
     length[e, slot], width[e, slot] = 5.0, 2.0
-    lane[e, slot] = target_lane[e, slot] = closest_lane(kind, p, px, py, h)
+    lane[e, slot] = target_lane[e, slot] = closest_lane(kind, p, road[12], px, py, h)
     vkind[e, slot], alive[e, slot], wants_exit[e, slot] = TRAFFIC, True, exits
     crashed[e, slot] = has_impact[e, slot] = False
     serial[e, slot] = next_serial[e]
@@ -624,7 +690,7 @@ def try_insert(cfg, road, ids, veh, traffic, rng, e: int, ego: int, source: int,
     inserted[e, source] += 1
 
 
-@njit(cache=True)
+@njit(cache=True)  # Numba's Generator methods need its runtime
 def inflow(cfg, road, ids, veh, traffic, rates, rng, e: int, ego: int) -> None:
     """``TrafficModel.step``'s arrivals: Poisson draws per source, then an insertion attempt."""
     pending, arrivals = traffic[0], traffic[1]
