@@ -9,10 +9,16 @@ ENV_IDS: dict[str, dict] = {
     "exit-lane-change-v0": {},
     "exit-lane-change-light-v0": {"traffic_density": 10.0, "onramp_flow": 200.0},
     "exit-lane-change-sumo-v0": {},
+    "exit-lane-change-batched-v0": {},
 }
 #: Entry points of the ids that are not the highway-env backend. The string keeps registration free of
 #: SUMO: the SUMO env (and libsumo) is imported only by ``gym.make``.
-ENTRY_POINTS: dict[str, str] = {"exit-lane-change-sumo-v0": "highway_lc.sumo.env:SumoExitLaneChangeEnv"}
+ENTRY_POINTS: dict[str, str] = {
+    "exit-lane-change-sumo-v0": "highway_lc.sumo.env:SumoExitLaneChangeEnv",
+    "exit-lane-change-batched-v0": "highway_lc.backends.batched.envs:BatchedExitLaneChangeEnv",
+}
+#: ``gym.make_vec`` entry points (one batch of compiled envs instead of N copies).
+VECTOR_ENTRY_POINTS: dict[str, str] = {"exit-lane-change-batched-v0": "highway_lc.backends.batched.envs:BatchedVectorEnv"}
 DEFAULT_ENTRY_POINT = "highway_lc.env:ExitLaneChangeEnv"
 #: Registered id of each simulation backend (``--backend`` of the command line).
 BACKEND_IDS: dict[str, str] = {"highway-env": "highway_lc:exit-lane-change-v0", "sumo": "highway_lc:exit-lane-change-sumo-v0"}
@@ -37,5 +43,6 @@ def register_envs() -> None:
         gym.register(
             id=env_id,
             entry_point=ENTRY_POINTS.get(env_id, DEFAULT_ENTRY_POINT),
+            vector_entry_point=VECTOR_ENTRY_POINTS.get(env_id),
             kwargs={"config": dict(overrides)} if overrides else {},
         )

@@ -193,3 +193,69 @@ def test_bad_actions_are_refused(empty_sim):
         empty_sim.step(np.array([7]))
     with pytest.raises(ValueError, match="integers"):
         empty_sim.step(np.array([0.5]))
+
+
+# --------------------------------------------------------------------------- interfaces
+
+
+def test_make_vec_is_the_batch_with_same_step_autoreset():
+    import gymnasium as gym
+    from gymnasium.vector import AutoresetMode
+
+    envs = gym.make_vec("highway_lc:exit-lane-change-batched-v0", num_envs=3, config={"duration": 10.0})
+    assert envs.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    obs, info = envs.reset(seed=11)
+    assert obs.shape == (3, 21) and obs.dtype == np.float32
+    single = ExitLaneChangeEnv(config={"duration": 10.0})
+    first, _ = single.reset(seed=12)  # env 1 gets seed + 1
+    np.testing.assert_allclose(obs[1], first, atol=1e-6)
+    ended = False
+    for _ in range(21):  # 10 s at 2 Hz: every env ends by truncation at the latest
+        obs, rewards, terminated, truncated, info = envs.step(np.zeros(3, dtype=np.int64))
+        if (terminated | truncated).any():
+            ended = True
+            assert info["_final_obs"][terminated | truncated].all()
+            assert "is_success" in info["final_info"]
+            e = int(np.flatnonzero(terminated | truncated)[0])
+            assert info["distance_to_exit"][e] == pytest.approx(800.0, abs=1.0)  # the new episode's
+    assert ended
+    with pytest.raises(ValueError, match="0..5"):
+        envs.step(np.array([0, 9, 0]))
+
+
+def test_single_env_passes_gymnasium_check_env_and_matches_the_highway_env_backend():
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("highway_lc:exit-lane-change-batched-v0")
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, info = env.reset(seed=5)
+    reference = ExitLaneChangeEnv()
+    expected, expected_info = reference.reset(seed=5)
+    np.testing.assert_allclose(obs, expected, atol=1e-6)
+    for action in (2, 0, 3):
+        obs, reward, terminated, truncated, info = env.step(action)
+        expected, expected_reward, *_ = reference.step(action)
+        np.testing.assert_allclose(obs, expected, atol=1e-5)
+        assert reward == pytest.approx(expected_reward, abs=1e-6)
+    with pytest.raises(ValueError, match="action must be an integer in 0..5"):
+        env.step(6)
+    with pytest.raises(ValueError, match="shield"):
+        gym.make("highway_lc:exit-lane-change-batched-v0", shield=True)
+
+
+def test_sb3_vec_env_terminal_observation_and_truncation():
+    from highway_lc.backends.batched.sb3 import BatchedSB3VecEnv
+
+    venv = BatchedSB3VecEnv(2, config={"duration": 10.0}, seed=3)
+    assert venv.get_attr("render_mode") == [None, None]
+    obs = venv.reset()
+    assert obs.shape == (2, 21)
+    for _ in range(20):
+        obs, rewards, dones, infos = venv.step(np.zeros(2, dtype=np.int64))
+        if dones.any():
+            break
+    assert dones.all()  # keeping the lane behind its leader, no ego crashes: both truncated at 10 s
+    for info in infos:
+        assert info["terminal_observation"].shape == (21,)
+        assert info["TimeLimit.truncated"] is True and not info["crashed"]

@@ -1,0 +1,167 @@
+"""The batched backend behind gymnasium's and Stable-Baselines3's interfaces.
+
+- :class:`BatchedVectorEnv`: a gymnasium ``VectorEnv`` (``gym.make_vec("highway_lc:exit-lane-change-batched-v0",
+  num_envs=N, config={...})``). Autoreset mode **SAME_STEP**: an env whose episode ends is reset within the
+  same ``step``; the returned observation is the new episode's first, the last one is in
+  ``info["final_obs"]`` and the last info in ``info["final_info"]`` (masks ``info["_final_obs"]``),
+  as gymnasium's ``SyncVectorEnv`` does in that mode. Its new episode continues the env's random stream.
+- :class:`BatchedExitLaneChangeEnv`: one env as a ``gym.Env`` (``gym.make``), no autoreset.
+- :class:`~highway_lc.backends.batched.sb3.BatchedSB3VecEnv`: an SB3 ``VecEnv`` over the same batch.
+
+Seeding: ``reset(seed=s)`` gives env ``i`` the seed ``s + i`` (a list gives one seed per env), and a seed
+gives the same scene as on the highway-env backend.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from highway_lc.action import ACTIONS_COUNT, split_action
+from highway_lc.backends.batched.batch import BatchSimulator
+from highway_lc.observation import CLIP, OBSERVATION_SIZE
+
+SHIELD_MESSAGE = "the batched backend has no safety shield yet (shield=True is not supported)"
+
+
+def _observation_space() -> spaces.Box:
+    return spaces.Box(low=-CLIP, high=CLIP, shape=(OBSERVATION_SIZE,), dtype=np.float32)
+
+
+def _seeds(seed, num_envs: int) -> list:
+    """Per-env seeds of a reset: ``seed + i``, a list of one per env, or None each."""
+    if seed is None:
+        return [None] * num_envs
+    if isinstance(seed, (list, tuple, np.ndarray)):
+        if len(seed) != num_envs:
+            raise ValueError(f"got {len(seed)} seeds for {num_envs} envs")
+        return [None if s is None else int(s) for s in seed]
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"seed must be an integer, a list of integers or None, got {seed!r}")
+    return [int(seed) + i for i in range(num_envs)]
+
+
+def _batch_actions(actions, num_envs: int) -> np.ndarray:
+    """Validate a batch of actions: one integer in 0..5 per env."""
+    array = np.asarray(actions)
+    if array.shape == () and num_envs == 1:
+        array = array.reshape(1)
+    if array.shape != (num_envs,) or not np.issubdtype(array.dtype, np.integer):
+        raise ValueError(f"actions must be {num_envs} integers in 0..5, got {array.dtype} array of shape {array.shape}")
+    if array.size and (array.min() < 0 or array.max() >= ACTIONS_COUNT):
+        raise ValueError(f"actions must be integers in 0..5, got {array.min()}..{array.max()}")
+    return array.astype(np.int64)
+
+
+class BatchedVectorEnv(VectorEnv):
+    """``num_envs`` envs of the scenario in one batch (autoreset SAME_STEP, see the module docstring).
+
+    :param num_envs: number of envs
+    :param config: config overrides (the schema of :mod:`highway_lc.config`)
+    :param shield: not supported yet (refused)
+    :param render_mode: not supported (None)
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, config: dict | None = None, shield: bool = False, render_mode: str | None = None,
+                 **kwargs: Any) -> None:
+        if shield:
+            raise ValueError(SHIELD_MESSAGE)
+        if render_mode is not None:
+            raise ValueError(f"the batched backend does not render (render_mode={render_mode!r})")
+        if kwargs.pop("max_episode_steps", None) is not None:
+            raise ValueError("max_episode_steps is not supported: the episode length is config key 'duration'")
+        if kwargs:
+            raise ValueError(f"unknown argument(s) of the batched env: {', '.join(map(repr, kwargs))}")
+        self.sim = BatchSimulator(num_envs, config)
+        self.num_envs = self.sim.num_envs
+        self.render_mode = None
+        self.single_observation_space = _observation_space()
+        self.single_action_space = spaces.Discrete(ACTIONS_COUNT)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._started = False
+
+    @property
+    def config(self) -> dict:
+        """The full config of the batch."""
+        return self.sim.config
+
+    def reset(self, *, seed=None, options: dict | None = None):
+        """Reset every env (``seed + i`` for env i, or a list of seeds)."""
+        self.sim.reset_envs(range(self.num_envs), _seeds(seed, self.num_envs))
+        self._started = True
+        infos: dict = {}
+        for e in range(self.num_envs):
+            infos = self._add_info(infos, self.sim.info(e), e)
+        return self.sim.observations(), infos
+
+    def step(self, actions):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        actions = _batch_actions(actions, self.num_envs)
+        sim = self.sim
+        sim.step(actions)
+        obs = sim.observations()
+        rewards = sim.reward()
+        terminated, truncated = sim.terminated(), sim.truncated()
+        infos: dict = {}
+        done = np.flatnonzero(terminated | truncated)
+        finals = {int(e): (obs[e].copy(), sim.info(int(e), int(actions[e]))) for e in done}
+        if len(done):
+            sim.reset_envs(done)
+            obs = sim.observations()
+        for e in range(self.num_envs):
+            if e in finals:
+                final_obs, final_info = finals[e]
+                infos = self._add_info(infos, {"final_obs": final_obs, "final_info": final_info}, e)
+                infos = self._add_info(infos, sim.info(e), e)
+            else:
+                infos = self._add_info(infos, sim.info(e, int(actions[e])), e)
+        return obs, rewards, terminated, truncated, infos
+
+
+class BatchedExitLaneChangeEnv(gym.Env):
+    """One env of the batched backend as a ``gym.Env`` (same observations, rewards, info as the others).
+
+    :param config: config overrides
+    :param shield: not supported yet (refused)
+    :param render_mode: not supported (None)
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, config: dict | None = None, shield: bool = False, render_mode: str | None = None) -> None:
+        if shield:
+            raise ValueError(SHIELD_MESSAGE)
+        if render_mode is not None:
+            raise ValueError(f"the batched backend does not render (render_mode={render_mode!r})")
+        self.sim = BatchSimulator(1, config)
+        self.observation_space = _observation_space()
+        self.action_space = spaces.Discrete(ACTIONS_COUNT)
+        self._started = False
+
+    @property
+    def config(self) -> dict:
+        return self.sim.config
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.sim.reset_envs([0], [seed])
+        self._started = True
+        return self.sim.observations()[0], self.sim.info(0)
+
+    def step(self, action):
+        split_action(action)  # a bad action fails here with the other backends' message
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        self.sim.step(np.array([int(action)], dtype=np.int64))
+        sim = self.sim
+        return (sim.observations()[0], float(sim.reward()[0]), bool(sim.terminated()[0]), bool(sim.truncated()[0]),
+                sim.info(0, int(action)))

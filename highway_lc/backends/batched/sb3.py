@@ -1,0 +1,80 @@
+"""The batched backend as a Stable-Baselines3 ``VecEnv`` (its own module: importing SB3 imports torch)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+from highway_lc.action import ACTIONS_COUNT
+from highway_lc.backends.batched.batch import BatchSimulator
+from highway_lc.backends.batched.envs import _batch_actions, _observation_space, _seeds
+
+
+class BatchedSB3VecEnv(VecEnv):
+    """Stable-Baselines3 ``VecEnv`` over one batch: SB3's autoreset (reset at once, the last observation
+    in ``info["terminal_observation"]``, ``info["TimeLimit.truncated"]`` for a time-limit end).
+
+    :param num_envs: number of envs
+    :param config: config overrides
+    :param seed: seed of the first reset (env i gets ``seed + i``); None: unseeded
+    """
+
+    def __init__(self, num_envs: int, config: dict | None = None, seed: int | None = None) -> None:
+        self.sim = BatchSimulator(num_envs, config)
+        self.render_mode = None
+        super().__init__(self.sim.num_envs, _observation_space(), spaces.Discrete(ACTIONS_COUNT))
+        self._first_seed = seed
+        self._actions: np.ndarray | None = None
+
+    def reset(self) -> np.ndarray:
+        seeds = self._seeds if any(s is not None for s in self._seeds) else _seeds(self._first_seed, self.num_envs)
+        self._first_seed = None
+        self.sim.reset_envs(range(self.num_envs), seeds)
+        self._reset_seeds()
+        self.reset_infos = [self.sim.info(e) for e in range(self.num_envs)]
+        return self.sim.observations()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = _batch_actions(np.asarray(actions).reshape(-1), self.num_envs)
+
+    def step_wait(self):
+        sim, actions = self.sim, self._actions
+        sim.step(actions)
+        obs = sim.observations()
+        rewards = sim.reward().astype(np.float32)
+        terminated, truncated = sim.terminated(), sim.truncated()
+        dones = terminated | truncated
+        infos = [sim.info(e, int(actions[e])) for e in range(self.num_envs)]
+        done = np.flatnonzero(dones)
+        for e in done:
+            infos[e]["terminal_observation"] = obs[e].copy()
+            infos[e]["TimeLimit.truncated"] = bool(truncated[e] and not terminated[e])
+        if len(done):
+            sim.reset_envs(done)
+            obs = sim.observations()
+        return obs, rewards, dones, infos
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name: str, indices=None) -> list:
+        return [getattr(self, attr_name) for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        raise AttributeError(f"the batched vec env's envs have no settable attribute {attr_name!r}")
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
+        raise AttributeError(f"the batched vec env's envs have no method {method_name!r}")
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list:
+        return [False for _ in self._get_indices(indices)]
+
+    def _get_indices(self, indices) -> list:
+        if indices is None:
+            return list(range(self.num_envs))
+        if isinstance(indices, int):
+            return [indices]
+        return list(indices)
