@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from highway_lc.backends.batched.batch import BatchSimulator, batched_config
-from highway_lc.env import ExitLaneChangeEnv
+from highway_lc.envs.env import ExitLaneChangeEnv
 from tests.conftest import EMPTY_ROAD
 
 TOLERANCE = 1e-6

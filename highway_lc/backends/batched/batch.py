@@ -15,13 +15,14 @@ from highway_lc import config as config_schema
 from highway_lc.backends.batched import simulation
 from highway_lc.backends.batched.geometry import lane_table, road_arrays
 from highway_lc.backends.batched.state import MODE_NAMES, BatchState, parameters
-from highway_lc.observation import OBSERVATION_SIZE
+from highway_lc.envs.env import ExitLaneChangeEnv
+from highway_lc.envs.observation import OBSERVATION_SIZE
 
 #: Keys whose non-default values the kernels do not implement, with the reason.
 UNSUPPORTED = {
-    "show_trajectories": (False, "the batched backend records no vehicle history"),
-    "neighbour_vehicles_connected_lanes": (True, "the kernels implement the connected-lane neighbour search only"),
-    "other_vehicles_type": ("highway_lc.traffic.TrafficVehicle", "the kernels implement TrafficVehicle only"),
+    "show_trajectories": "the batched backend records no vehicle history",
+    "neighbour_vehicles_connected_lanes": "the kernels implement the connected-lane neighbour search only",
+    "other_vehicles_type": "the kernels implement TrafficVehicle only",
 }
 #: Vehicle slots per env beyond the initial scene (arrivals; the batch grows when they fill up).
 SPARE_SLOTS = 48
@@ -36,8 +37,8 @@ def batched_config(config: dict | None) -> dict:
         raise ValueError(f"config must be a dict, got {type(config).__name__}")
     merged = {**config_schema.default_config(), **(config or {})}
     config_schema.validate_config(merged)
-    for key, (supported, reason) in UNSUPPORTED.items():
-        if merged[key] != supported:
+    for key, reason in UNSUPPORTED.items():
+        if merged[key] != config_schema.ALL_KEYS[key].default:
             raise ValueError(f"config key {key!r} = {merged[key]!r} is not supported by the batched backend: {reason}")
     return merged
 
@@ -50,8 +51,6 @@ class BatchSimulator:
     """
 
     def __init__(self, num_envs: int, config: dict | None = None) -> None:
-        from highway_lc.env import ExitLaneChangeEnv
-
         if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         self.num_envs = int(num_envs)

@@ -1,8 +1,8 @@
-"""Compiled ego: ``LaneChangeVehicle`` (:mod:`highway_lc.vehicle`) with its quintic lateral plans
-(:mod:`highway_lc.lateral`), the command table (change, abort, resume), the surroundings C0..C3 and
-the physical leader (:mod:`highway_lc.neighbours`), and the modified IDM.
+"""Compiled ego: ``LaneChangeVehicle`` (:mod:`highway_lc.vehicle.ego`) with its quintic lateral plans
+(:mod:`highway_lc.vehicle.lateral`), the command table (change, abort, resume), the surroundings C0..C3 and
+the physical leader (:mod:`highway_lc.vehicle.neighbours`), and the modified IDM.
 
-The ego's plan is ``plan[e] = (t0, duration, c0, ..., c5)``, a :class:`~highway_lc.lateral.QuinticProfile`.
+The ego's plan is ``plan[e] = (t0, duration, c0, ..., c5)``, a :class:`~highway_lc.vehicle.lateral.QuinticProfile`.
 """
 
 from __future__ import annotations
@@ -28,9 +28,9 @@ from highway_lc.backends.batched.state import (
     IDLE,
 )
 from highway_lc.backends.batched.traffic import kinematics_step
-from highway_lc.lateral import CHECK_SAMPLES, DURATION_STEP
-from highway_lc.neighbours import PHYSICAL_CORRIDOR
-from highway_lc.vehicle import ABORT, CHANGE, FOLLOW_CURRENT, IDM_DELTA, IDM_DISTANCE_WANTED, IDM_TIME_WANTED
+from highway_lc.vehicle.lateral import CHECK_SAMPLES, DURATION_STEP
+from highway_lc.vehicle.neighbours import PHYSICAL_CORRIDOR
+from highway_lc.vehicle.ego import ABORT, CHANGE, FOLLOW_CURRENT, IDM_DELTA, IDM_DISTANCE_WANTED, IDM_TIME_WANTED
 
 #: Vehicle.MIN_SPEED: the stock kinematics the ego falls back to once it crashed.
 EGO_CRASHED_MIN_SPEED = -40.0

@@ -22,9 +22,9 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from highway_lc.action import ACTIONS_COUNT, split_action
+from highway_lc.envs.action import ACTIONS_COUNT, split_action
 from highway_lc.backends.batched.batch import BatchSimulator
-from highway_lc.observation import CLIP, OBSERVATION_SIZE
+from highway_lc.envs.observation import CLIP, OBSERVATION_SIZE
 
 SHIELD_MESSAGE = "the batched backend has no safety shield yet (shield=True is not supported)"
 

@@ -1,7 +1,7 @@
 """The road network as flat arrays, and compiled versions of highway-env's lane geometry.
 
 :func:`lane_table` reads a highway-env :class:`~highway_env.road.road.RoadNetwork` (the one
-:func:`highway_lc.road.build_network` builds) into a :class:`LaneTable`, so the kernels use the very
+:func:`highway_lc.road.geometry.build_network` builds) into a :class:`LaneTable`, so the kernels use the very
 lanes of the highway-env backend: flat lane ``k`` is the ``k``-th lane of ``network.graph`` in
 iteration order (the order highway-env's ``get_closest_lane_index`` scans, whose first minimum wins).
 The ``@njit`` functions below are highway-env's ``StraightLane`` / ``SineLane`` / ``CircularLane``
@@ -285,7 +285,7 @@ def road_arrays(table: LaneTable, geometry) -> tuple:
     """The lane table and the scenario's segments as the tuple the kernels unpack.
 
     :param table: the lane table
-    :param geometry: the scenario's :class:`~highway_lc.road.ExitRampGeometry`
+    :param geometry: the scenario's :class:`~highway_lc.road.geometry.ExitRampGeometry`
     :return: ``(kind, params, segment, lane_id, segment_first, segment_count, successors, search_lane,
         search_offset, exit_segment, main_segment, main_x1, boxes)``: ``exit_segment[s]`` marks the segments
         where exit traffic heads for the target lane; ``main_segment`` / ``main_x1`` are the main road's

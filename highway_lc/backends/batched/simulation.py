@@ -1,5 +1,5 @@
 """One decision of every env, compiled: the simulation steps of ``ExitLaneChangeEnv._simulate``, then
-the observation (:mod:`highway_lc.observation`) and the reward terms (:mod:`highway_lc.reward`).
+the observation (:mod:`highway_lc.envs.observation`) and the reward terms (:mod:`highway_lc.envs.reward`).
 
 A simulation step of one env is the object model's: the ego's command (first step of a decision),
 ``road.act()`` (every vehicle in list order), ``road.step(dt)`` (every vehicle, then the collision
@@ -18,7 +18,7 @@ from highway_lc.backends.batched.geometry import kernel
 from highway_lc.backends.batched.ego import command, ego_act, ego_step, observe_surroundings, target_lane_id
 from highway_lc.backends.batched.state import C_DT, C_LANE_WIDTH, C_PERCEPTION, C_X_EXIT, EGO, I_TARGET_LANE, IDLE
 from highway_lc.backends.batched.traffic import collisions, inflow, prepare_scene, remove_vehicles, traffic_act, traffic_step
-from highway_lc.observation import CLIP, OBSERVATION_SIZE
+from highway_lc.envs.observation import CLIP, OBSERVATION_SIZE
 
 # Columns of the per-env episode accumulators (``BatchSimulator.episode``).
 E_JERK_LAT, E_JERK_LONG, E_JERK_STEPS, E_REACHED, E_TIME = range(5)
@@ -118,7 +118,7 @@ def reward_terms(weights, ids, veh, ego_state, episode, e: int, lateral: int, ou
     if crashed[e, q]:
         r_collision, r_near = weights[W_COLLISION], 0.0
     else:
-        # Table III: keep -> C0; change -> C1, C3; abort -> C0, C2 (see highway_lc.reward).
+        # Table III: keep -> C0; change -> C1, C3; abort -> C0, C2 (see highway_lc.envs.reward).
         first = 0 if lateral != 1 else 1
         second = -1 if lateral == 0 else (3 if lateral == 1 else 2)
         worst = 0.0

@@ -16,7 +16,7 @@ from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import Obstacle
 
 from highway_lc.backends.batched.geometry import LaneTable
-from highway_lc.road import ExitRampGeometry
+from highway_lc.road.geometry import ExitRampGeometry
 
 TRAFFIC, EGO, OBSTACLE = 0, 1, 2
 IDLE, CHANGING, ABORTING = 0, 1, 2
@@ -201,7 +201,7 @@ def parameters(config: dict, geometry: ExitRampGeometry, table: LaneTable, onram
     :param table: the lane table of its network
     :param onramp_x0: x of the on-ramp's start (its inflow stops once that is behind the cull line)
     """
-    from highway_lc.traffic import DISCRETIONARY_MIN_SPEED
+    from highway_lc.road.traffic import DISCRETIONARY_MIN_SPEED
 
     cfg = np.zeros(CFG_SIZE)
     cfg[C_DT] = 1.0 / config["simulation_frequency"]

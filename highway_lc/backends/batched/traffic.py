@@ -1,6 +1,6 @@
 """Compiled traffic: our ``TrafficVehicle`` (highway-env's IDM and MOBIL with the scenario's rules),
 highway-env's controllers, bicycle kinematics and rotated-rectangle collisions, and the traffic
-model's removal and Poisson inflows (:mod:`highway_lc.traffic`).
+model's removal and Poisson inflows (:mod:`highway_lc.road.traffic`).
 
 Each function mirrors one method of the object model, named in its docstring; the order of the
 operations within a simulation step is the object model's (act every vehicle in ``road.vehicles``
