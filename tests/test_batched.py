@@ -259,3 +259,12 @@ def test_sb3_vec_env_terminal_observation_and_truncation():
     for info in infos:
         assert info["terminal_observation"].shape == (21,)
         assert info["TimeLimit.truncated"] is True and not info["crashed"]
+
+
+@pytest.mark.slow
+def test_fidelity_command_default_twenty_seeds_agree_within_a_millimetre(capsys):
+    from highway_lc.backends.batched.fidelity import main
+
+    main([])  # the default path: 20 seeds, inflows off, ego keeping its lane, 10 s
+    agree = int(capsys.readouterr().out.strip().splitlines()[-1].split()[0])
+    assert agree >= 18

@@ -18,6 +18,19 @@ DURATION_STEP = 0.1
 CHECK_SAMPLES = 64
 
 
+def quintic_coefficients(T: float, y0: float, v0: float, a0: float, y1: float) -> tuple:
+    """c_0 .. c_5 of the quintic from (y0, v0, a0) to (y1, 0, 0) in T seconds (scalar code: the batched
+    backend compiles this very function)."""
+    d = y1 - y0 - v0 * T - 0.5 * a0 * T**2
+    dv = -v0 - a0 * T
+    da = -a0
+    # Solve for c3, c4, c5 (closed form of the standard boundary-value problem).
+    c3 = (10 * d - 4 * dv * T + 0.5 * da * T**2) / T**3
+    c4 = (-15 * d + 7 * dv * T - da * T**2) / T**4
+    c5 = (6 * d - 3 * dv * T + 0.5 * da * T**2) / T**5
+    return (y0, v0, 0.5 * a0, c3, c4, c5)
+
+
 @dataclass(frozen=True)
 class QuinticProfile:
     """``y(t0 + tau) = sum_k c_k tau^k`` for ``0 <= tau <= duration``, then constant.
@@ -34,15 +47,7 @@ class QuinticProfile:
     @classmethod
     def between(cls, t0: float, duration: float, y0: float, v0: float, a0: float, y1: float) -> QuinticProfile:
         """The quintic from (y0, v0, a0) at t0 to (y1, 0, 0) at t0 + duration."""
-        T = duration
-        d = y1 - y0 - v0 * T - 0.5 * a0 * T**2
-        dv = -v0 - a0 * T
-        da = -a0
-        # Solve for c3, c4, c5 (closed form of the standard boundary-value problem).
-        c3 = (10 * d - 4 * dv * T + 0.5 * da * T**2) / T**3
-        c4 = (-15 * d + 7 * dv * T - da * T**2) / T**4
-        c5 = (6 * d - 3 * dv * T + 0.5 * da * T**2) / T**5
-        return cls(t0, T, (y0, v0, 0.5 * a0, c3, c4, c5))
+        return cls(t0, duration, quintic_coefficients(duration, y0, v0, a0, y1))
 
     @property
     def t_end(self) -> float:

@@ -28,7 +28,7 @@ from highway_lc.backends.batched.state import (
     IDLE,
 )
 from highway_lc.backends.batched.traffic import kinematics_step
-from highway_lc.vehicle.lateral import CHECK_SAMPLES, DURATION_STEP
+from highway_lc.vehicle.lateral import CHECK_SAMPLES, DURATION_STEP, quintic_coefficients
 from highway_lc.vehicle.neighbours import PHYSICAL_CORRIDOR
 from highway_lc.vehicle.ego import ABORT, CHANGE, FOLLOW_CURRENT, IDM_DELTA, IDM_DISTANCE_WANTED, IDM_TIME_WANTED
 
@@ -54,16 +54,8 @@ def plan_state(plan, e: int, t: float):
     return y, v, a, j
 
 
-@kernel
-def _between(T: float, y0: float, v0: float, a0: float, y1: float):
-    """``QuinticProfile.between``'s coefficients c0..c5."""
-    d = y1 - y0 - v0 * T - 0.5 * a0 * T**2
-    dv = -v0 - a0 * T
-    da = -a0
-    c3 = (10 * d - 4 * dv * T + 0.5 * da * T**2) / T**3
-    c4 = (-15 * d + 7 * dv * T - da * T**2) / T**4
-    c5 = (6 * d - 3 * dv * T + 0.5 * da * T**2) / T**5
-    return y0, v0, 0.5 * a0, c3, c4, c5
+#: ``QuinticProfile.between``'s coefficients c0..c5: the object model's own function, compiled.
+_between = kernel(quintic_coefficients)
 
 
 @kernel

@@ -1,0 +1,161 @@
+"""Speed of the batched backend against the highway-env backend (FastRoad), side by side in one run.
+
+Prints a Markdown table of decisions/s (policy steps, 5 simulation steps each) and simulation steps/s
+per env, with random actions, at each traffic density, for the highway-env backend (one env) and the
+batched backend with ``num_envs`` envs in one batch; then the first-call compile time (a fresh Numba
+cache, then the cache warm, each in a new process), the batch's array memory and the process's peak
+memory::
+
+    python benchmarks/bench_batched.py                    # a few minutes on 2 cores
+    python benchmarks/bench_batched.py --densities 25 --num-envs 1 64 --steps 10 --json bench.json
+
+Timing as ``bench_simulation``: only ``step`` calls are timed; an episode that ends is reset (untimed)
+with the next seed. Both wall-clock and CPU time are given: on a shared machine the CPU time is the
+one that says what the code costs. The batched backend has no shield yet.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+from bench_simulation import Totals, _run, markdown_table, report  # the FastRoad benchmark's timing loop and table
+
+import highway_lc  # noqa: F401  (registers the envs)
+from highway_lc.backends.batched.batch import BatchSimulator
+
+
+@dataclass
+class Result:
+    """One (backend, density, num_envs) measurement.
+
+    :param backend: ``highway-env`` or ``batched``
+    :param density: traffic density [veh/km/lane]
+    :param num_envs: envs stepped together
+    :param vehicles: mean vehicles per env
+    :param decisions_per_s: policy steps per second (all envs), wall clock
+    :param decisions_per_cpu_s: policy steps per CPU second
+    :param sim_per_s: simulation steps per second (all envs), wall clock
+    :param reset_ms: wall-clock milliseconds per env reset (untimed in the rates)
+    :param batch_mb: memory of the batch's arrays [MB] (batched only)
+    """
+
+    backend: str
+    density: float
+    num_envs: int
+    vehicles: float
+    decisions_per_s: float
+    decisions_per_cpu_s: float
+    sim_per_s: float
+    reset_ms: float
+    batch_mb: float = 0.0
+
+
+def measure_highway(density: float, steps: int, seeds: int) -> Result:
+    """The highway-env backend (FastRoad), one env, as ``bench_simulation`` times it."""
+    totals = Totals()
+    cpu0 = time.process_time()
+    for seed in range(seeds):
+        make = lambda _fast: gym.make("highway_lc:exit-lane-change-v0", config={"traffic_density": density})  # noqa: E731
+        totals.add(_run(make, True, seed, steps), steps)
+    cpu = time.process_time() - cpu0  # includes the untimed resets: a lower bound of the CPU rate
+    env = gym.make("highway_lc:exit-lane-change-v0", config={"traffic_density": density})
+    t0 = time.perf_counter()
+    for seed in range(seeds):
+        env.reset(seed=seed)
+    reset_ms = (time.perf_counter() - t0) / seeds * 1e3
+    return Result("highway-env", density, 1, totals.mean_vehicles, totals.policy_per_s,
+                  totals.policy_steps / cpu, totals.sim_per_s, reset_ms)
+
+
+def batch_bytes(sim: BatchSimulator) -> int:
+    """Bytes of every array of the batch (state, scratch, results)."""
+    arrays = [v for v in vars(sim.state).values() if isinstance(v, np.ndarray)] + list(sim.scratch)
+    arrays += [sim.episode, sim.obs, sim.obs_si, sim.rewards]
+    return sum(a.nbytes for a in arrays)
+
+
+def measure_batched(density: float, num_envs: int, steps: int) -> Result:
+    """The batched backend: ``steps`` decisions of ``num_envs`` envs with random actions."""
+    sim = BatchSimulator(num_envs, {"traffic_density": density})
+    t0 = time.perf_counter()
+    sim.reset_envs(range(num_envs), range(num_envs))
+    reset_s, resets = time.perf_counter() - t0, num_envs
+    rng = np.random.default_rng(0)
+    next_seed = 10_000
+    wall = cpu = 0.0
+    vehicles = []
+    for _ in range(steps):
+        actions = rng.integers(0, 6, num_envs)
+        w0, c0 = time.perf_counter(), time.process_time()
+        sim.step(actions)
+        wall += time.perf_counter() - w0
+        cpu += time.process_time() - c0
+        vehicles.append(sim.state.count.mean())
+        done = np.flatnonzero(sim.terminated() | sim.truncated())
+        if len(done):
+            t0 = time.perf_counter()
+            sim.reset_envs(done, range(next_seed, next_seed + len(done)))
+            reset_s, resets, next_seed = reset_s + time.perf_counter() - t0, resets + len(done), next_seed + len(done)
+    decisions = steps * num_envs
+    return Result("batched", density, num_envs, float(np.mean(vehicles)), decisions / wall, decisions / cpu,
+                  decisions * sim.frames / wall, reset_s / resets * 1e3, batch_bytes(sim) / 1e6)
+
+
+FIRST_CALL = (
+    "import time; t = time.perf_counter(); import numpy as np; "
+    "from highway_lc.backends.batched.batch import BatchSimulator; s = BatchSimulator(1); s.reset_envs([0], [0]); "
+    "s.step(np.zeros(1, dtype=np.int64)); print(time.perf_counter() - t)"
+)
+
+
+def first_call_seconds() -> tuple[float, float]:
+    """Seconds to the first decision in a new process: fresh Numba cache (compiling), then warm."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        runs = [float(subprocess.run([sys.executable, "-c", FIRST_CALL], env=env, check=True, capture_output=True,
+                                     text=True).stdout.split()[-1]) for _ in range(2)]
+    return runs[0], runs[1]
+
+
+def markdown(results: list[Result]) -> str:
+    rows = [[r.backend, f"{r.density:g}", str(r.num_envs), f"{r.vehicles:.0f}", f"{r.decisions_per_s:,.0f}",
+             f"{r.decisions_per_cpu_s:,.0f}", f"{r.sim_per_s:,.0f}", f"{r.reset_ms:.1f}",
+             f"{r.batch_mb:.1f}" if r.backend == "batched" else "-"] for r in results]
+    return markdown_table("backend | density (veh/km/lane) | envs | vehicles/env | decisions/s | decisions/CPU-s | sim steps/s | reset ms/env | batch MB", rows)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--densities", type=float, nargs="+", default=[10.0, 25.0, 35.0])
+    parser.add_argument("--num-envs", type=int, nargs="+", default=[1, 16, 64, 256])
+    parser.add_argument("--steps", type=int, default=20, help="decisions per measurement")
+    parser.add_argument("--seeds", type=int, default=3, help="episodes of the highway-env backend per density")
+    parser.add_argument("--json", default=None, help="also write the results to this JSON file")
+    args = parser.parse_args(argv)
+    warm = BatchSimulator(1)  # compile (or load the cache) before timing
+    warm.reset_envs([0], [0])
+    warm.step(np.zeros(1, dtype=np.int64))
+    results = []
+    for density in args.densities:
+        results.append(measure_highway(density, args.steps, args.seeds))
+        for num_envs in args.num_envs:
+            results.append(measure_batched(density, num_envs, args.steps))
+    cold, warm = first_call_seconds()
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    report(results, markdown, args.json, steps=args.steps, seeds=args.seeds, first_call_cold_s=cold,
+           first_call_warm_s=warm, peak_rss_mb=peak_mb, load_average=os.getloadavg()[0])
+    print(f"\nfirst decision in a new process: {cold:.1f} s compiling (fresh cache), {warm:.1f} s with the cache warm; "
+          f"peak memory of this process {peak_mb:.0f} MB; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+
+
+if __name__ == "__main__":
+    main()
