@@ -66,15 +66,22 @@ def hand_built(**overrides) -> ExitLaneChangeEnv:
     return env
 
 
-def test_first_observation_and_scene_equal_the_highway_env_backend():
+@pytest.mark.parametrize("config", [{}, {"traffic_density": 35.0, "ego_initial_speed": 20.0, "start_lane_offset": 2}])
+def test_first_observation_and_scene_equal_the_highway_env_backend(config):
     seeds = [0, 1, 2]
-    sim = BatchSimulator(len(seeds))
+    sim = BatchSimulator(len(seeds), config)
     sim.reset_envs(range(len(seeds)), seeds)
     for e, seed in enumerate(seeds):
-        env = ExitLaneChangeEnv()
-        obs, _ = env.reset(seed=seed)
+        env = ExitLaneChangeEnv(config=dict(config))
+        obs, info = env.reset(seed=seed)
         np.testing.assert_allclose(sim.obs[e], obs, rtol=0, atol=1e-6)
         np.testing.assert_allclose(batch_scene(sim, e), object_scene(env), rtol=0, atol=1e-9)
+        assert sim.rngs[e].bit_generator.state == env.np_random.bit_generator.state  # the same draws
+        assert sim.info(e)["vehicles_count"] == info["vehicles_count"]
+        slots = sim.state.order[e, : sim.state.count[e]]
+        lanes = [sim.table.indexes[k] for k in sim.state.lane[e, slots]]
+        assert lanes == [v.lane_index for v in env.road.vehicles]
+        np.testing.assert_allclose(sim.state.timer[e, slots[:-1]], [v.timer for v in env.road.vehicles[:-1]], atol=1e-9)
 
 
 def test_dense_traffic_with_inflows_and_random_actions_matches_for_ten_seconds():

@@ -9,14 +9,16 @@ scene on both backends; the env's random generator then drives the compiled infl
 from __future__ import annotations
 
 import numpy as np
+from gymnasium.utils import seeding
 from numba import typed
 
 from highway_lc import config as config_schema
-from highway_lc.backends.batched import simulation
+from highway_lc.backends.batched import scene, simulation
 from highway_lc.backends.batched.geometry import lane_table, road_arrays
 from highway_lc.backends.batched.state import MODE_NAMES, BatchState, parameters
 from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.envs.observation import OBSERVATION_SIZE
+from highway_lc.road.traffic import MIN_SPACING
 
 #: Keys whose non-default values the kernels do not implement, with the reason.
 UNSUPPORTED = {
@@ -68,6 +70,11 @@ class BatchSimulator:
         self.source_names = list(traffic.sources)
         self.rates = np.array([rate for _, rate in traffic.sources.values()], dtype=np.float64)
         self.frames = int(self.config["simulation_frequency"] // self.config["policy_frequency"])
+        obstacle = self.template.road.objects[0].position
+        self.scene = scene.scene_parameters(self.config, self.geometry, (float(obstacle[0]), float(obstacle[1])))
+        ramp = self.geometry.ramp_lane
+        self.ramp_chain = np.array([self.table.flat(i) for i in (("a", "b1", ramp), ("b1", "b", ramp), ("b", "c", ramp))], dtype=np.int64)
+        self.spacing_buffer = np.zeros(int((self.geometry.x_end - self.geometry.x_start) / MIN_SPACING) + 8)
         self.scales = self.template.observation_type.scales()
         self.state = BatchState(self.num_envs, len(self.template.road.vehicles) + 1 + SPARE_SLOTS, len(self.source_names))
         self._scratch()
@@ -106,6 +113,9 @@ class BatchSimulator:
     def reset_envs(self, envs, seeds=None) -> None:
         """Start a new episode in each of ``envs`` (a seed each, or None to continue its random stream).
 
+        The scene is the compiled copy of ``ExitLaneChangeEnv._reset`` (:mod:`.scene`), with the
+        generator gymnasium gives a seeded env.
+
         :param envs: env numbers
         :param seeds: one seed (int or None) per env, or None
         """
@@ -113,24 +123,45 @@ class BatchSimulator:
         seeds = [None] * len(envs) if seeds is None else list(seeds)
         if len(seeds) != len(envs):
             raise ValueError(f"got {len(seeds)} seeds for {len(envs)} envs")
-        template = self.template
+        s = self.state
         for e, seed in zip(envs, seeds):
-            if seed is None:
-                if not self._seeded[e]:
-                    self.rngs[e] = np.random.default_rng()
-                template._np_random = self.rngs[e]  # an unseeded reset goes on with the env's own stream
-                template.reset()
-            else:
-                template.reset(seed=int(seed))
-            self.rngs[e] = template.np_random
+            if seed is not None:
+                self.rngs[e] = seeding.np_random(int(seed))[0]
+            elif not self._seeded[e]:
+                self.rngs[e] = np.random.default_rng()
             self._seeded[e] = True
-            while len(template.road.vehicles) + 1 + 4 > self.state.capacity:
+            rng = self.rngs[e]
+            before = rng.bit_generator.state
+            while True:
+                s = self.state
+                s.clear_env(e)
+                s.origin_lane[e] = int(self.scene[scene.S_EGO_LANE])
+                s.plan[e] = 0.0
+                s.plan[e, 2] = s.origin_lane[e] * self.geometry.lane_width
+                for name in ("clock", "mode", "longitudinal_command", "lateral_acceleration", "lateral_jerk",
+                             "longitudinal_acceleration", "longitudinal_jerk", "completed_changes", "completed_aborts"):
+                    getattr(s, name)[e] = 0
+                if scene.populate(self.cfg, self.scene, self.road, self.geometry.lanes_count, self.ramp_chain,
+                                  s.vehicles(), rng, e, self.spacing_buffer):
+                    break
+                rng.bit_generator.state = before  # redo the draws in a bigger batch
                 self._grow()
-            self.state.load_env(e, template.unwrapped, self.table)
+            s.ego_slot[e] = s.order[e, s.count[e] - 1]
             self.scratch[4][e] = 0  # a new scene: no previous x order
             self.episode[e] = 0.0
         simulation.observe_all(self.cfg, self.ids, self.state.vehicles(), self.state.ego(), self.scales,
                                np.array(envs, dtype=np.int64), self.obs_si, self.obs)
+
+    def reset_envs_from_highway_env(self, envs, seeds) -> None:
+        """:meth:`reset_envs` through the highway-env backend's own reset (slow; the scene's reference).
+
+        :param envs: env numbers
+        :param seeds: one seed per env
+        """
+        template = self.template
+        for e, seed in zip(envs, seeds):
+            template.reset(seed=int(seed))
+            self.load_scene(int(e), template)
 
     def load_scene(self, e: int, env) -> None:
         """Copy the current scene of a highway-env backend env (e.g. a hand-built one) into env ``e``.
