@@ -275,3 +275,15 @@ def test_fidelity_command_default_twenty_seeds_agree_within_a_millimetre(capsys)
     main([])  # the default path: 20 seeds, inflows off, ego keeping its lane, 10 s
     agree = int(capsys.readouterr().out.strip().splitlines()[-1].split()[0])
     assert agree >= 18
+
+
+def test_parallel_decisions_equal_serial_ones():
+    serial, parallel = BatchSimulator(3, parallel=False), BatchSimulator(3, parallel=True)
+    for sim in (serial, parallel):
+        sim.reset_envs(range(3), [21, 22, 23])
+    actions = np.random.default_rng(1).integers(0, 6, (6, 3))
+    for a in actions:
+        serial.step(a)
+        parallel.step(a)
+        np.testing.assert_array_equal(parallel.obs, serial.obs)
+        np.testing.assert_array_equal(parallel.rewards, serial.rewards)

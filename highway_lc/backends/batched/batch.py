@@ -50,12 +50,17 @@ class BatchSimulator:
 
     :param num_envs: number of envs
     :param config: config overrides (same schema as the other backends)
+    :param parallel: spread the envs over Numba's threads (``NUMBA_NUM_THREADS``, default one per core);
+        default: from 16 envs on (the parallel kernel compiles once, in about a minute)
     """
 
-    def __init__(self, num_envs: int, config: dict | None = None) -> None:
+    PARALLEL_FROM = 16
+
+    def __init__(self, num_envs: int, config: dict | None = None, parallel: bool | None = None) -> None:
         if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         self.num_envs = int(num_envs)
+        self.parallel = self.num_envs >= self.PARALLEL_FROM if parallel is None else bool(parallel)
         self.config = batched_config(config)
         self.template = ExitLaneChangeEnv(config=dict(self.config))
         self.template.reset(seed=0)
@@ -204,9 +209,10 @@ class BatchSimulator:
         while int(self.state.count.max()) + 1 + self.frames * len(self.source_names) > self.state.capacity:
             self._grow()
         self.last_actions = actions.astype(np.int64)
-        simulation.decide(self.cfg, self.weights, self.road, self.ids, self.state.vehicles(), self.state.ego(),
-                          self.state.traffic(), self.rates, self.rngs, self.scratch, self.episode,
-                          self.scales, self.last_actions, active, self.frames, self.obs_si, self.obs, self.rewards)
+        decide = simulation.decide_parallel if self.parallel else simulation.decide
+        decide(self.cfg, self.weights, self.road, self.ids, self.state.vehicles(), self.state.ego(), self.state.traffic(),
+               self.rates, self.rngs, self.scratch, self.episode, self.scales, self.last_actions, active, self.frames,
+               self.obs_si, self.obs, self.rewards)
 
     # --- episode status, per env
     def crashed(self) -> np.ndarray:

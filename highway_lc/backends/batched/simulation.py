@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from numba import njit
+from numba import njit, prange
 
 from highway_lc.backends.batched.geometry import kernel
 from highway_lc.backends.batched.ego import command, ego_act, ego_step, observe_surroundings, target_lane_id
@@ -138,23 +138,41 @@ def reward_terms(weights, ids, veh, ego_state, episode, e: int, lateral: int, ou
 
 
 @njit(cache=True)
+def decide_env(cfg, weights, road, ids, veh, ego_state, traffic, rates, rngs, scratch, episode, scales,
+               actions, frames: int, si, normalised, rewards, e: int) -> None:
+    """One decision of env ``e``: ``frames`` simulation steps, then its observation and reward terms."""
+    episode[e, E_JERK_LAT] = episode[e, E_JERK_LONG] = episode[e, E_JERK_STEPS] = 0.0
+    rng = rngs[e]
+    q = ego_state[0][e]
+    for frame in range(frames):
+        move(cfg, road, ids, veh, ego_state, scratch, e, actions[e] if frame == 0 else -1)
+        remove_vehicles(cfg, road, ids, veh, traffic, e, q)
+        inflow(cfg, road, ids, veh, traffic, rates, rng, e, q)
+        account(cfg, ids, veh, ego_state, episode, e)
+    episode[e, E_TIME] += weights[W_POLICY_DT]
+    observe(cfg, ids, veh, ego_state, scales, e, si, normalised)
+    reward_terms(weights, ids, veh, ego_state, episode, e, actions[e] // 2, rewards)
+
+
+@njit(cache=True)
 def decide(cfg, weights, road, ids, veh, ego_state, traffic, rates, rngs, scratch, episode, scales,
            actions, active, frames: int, si, normalised, rewards) -> None:
-    """One decision of every active env: ``frames`` simulation steps, then observation and reward terms."""
+    """One decision of every active env, one after the other."""
     for e in range(actions.shape[0]):
-        if not active[e]:
-            continue
-        episode[e, E_JERK_LAT] = episode[e, E_JERK_LONG] = episode[e, E_JERK_STEPS] = 0.0
-        rng = rngs[e]
-        q = ego_state[0][e]
-        for frame in range(frames):
-            move(cfg, road, ids, veh, ego_state, scratch, e, actions[e] if frame == 0 else -1)
-            remove_vehicles(cfg, road, ids, veh, traffic, e, q)
-            inflow(cfg, road, ids, veh, traffic, rates, rng, e, q)
-            account(cfg, ids, veh, ego_state, episode, e)
-        episode[e, E_TIME] += weights[W_POLICY_DT]
-        observe(cfg, ids, veh, ego_state, scales, e, si, normalised)
-        reward_terms(weights, ids, veh, ego_state, episode, e, actions[e] // 2, rewards)
+        if active[e]:
+            decide_env(cfg, weights, road, ids, veh, ego_state, traffic, rates, rngs, scratch, episode, scales,
+                       actions, frames, si, normalised, rewards, e)
+
+
+@njit(cache=True, parallel=True)
+def decide_parallel(cfg, weights, road, ids, veh, ego_state, traffic, rates, rngs, scratch, episode, scales,
+                    actions, active, frames: int, si, normalised, rewards) -> None:
+    """:func:`decide` with the envs spread over Numba's threads (every env writes only its own rows)."""
+    for j in prange(actions.shape[0]):
+        e = np.int64(j)  # (prange counts in uint64)
+        if active[e]:
+            decide_env(cfg, weights, road, ids, veh, ego_state, traffic, rates, rngs, scratch, episode, scales,
+                       actions, frames, si, normalised, rewards, e)
 
 
 @njit(cache=True)
