@@ -287,3 +287,28 @@ def test_parallel_decisions_equal_serial_ones():
         parallel.step(a)
         np.testing.assert_array_equal(parallel.obs, serial.obs)
         np.testing.assert_array_equal(parallel.rewards, serial.rewards)
+
+
+def _bench_module():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import bench_batched
+
+    return bench_batched
+
+
+def test_benchmark_prints_both_backends_side_by_side(monkeypatch, capsys):
+    bench = _bench_module()
+    monkeypatch.setattr(bench, "first_call_seconds", lambda: (0.0, 0.0))  # two new processes, one compiling
+    bench.main(["--densities", "10", "--num-envs", "2", "--steps", "2", "--seeds", "1"])
+    out = capsys.readouterr().out
+    assert "| highway-env | 10 | 1 |" in out and "| batched | 10 | 2 |" in out and "compiling" in out
+
+
+@pytest.mark.slow
+def test_benchmark_default_path(capsys):
+    _bench_module().main([])
+    out = capsys.readouterr().out
+    assert out.count("| batched |") == 12 and out.count("| highway-env |") == 3
