@@ -249,6 +249,8 @@ def test_single_env_passes_gymnasium_check_env_and_matches_the_highway_env_backe
         env.step(6)
     with pytest.raises(ValueError, match="shield"):
         gym.make("highway_lc:exit-lane-change-batched-v0", shield=True)
+    with pytest.raises(ValueError, match="reset options"):
+        env.reset(options={"config": {"traffic_density": 5}})
 
 
 def test_sb3_vec_env_terminal_observation_and_truncation():

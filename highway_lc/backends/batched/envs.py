@@ -95,6 +95,8 @@ class BatchedVectorEnv(VectorEnv):
 
     def reset(self, *, seed=None, options: dict | None = None):
         """Reset every env (``seed + i`` for env i, or a list of seeds)."""
+        if options:
+            raise ValueError(f"reset options are not supported by the batched backend, got {sorted(options)}")
         self.sim.reset_envs(range(self.num_envs), _seeds(seed, self.num_envs))
         self._started = True
         infos: dict = {}
@@ -152,6 +154,8 @@ class BatchedExitLaneChangeEnv(gym.Env):
         return self.sim.config
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if options:
+            raise ValueError(f"reset options are not supported by the batched backend, got {sorted(options)}")
         super().reset(seed=seed)
         self.sim.reset_envs([0], [seed])
         self._started = True
