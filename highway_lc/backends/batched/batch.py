@@ -24,7 +24,6 @@ from highway_lc.road.traffic import MIN_SPACING
 UNSUPPORTED = {
     "show_trajectories": "the batched backend records no vehicle history",
     "neighbour_vehicles_connected_lanes": "the kernels implement the connected-lane neighbour search only",
-    "other_vehicles_type": "the kernels implement TrafficVehicle only",
 }
 #: Vehicle slots per env beyond the initial scene (arrivals; the batch grows when they fill up).
 SPARE_SLOTS = 48

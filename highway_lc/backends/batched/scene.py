@@ -16,6 +16,7 @@ from numba import njit
 
 from highway_lc.backends.batched.geometry import P_LENGTH, closest_lane, heading_at, local_coordinates, main_lane, position
 from highway_lc.backends.batched.state import (
+    C_BRAKE,
     C_EXIT_FRACTION,
     C_LANE_WIDTH,
     C_SPEED_LIMIT,
@@ -23,6 +24,7 @@ from highway_lc.backends.batched.state import (
     C_SPEED_STD,
     C_X_END,
     C_X_START,
+    DISTANCE_WANTED,
     EGO,
     LANE_CHANGE_DELAY,
     OBSTACLE,
@@ -37,6 +39,13 @@ from highway_lc.road.traffic import MIN_SPACING
 
 # Indices of the scene parameters (``scene_parameters``).
 S_DENSITY, S_ONRAMP_DENSITY, S_EGO_CLEARANCE, S_EGO_SPEED, S_EGO_DESIRED, S_EGO_LANE, S_OBSTACLE_X, S_OBSTACLE_Y = range(8)
+
+
+@njit(cache=True)
+def brakable_speed(gap: float, leader_speed: float, braking: float) -> float:
+    """``envs.env.brakable_speed``: the highest speed that still stops behind a leader braking as hard."""
+    free = gap - DISTANCE_WANTED - 0.5 * leader_speed
+    return math.sqrt(leader_speed**2 + 2.0 * braking * max(free, 0.0))
 
 
 @njit(cache=True)
@@ -157,6 +166,8 @@ def populate(cfg, scene, road, ids_lanes, ramp_chain, veh, rng, e: int, buffer) 
         ego_speed = min(scene[S_EGO_DESIRED], cfg[C_SPEED_LIMIT])
         if leader >= 0:
             ego_speed = min(equilibrium_speed(x[e, leader], ego_speed), speed[e, leader] + 2.0)
+    elif leader >= 0:  # a feasible scene: no faster than it can still stop behind its leader
+        ego_speed = min(ego_speed, brakable_speed(x[e, leader], speed[e, leader], cfg[C_BRAKE]))
     if follower >= 0:
         speed[e, follower] = min(speed[e, follower], equilibrium_speed(-x[e, follower], target_speed[e, follower]))
     slot = count[e] + 1
