@@ -12,7 +12,7 @@ import math
 import re
 from dataclasses import KW_ONLY, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import yaml
@@ -37,7 +37,7 @@ class Key:
     """
 
     default: Any
-    kind: type | tuple
+    kind: Any  # a type or a tuple of types; always a tuple after construction
     unit: str = "-"
     doc: str = ""
     _: KW_ONLY
@@ -184,10 +184,11 @@ def check_value(name: str, key: Key, value: Any, what: str = "config") -> None:
     if not isinstance(value, key.kind):
         raise ValueError(f"{label} must be of type {key.type_text()}, got {type(value).__name__} {value!r}")
     if numeric and not isinstance(value, bool):
+        number = cast(float, value)  # an int or a float: the isinstance check above
         unit = f" {key.unit}" if key.unit != "-" else ""  # "-": dimensionless
-        if not math.isfinite(value):  # inf passes the range checks of open-ended keys, NaN passes every comparison
+        if not math.isfinite(number):  # inf passes the range checks of open-ended keys, NaN passes every comparison
             raise ValueError(f"{label} = {value!r} is not a finite number; allowed: {key.range_text()}{unit}")
-        if (key.low is not None and value < key.low) or (key.high is not None and value > key.high):
+        if (key.low is not None and number < key.low) or (key.high is not None and number > key.high):
             raise ValueError(f"{label} = {value!r} is out of range; allowed: {key.range_text()}{unit}")
     if key.choices and value not in key.choices:
         raise ValueError(f"{label} = {value!r}; allowed: {key.range_text()}")

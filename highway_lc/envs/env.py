@@ -99,7 +99,7 @@ class ExitLaneChangeEnv(AbstractEnv):
         self.traffic.populate(ego_lane, 0.0, EGO_CLEARANCE)
         self._create_ego(ego_lane)
         self._jerks = JerkAccumulator()
-        self._last_rewards = None
+        self._last_rewards: dict[str, float] | None = None  # the last decision's reward terms, computed once
         self._reached_target = False
         self._command = (0, 0)  # (lateral, longitudinal) of the last step: keep, follow the current-lane leader
 

@@ -50,7 +50,8 @@ def observation_scales(env_config: dict | None = None) -> np.ndarray:
     config = {**config_schema.default_config(), **(env_config or {})}
     # The observation type owns the formula; it only reads ``self.env.config``, so a stand-in env is enough
     # (and avoids building a whole scenario just to read 21 numbers).
-    return LaneChangeObservation.scales(SimpleNamespace(env=SimpleNamespace(config=config)))
+    stand_in = SimpleNamespace(env=SimpleNamespace(config=config))
+    return LaneChangeObservation.scales(stand_in)  # type: ignore[arg-type]  # duck-typed: only .env.config is read
 
 
 def _as_batch(observation) -> tuple[np.ndarray, bool]:
