@@ -51,7 +51,7 @@ def measure(density: float, steps: int, seeds: int) -> Result:
     totals = {backend: Totals() for backend in BACKEND_IDS}
     for seed in range(seeds):
         for backend, env_id in BACKEND_IDS.items():
-            totals[backend].add(_run(lambda _fast: gym.make(env_id, config={"traffic_density": density}), True, seed, steps), steps)
+            totals[backend].add(_run(lambda _fast, env_id=env_id: gym.make(env_id, config={"traffic_density": density}), True, seed, steps), steps)
     highway, sumo = totals["highway-env"], totals["sumo"]
     return Result(
         density=density,

@@ -16,7 +16,6 @@ def test_names_and_space(empty_env):
 
 def test_hand_built_scene_matches_si_values():
     env = make_empty_env(ego_initial_speed=20.0)
-    g = env.geometry
     env.add_vehicle(1, x=30.0, speed=22.0)  # C0
     env.add_vehicle(2, x=18.0, speed=19.0)  # C1
     env.add_vehicle(1, x=-25.0, speed=21.0)  # C2

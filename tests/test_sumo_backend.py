@@ -264,7 +264,7 @@ def test_inflow_counters_count_sumo_insertions():
             simulation, seen = env.simulation, set()
             real_step = simulation.step
 
-            def step():
+            def step(real_step=real_step, seen=seen):  # bound now: this iteration's simulation
                 report = real_step()
                 seen.update(vehicle_id for vehicle_id in report.vehicles if vehicle_id.startswith("lane"))
                 return report

@@ -84,7 +84,7 @@ class ExitRampGeometry:
 
     def segment_at(self, x: float) -> tuple[str, str]:
         """Main-road segment (from-node, to-node) containing x."""
-        for _from, _to, x0, x1 in self.segments():
+        for _from, _to, _x0, x1 in self.segments():
             if x < x1:
                 return _from, _to
         return self.segments()[-1][:2]

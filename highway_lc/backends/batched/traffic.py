@@ -92,7 +92,7 @@ def clip(x: float, low: float, high: float) -> float:
 @kernel
 def velocity(veh, e: int, i: int):
     """``vehicle.velocity``: the ego's is (speed, lateral speed), others' speed along the heading."""
-    x, y, heading, speed = veh[0], veh[1], veh[2], veh[3]
+    heading, speed = veh[2], veh[3]
     kind, lateral_speed = veh[15], veh[12]
     if kind[e, i] == EGO:
         return speed[e, i], lateral_speed[e, i]
