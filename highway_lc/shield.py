@@ -4,8 +4,10 @@ Before each decision the shield *predicts* the outcome of every action over a sh
 same vehicle models the simulation uses:
 
 - the ego's lateral motion is its real plan after the command (:meth:`LaneChangeVehicle.command` on a
-  copy: the quintic change, abort or resume), its longitudinal motion the modified IDM (chosen leader
-  and the vehicle physically ahead), with the action held for the whole horizon;
+  copy: the quintic change, abort or resume), advanced by the ego's own time-scaled step
+  (:func:`highway_lc.lateral.time_scaled_step`, heading bounded by ``max_heading``) at the predicted
+  speed, its longitudinal motion the modified IDM (chosen leader and the vehicle physically ahead), with
+  the action held for the whole horizon;
 - every vehicle near the ego (within ``window`` metres, in the lanes the ego can reach) drives by IDM
   behind its own predicted leader (the ego included, once it overlaps their lane), braking at most
   ``max_braking``; a vehicle that is changing lanes keeps its lateral speed until its target lane.
@@ -42,17 +44,22 @@ LENGTH, WIDTH = Vehicle.LENGTH, Vehicle.WIDTH
 LANE_MARGIN = 1.0
 
 
-def footprint_half_extents(speed, lateral_speed) -> tuple[np.ndarray, np.ndarray]:
-    """Half length and half width along x and y of the bounding box of a vehicle's rotated rectangle.
+def box_half_extents(heading) -> tuple[np.ndarray, np.ndarray]:
+    """Half length and half width along x and y of the bounding box of a vehicle's rectangle rotated by ``heading``.
 
-    The heading is the velocity's direction (``atan2(lateral_speed, speed)``), as for the ego.
+    :param heading: heading(s) [rad]
+    """
+    c, s = np.abs(np.cos(heading)), np.abs(np.sin(heading))
+    return LENGTH / 2 * c + WIDTH / 2 * s, LENGTH / 2 * s + WIDTH / 2 * c
+
+
+def footprint_half_extents(speed, lateral_speed) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`box_half_extents` with the heading of the velocity, ``atan2(lateral_speed, speed)``.
 
     :param speed: longitudinal speed(s) [m/s]
     :param lateral_speed: lateral speed(s) [m/s]
     """
-    heading = np.arctan2(lateral_speed, np.maximum(speed, 1e-3))
-    c, s = np.abs(np.cos(heading)), np.abs(np.sin(heading))
-    return LENGTH / 2 * c + WIDTH / 2 * s, LENGTH / 2 * s + WIDTH / 2 * c
+    return box_half_extents(np.arctan2(lateral_speed, np.maximum(speed, 1e-3)))
 
 
 def _target_lateral(env, vehicle) -> float:
@@ -126,7 +133,7 @@ class TrajectoryPredictor:
     def _rollout(self, ego, plan, chosen: int | None, state, lane_width: float) -> float:
         others, x, y, v, vy, y_goal, v0, a_max, b_max = state
         x, y, v = x.copy(), y.copy(), v.copy()
-        t0 = ego.clock
+        clock, evy, eay = ego.clock, float(ego.lateral_speed), float(ego.lateral_acceleration)
         ex, ev = float(ego.position[0]), float(ego.speed)
         lane_band = lane_width / 2 + LANE_MARGIN
         # Row i, column j: may j be i's leader? Traffic: j in i's lane band; the ego: its physical corridor.
@@ -134,8 +141,9 @@ class TrajectoryPredictor:
         band[-1] = PHYSICAL_CORRIDOR
         worst = np.inf
         steps = int(round(self.horizon / self.dt))
-        for k in range(1, steps + 1):
-            ey, evy = plan.state(t0 + k * self.dt)[:2]
+        for _ in range(steps):
+            # The ego's own lateral step (same function, same order: the speed before this step's update).
+            clock, ey, evy, eay, _, eheading = plan.step(clock, ev, self.dt, ego.tan_max_heading, evy, eay)
             # Lateral motion of traffic: constant lateral speed until the target lane centre.
             y_new = y + vy * self.dt
             moving = np.where(vy > 0, y_new < y_goal, np.where(vy < 0, y_new > y_goal, False))
@@ -166,7 +174,7 @@ class TrajectoryPredictor:
             ex += ev * self.dt
             ev = max(ev + acc_ego * self.dt, 0.0)
             # Clearance to vehicles whose footprint the ego's overlaps laterally.
-            ego_hx, ego_hy = footprint_half_extents(ev, evy)
+            ego_hx, ego_hy = box_half_extents(eheading)
             hx, hy = footprint_half_extents(v, np.where(moving, vy, 0.0))
             near = np.abs(y - ey) < ego_hy + hy + self.lateral_margin
             if np.any(near):

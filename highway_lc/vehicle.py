@@ -19,8 +19,12 @@ next lane toward the exit lane (the exit lane itself once the ego is in it). A c
 the target lane the new current lane. A plan that reverses a manoeuvre starts from the current lateral
 position, speed and acceleration, so lateral acceleration is continuous and jerk stays bounded.
 
-The lateral motion tracks the plan exactly (as SUMO's sublane model moves a vehicle laterally), the
-heading follows the velocity direction, and longitudinal motion integrates the IDM acceleration.
+The lateral motion follows the plan's path exactly (as SUMO's sublane model moves a vehicle
+laterally) on a *time-scaled* clock: the plan advances in full where the speed allows it, slower where
+its lateral speed would need a heading beyond ``max_heading`` (lateral speed <= v tan(max_heading)), not
+at all at standstill (:mod:`highway_lc.lateral`, :func:`~highway_lc.lateral.time_scaled_step`). The
+heading is the velocity's direction, so it stays within the bound; longitudinal motion integrates the
+IDM acceleration.
 
 **Longitudinal** (the paper's modified IDM). Command 0 follows C0, the current-lane leader; command 1
 follows C1, the target-lane leader, so the ego can slot in behind it before changing. In both cases
@@ -88,9 +92,10 @@ class LaneChangeVehicle(ControlledVehicle):
         self.lane_change_duration = float(config["lane_change_duration"])
         self.max_lateral_acceleration = float(config["max_lateral_acceleration"])
         self.max_lateral_jerk = float(config["max_lateral_jerk"])
+        self.tan_max_heading = float(np.tan(config["max_heading"]))
         self.perception_distance = float(config["perception_distance"])
         self.target_speed = min(float(config["ego_desired_speed"]), float(config["speed_limit"]))
-        self.clock = 0.0
+        self.clock = 0.0  # the plan's clock: it runs slower than time when speed limits lateral motion
         self.mode = IDLE
         self.origin_lane = lane_id
         self.plan = QuinticProfile(0.0, 0.0, (geometry.lane_center(lane_id), 0.0, 0.0, 0.0, 0.0, 0.0))
@@ -133,7 +138,10 @@ class LaneChangeVehicle(ControlledVehicle):
         self._sync_lane_indices()
 
     def _replan(self, lane_id: int) -> None:
-        y, v, a, _ = self.plan.state(self.clock)
+        # From the physical lateral speed and acceleration (those of the plan where speed allows it): the
+        # new plan's rate starts at 1 (|vy| <= v tan(max_heading)), so lateral motion stays continuous, and
+        # a slow vehicle brakes its small real lateral speed, not the plan's larger one.
+        y, v, a = self.plan.state(self.clock)[0], self.lateral_speed, self.lateral_acceleration
         y1 = self.geometry.lane_center(lane_id)
         # Nominal duration proportional to the distance to cover: a whole lane takes the configured time.
         nominal = max(1.0, self.lane_change_duration * abs(y1 - y) / self.geometry.lane_width)
@@ -179,19 +187,19 @@ class LaneChangeVehicle(ControlledVehicle):
 
     # --- dynamics
     def step(self, dt: float) -> None:
-        """Integrate one simulation step: longitudinal Euler step, lateral position from the plan."""
+        """Integrate one simulation step: longitudinal Euler step, lateral state from the time-scaled plan."""
         if self.crashed or self.impact is not None:
             Vehicle.step(self, dt)  # highway-env's crash handling: impact, then braking to a stop
             return
         acceleration = max(self.action["acceleration"], -self.speed / dt)  # never reverse
-        self.clock += dt
-        y, vy, ay, jy = self.plan.state(self.clock)
+        self.clock, y, vy, ay, jy, self.heading = self.plan.step(
+            self.clock, self.speed, dt, self.tan_max_heading, self.lateral_speed, self.lateral_acceleration
+        )
         self.position = np.array([self.position[0] + self.speed * dt, y])
-        self.heading = float(np.arctan2(vy, max(self.speed, 1e-3)))
         self.longitudinal_jerk = (acceleration - self.longitudinal_acceleration) / dt
         self.longitudinal_acceleration = acceleration
         self.lateral_speed, self.lateral_acceleration, self.lateral_jerk = vy, ay, jy
-        self.speed += acceleration * dt
+        self.speed = max(self.speed + acceleration * dt, 0.0)  # (rounding could leave -1e-17)
         if self.mode != IDLE and self.clock >= self.plan.t_end:
             if self.mode == CHANGING:
                 self.origin_lane = self.target_lane
