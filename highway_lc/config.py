@@ -82,7 +82,7 @@ SCENARIO_KEYS: dict[str, Key] = {
     "lane_change_duration": _k(4.0, Number, "s", "duration of a full lane change (quintic lateral profile)", 1.0, 10.0),
     "max_lateral_acceleration": _k(3.0, Number, "m/s^2", "bound on lateral acceleration (a normal 4 s change peaks at 1.35; aborts use more)", 0.5, 5.0),
     "max_lateral_jerk": _k(8.0, Number, "m/s^3", "bound on lateral jerk (a normal 4 s change peaks at 3.5)", 0.5, 20.0),
-    "max_heading": _k(0.3, Number, "rad", "bound on the ego's heading: lateral speed <= speed x tan(max_heading), so a slow change takes longer and none moves sideways at standstill (a 4 s change is unaffected above 5.7 m/s)", 0.05, 0.6),
+    "max_heading": _k(0.3, Number, "rad", "bound on the heading of the ego (lateral speed <= speed x tan(max_heading): a slow change takes longer, none moves sideways at standstill; a 4 s change is unaffected above 5.7 m/s) and of the steering command of highway-env's traffic", 0.05, 0.6),
     "perception_distance": _k(100.0, Number, "m", "range of the neighbour search and of distance normalisation", 20.0, 300.0),
     "duration": _k(100.0, Number, "s", "time limit (truncation); reaching the exit at 8 m/s takes 100 s", 10.0, 1000.0),
     "terminate_on_success": _k(False, bool, "-", "end the episode when the change into the target lane completes (a training speed-up: afterwards no action changes anything laterally)"),

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from highway_lc import SafetyShield
-from highway_lc.lateral import QuinticProfile, progress_rate, time_scaled_step
+from highway_lc.vehicle.lateral import QuinticProfile, progress_rate, time_scaled_step
 from highway_lc.vehicle import ABORTING, CHANGING, IDLE
 
 from conftest import make_empty_env

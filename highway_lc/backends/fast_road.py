@@ -649,6 +649,34 @@ def _road_local(road: Road, lane: AbstractLane, position: np.ndarray) -> tuple[f
     return lane.local_coordinates(position)
 
 
+def steering_angle(vehicle: ControlledVehicle, target_lane_index: LaneIndex, max_heading_command: float) -> float:
+    """``ControlledVehicle.steering_control`` with scalar math, its heading command clipped to
+    ``+-max_heading_command`` (stock: pi / 4; :class:`~highway_lc.road.traffic.TrafficVehicle` bounds it lower).
+
+    :param vehicle: the vehicle that steers
+    :param target_lane_index: index of the lane to follow
+    :param max_heading_command: bound on the heading command relative to the lane [rad]
+    :return: a steering wheel angle command [rad]
+    """
+    road = vehicle.road
+    target_lane = road.network.get_lane(target_lane_index)
+    if isinstance(road, FastRoad):
+        geom = road._geometry(target_lane)
+    else:
+        geom = _lane_geometry(target_lane)
+    lane_coords = _local(geom, target_lane, vehicle.position)
+    lane_next_coords = lane_coords[0] + vehicle.speed * vehicle.TAU_PURSUIT
+    lane_future_heading = _heading_at(geom, target_lane, lane_next_coords)
+    lateral_speed_command = -vehicle.KP_LATERAL * lane_coords[1]
+    heading_command = math.asin(_clip(lateral_speed_command / _not_zero(vehicle.speed), -1, 1))
+    heading_ref = lane_future_heading + _clip(heading_command, -max_heading_command, max_heading_command)
+    heading_rate_command = vehicle.KP_HEADING * _wrap_to_pi(heading_ref - vehicle.heading)
+    slip_angle = math.asin(_clip(vehicle.LENGTH / 2 / _not_zero(vehicle.speed) * heading_rate_command, -1, 1))
+    steering = math.atan(2 * math.tan(slip_angle))
+    steering = _clip(steering, -vehicle.MAX_STEERING_ANGLE, vehicle.MAX_STEERING_ANGLE)
+    return float(steering)
+
+
 class _FastVehicleMixin:
     """Scalar versions of highway-env's vehicle methods (each bit-identical to the stock one)."""
 
@@ -720,23 +748,7 @@ class _FastVehicleMixin:
             )
 
     def steering_control(self, target_lane_index: LaneIndex) -> float:
-        road = self.road
-        target_lane = road.network.get_lane(target_lane_index)
-        if isinstance(road, FastRoad):
-            geom = road._geometry(target_lane)
-        else:
-            geom = _lane_geometry(target_lane)
-        lane_coords = _local(geom, target_lane, self.position)
-        lane_next_coords = lane_coords[0] + self.speed * self.TAU_PURSUIT
-        lane_future_heading = _heading_at(geom, target_lane, lane_next_coords)
-        lateral_speed_command = -self.KP_LATERAL * lane_coords[1]
-        heading_command = math.asin(_clip(lateral_speed_command / _not_zero(self.speed), -1, 1))
-        heading_ref = lane_future_heading + _clip(heading_command, -_PI / 4, _PI / 4)
-        heading_rate_command = self.KP_HEADING * _wrap_to_pi(heading_ref - self.heading)
-        slip_angle = math.asin(_clip(self.LENGTH / 2 / _not_zero(self.speed) * heading_rate_command, -1, 1))
-        steering_angle = math.atan(2 * math.tan(slip_angle))
-        steering_angle = _clip(steering_angle, -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
-        return float(steering_angle)
+        return steering_angle(self, target_lane_index, _PI / 4)
 
     # IDMVehicle
     def _fast_idm_act(self, action: dict | str = None) -> None:

@@ -5,7 +5,7 @@ same vehicle models the simulation uses:
 
 - the ego's lateral motion is its real plan after the command (:meth:`LaneChangeVehicle.command` on a
   copy: the quintic change, abort or resume), advanced by the ego's own time-scaled step
-  (:func:`highway_lc.lateral.time_scaled_step`, heading bounded by ``max_heading``) at the predicted
+  (:func:`highway_lc.vehicle.lateral.time_scaled_step`, heading bounded by ``max_heading``) at the predicted
   speed, its longitudinal motion the modified IDM (chosen leader and the vehicle physically ahead), with
   the action held for the whole horizon;
 - every vehicle near the ego (within ``window`` metres, in the lanes the ego can reach) drives by IDM

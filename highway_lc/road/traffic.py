@@ -24,6 +24,7 @@ The probability model (documented in the README):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,6 +33,7 @@ from highway_env.road.road import LaneIndex, Road
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.objects import Obstacle
 
+from highway_lc.backends.fast_road import steering_angle
 from highway_lc.road.geometry import ExitRampGeometry
 
 #: Jam spacing, centre to centre, of the initial placement [m] (vehicle length 5 m + 2 m).
@@ -60,17 +62,41 @@ class TrafficVehicle(IDMVehicle):
     geometry: ExitRampGeometry | None = None
     wants_exit: bool = False
 
-    def configure_behaviour(self, geometry: ExitRampGeometry, max_acceleration: float, max_braking: float) -> None:
-        """Set the scenario the vehicle drives in and its acceleration limits.
+    def configure_behaviour(self, geometry: ExitRampGeometry, config: dict) -> None:
+        """Set the scenario the vehicle drives in, its acceleration and heading limits, the simulation step.
 
         :param geometry: the scenario's positions
-        :param max_acceleration: IDM maximum acceleration [m/s^2]
-        :param max_braking: braking limit [m/s^2], positive
+        :param config: the env's configuration (``max_acceleration``, ``max_braking``, ``max_heading``,
+            ``simulation_frequency``)
         """
         self.geometry = geometry
-        self.COMFORT_ACC_MAX = max_acceleration
-        self.COMFORT_ACC_MIN = -max_braking
-        self.ACC_MAX = max_braking
+        self.dt = 1.0 / config["simulation_frequency"]
+        self.max_heading = float(config["max_heading"])
+        self.COMFORT_ACC_MAX = float(config["max_acceleration"])
+        self.COMFORT_ACC_MIN = -float(config["max_braking"])
+        self.ACC_MAX = float(config["max_braking"])
+
+    def clip_actions(self) -> None:
+        """highway-env's clipping, then: braking stops the vehicle within the step, never reverses it.
+
+        (highway-env only clips *after* a speed went below ``MIN_SPEED``: braking at 4.5 m/s^2 from
+        0.2 m/s gave -0.25 m/s for a step, and the vehicle rolled backwards.)
+        """
+        super().clip_actions()
+        stop = -self.speed / self.dt
+        if self.action["acceleration"] < stop:
+            # nextafter toward 0: speed + stop * dt may round to -1e-17; one ulp less braking never does.
+            self.action["acceleration"] = stop if self.speed + stop * self.dt >= 0.0 else math.nextafter(stop, 0.0)
+
+    def steering_control(self, target_lane_index: LaneIndex) -> float:
+        """highway-env's lane-following steering, its heading command bounded by ``max_heading``.
+
+        highway-env converts the lateral speed command to a heading by ``asin(v_lat / v)``, clipped at
+        pi / 4: the slower the vehicle, the more it yaws (0.78 rad at crawling speed), sweeping its
+        rectangle across the lane line before its centre, where MOBIL's safety test and the neighbours'
+        IDM look, gets there. Bounded as the ego's heading (the same key), a slow change takes longer.
+        """
+        return steering_angle(self, target_lane_index, self.max_heading)
 
     def preferred_lane(self) -> int | None:
         """Lane id the vehicle must reach on its current segment, if any."""
@@ -109,7 +135,15 @@ class TrafficVehicle(IDMVehicle):
     def change_lane_policy(self) -> None:
         """MOBIL, restricted to the allowed lanes, with mandatory changes toward the preferred lane."""
         if self.lane_index != self.target_lane_index:
-            super().change_lane_policy()  # ongoing change: highway-env's abort-if-contested rule
+            # Ongoing change. MOBIL checks safety once, when the change starts; a change then takes seconds
+            # (more at low speed, with the heading bound) while a faster target-lane follower, which reacts
+            # only once this vehicle's centre is in its lane, closes in: cut-ins it could not brake for were
+            # a main cause of traffic-traffic collisions. So the check is repeated every step, and the change
+            # is abandoned while it fails (then, highway-env's abort-if-contested rule).
+            if self.lane_index[:2] == self.target_lane_index[:2] and not self._is_safe_change(self.target_lane_index):
+                self.target_lane_index = self.lane_index
+                return
+            super().change_lane_policy()
             return
         if not utils.do_every(self.LANE_CHANGE_DELAY, self.timer):
             return
@@ -193,7 +227,7 @@ class TrafficModel:
             wants_exit = bool(self.rng.random() < cfg["exit_fraction"])
         speed = desired if speed is None else min(speed, desired)
         vehicle = TrafficVehicle(self.road, lane.position(longitudinal, 0.0), lane.heading_at(longitudinal), speed, target_speed=desired)
-        vehicle.configure_behaviour(self.geometry, cfg["max_acceleration"], cfg["max_braking"])
+        vehicle.configure_behaviour(self.geometry, cfg)
         vehicle.wants_exit = wants_exit
         return vehicle
 
@@ -237,10 +271,18 @@ class TrafficModel:
                     placed.append((index, s))
                     break
                 s -= length
-        self._place_column(placed, lane_positions=True)
+        end = net.get_lane(chain[-1])
+        # The acceleration lane ends at an obstacle: its front vehicles start slow enough to stop there
+        # (at their desired speed the first one crashed into it within seconds).
+        self._place_column(placed, lane_positions=True, stop=end.position(end.length, 0.0))
 
-    def _place_column(self, placements: list[tuple[LaneIndex, float]], lane_positions: bool = False) -> None:
-        """Add vehicles of one lane (or lane chain), front to back, at their gap's equilibrium speed."""
+    def _place_column(self, placements: list[tuple[LaneIndex, float]], lane_positions: bool = False, stop: np.ndarray | None = None) -> None:
+        """Add vehicles of one lane (or lane chain), front to back, at their gap's equilibrium speed.
+
+        :param placements: (lane index, position) of each vehicle
+        :param lane_positions: positions are longitudinal lane coordinates (else x)
+        :param stop: where the column ends at a standstill (the first vehicle must be able to stop there)
+        """
         if not placements:
             return
         net = self.road.network
@@ -250,12 +292,18 @@ class TrafficModel:
             longitudinal = s if lane_positions else lane.local_coordinates(np.array([s, 0.0]))[0]
             vehicles.append(self.make_vehicle(index, longitudinal, speed=None))
         vehicles.sort(key=lambda v: v.position[0])
-        leader = None
+        if stop is not None:
+            # The equilibrium speed is for a *moving* leader; at a standstill ahead the first vehicle must be
+            # able to stop: braking distance at half the braking limit within the gap minus the jam distance.
+            first = vehicles[-1]
+            room = max(float(np.linalg.norm(np.asarray(stop, dtype=float) - first.position)) - IDMVehicle.DISTANCE_WANTED, 0.0)
+            first.speed = min(first.speed, math.sqrt(first.ACC_MAX * room))  # v^2 / (2 b/2) <= room
+        leader_position, leader_speed = None, np.inf
         for vehicle in reversed(vehicles):
-            if leader is not None:
-                gap = float(np.linalg.norm(leader.position - vehicle.position))
-                vehicle.speed = min(vehicle.speed, equilibrium_speed(gap, vehicle.target_speed), leader.speed + 2.0)
-            leader = vehicle
+            if leader_position is not None:
+                gap = float(np.linalg.norm(leader_position - vehicle.position))
+                vehicle.speed = min(vehicle.speed, equilibrium_speed(gap, vehicle.target_speed), leader_speed + 2.0)
+            leader_position, leader_speed = vehicle.position, vehicle.speed
         self.road.vehicles.extend(vehicles)
 
     def add_ramp_end_obstacle(self) -> None:

@@ -22,7 +22,7 @@ position, speed and acceleration, so lateral acceleration is continuous and jerk
 The lateral motion follows the plan's path exactly (as SUMO's sublane model moves a vehicle
 laterally) on a *time-scaled* clock: the plan advances in full where the speed allows it, slower where
 its lateral speed would need a heading beyond ``max_heading`` (lateral speed <= v tan(max_heading)), not
-at all at standstill (:mod:`highway_lc.lateral`, :func:`~highway_lc.lateral.time_scaled_step`). The
+at all at standstill (:mod:`highway_lc.vehicle.lateral`, :func:`~highway_lc.vehicle.lateral.time_scaled_step`). The
 heading is the velocity's direction, so it stays within the bound; longitudinal motion integrates the
 IDM acceleration.
 
