@@ -100,6 +100,7 @@ SCENARIO_KEYS: dict[str, Key] = {
     "lane_change_duration": Key(4.0, Number, "s", "duration of a full lane change (quintic lateral profile)", low=1.0, high=10.0),
     "max_lateral_acceleration": Key(3.0, Number, "m/s^2", "bound on lateral acceleration (a normal 4 s change peaks at 1.35; aborts use more)", low=0.5, high=5.0),
     "max_lateral_jerk": Key(8.0, Number, "m/s^3", "bound on lateral jerk (a normal 4 s change peaks at 3.5)", low=0.5, high=20.0),
+    "max_heading": Key(0.3, Number, "rad", "bound on the heading of the ego (lateral speed <= speed x tan(max_heading): a slow change takes longer, none moves sideways at standstill; a 4 s change is unaffected above 5.7 m/s) and of the steering command of highway-env's traffic", low=0.05, high=0.6),
     "perception_distance": Key(100.0, Number, "m", "range of the neighbour search and of distance normalisation", low=20.0, high=300.0),
     "duration": Key(100.0, Number, "s", "time limit (truncation); reaching the exit at 8 m/s takes 100 s", low=10.0, high=1000.0),
     "terminate_on_success": Key(False, bool, "-", "end the episode when the change into the target lane completes (a training speed-up: afterwards no action changes anything laterally)"),
