@@ -60,3 +60,31 @@ def test_registered_entry_points_and_shipped_model_exist():
         module, _, attr = gym.spec(env_id).entry_point.partition(":")
         assert hasattr(importlib.import_module(module), attr), env_id
     assert PRETRAINED_MODEL.is_file()
+
+
+def test_shipped_model_loads_without_the_old_class_paths():
+    # The shipped zip pickles highway_lc.training.LinearAnneal: loading must not need that path (nor warn).
+    code = (
+        "import sys\n"
+        "from highway_lc._moved import _MovedModuleFinder\n"
+        "sys.meta_path[:] = [f for f in sys.meta_path if not isinstance(f, _MovedModuleFinder)]\n"
+        "from highway_lc.experiments.evaluation import PRETRAINED_MODEL, load_model\n"
+        "model = load_model(PRETRAINED_MODEL)\n"
+        "assert model.num_timesteps == 30720, model.num_timesteps\n"
+        "assert not [name for name in sys.modules if name.startswith('highway_lc.training')]\n"
+    )
+    subprocess.run([sys.executable, "-W", "error::DeprecationWarning", "-c", code], check=True)
+
+
+def test_old_training_path_still_unpickles_the_schedule():
+    # Runs saved before the split pickle highway_lc.training.LinearAnneal and
+    # highway_lc.experiments.training.LinearAnneal: both must resolve to the one class.
+    from highway_env import utils
+
+    from highway_lc.experiments.training.schedules import LinearAnneal
+
+    assert utils.class_from_path("highway_lc.experiments.training.LinearAnneal") is LinearAnneal
+    sys.modules.pop("highway_lc.training", None)  # an earlier test may have imported (and cached) the alias
+    with pytest.warns(DeprecationWarning):
+        importlib.import_module("highway_lc.training")
+    assert utils.class_from_path("highway_lc.training.LinearAnneal") is LinearAnneal

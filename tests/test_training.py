@@ -226,7 +226,7 @@ def test_run_guards(finished_run, capsys):
 def test_interrupt_saves_a_checkpoint_and_resume_continues(tmp_path, monkeypatch):
     """Ctrl-C during training: a checkpoint at the current step, from which --resume continues."""
     calls = []
-    real = training.evaluate
+    real = training.callback.evaluate  # where the callback looks it up
 
     def interrupting(policy, cfg):
         calls.append(policy.num_timesteps)
@@ -234,7 +234,7 @@ def test_interrupt_saves_a_checkpoint_and_resume_continues(tmp_path, monkeypatch
             raise KeyboardInterrupt
         return real(policy, cfg)
 
-    monkeypatch.setattr(training, "evaluate", interrupting)
+    monkeypatch.setattr(training.callback, "evaluate", interrupting)
     out = tmp_path / "run"
     cfg, _ = resolve_run_config(out, False, [{**TINY, "eval_episodes": 1, "n_steps": 64, "total_timesteps": 192}])
     with pytest.raises(KeyboardInterrupt):

@@ -54,6 +54,12 @@ def check_model_spaces(model: Any, source: str = "model") -> None:
         raise EvaluationError(f"{source} has action space {model.action_space}, this env has Discrete({ACTIONS_COUNT})")
 
 
+#: A saved model's training schedules, replaced on loading: acting never uses them, and unpickling them
+#: would need their classes at the path they were saved from (the shipped model pickles the old
+#: ``highway_lc.training.LinearAnneal``).
+_TRAINING_SCHEDULES = {"learning_rate": 0.0, "lr_schedule": 0.0, "clip_range": 0.0}
+
+
 def load_model(path: str | Path):
     """Load a Stable-Baselines3 PPO model (or sb3-contrib MaskablePPO) and check its spaces.
 
@@ -79,7 +85,7 @@ def load_model(path: str | Path):
         pass
     for loader in loaders:
         try:
-            model = loader.load(file, device="cpu")
+            model = loader.load(file, device="cpu", custom_objects=_TRAINING_SCHEDULES)
             break
         except Exception as error:  # noqa: BLE001 - SB3 raises many kinds for a foreign zip
             errors.append(f"{loader.__name__}: {type(error).__name__}: {error}".splitlines()[0])

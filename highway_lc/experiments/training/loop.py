@@ -1,0 +1,352 @@
+"""The training loop: envs and their seeds, PPO's arguments, a run's configuration (fresh or resumed),
+:func:`train` with its interrupt handling, and the metrics written at the end."""
+
+from __future__ import annotations
+
+import importlib.util
+import io
+import signal
+import threading
+import warnings
+from functools import partial
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import yaml
+
+from highway_lc.envs.registration import BACKEND_IDS
+from highway_lc.experiments.training.callback import REWARD_COMPONENTS, _callback_class
+from highway_lc.experiments.training.plots import plot_training
+from highway_lc.experiments.training.run_files import (
+    STATE_FILE,
+    TrainingState,
+    _remove_stale_temp_files,
+    _write_atomic,
+    checkpoint_exists,
+    clear_run_outputs,
+    existing_outputs,
+    load_checkpoint,
+    save_model_atomic,
+    write_json_atomic,
+)
+from highway_lc.experiments.training.schedules import _schedule
+from highway_lc.experiments.training.train_config import (
+    _FIELDS,
+    FINAL_EVAL_SEED,
+    RESUME_FIXED,
+    SEED_STRIDE,
+    SEGMENT_STRIDE,
+    TrainConfig,
+    TrainConfigError,
+    config_from_dict,
+    validate_train_config,
+)
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM during training (after the checkpoint is written).
+
+    :param signum: the signal (``SIGINT`` for Ctrl-C)
+    """
+
+    def __init__(self, signum: int = signal.SIGINT):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = int(signum)
+
+
+# ---------------------------------------------------------------------------------------------- envs
+def make_env(env_config: dict | None = None, shield: bool = True, shield_penalty: float = -1.0, monitor: bool = True, backend: str = "highway-env"):
+    """The scenario as trained on: ``gym.make(BACKEND_IDS[backend], config=env_config)`` -> SafetyShield -> Monitor.
+
+    :param env_config: env config overrides
+    :param shield: wrap in :class:`highway_lc.SafetyShield`
+    :param shield_penalty: R_p of the shield
+    :param monitor: wrap in SB3's ``Monitor`` (episode return/length, ``is_success``, ``crashed``)
+    :param backend: ``highway-env`` or ``sumo``
+    """
+    import gymnasium as gym
+    from stable_baselines3.common.monitor import Monitor
+
+    import highway_lc  # noqa: F401  (registers the ids in worker processes)
+    from highway_lc.policies.shield import SafetyShield
+
+    env = gym.make(BACKEND_IDS[backend], config=dict(env_config or {}))
+    if shield:
+        env = SafetyShield(env, penalty=shield_penalty)
+    if monitor:
+        env = Monitor(env, info_keywords=("is_success", "crashed"))
+    return env
+
+
+def training_seed(seed: int, segment: int, worker: int = 0) -> int:
+    """The env seed of the first reset of ``worker`` in run ``seed``, training segment ``segment``."""
+    return seed * SEED_STRIDE + segment * SEGMENT_STRIDE + worker
+
+
+def make_vec_env(cfg: TrainConfig, segment: int = 0):
+    """``n_envs`` training envs (SubprocVecEnv, or DummyVecEnv for one), seeded per :func:`training_seed`.
+
+    SUMO envs always run in worker processes: libsumo runs one simulation per process, and the
+    periodic evaluation opens its own in the learner's process.
+    """
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    n_envs = cfg.resolved_n_envs
+    factory = partial(make_env, cfg.env, cfg.shield, cfg.shield_penalty, backend=cfg.backend)
+    vec_env = DummyVecEnv([factory]) if n_envs == 1 and cfg.backend != "sumo" else SubprocVecEnv([factory] * n_envs)
+    vec_env.seed(training_seed(cfg.seed, segment))  # VecEnv.seed gives worker i the seed + i
+    return vec_env
+
+
+# ------------------------------------------------------------------------------------------ model
+def _ppo_kwargs(cfg: TrainConfig, out_dir: Path) -> dict:
+    """Hyperparameters given to PPO (fresh) or PPO.load (resume: they replace the stored ones)."""
+    return {
+        "n_steps": cfg.n_steps,
+        "batch_size": cfg.batch_size,
+        "n_epochs": cfg.n_epochs,
+        "learning_rate": _schedule(cfg.learning_rate, cfg.lr_schedule),
+        "clip_range": _schedule(cfg.clip_range, cfg.clip_range_schedule),
+        "gamma": cfg.gamma,
+        "gae_lambda": cfg.gae_lambda,
+        "ent_coef": cfg.ent_coef,
+        "vf_coef": cfg.vf_coef,
+        "max_grad_norm": cfg.max_grad_norm,
+        "normalize_advantage": cfg.normalize_advantage,
+        "tensorboard_log": _tensorboard_dir(cfg, out_dir),
+        "verbose": cfg.verbose,
+    }
+
+
+def _tensorboard_dir(cfg: TrainConfig, out_dir: Path) -> str | None:
+    if not cfg.tensorboard:
+        return None
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        warnings.warn("tensorboard is not installed: no TensorBoard logs (pip install tensorboard)", stacklevel=2)
+        return None
+    return str(out_dir / "tensorboard")
+
+
+def _policy_kwargs(cfg: TrainConfig) -> dict:
+    import torch
+
+    return {"net_arch": dict(cfg.net_arch), "activation_fn": {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[cfg.activation]}
+
+
+# ------------------------------------------------------------------------------------------ train
+def resolve_run_config(
+    out_dir: str | Path, resume: bool, overrides: list[dict], overwrite: bool = False, on_message: Callable[[str], None] | None = None
+) -> tuple[TrainConfig, list[str]]:
+    """The configuration of a run: defaults (fresh) or the saved one (resume), updated by ``overrides``.
+
+    :param out_dir: the run's directory
+    :param resume: continue the run in ``out_dir``
+    :param overrides: mappings applied in order (a config file, then command-line values)
+    :param overwrite: a fresh run may replace the outputs of an earlier one in ``out_dir``
+    :param on_message: where a note goes when the resume falls back to an earlier checkpoint
+    :return: the configuration and the names of keys a resume changed
+    :raises TrainConfigError: bad keys/values, no (intact) run to resume, a fixed key changed on resume,
+        or a fresh run into a directory that holds a run's outputs (without ``overwrite``)
+    """
+    out = Path(out_dir)
+    if resume:
+        if overwrite:
+            raise TrainConfigError("--overwrite starts a new run; it cannot be combined with --resume")
+        if not checkpoint_exists(out):
+            raise TrainConfigError(f"nothing to resume: no {STATE_FILE} in {out}")
+        state, note = load_checkpoint(out)
+        if note and on_message:
+            on_message(note)
+        saved = config_from_dict(state.config)
+        cfg = saved
+        for i, data in enumerate(overrides):
+            cfg = config_from_dict(data, cfg, source=f"override {i}")
+        changed = [k for k in _FIELDS if getattr(cfg, k) != getattr(saved, k)]
+        fixed = [k for k in changed if k in RESUME_FIXED]
+        if fixed:
+            raise TrainConfigError(f"--resume cannot change {', '.join(fixed)} (saved run: {', '.join(f'{k}={getattr(saved, k)!r}' for k in fixed)})")
+        return cfg, changed
+    if not overwrite:
+        if checkpoint_exists(out):
+            raise TrainConfigError(f"{out} already holds a training run; use --resume to continue it, --overwrite to replace it, or another --out")
+        found = existing_outputs(out)
+        if found:
+            raise TrainConfigError(
+                f"{out} holds the outputs of an earlier run ({', '.join(found)}) but no {STATE_FILE} to resume; "
+                "use --overwrite to replace them, or another --out"
+            )
+    cfg = TrainConfig()
+    for i, data in enumerate(overrides):
+        cfg = config_from_dict(data, cfg, source=f"override {i}")
+    return validate_train_config(cfg), []
+
+
+def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_message: Callable[[str], None] = print, overwrite: bool = False) -> dict:
+    """Train (or continue training) Safe PPO; write checkpoints, models, metrics and plots into ``out_dir``.
+
+    :param cfg: a validated configuration (:func:`resolve_run_config`)
+    :param out_dir: the run's directory
+    :param resume: continue from ``out_dir``'s latest intact checkpoint
+    :param on_message: where progress messages go
+    :param overwrite: first remove an earlier run's outputs from ``out_dir`` (a fresh run only)
+    :return: the metrics written to ``metrics.json``
+    :raises TrainingInterrupted: after writing a checkpoint, on Ctrl-C or SIGTERM
+    :raises TrainConfigError: no intact checkpoint to resume from
+    """
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.utils import set_random_seed
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if overwrite and not resume:
+        removed = clear_run_outputs(out)
+        if removed:
+            on_message(f"--overwrite: removed the earlier run's {', '.join(removed)} from {out}")
+    _remove_stale_temp_files(out)
+    if cfg.torch_threads:
+        torch.set_num_threads(cfg.torch_threads)
+    if resume:
+        state, _ = load_checkpoint(out)  # resolve_run_config already reported a fallback
+        state.segment += 1
+        state.finished = False
+        if state.segment >= SEGMENT_STRIDE:
+            raise TrainConfigError(f"a run can be resumed at most {SEGMENT_STRIDE - 1} times (its seeds would overlap)")
+    else:
+        state = TrainingState(config=cfg.to_dict())
+    state.config = cfg.to_dict()
+    _write_atomic(out / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False).encode())
+
+    set_random_seed(training_seed(cfg.seed, state.segment))
+    vec_env = make_vec_env(cfg, state.segment)
+    kwargs = _ppo_kwargs(cfg, out)
+    if resume and state.model:
+        # From the bytes: SB3 given a path appends ".zip" when it cannot open it (model_x.zip.zip).
+        try:
+            model = PPO.load(io.BytesIO((out / state.model).read_bytes()), env=vec_env, device=cfg.device, **kwargs)
+        except Exception as error:  # a complete zip that is not an SB3 PPO model of this run
+            _close(vec_env)
+            raise TrainConfigError(f"cannot load the checkpoint {out / state.model}: {type(error).__name__}: {error}") from None
+        on_message(f"resuming {out} at {model.num_timesteps} timesteps (segment {state.segment})")
+    else:
+        model = PPO("MlpPolicy", vec_env, policy_kwargs=_policy_kwargs(cfg), device=cfg.device, **kwargs)
+    # Episodes finished after the checkpoint (before an interrupt that could not save) are dropped.
+    state.episodes = [e for e in state.episodes if e["timesteps"] <= model.num_timesteps]
+    state.rollouts = [r for r in state.rollouts if r["timesteps"] <= model.num_timesteps]
+    state.evaluations = [r for r in state.evaluations if r["timesteps"] <= model.num_timesteps]
+    callback = _callback_class()(cfg, state, out)
+    remaining = cfg.total_timesteps - model.num_timesteps
+    try:
+        with _sigterm_as_interrupt():
+            if remaining > 0:
+                model.learn(
+                    total_timesteps=remaining,
+                    callback=callback,
+                    reset_num_timesteps=not resume,
+                    tb_log_name="PPO",
+                    progress_bar=cfg.progress_bar and _progress_bar_available(),
+                )
+            else:
+                _attach(callback, model)
+    except KeyboardInterrupt as interrupt:
+        _attach(callback, model)
+        callback.rewind_to_boundary()
+        callback.checkpoint()
+        write_outputs(state, out, cfg, interrupted=True)
+        on_message(
+            f"interrupted; checkpoint saved at the last complete update, {model.num_timesteps} timesteps "
+            f"(the unfinished rollout is dropped); continue with --resume --out {out}"
+        )
+        _close(vec_env)
+        if isinstance(interrupt, TrainingInterrupted):
+            raise
+        raise TrainingInterrupted(signal.SIGINT) from None
+    # The curves end at the final model: evaluate it unless the last evaluation already did.
+    if cfg.eval_freq and (not state.evaluations or state.evaluations[-1]["timesteps"] != model.num_timesteps):
+        callback.evaluate_now()
+    state.finished = True
+    callback.checkpoint()
+    save_model_atomic(model, out / "final_model.zip")
+    if state.best is None:  # no evaluation at all: the final model is the best we know
+        save_model_atomic(model, out / "best_model.zip")
+    _close(vec_env)
+    metrics = write_outputs(state, out, cfg)
+    on_message(f"trained {model.num_timesteps} timesteps in {state.wall_time:.0f} s; outputs in {out}")
+    return metrics
+
+
+class _sigterm_as_interrupt:
+    """SIGTERM (a scheduler's or ``timeout``'s stop) raises :class:`TrainingInterrupted`, as Ctrl-C does.
+
+    Only in the main thread (Python delivers signals there); the previous handler is restored on exit.
+    """
+
+    def __enter__(self) -> None:
+        self._previous = None
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGTERM, self._raise)
+
+    @staticmethod
+    def _raise(signum: int, frame) -> None:
+        raise TrainingInterrupted(signum)
+
+    def __exit__(self, *exc) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGTERM, self._previous)
+
+
+def _progress_bar_available() -> bool:
+    """SB3's progress bar needs tqdm and rich (dependencies of highway-lc): without them, train without it."""
+    missing = [name for name in ("tqdm", "rich") if importlib.util.find_spec(name) is None]
+    if missing:
+        warnings.warn(f"no progress bar: {' and '.join(missing)} not installed (pip install {' '.join(missing)})", stacklevel=2)
+    return not missing
+
+
+def _attach(callback, model) -> None:
+    """Make sure the callback knows the model and its step count (outside ``learn``, or interrupted early)."""
+    if getattr(callback, "model", None) is None:
+        callback.init_callback(model)
+    if callback._sums is None:
+        callback._sums = np.zeros((model.get_env().num_envs, len(REWARD_COMPONENTS) + 1))
+    callback.num_timesteps = model.num_timesteps
+
+
+def _close(vec_env) -> None:
+    try:
+        vec_env.close()
+    except (EOFError, BrokenPipeError, ConnectionResetError):  # workers already gone (Ctrl-C reaches them too)
+        pass
+
+
+def write_outputs(state: TrainingState, out_dir: Path, cfg: TrainConfig, interrupted: bool = False) -> dict:
+    """``metrics.json`` and the plots, from the training state."""
+    final = state.evaluations[-1] if state.evaluations else None
+    metrics = {
+        "timesteps": state.num_timesteps,
+        "total_timesteps": cfg.total_timesteps,
+        "wall_time_s": round(state.wall_time, 2),
+        "steps_per_second": round(state.num_timesteps / state.wall_time, 2) if state.wall_time > 0 else None,
+        "segments": state.segment + 1,
+        "finished": state.finished and not interrupted,
+        "episodes": len(state.episodes),
+        "n_envs": cfg.resolved_n_envs,
+        "shield": cfg.shield,
+        "final_evaluation": final,
+        "best_evaluation": state.best,
+        "seeds": {
+            "training_first_reset": [training_seed(cfg.seed, s) for s in range(state.segment + 1)],
+            "training_rule": "seed * 10000 + segment * 100 + worker, then the env's RNG stream",
+            "evaluation": [cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes - 1],
+            "reserved_final_evaluation_from": FINAL_EVAL_SEED,
+        },
+        "config": cfg.to_dict(),
+        "rollouts": state.rollouts,
+        "evaluations": state.evaluations,
+    }
+    write_json_atomic(out_dir / "metrics.json", metrics)
+    plot_training(state, out_dir / "plots")
+    return metrics

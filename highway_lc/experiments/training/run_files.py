@@ -1,0 +1,205 @@
+"""A run's files: atomic writes, the resumable training state (``checkpoint.json`` and its copies) with
+its checks, and the outputs an earlier run left in a directory."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import os
+import shutil
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from highway_lc.experiments.training.train_config import TrainConfigError, config_from_dict
+
+STATE_FILE = "checkpoint.json"
+CHECKPOINT_DIR = "checkpoints"
+#: Everything a run writes into its directory (``--overwrite`` removes these, and nothing else).
+RUN_OUTPUTS = ("config.yaml", STATE_FILE, CHECKPOINT_DIR, "best_model.zip", "final_model.zip", "metrics.json", "plots", "tensorboard")
+#: The state JSONs kept next to the newest checkpoint zips (the fallbacks of a damaged ``checkpoint.json``).
+STATE_COPIES_KEPT = 3
+
+
+# ------------------------------------------------------------------------------------------ files
+def _write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` so that ``path`` holds either its old or its new content, never a partial one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "wb") as file:
+        file.write(data)
+        file.flush()
+        os.fsync(file.fileno())
+    os.replace(tmp, path)
+    # The rename itself is durable only once the directory entry is on disk.
+    directory = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(directory)
+    finally:
+        os.close(directory)
+
+
+def _remove_stale_temp_files(out_dir: Path) -> None:
+    """Temporary files of :func:`_write_atomic` left by a killed run (never a finished output)."""
+    for folder in (out_dir, out_dir / CHECKPOINT_DIR, out_dir / "plots"):
+        for tmp in folder.glob(".*.tmp[0-9]*"):
+            tmp.unlink(missing_ok=True)
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    _write_atomic(path, (json.dumps(data, indent=1, default=_json_default) + "\n").encode())
+
+
+def save_model_atomic(model, path: Path) -> None:
+    """``model.save`` into memory, then an atomic write of the zip."""
+    buffer = io.BytesIO()
+    model.save(buffer)
+    _write_atomic(path, buffer.getvalue())
+
+
+def _json_default(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+# ------------------------------------------------------------------------------------------ state
+@dataclass
+class TrainingState:
+    """Everything a resumed run needs besides the model: counts and histories (``checkpoint.json``)."""
+
+    config: dict
+    num_timesteps: int = 0
+    segment: int = 0
+    wall_time: float = 0.0  # seconds of training, summed over segments
+    model: str | None = None  # the latest checkpoint zip, relative to the out dir
+    episodes: list = field(default_factory=list)  # one row per finished training episode
+    rollouts: list = field(default_factory=list)  # one row per PPO update
+    evaluations: list = field(default_factory=list)  # one row per periodic evaluation
+    best: dict | None = None  # the best evaluation row
+    finished: bool = False
+
+    @classmethod
+    def read(cls, path: Path, out_dir: Path) -> "TrainingState":
+        """The state in ``path`` (``checkpoint.json`` or a copy in ``checkpoints/``), checked with its model zip.
+
+        :param path: the state JSON
+        :param out_dir: the run's directory (the model path in the state is relative to it)
+        :raises TrainConfigError: one line naming the file and what is wrong with it
+        """
+        try:
+            text = path.read_text()
+        except (OSError, UnicodeDecodeError) as error:
+            raise TrainConfigError(f"cannot read {path}: {getattr(error, 'strerror', None) or error}") from None
+        if not text.strip():
+            raise TrainConfigError(f"{path} is empty")
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as error:
+            raise TrainConfigError(f"{path} is not valid JSON (truncated?): {error.msg} at line {error.lineno} column {error.colno}") from None
+        if not isinstance(data, dict):
+            raise TrainConfigError(f"{path} must hold a JSON object, got a JSON {type(data).__name__}")
+        for name, (types, expected) in _STATE_SCHEMA.items():
+            if name not in data:
+                raise TrainConfigError(f"{path} is missing the key {name!r}")
+            value = data[name]
+            if not isinstance(value, types) or (isinstance(value, bool) and bool not in types) or (expected == "a count >= 0" and value < 0):
+                raise TrainConfigError(f"{path}: key {name!r} must be {expected}, got {type(value).__name__} {value!r:.60}")
+        for name in ("episodes", "rollouts", "evaluations"):
+            if not all(isinstance(row, dict) and isinstance(row.get("timesteps"), int) for row in data[name]):
+                raise TrainConfigError(f"{path}: key {name!r} must be a list of rows with integer 'timesteps'")
+        try:
+            config_from_dict(data["config"], source=f"{path} (key 'config')")
+        except TrainConfigError as error:
+            raise TrainConfigError(str(error)) from None
+        model = out_dir / data["model"]
+        if not model.is_file():
+            raise TrainConfigError(f"{path}: its model {model} is missing")
+        problem = _zip_problem(model)
+        if problem:
+            raise TrainConfigError(f"{path}: its model {model} is {problem}")
+        return cls(**{k: data[k] for k in _STATE_SCHEMA})
+
+    def save(self, out_dir: Path) -> None:
+        """``checkpoint.json``, and its copy next to the model zip (the fallback if one gets damaged)."""
+        data = dataclasses.asdict(self)
+        copy_path = (out_dir / self.model).with_suffix(".json")
+        write_json_atomic(copy_path, data)
+        write_json_atomic(out_dir / STATE_FILE, data)
+        for old in sorted((out_dir / CHECKPOINT_DIR).glob("model_*.json"))[:-STATE_COPIES_KEPT]:
+            old.unlink(missing_ok=True)
+
+
+#: The keys of ``checkpoint.json``: accepted types, and what the error says they must be.
+_STATE_SCHEMA: dict[str, tuple[tuple, str]] = {
+    "config": ((dict,), "a mapping of training config keys"),
+    "num_timesteps": ((int,), "a count >= 0"),
+    "segment": ((int,), "a count >= 0"),
+    "wall_time": ((int, float), "a number of seconds"),
+    "model": ((str,), "the path of a checkpoint zip"),
+    "episodes": ((list,), "a list"),
+    "rollouts": ((list,), "a list"),
+    "evaluations": ((list,), "a list"),
+    "best": ((dict, type(None)), "an evaluation row or null"),
+    "finished": ((bool,), "true or false"),
+}
+
+
+def _zip_problem(path: Path) -> str | None:
+    """What is wrong with a model zip (``None``: it is a complete zip archive)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            damaged = archive.testzip()  # reads every member and checks its CRC
+    except (zipfile.BadZipFile, OSError, EOFError) as error:
+        return f"not a complete zip archive (truncated?): {error}"
+    return f"damaged (member {damaged!r} fails its CRC check)" if damaged else None
+
+
+def checkpoint_exists(out_dir: str | Path) -> bool:
+    """``out_dir`` holds a run to resume (``checkpoint.json`` or one of its copies)."""
+    out = Path(out_dir)
+    return (out / STATE_FILE).is_file() or any((out / CHECKPOINT_DIR).glob("model_*.json"))
+
+
+def load_checkpoint(out_dir: str | Path) -> tuple[TrainingState, str | None]:
+    """The run's latest intact checkpoint: ``checkpoint.json``, else the newest intact copy in ``checkpoints/``.
+
+    :param out_dir: the run's directory
+    :return: the state and, when it fell back to an earlier checkpoint, a one-line note saying why
+    :raises TrainConfigError: no intact checkpoint (the message names the file and its problem)
+    """
+    out = Path(out_dir)
+    try:
+        return TrainingState.read(out / STATE_FILE, out), None
+    except TrainConfigError as error:
+        problem = error
+    for candidate in sorted((out / CHECKPOINT_DIR).glob("model_*.json"), reverse=True):
+        try:
+            state = TrainingState.read(candidate, out)
+        except TrainConfigError:
+            continue
+        return state, f"{problem}; falling back to the checkpoint {candidate} ({state.num_timesteps} timesteps)"
+    raise problem
+
+
+
+def existing_outputs(out_dir: str | Path) -> list[str]:
+    """The names of :data:`RUN_OUTPUTS` present in ``out_dir``."""
+    out = Path(out_dir)
+    return [name for name in RUN_OUTPUTS if (out / name).exists()]
+
+
+def clear_run_outputs(out_dir: str | Path) -> list[str]:
+    """Remove an earlier run's outputs (only :data:`RUN_OUTPUTS`; other files stay); returns their names."""
+    out = Path(out_dir)
+    removed = existing_outputs(out)
+    for name in removed:
+        path = out / name
+        shutil.rmtree(path) if path.is_dir() and not path.is_symlink() else path.unlink()
+    return removed
