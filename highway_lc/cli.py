@@ -39,13 +39,10 @@ def load_env_config(path: str | None) -> dict:
 
 def make_env(config: dict, render_mode: str | None = None, backend: str = "highway-env"):
     """The scenario with ``config`` overrides on a backend; config errors and a missing SUMO become :class:`CliError`."""
-    import gymnasium as gym
-
-    import highway_lc  # noqa: F401  (registers the ids)
-    from highway_lc.envs.registration import env_id_for
+    from highway_lc.experiments.env_factory import make_env as make_scenario
 
     try:
-        return gym.make(env_id_for(backend), config=config, render_mode=render_mode)
+        return make_scenario(backend, config, render_mode=render_mode)
     except (ValueError, ImportError) as error:
         raise CliError(str(error)) from None
 

@@ -8,7 +8,7 @@ import pytest
 from conftest import EMPTY_ROAD
 
 from highway_lc.policies.baselines import GapBaseline
-from highway_lc.experiments.evaluation import make_eval_env
+from highway_lc.experiments.env_factory import make_env
 from highway_lc.experiments.rendering import (
     ALERT_COLOUR,
     BANNER_HEIGHT,
@@ -56,7 +56,7 @@ def test_frames_are_not_blank_and_move(recorded):
 def test_hand_built_scene_shows_neighbours_labels_and_exit():
     """Ego with C0..C3 around it and the exit in view: every highlight is drawn."""
     config = {**EMPTY_ROAD, "offscreen_rendering": True, "distance_to_exit": 150.0, "onramp_position": 0.0, "onramp_length": 50.0, "scaling": 4.0}
-    env = make_eval_env(config, render_mode="rgb_array")
+    env = make_env(config=config, render_mode="rgb_array")
     try:
         env.reset(seed=0)
         base = env.unwrapped

@@ -25,6 +25,7 @@ import numpy as np
 from highway_lc.envs.action import ACTIONS_COUNT
 from highway_lc.policies.baselines import POLICIES, make_policy
 from highway_lc.envs.observation import OBSERVATION_SIZE
+from highway_lc.experiments.env_factory import make_env
 
 #: The model shipped with the package (trained by ``highway-lc train``).
 PRETRAINED_MODEL = Path(__file__).resolve().parent.parent / "policies" / "models" / "safe_ppo.zip"
@@ -121,21 +122,6 @@ def policy_label(spec: str, threshold: float | None = None, shield: bool = False
     """Display name of an evaluated policy, e.g. ``gap(15)+shield``."""
     label = spec if threshold is None or spec not in ("gap", "ttc") else f"{spec}({threshold:g})"
     return label + ("+shield" if shield else "")
-
-
-def make_eval_env(env_config: dict | None = None, shield: bool = False, shield_penalty: float = -1.0, render_mode: str | None = None, backend: str = "highway-env"):
-    """The scenario with ``env_config`` overrides on a simulation ``backend``, wrapped in the safety shield if asked."""
-    import gymnasium as gym
-
-    import highway_lc  # noqa: F401  (registers the ids, also in worker processes)
-    from highway_lc.envs.registration import env_id_for
-
-    env = gym.make(env_id_for(backend), config=dict(env_config or {}), render_mode=render_mode)
-    if shield:
-        from highway_lc.policies.shield import SafetyShield
-
-        env = SafetyShield(env, penalty=shield_penalty)
-    return env
 
 
 def act(policy: Any, obs: np.ndarray, env) -> int:
@@ -249,7 +235,7 @@ def summarize(results: list[EpisodeResult]) -> dict:
 
 
 def _run_episodes(policy: Any, env_config: dict | None, seeds: list[int], shield: bool, shield_penalty: float, on_episode=None, backend: str = "highway-env") -> list[EpisodeResult]:
-    env = make_eval_env(env_config, shield, shield_penalty, backend=backend)
+    env = make_env(backend, env_config, shield, shield_penalty)
     results = []
     try:
         for seed in seeds:

@@ -185,10 +185,11 @@ def record_episode(policy: Any, env_config: dict | None = None, seed: int = 0, s
     :param backend: simulation backend, ``highway-env`` or ``sumo`` (SUMO's state drawn on the mirror road)
     :return: the frames and a summary (``steps``, ``time``, ``success``, ``collision``, ``interventions``, ``fps``)
     """
-    from highway_lc.experiments.evaluation import act, make_eval_env
+    from highway_lc.experiments.env_factory import make_env
+    from highway_lc.experiments.evaluation import act
 
     config = {**(env_config or {}), "offscreen_rendering": True}
-    env = make_eval_env(config, shield=shield, render_mode="rgb_array", backend=backend)
+    env = make_env(backend, config, shield, render_mode="rgb_array")
     try:
         recorder = EpisodeRecorder(env)
         obs, info = env.reset(seed=seed)

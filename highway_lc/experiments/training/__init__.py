@@ -39,7 +39,6 @@ from __future__ import annotations
 from highway_lc.experiments.training.callback import REWARD_COMPONENTS, evaluate
 from highway_lc.experiments.training.loop import (
     TrainingInterrupted,
-    make_env,
     make_vec_env,
     resolve_run_config,
     train,
@@ -101,7 +100,6 @@ __all__ = [
     "existing_outputs",
     "load_checkpoint",
     "load_config_file",
-    "make_env",
     "make_vec_env",
     "parse_override",
     "plot_training",

@@ -15,7 +15,7 @@ from typing import Callable
 import numpy as np
 import yaml
 
-from highway_lc.envs.registration import BACKEND_IDS
+from highway_lc.experiments.env_factory import make_env
 from highway_lc.experiments.training.callback import REWARD_COMPONENTS, _callback_class
 from highway_lc.experiments.training.plots import plot_training
 from highway_lc.experiments.training.run_files import (
@@ -56,29 +56,6 @@ class TrainingInterrupted(KeyboardInterrupt):
 
 
 # ---------------------------------------------------------------------------------------------- envs
-def make_env(env_config: dict | None = None, shield: bool = True, shield_penalty: float = -1.0, monitor: bool = True, backend: str = "highway-env"):
-    """The scenario as trained on: ``gym.make(BACKEND_IDS[backend], config=env_config)`` -> SafetyShield -> Monitor.
-
-    :param env_config: env config overrides
-    :param shield: wrap in :class:`highway_lc.SafetyShield`
-    :param shield_penalty: R_p of the shield
-    :param monitor: wrap in SB3's ``Monitor`` (episode return/length, ``is_success``, ``crashed``)
-    :param backend: ``highway-env`` or ``sumo``
-    """
-    import gymnasium as gym
-    from stable_baselines3.common.monitor import Monitor
-
-    import highway_lc  # noqa: F401  (registers the ids in worker processes)
-    from highway_lc.policies.shield import SafetyShield
-
-    env = gym.make(BACKEND_IDS[backend], config=dict(env_config or {}))
-    if shield:
-        env = SafetyShield(env, penalty=shield_penalty)
-    if monitor:
-        env = Monitor(env, info_keywords=("is_success", "crashed"))
-    return env
-
-
 def training_seed(seed: int, segment: int, worker: int = 0) -> int:
     """The env seed of the first reset of ``worker`` in run ``seed``, training segment ``segment``."""
     return seed * SEED_STRIDE + segment * SEGMENT_STRIDE + worker
@@ -93,7 +70,7 @@ def make_vec_env(cfg: TrainConfig, segment: int = 0):
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     n_envs = cfg.resolved_n_envs
-    factory = partial(make_env, cfg.env, cfg.shield, cfg.shield_penalty, backend=cfg.backend)
+    factory = partial(make_env, cfg.backend, cfg.env, cfg.shield, cfg.shield_penalty, monitor=True)
     vec_env = DummyVecEnv([factory]) if n_envs == 1 and cfg.backend != "sumo" else SubprocVecEnv([factory] * n_envs)
     vec_env.seed(training_seed(cfg.seed, segment))  # VecEnv.seed gives worker i the seed + i
     return vec_env

@@ -1,0 +1,41 @@
+"""The one env factory: the scenario on a simulation backend, optionally behind the safety shield and
+SB3's ``Monitor``. Training (also in ``SubprocVecEnv`` workers), evaluation (also in its worker
+processes), rendering and the command line all build their envs here; importing this module registers
+the ids (``highway_lc/__init__`` runs first), so a worker that unpickles a ``partial(make_env, ...)``
+can ``gym.make`` them."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from highway_lc.envs.registration import env_id_for
+
+
+def make_env(
+    backend: str = "highway-env",
+    config: dict | None = None,
+    shield: bool = False,
+    shield_penalty: float = -1.0,
+    render_mode: str | None = None,
+    monitor: bool = False,
+) -> gym.Env:
+    """``gym.make(env_id_for(backend), config=config)``, then :class:`~highway_lc.SafetyShield`, then ``Monitor``.
+
+    :param backend: ``highway-env`` or ``sumo``
+    :param config: env config overrides (validated by the env: a bad key or value raises ``ValueError``)
+    :param shield: wrap in :class:`highway_lc.SafetyShield`
+    :param shield_penalty: the shield's penalty R_p
+    :param render_mode: gymnasium's render mode (``rgb_array`` for GIFs)
+    :param monitor: wrap in SB3's ``Monitor`` (episode return and length, ``is_success``, ``crashed``)
+    :raises ValueError: unknown backend or bad config; ``ImportError``: the SUMO extra is not installed
+    """
+    env = gym.make(env_id_for(backend), config=dict(config or {}), render_mode=render_mode)
+    if shield:
+        from highway_lc.policies.shield import SafetyShield
+
+        env = SafetyShield(env, penalty=shield_penalty)
+    if monitor:
+        from stable_baselines3.common.monitor import Monitor  # SB3 (and torch) only where asked for
+
+        env = Monitor(env, info_keywords=("is_success", "crashed"))
+    return env
