@@ -1,17 +1,22 @@
 """The ``highway-lc`` command line.
 
 Each subcommand is a function ``cmd_<name>(args) -> int``; bad input raises :class:`CliError`, which
-``main`` prints as one line and turns into exit code 2 (never a traceback from deep inside).
+``main`` prints as one line and turns into exit code 2 (never a traceback from deep inside). Results
+(tables, JSON) go to stdout; the library's log messages (``logging``, logger ``highway_lc``) go to
+stderr as ``highway-lc: message``, from INFO up.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from pathlib import Path
 
 from highway_lc.experiments.training import FINAL_EVAL_SEED
+
+logger = logging.getLogger(__name__)
 
 
 class CliError(Exception):
@@ -142,7 +147,7 @@ def _validated_config(path: str | None, backend: str = "highway-env") -> dict:
 def _write_json(file: Path | None, data: dict) -> None:
     if file is not None:
         file.write_text(json.dumps(data, indent=2, default=float) + "\n")
-        print(f"wrote {file}", file=sys.stderr)
+        logger.info(f"wrote {file}")
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -337,9 +342,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         overrides = [load_config_file(args.config)] if args.config else []
         overrides += [parse_override(text) for text in args.set or []]
         overrides.append({k: v for k, v in flags.items() if v is not None})  # only what was given (resume keeps the rest)
-        cfg, changed = resolve_run_config(out, args.resume, overrides, args.overwrite, on_message=lambda note: print(f"highway-lc: {note}", file=sys.stderr))
+        cfg, changed = resolve_run_config(out, args.resume, overrides, args.overwrite)
         if changed:
-            print(f"highway-lc: resuming with changed settings: {', '.join(changed)}", file=sys.stderr)
+            logger.info(f"resuming with changed settings: {', '.join(changed)}")
         train(cfg, out, resume=args.resume, overwrite=args.overwrite)
     except TrainConfigError as error:
         raise CliError(str(error)) from None
@@ -447,7 +452,32 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _StderrHandler(logging.StreamHandler):
+    """A handler writing to the *current* ``sys.stderr`` (redirections and pytest's capture replace it)."""
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value) -> None:
+        pass
+
+
+_HANDLER = _StderrHandler()
+_HANDLER.setFormatter(logging.Formatter("highway-lc: %(message)s"))
+
+
+def configure_logging(level: int = logging.INFO) -> None:
+    """What a user of the command sees of the library's logging: ``level`` and up on stderr (idempotent)."""
+    package = logging.getLogger("highway_lc")
+    package.setLevel(level)
+    if _HANDLER not in package.handlers:
+        package.addHandler(_HANDLER)
+
+
 def main(argv: list[str] | None = None) -> int:
+    configure_logging()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -170,3 +170,16 @@ def test_render_gif(tmp_path, quick_config, capsys):
     frames = [np.asarray(f)[..., :3] for f in imageio.mimread(out)]
     assert len(frames) >= 10 and all(f.std() > 10 for f in frames)
     assert any(np.any(a != b) for a, b in zip(frames, frames[1:]))
+
+
+def test_cli_logging_shows_info_and_up_on_stderr_once(capsys):
+    import logging
+
+    from highway_lc.cli import configure_logging
+
+    configure_logging()
+    configure_logging()  # idempotent: one handler
+    logging.getLogger("highway_lc.some.module").info("a note")
+    logging.getLogger("highway_lc.some.module").debug("hidden")
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err == "highway-lc: a note\n"

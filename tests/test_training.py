@@ -6,6 +6,8 @@ settings so the whole file stays well under a minute and a half.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 from pathlib import Path
 
@@ -151,10 +153,26 @@ def finished_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("train")
     config = write_config(tmp, TINY)
     out = tmp / "run"
-    assert main(["train", "--config", str(config), "--out", str(out), "--seed", "3"]) == 0
-    first = json.loads((out / "metrics.json").read_text())
-    assert main(["train", "--resume", "--out", str(out), "--timesteps", "384"]) == 0
+    logged = io.StringIO()  # the CLI's log handler writes to the current sys.stderr
+    with contextlib.redirect_stderr(logged):
+        assert main(["train", "--config", str(config), "--out", str(out), "--seed", "3"]) == 0
+        first = json.loads((out / "metrics.json").read_text())
+        assert main(["train", "--resume", "--out", str(out), "--timesteps", "384"]) == 0
+    FINISHED_RUN_LOG.append(logged.getvalue())
     return out, first, json.loads((out / "metrics.json").read_text())
+
+
+#: What the CLI showed of the finished_run fixture's two runs on stderr.
+FINISHED_RUN_LOG: list[str] = []
+
+
+def test_train_shows_its_progress_messages_through_logging(finished_run):
+    out = finished_run[0]
+    lines = FINISHED_RUN_LOG[-1].splitlines()
+    assert len(lines) == 4, lines
+    assert lines[0].startswith("highway-lc: trained 256 timesteps in ") and lines[0].endswith(f" s; outputs in {out}")
+    assert lines[1:3] == ["highway-lc: resuming with changed settings: total_timesteps", f"highway-lc: resuming {out} at 256 timesteps (segment 1)"]
+    assert lines[3].startswith("highway-lc: trained 384 timesteps in ")
 
 
 def test_run_writes_every_output(finished_run):
@@ -238,12 +256,12 @@ def test_interrupt_saves_a_checkpoint_and_resume_continues(tmp_path, monkeypatch
     out = tmp_path / "run"
     cfg, _ = resolve_run_config(out, False, [{**TINY, "eval_episodes": 1, "n_steps": 64, "total_timesteps": 192}])
     with pytest.raises(KeyboardInterrupt):
-        training.train(cfg, out, on_message=lambda _: None)
+        training.train(cfg, out)
     state = json.loads((out / "checkpoint.json").read_text())
     assert state["num_timesteps"] == 128 and (out / state["model"]).is_file() and not state["finished"]
     assert (out / "plots" / "training.png").is_file()
     cfg, _ = resolve_run_config(out, True, [])
-    metrics = training.train(cfg, out, resume=True, on_message=lambda _: None)
+    metrics = training.train(cfg, out, resume=True)
     assert metrics["timesteps"] == 192 and metrics["finished"]
     assert [e["timesteps"] for e in metrics["evaluations"]] == [0, 128, 192]  # the interrupted evaluation is redone
     assert calls == [0, 128, 128, 192]
@@ -282,6 +300,6 @@ def test_training_improves_success_over_untrained(tmp_path):
         False,
         [{"total_timesteps": 30_000, "n_envs": 2, "shield": False, "eval_freq": 30_000, "eval_episodes": 30, "progress_bar": False, "tensorboard": False, "env": env}],
     )
-    metrics = training.train(cfg, tmp_path / "run", on_message=lambda _: None)
+    metrics = training.train(cfg, tmp_path / "run")
     start, end = metrics["evaluations"][0], metrics["evaluations"][-1]
     assert end["success_rate"] - end["collision_rate"] > start["success_rate"] - start["collision_rate"]

@@ -101,7 +101,7 @@ def test_out_with_an_earlier_runs_files_is_refused_unless_overwrite(tmp_path, ca
     assert main(["train", "--config", str(config), "--out", str(out), "--overwrite"]) == 0
     assert sorted(p.name for p in (out / "checkpoints").glob("*.zip")) == ["model_000000064.zip"]
     assert (out / "notes.txt").read_text() == "mine" and (out / "final_model.zip").read_bytes() != b"old model"
-    assert "removed the earlier run's" in capsys.readouterr().out
+    assert "highway-lc: --overwrite: removed the earlier run's" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------------------ damaged run dirs
@@ -196,7 +196,7 @@ def test_interrupt_rewinds_to_the_last_complete_update(tmp_path, monkeypatch, wh
     out = tmp_path / "run"
     cfg, _ = training.resolve_run_config(out, False, [{**TINY, "total_timesteps": 192, "checkpoint_freq": 0, "eval_freq": 0}])
     with pytest.raises(training.TrainingInterrupted) as interrupt:
-        training.train(cfg, out, on_message=lambda _: None)
+        training.train(cfg, out)
     assert interrupt.value.signum == (signal.SIGTERM if where == "sigterm" else signal.SIGINT)
     state = json.loads((out / "checkpoint.json").read_text())
     assert state["num_timesteps"] == 64 and state["model"] == "checkpoints/model_000000064.zip"
@@ -208,7 +208,7 @@ def test_interrupt_rewinds_to_the_last_complete_update(tmp_path, monkeypatch, wh
         assert all(torch.equal(a, b) for a, b in zip(saved, captured["params"]))  # not the half-updated params
     monkeypatch.undo()
     cfg, _ = training.resolve_run_config(out, True, [])
-    training.train(cfg, out, resume=True, on_message=lambda _: None)
+    training.train(cfg, out, resume=True)
     assert_run_consistent(out, 192, evaluated=False)
 
 

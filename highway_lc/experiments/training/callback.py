@@ -4,6 +4,7 @@ and the rewind to the last complete update after an interrupt."""
 from __future__ import annotations
 
 import copy
+import logging
 import time
 from pathlib import Path
 
@@ -11,6 +12,8 @@ import numpy as np
 
 from highway_lc.experiments.training.run_files import CHECKPOINT_DIR, TrainingState, save_model_atomic
 from highway_lc.experiments.training.train_config import TrainConfig
+
+logger = logging.getLogger(__name__)
 
 #: The reward components of ``info["rewards"]`` summed per episode (Fig. 5).
 REWARD_COMPONENTS = ("comfort", "efficiency", "safety")
@@ -91,8 +94,9 @@ def _callback_class():
             if _better(row, self.state.best):
                 self.state.best = row
                 save_model_atomic(self.model, self.out_dir / "best_model.zip")
-            if self.verbose:
-                print(f"[eval @ {self.num_timesteps}] success {result['success_rate']:.2f} collision {result['collision_rate']:.2f}")
+            # SB3's verbose setting also decides whether a user sees the evaluations (debug otherwise).
+            level = logging.INFO if self.verbose else logging.DEBUG
+            logger.log(level, f"[eval @ {self.num_timesteps}] success {result['success_rate']:.2f} collision {result['collision_rate']:.2f}")
             return row
 
         def checkpoint(self) -> None:

@@ -5,13 +5,11 @@ from __future__ import annotations
 
 import importlib.util
 import io
+import logging
 import signal
 import threading
-import warnings
 from functools import partial
 from pathlib import Path
-from typing import Callable
-
 import numpy as np
 import yaml
 
@@ -42,6 +40,9 @@ from highway_lc.experiments.training.train_config import (
     config_from_dict,
     validate_train_config,
 )
+
+
+logger = logging.getLogger(__name__)
 
 
 class TrainingInterrupted(KeyboardInterrupt):
@@ -102,7 +103,7 @@ def _tensorboard_dir(cfg: TrainConfig, out_dir: Path) -> str | None:
     try:
         import tensorboard  # noqa: F401
     except ImportError:
-        warnings.warn("tensorboard is not installed: no TensorBoard logs (pip install tensorboard)", stacklevel=2)
+        logger.warning("tensorboard is not installed: no TensorBoard logs (pip install tensorboard)")
         return None
     return str(out_dir / "tensorboard")
 
@@ -115,7 +116,7 @@ def _policy_kwargs(cfg: TrainConfig) -> dict:
 
 # ------------------------------------------------------------------------------------------ train
 def resolve_run_config(
-    out_dir: str | Path, resume: bool, overrides: list[dict], overwrite: bool = False, on_message: Callable[[str], None] | None = None
+    out_dir: str | Path, resume: bool, overrides: list[dict], overwrite: bool = False
 ) -> tuple[TrainConfig, list[str]]:
     """The configuration of a run: defaults (fresh) or the saved one (resume), updated by ``overrides``.
 
@@ -123,7 +124,6 @@ def resolve_run_config(
     :param resume: continue the run in ``out_dir``
     :param overrides: mappings applied in order (a config file, then command-line values)
     :param overwrite: a fresh run may replace the outputs of an earlier one in ``out_dir``
-    :param on_message: where a note goes when the resume falls back to an earlier checkpoint
     :return: the configuration and the names of keys a resume changed
     :raises TrainConfigError: bad keys/values, no (intact) run to resume, a fixed key changed on resume,
         or a fresh run into a directory that holds a run's outputs (without ``overwrite``)
@@ -135,8 +135,8 @@ def resolve_run_config(
         if not checkpoint_exists(out):
             raise TrainConfigError(f"nothing to resume: no {STATE_FILE} in {out}")
         state, note = load_checkpoint(out)
-        if note and on_message:
-            on_message(note)
+        if note:
+            logger.warning(note)
         saved = config_from_dict(state.config)
         cfg = saved
         for i, data in enumerate(overrides):
@@ -161,13 +161,14 @@ def resolve_run_config(
     return validate_train_config(cfg), []
 
 
-def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_message: Callable[[str], None] = print, overwrite: bool = False) -> dict:
+def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, overwrite: bool = False) -> dict:
     """Train (or continue training) Safe PPO; write checkpoints, models, metrics and plots into ``out_dir``.
+
+    Progress messages are logged at INFO (``logging``; ``highway-lc train`` shows them on stderr).
 
     :param cfg: a validated configuration (:func:`resolve_run_config`)
     :param out_dir: the run's directory
     :param resume: continue from ``out_dir``'s latest intact checkpoint
-    :param on_message: where progress messages go
     :param overwrite: first remove an earlier run's outputs from ``out_dir`` (a fresh run only)
     :return: the metrics written to ``metrics.json``
     :raises TrainingInterrupted: after writing a checkpoint, on Ctrl-C or SIGTERM
@@ -182,7 +183,7 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_messag
     if overwrite and not resume:
         removed = clear_run_outputs(out)
         if removed:
-            on_message(f"--overwrite: removed the earlier run's {', '.join(removed)} from {out}")
+            logger.info(f"--overwrite: removed the earlier run's {', '.join(removed)} from {out}")
     _remove_stale_temp_files(out)
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
@@ -207,7 +208,7 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_messag
         except Exception as error:  # a complete zip that is not an SB3 PPO model of this run
             _close(vec_env)
             raise TrainConfigError(f"cannot load the checkpoint {out / state.model}: {type(error).__name__}: {error}") from None
-        on_message(f"resuming {out} at {model.num_timesteps} timesteps (segment {state.segment})")
+        logger.info(f"resuming {out} at {model.num_timesteps} timesteps (segment {state.segment})")
     else:
         model = PPO("MlpPolicy", vec_env, policy_kwargs=_policy_kwargs(cfg), device=cfg.device, **kwargs)
     # Episodes finished after the checkpoint (before an interrupt that could not save) are dropped.
@@ -233,7 +234,7 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_messag
         callback.rewind_to_boundary()
         callback.checkpoint()
         write_outputs(state, out, cfg, interrupted=True)
-        on_message(
+        logger.info(
             f"interrupted; checkpoint saved at the last complete update, {model.num_timesteps} timesteps "
             f"(the unfinished rollout is dropped); continue with --resume --out {out}"
         )
@@ -251,7 +252,7 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_messag
         save_model_atomic(model, out / "best_model.zip")
     _close(vec_env)
     metrics = write_outputs(state, out, cfg)
-    on_message(f"trained {model.num_timesteps} timesteps in {state.wall_time:.0f} s; outputs in {out}")
+    logger.info(f"trained {model.num_timesteps} timesteps in {state.wall_time:.0f} s; outputs in {out}")
     return metrics
 
 
@@ -279,7 +280,7 @@ def _progress_bar_available() -> bool:
     """SB3's progress bar needs tqdm and rich (dependencies of highway-lc): without them, train without it."""
     missing = [name for name in ("tqdm", "rich") if importlib.util.find_spec(name) is None]
     if missing:
-        warnings.warn(f"no progress bar: {' and '.join(missing)} not installed (pip install {' '.join(missing)})", stacklevel=2)
+        logger.warning(f"no progress bar: {' and '.join(missing)} not installed (pip install {' '.join(missing)})")
     return not missing
 
 
