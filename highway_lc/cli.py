@@ -165,95 +165,28 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def parse_policy_entry(entry: str) -> tuple[str, float | None, bool]:
-    """``NAME[:THRESHOLD][+shield]`` -> (name, threshold, shield); e.g. ``gap:15``, ``pretrained+shield``."""
-    shield = entry.endswith("+shield")
-    name = entry[: -len("+shield")] if shield else entry
-    threshold = None
-    head, sep, tail = name.rpartition(":")
-    if sep and head in ("gap", "ttc"):
-        try:
-            threshold = float(tail)
-        except ValueError:
-            raise CliError(f"bad threshold in policy entry {entry!r}: {tail!r} is not a number") from None
-        name = head
-    if not name:
-        raise CliError(f"empty policy entry {entry!r}")
-    return name, threshold, shield
-
-
 def cmd_compare(args: argparse.Namespace) -> int:
     """Evaluate several policies on the same seeds (or read saved evaluations); write Table II as Markdown and CSV."""
-    out = check_output_dir(args.out)
-    if args.from_json:
-        results, config, episodes, seed, backend = _saved_evaluations(args.from_json)
-    else:
-        results, config, episodes, seed, backend = _run_comparison(args)
-    from highway_lc.experiments.evaluation import table_markdown, write_table_csv
+    from highway_lc.experiments import comparison
 
-    markdown = table_markdown(results)
-    (out / "table2.md").write_text(
-        f"Evaluation on {episodes} episodes, seeds {seed}..{seed + episodes - 1}, backend {backend}; "
-        "95% Wilson confidence intervals.\n\n" + markdown + "\n"
-    )
-    write_table_csv(results, out / "table2.csv")
+    out = check_output_dir(args.out)
+    try:
+        if args.from_json:
+            results, config, episodes, seed, backend = comparison.saved_evaluations(args.from_json)
+        else:
+            if not args.policies:
+                raise CliError("give --policies ENTRY ... (or --from-json FILE ...)")
+            episodes, jobs, seed, backend = _episodes(args.episodes), _jobs(args.jobs), args.seed, args.backend
+            config = _validated_config(args.config, backend)
+            shield_for = {name for item in (args.shield_for or []) for name in item.split(",") if name}
+            planned = comparison.plan_comparison(args.policies, config, shield_for)
+            results = comparison.run_comparison(planned, config, episodes, seed, jobs, backend, progress=not args.no_progress)
+    except ValueError as error:  # EvaluationError: a bad entry, policy or saved file
+        raise CliError(str(error)) from None
+    markdown = comparison.write_table_two(results, out, episodes, seed, backend)
     _write_json(out / "results.json", {"config": config, "backend": backend, "results": results})
     print(markdown)
     return 0
-
-
-def _run_comparison(args: argparse.Namespace) -> tuple[dict, dict, int, int, str]:
-    from highway_lc.experiments.evaluation import evaluate_policy, policy_label
-
-    if not args.policies:
-        raise CliError("give --policies ENTRY ... (or --from-json FILE ...)")
-    episodes = _episodes(args.episodes)
-    jobs = _jobs(args.jobs)
-    config = _validated_config(args.config, args.backend)
-    shield_for = {name for item in (args.shield_for or []) for name in item.split(",") if name}
-    planned = {}  # everything is resolved (models loaded) before the first episode runs
-    for entry in args.policies:
-        name, threshold, shield = parse_policy_entry(entry)
-        shield = shield or name in shield_for
-        policy = _resolve(name, threshold, config)
-        label = policy_label(name, getattr(policy, "threshold", None), shield)
-        if label in planned:
-            raise CliError(f"policy {label} is listed twice")
-        planned[label] = (policy, shield)
-    results = {}
-    for label, (policy, shield) in planned.items():
-        results[label] = evaluate_policy(policy, config, episodes, args.seed, shield, progress=not args.no_progress, description=label, jobs=jobs, backend=args.backend)
-    return results, config, episodes, args.seed, args.backend
-
-
-#: What saved evaluations must share to sit in one table: the same episodes of the same scenario.
-_SAME_EPISODES = ("config", "seed", "episodes", "backend")
-
-
-def _saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int, str]:
-    """``{label: metrics}`` from ``evaluate --json`` files, which must cover the same episodes."""
-    from highway_lc.experiments.evaluation import EvaluationError, read_evaluation_json
-
-    results, first = {}, None
-    for name in files:
-        try:
-            data = read_evaluation_json(name)
-        except EvaluationError as error:
-            raise CliError(str(error)) from None
-        missing = [k for k in ("policy", *_SAME_EPISODES[:3], "success_rate", "collision_rate") if not isinstance(data, dict) or k not in data]
-        if missing:
-            raise CliError(f"{name} is not an evaluate --json file (missing {', '.join(missing)})")
-        data.setdefault("backend", "highway-env")  # files written before there was a SUMO backend
-        if first is None:
-            first = (name, data)
-        for key in _SAME_EPISODES:
-            if data[key] != first[1][key]:
-                raise CliError(f"{name} and {first[0]} cover different episodes: {key} {data[key]!r} != {first[1][key]!r}")
-        if data["policy"] in results:
-            raise CliError(f"policy {data['policy']} is in two files")
-        results[data["policy"]] = {k: v for k, v in data.items() if k not in ("policy", "config")}
-    _, data = first
-    return results, data["config"], int(data["episodes"]), int(data["seed"]), data["backend"]
 
 
 def cmd_sim_to_sim(args: argparse.Namespace) -> int:
@@ -281,6 +214,7 @@ def cmd_sim_to_sim(args: argparse.Namespace) -> int:
 
 def cmd_sweep_baseline(args: argparse.Namespace) -> int:
     """Evaluate a rule-based baseline at several thresholds and report the best."""
+    from highway_lc.experiments.comparison import sweep_table
     from highway_lc.experiments.evaluation import sweep_baseline
 
     episodes = _episodes(args.episodes)
@@ -289,13 +223,7 @@ def cmd_sweep_baseline(args: argparse.Namespace) -> int:
     for threshold in args.thresholds:
         _resolve(args.baseline, threshold, config)  # a bad threshold fails before any episode
     sweep = sweep_baseline(args.baseline, args.thresholds, config, episodes, args.seed, args.shield, progress=not args.no_progress, jobs=_jobs(args.jobs))
-    unit = "m" if args.baseline == "gap" else "s"
-    print(f"| {args.baseline} threshold ({unit}) | success rate (%) | collision rate (%) | average return |")
-    print("|---:|---:|---:|---:|")
-    for threshold, m in sweep["thresholds"].items():
-        best = " (best)" if threshold == sweep["best_threshold"] else ""
-        print(f"| {threshold:g}{best} | {100 * m['success_rate']:.1f} | {100 * m['collision_rate']:.1f} | {m['average_return']:.2f} |")
-    print(f"best threshold: {sweep['best_threshold']:g} {unit} ({sweep['rule']})")
+    print(sweep_table(sweep))
     _write_json(json_file, {"config": config, **sweep})
     return 0
 

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 import yaml
 
-from highway_lc.cli import main, parse_policy_entry, CliError
+from highway_lc.cli import main
+from highway_lc.experiments.comparison import parse_policy_entry
+from highway_lc.experiments.evaluation import EvaluationError
 
 QUICK = {"traffic_density": 10.0, "onramp_flow": 200.0, "duration": 10.0, "fast_simulation": True}
 
@@ -112,8 +114,10 @@ def test_parse_policy_entry():
     assert parse_policy_entry("ttc:2.5+shield") == ("ttc", 2.5, True)
     assert parse_policy_entry("pretrained+shield") == ("pretrained", None, True)
     assert parse_policy_entry("runs/model.zip") == ("runs/model.zip", None, False)
-    with pytest.raises(CliError):
+    with pytest.raises(EvaluationError, match="empty policy entry"):
         parse_policy_entry("+shield")
+    with pytest.raises(EvaluationError, match="'x' is not a number"):
+        parse_policy_entry("gap:x")
 
 
 def test_compare_writes_table_two(tmp_path, quick_config, capsys):

@@ -1,0 +1,119 @@
+"""Comparisons of policies on the same episodes: the paper's Table II (from a run or from saved
+evaluations) and the table of a baseline's threshold sweep. The command line's ``compare`` and
+``sweep-baseline`` only parse their arguments and call these.
+
+Errors are :class:`~highway_lc.experiments.evaluation.EvaluationError` (a ``ValueError``) naming the
+entry or file at fault.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from highway_lc.experiments.evaluation import (
+    EvaluationError,
+    evaluate_policy,
+    policy_label,
+    read_evaluation_json,
+    resolve_policy,
+    table_markdown,
+    write_table_csv,
+)
+
+#: What saved evaluations must share to sit in one table: the same episodes of the same scenario.
+SAME_EPISODES = ("config", "seed", "episodes", "backend")
+
+
+def parse_policy_entry(entry: str) -> tuple[str, float | None, bool]:
+    """``NAME[:THRESHOLD][+shield]`` -> (name, threshold, shield); e.g. ``gap:15``, ``pretrained+shield``.
+
+    :raises EvaluationError: an empty name or a threshold that is not a number
+    """
+    shield = entry.endswith("+shield")
+    name = entry[: -len("+shield")] if shield else entry
+    threshold = None
+    head, sep, tail = name.rpartition(":")
+    if sep and head in ("gap", "ttc"):
+        try:
+            threshold = float(tail)
+        except ValueError:
+            raise EvaluationError(f"bad threshold in policy entry {entry!r}: {tail!r} is not a number") from None
+        name = head
+    if not name:
+        raise EvaluationError(f"empty policy entry {entry!r}")
+    return name, threshold, shield
+
+
+def plan_comparison(entries: list[str], env_config: dict, shield_for: set[str] = frozenset()) -> dict:
+    """``{label: (policy, shield)}`` of policy entries, every model loaded before the first episode runs.
+
+    :param entries: ``NAME[:THRESHOLD][+shield]`` entries
+    :param env_config: the evaluation env's config overrides (rule-based agents de-normalise with it)
+    :param shield_for: names that run with the shield even without ``+shield``
+    :raises EvaluationError: a bad entry or policy, or a policy listed twice
+    """
+    planned = {}
+    for entry in entries:
+        name, threshold, shield = parse_policy_entry(entry)
+        shield = shield or name in shield_for
+        policy = resolve_policy(name, threshold, env_config)
+        label = policy_label(name, getattr(policy, "threshold", None), shield)
+        if label in planned:
+            raise EvaluationError(f"policy {label} is listed twice")
+        planned[label] = (policy, shield)
+    return planned
+
+
+def run_comparison(planned: dict, env_config: dict, episodes: int, seed: int, jobs: int = 1, backend: str = "highway-env", progress: bool = False) -> dict:
+    """``{label: metrics}``: every planned policy on the same episodes (:func:`evaluate_policy`'s arguments)."""
+    return {
+        label: evaluate_policy(policy, env_config, episodes, seed, shield, progress=progress, description=label, jobs=jobs, backend=backend)
+        for label, (policy, shield) in planned.items()
+    }
+
+
+def saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int, str]:
+    """``{label: metrics}`` from ``evaluate --json`` files, which must cover the same episodes.
+
+    :return: the results, and the env config, episodes, first seed and backend they share
+    :raises EvaluationError: a missing or foreign file, files of different episodes, a policy in two files
+    """
+    results, first = {}, None
+    for name in files:
+        data = read_evaluation_json(name)
+        missing = [k for k in ("policy", *SAME_EPISODES[:3], "success_rate", "collision_rate") if not isinstance(data, dict) or k not in data]
+        if missing:
+            raise EvaluationError(f"{name} is not an evaluate --json file (missing {', '.join(missing)})")
+        data.setdefault("backend", "highway-env")  # files written before there was a SUMO backend
+        if first is None:
+            first = (name, data)
+        for key in SAME_EPISODES:
+            if data[key] != first[1][key]:
+                raise EvaluationError(f"{name} and {first[0]} cover different episodes: {key} {data[key]!r} != {first[1][key]!r}")
+        if data["policy"] in results:
+            raise EvaluationError(f"policy {data['policy']} is in two files")
+        results[data["policy"]] = {k: v for k, v in data.items() if k not in ("policy", "config")}
+    _, data = first
+    return results, data["config"], int(data["episodes"]), int(data["seed"]), data["backend"]
+
+
+def write_table_two(results: dict, out_dir: Path, episodes: int, seed: int, backend: str) -> str:
+    """``table2.md`` (with a line saying which episodes) and ``table2.csv`` in ``out_dir``; returns the Markdown table."""
+    markdown = table_markdown(results)
+    (out_dir / "table2.md").write_text(
+        f"Evaluation on {episodes} episodes, seeds {seed}..{seed + episodes - 1}, backend {backend}; "
+        "95% Wilson confidence intervals.\n\n" + markdown + "\n"
+    )
+    write_table_csv(results, out_dir / "table2.csv")
+    return markdown
+
+
+def sweep_table(sweep: dict) -> str:
+    """A threshold sweep (:func:`~highway_lc.experiments.evaluation.sweep_baseline`) as Markdown and its choice."""
+    unit = "m" if sweep["policy"] == "gap" else "s"
+    lines = [f"| {sweep['policy']} threshold ({unit}) | success rate (%) | collision rate (%) | average return |", "|---:|---:|---:|---:|"]
+    for threshold, m in sweep["thresholds"].items():
+        best = " (best)" if threshold == sweep["best_threshold"] else ""
+        lines.append(f"| {threshold:g}{best} | {100 * m['success_rate']:.1f} | {100 * m['collision_rate']:.1f} | {m['average_return']:.2f} |")
+    lines.append(f"best threshold: {sweep['best_threshold']:g} {unit} ({sweep['rule']})")
+    return "\n".join(lines)
