@@ -91,12 +91,14 @@ def test_incompatible_and_corrupt_models(tmp_path, capsys):
 
 
 def test_unwritable_outputs_fail_before_running(tmp_path, capsys, monkeypatch):
+    import highway_lc.experiments.comparison as comparison
     import highway_lc.experiments.evaluation as evaluation
 
     def must_not_run(*args, **kwargs):
         raise AssertionError("episodes ran before the output path was checked")
 
     monkeypatch.setattr(evaluation, "evaluate_policy", must_not_run)
+    monkeypatch.setattr(comparison, "evaluate_policy", must_not_run)
     a_file = tmp_path / "file.txt"
     a_file.write_text("x")
     assert main(["evaluate", "--policy", "gap", "--json", str(a_file / "out.json")]) == 2
