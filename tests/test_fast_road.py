@@ -1,6 +1,6 @@
 """FastRoad against the stock Road: numeric identities, hand-built scenes, whole episodes.
 
-What is guaranteed on every CPU NumPy supports (see ``highway_lc/fast_road.py``):
+What is guaranteed on every CPU NumPy supports (see ``highway_lc/backends/fast_road/``):
 
 - against a stock road whose NumPy computes without fused multiply-add and with the C library's
   functions (``float_reference.use_float_model(..., "plain")``), the same results bit for bit;
@@ -367,14 +367,14 @@ def test_without_opting_in_highway_env_uses_the_stock_road() -> None:
 
 def _mutate_fast_vehicles(monkeypatch, name: str, mutant) -> None:
     """Give the fast vehicle classes created from now on ``mutant`` as their method ``name``."""
-    replacements = [(n, stock, mutant if n == name else fast) for n, stock, fast in fast_road._REPLACEMENTS]
-    monkeypatch.setattr(fast_road, "_REPLACEMENTS", replacements)
-    monkeypatch.setattr(fast_road, "_FAST_CLASSES", {})
+    replacements = [(n, stock, mutant if n == name else fast) for n, stock, fast in fast_road.vehicles._REPLACEMENTS]
+    monkeypatch.setattr(fast_road.vehicles, "_REPLACEMENTS", replacements)
+    monkeypatch.setattr(fast_road.vehicles, "_FAST_CLASSES", {})
 
 
 def test_mutant_with_a_perturbed_idm_parameter_fails_the_differential_check(monkeypatch) -> None:
     """IDM's jam distance 1 cm longer in the fast road only: the episodes diverge beyond TOLERANCE."""
-    correct = fast_road._FastVehicleMixin.desired_gap
+    correct = fast_road.vehicles._FastVehicleMixin.desired_gap
 
     def desired_gap(self, ego_vehicle, front_vehicle=None, projected=True):
         return correct(self, ego_vehicle, front_vehicle, projected) + 0.01
@@ -389,7 +389,7 @@ def test_mutant_with_a_perturbed_idm_parameter_fails_the_differential_check(monk
 def test_mutant_with_a_broken_tie_break_fails_the_neighbour_check(monkeypatch) -> None:
     """Among objects at the same s, the first found instead of the stock loop's last (ahead) / first
     (behind): the hand-built scenes' ties expose it."""
-    correct = fast_road._nearest_on_lane
+    correct = fast_road.road._nearest_on_lane  # the FastRoad's binding
 
     def nearest_on_lane(order, s_values, offset, start, direction, items, vehicle, earlier):
         # The correct scan on negated indices -(k + 1) (items reversed, so that they still name the
@@ -400,7 +400,7 @@ def test_mutant_with_a_broken_tie_break_fails_the_neighbour_check(monkeypatch) -
 
     stock, fast = _scene(Road, 0), _scene(FastRoad, 0)
     _assert_same_neighbours(stock, fast)
-    monkeypatch.setattr(fast_road, "_nearest_on_lane", nearest_on_lane)
+    monkeypatch.setattr(fast_road.road, "_nearest_on_lane", nearest_on_lane)
     with pytest.raises(AssertionError):
         _assert_same_neighbours(stock, fast)
 
