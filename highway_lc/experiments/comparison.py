@@ -8,18 +8,24 @@ entry or file at fault.
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 from highway_lc.experiments.evaluation import (
     EvaluationError,
+    EvaluationInterrupted,
     evaluate_policy,
     policy_label,
     read_evaluation_json,
     resolve_policy,
+    table_csv,
     table_markdown,
-    write_table_csv,
 )
 
+logger = logging.getLogger(__name__)
+
+#: The files ``compare`` writes in its output directory.
+COMPARE_FILES = ("table2.md", "table2.csv", "results.json")
 #: What saved evaluations must share to sit in one table: the same episodes of the same scenario.
 SAME_EPISODES = ("config", "seed", "episodes", "backend")
 
@@ -64,12 +70,23 @@ def plan_comparison(entries: list[str], env_config: dict, shield_for: set[str] =
     return planned
 
 
-def run_comparison(planned: dict, env_config: dict, episodes: int, seed: int, jobs: int = 1, backend: str = "highway-env", progress: bool = False) -> dict:
-    """``{label: metrics}``: every planned policy on the same episodes (:func:`evaluate_policy`'s arguments)."""
-    return {
-        label: evaluate_policy(policy, env_config, episodes, seed, shield, progress=progress, description=label, jobs=jobs, backend=backend)
-        for label, (policy, shield) in planned.items()
-    }
+def run_comparison(
+    planned: dict, env_config: dict, episodes: int, seed: int, jobs: int = 1, backend: str = "highway-env", progress: bool = False
+) -> tuple[dict, bool]:
+    """``{label: metrics}``: every planned policy on the same episodes (:func:`evaluate_policy`'s arguments).
+
+    :return: the results and whether Ctrl-C stopped the comparison (then the policies that finished and
+        the interrupted one's finished episodes)
+    """
+    results = {}
+    for label, (policy, shield) in planned.items():
+        try:
+            results[label] = evaluate_policy(policy, env_config, episodes, seed, shield, progress=progress, description=label, jobs=jobs, backend=backend)
+        except EvaluationInterrupted as stop:
+            results[label] = stop.metrics
+            logger.warning(f"interrupted in {label} after {stop.metrics['episodes']} of {episodes} episodes: writing the finished ones")
+            return results, True
+    return results, False
 
 
 def saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int, str]:
@@ -97,15 +114,19 @@ def saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int, str]:
     return results, data["config"], int(data["episodes"]), int(data["seed"]), data["backend"]
 
 
-def write_table_two(results: dict, out_dir: Path, episodes: int, seed: int, backend: str) -> str:
-    """``table2.md`` (with a line saying which episodes) and ``table2.csv`` in ``out_dir``; returns the Markdown table."""
+def table_two(results: dict, out_dir: Path, episodes: int, seed: int, backend: str, interrupted: bool = False) -> tuple[str, dict[Path, str]]:
+    """The paper's Table II as Markdown, and the texts of ``table2.md`` (saying which episodes) and ``table2.csv``.
+
+    :return: the Markdown table and ``{path in out_dir: text}`` (written by the caller)
+    """
     markdown = table_markdown(results)
-    (out_dir / "table2.md").write_text(
-        f"Evaluation on {episodes} episodes, seeds {seed}..{seed + episodes - 1}, backend {backend}; "
-        "95% Wilson confidence intervals.\n\n" + markdown + "\n"
-    )
-    write_table_csv(results, out_dir / "table2.csv")
-    return markdown
+    note = " (interrupted: the last policy has fewer episodes)" if interrupted else ""
+    files = {
+        out_dir / "table2.md": f"Evaluation on {episodes} episodes, seeds {seed}..{seed + episodes - 1}, backend {backend}; "
+        f"95% Wilson confidence intervals{note}.\n\n" + markdown + "\n",
+        out_dir / "table2.csv": table_csv(results),
+    }
+    return markdown, files
 
 
 def sweep_table(sweep: dict) -> str:

@@ -63,6 +63,7 @@ from highway_lc.experiments.training.schedules import LinearAnneal
 from highway_lc.experiments.training.train_config import (
     EVAL_SEED,
     FINAL_EVAL_SEED,
+    MAX_ROLLOUT_SAMPLES,
     PAPER_CONFIG,
     RESUME_FIXED,
     SEED_STRIDE,
@@ -81,6 +82,7 @@ __all__ = [
     "EVAL_SEED",
     "FINAL_EVAL_SEED",
     "LinearAnneal",
+    "MAX_ROLLOUT_SAMPLES",
     "PAPER_CONFIG",
     "RESUME_FIXED",
     "REWARD_COMPONENTS",
