@@ -56,26 +56,13 @@ def make_env(config: dict, render_mode: str | None = None, backend: str = "highw
 def cmd_run(args: argparse.Namespace) -> int:
     """Run one episode of a constant action and print its metrics as JSON."""
     _episodes(args)  # the seed
+    from highway_lc.experiments.rollouts import run_constant_action
+
     env = make_env(load_env_config(args.config))
-    obs, info = env.reset(seed=args.seed)
-    total, steps = 0.0, 0
-    terminated = truncated = False
-    while not (terminated or truncated):
-        obs, reward, terminated, truncated, info = env.step(args.action)
-        total += reward
-        steps += 1
-    metrics = {
-        "seed": args.seed,
-        "action": args.action,
-        "steps": steps,
-        "return": round(total, 3),
-        "is_success": info["is_success"],
-        "crashed": info["crashed"],
-        "distance_to_exit": round(info["distance_to_exit"], 2),
-        "episode_time": round(env.unwrapped.time, 2),
-    }
-    print(json.dumps(metrics))
-    env.close()
+    try:
+        print(json.dumps(run_constant_action(env, args.action, args.seed)))
+    finally:
+        env.close()
     return 0
 
 
@@ -309,8 +296,7 @@ def cmd_sim_to_sim(args: argparse.Namespace) -> int:
 
 def cmd_sweep_baseline(args: argparse.Namespace) -> int:
     """Evaluate a rule-based baseline at several thresholds and report the best."""
-    from highway_lc.experiments.comparison import sweep_table
-    from highway_lc.experiments.evaluation import sweep_baseline
+    from highway_lc.experiments.sweeps import sweep_baseline, sweep_table
 
     episodes = _episodes(args)
     json_file = check_output_file(args.json, "--json file", command_inputs(args)) if args.json else None

@@ -211,10 +211,10 @@ def test_json_output_is_strict():
 
 # --- Ctrl-C and lifecycle (item 6)
 def test_ctrl_c_writes_the_finished_episodes(tmp_path, quick_config, capsys, monkeypatch):
-    import highway_lc.experiments.evaluation as evaluation
+    import highway_lc.experiments.rollouts as rollouts  # where the episodes are run
 
     calls = []
-    real = evaluation.run_episode
+    real = rollouts.run_episode
 
     def interrupted_third(env, policy, seed):
         calls.append(seed)
@@ -222,7 +222,7 @@ def test_ctrl_c_writes_the_finished_episodes(tmp_path, quick_config, capsys, mon
             raise KeyboardInterrupt
         return real(env, policy, seed)
 
-    monkeypatch.setattr(evaluation, "run_episode", interrupted_third)
+    monkeypatch.setattr(rollouts, "run_episode", interrupted_third)
     out = tmp_path / "part.json"
     assert main(["evaluate", "--policy", "keep", "--config", quick_config, "--episodes", "5", "--no-progress", "--json", str(out)]) == 130
     assert "interrupted after 2 of 5 episodes: writing those" in capsys.readouterr().err

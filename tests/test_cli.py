@@ -71,9 +71,9 @@ def test_bad_input_is_one_line(argv, message, tmp_path, monkeypatch, capsys):
 
 
 def test_pretrained_missing(monkeypatch, capsys, tmp_path):
-    import highway_lc.experiments.evaluation as evaluation
+    import highway_lc.policies.loading as loading  # where resolve_policy looks it up
 
-    monkeypatch.setattr(evaluation, "PRETRAINED_MODEL", tmp_path / "safe_ppo.zip")
+    monkeypatch.setattr(loading, "PRETRAINED_MODEL", tmp_path / "safe_ppo.zip")
     assert main(["evaluate", "--policy", "pretrained", "--episodes", "1"]) == 2
     assert "no pretrained model" in error_line(capsys)
 

@@ -112,9 +112,9 @@ def test_resolve_policy_errors(tmp_path):
 
 
 def test_pretrained_missing_is_a_clear_error(monkeypatch, tmp_path):
-    import highway_lc.experiments.evaluation as evaluation
+    import highway_lc.policies.loading as loading  # where resolve_policy looks it up
 
-    monkeypatch.setattr(evaluation, "PRETRAINED_MODEL", tmp_path / "safe_ppo.zip")
+    monkeypatch.setattr(loading, "PRETRAINED_MODEL", tmp_path / "safe_ppo.zip")
     with pytest.raises(EvaluationError, match="no pretrained model"):
         resolve_policy("pretrained")
 

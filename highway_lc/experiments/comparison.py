@@ -1,6 +1,5 @@
-"""Comparisons of policies on the same episodes: the paper's Table II (from a run or from saved
-evaluations) and the table of a baseline's threshold sweep. The command line's ``compare`` and
-``sweep-baseline`` only parse their arguments and call these.
+"""Comparisons of policies on the same episodes: the paper's Table II, from a run or from saved
+evaluations. The command line's ``compare`` only parses its arguments and calls these.
 
 Errors are :class:`~highway_lc.experiments.evaluation.EvaluationError` (a ``ValueError``) naming the
 entry or file at fault.
@@ -127,14 +126,3 @@ def table_two(results: dict, out_dir: Path, episodes: int, seed: int, backend: s
         out_dir / "table2.csv": table_csv(results),
     }
     return markdown, files
-
-
-def sweep_table(sweep: dict) -> str:
-    """A threshold sweep (:func:`~highway_lc.experiments.evaluation.sweep_baseline`) as Markdown and its choice."""
-    unit = "m" if sweep["policy"] == "gap" else "s"
-    lines = [f"| {sweep['policy']} threshold ({unit}) | success rate (%) | collision rate (%) | average return |", "|---:|---:|---:|---:|"]
-    for threshold, m in sweep["thresholds"].items():
-        best = " (best)" if threshold == sweep["best_threshold"] else ""
-        lines.append(f"| {threshold:g}{best} | {100 * m['success_rate']:.1f} | {100 * m['collision_rate']:.1f} | {m['average_return']:.2f} |")
-    lines.append(f"best threshold: {sweep['best_threshold']:g} {unit} ({sweep['rule']})")
-    return "\n".join(lines)

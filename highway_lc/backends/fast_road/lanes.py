@@ -10,11 +10,7 @@ from highway_env.road.lane import AbstractLane, CircularLane, SineLane, Straight
 
 
 _PI = np.pi
-
-
 _TWO_PI = 2 * np.pi
-
-
 _NAN = float("nan")
 
 

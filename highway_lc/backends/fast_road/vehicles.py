@@ -205,8 +205,6 @@ _REPLACEMENTS: list[tuple[str, Callable, Callable]] = [
 
 
 _FAST_CLASSES: dict[type, type] = {}
-
-
 #: Step functions that may defer their lane localisation to :meth:`FastRoad.localise`.
 _DEFERRING_STEPS = (_FastVehicleMixin._fast_vehicle_step, _FastVehicleMixin._fast_idm_step)
 

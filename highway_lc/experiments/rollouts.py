@@ -1,0 +1,250 @@
+"""Seeded rollouts of a policy: one episode, a list of episodes in this process or in a pool of worker
+processes (every episode reset with its own seed, so the results do not depend on the pool), and
+:func:`evaluate_policy`, which runs them and summarises. Models act deterministically.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from highway_lc.experiments.env_factory import make_env
+from highway_lc.experiments.statistics import REWARD_COMPONENTS, EpisodeResult, summarize
+from highway_lc.policies.loading import _is_sb3_model, load_model, resolve_policy
+
+
+#: Most episodes of one evaluation (their per-episode results are kept in memory and in the JSON).
+MAX_EPISODES = 1_000_000
+#: Most worker processes of one evaluation.
+MAX_JOBS = 256
+#: Seeds must be below this (gymnasium and numpy seed with a 64-bit value).
+SEED_LIMIT = 2**63
+
+
+class EvaluationInterrupted(KeyboardInterrupt):
+    """Ctrl-C during an evaluation; carries the episodes that finished.
+
+    :param results: the finished episodes, by seed
+    """
+
+    def __init__(self, results: list["EpisodeResult"]):
+        super().__init__()
+        self.results = results
+        self.metrics: dict | None = None  # set by evaluate_policy: the summary of ``results``
+
+
+def act(policy: Any, obs: np.ndarray, env) -> int:
+    """The policy's deterministic action; a maskable model behind a shield gets the shield's mask."""
+    kwargs = {}
+    masks = getattr(env, "action_masks", None)
+    if masks is not None and type(policy).__name__ == "MaskablePPO":
+        kwargs["action_masks"] = masks()
+    action, _ = policy.predict(obs, deterministic=True, **kwargs)
+    return int(np.asarray(action).reshape(-1)[0])
+
+
+def run_episode(env, policy: Any, seed: int) -> EpisodeResult:
+    """Run one episode of ``policy`` in ``env`` (reset with ``seed``)."""
+    obs, info = env.reset(seed=seed)
+    total, decisions, interventions = 0.0, 0, 0
+    sums = dict.fromkeys(REWARD_COMPONENTS, 0.0)
+    done = False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(act(policy, obs, env))
+        done = terminated or truncated
+        total += float(reward)
+        decisions += 1
+        interventions += int(bool(info.get("shield", {}).get("intervened", False)))
+        for key in REWARD_COMPONENTS:
+            sums[key] += float(info["rewards"][key])
+    return EpisodeResult(
+        seed=int(seed),
+        episode_return=total,
+        success=bool(info["is_success"]),
+        collision=bool(info["crashed"]),
+        episode_time=float(env.unwrapped.time),
+        decisions=decisions,
+        interventions=interventions,
+        rewards=sums,
+        aborts=int(info.get("completed_aborts", 0)),
+    )
+
+
+def run_constant_action(env, action: int, seed: int) -> dict:
+    """One episode of ``env`` (reset with ``seed``) taking ``action`` at every decision (``highway-lc run``).
+
+    :return: ``seed``, ``action``, ``steps``, ``return``, ``is_success``, ``crashed``, ``distance_to_exit``, ``episode_time``
+    """
+    obs, info = env.reset(seed=seed)
+    total, steps = 0.0, 0
+    terminated = truncated = False
+    while not (terminated or truncated):
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += reward
+        steps += 1
+    return {
+        "seed": seed,
+        "action": action,
+        "steps": steps,
+        "return": round(total, 3),
+        "is_success": info["is_success"],
+        "crashed": info["crashed"],
+        "distance_to_exit": round(info["distance_to_exit"], 2),
+        "episode_time": round(env.unwrapped.time, 2),
+    }
+
+
+def _run_episodes(policy: Any, env_config: dict | None, seeds: list[int], shield: bool, shield_penalty: float, on_episode=None, backend: str = "highway-env") -> list[EpisodeResult]:
+    """The episodes of ``seeds`` in this process.
+
+    :raises EvaluationInterrupted: on Ctrl-C, with the episodes that finished
+    """
+    env = make_env(backend, env_config, shield, shield_penalty)
+    results = []
+    try:
+        for seed in seeds:
+            results.append(run_episode(env, policy, seed))
+            if on_episode is not None:
+                on_episode()
+    except KeyboardInterrupt:
+        raise EvaluationInterrupted(results) from None
+    finally:
+        env.close()
+    return results
+
+
+def _worker_init() -> None:
+    import signal
+
+    # Ctrl-C reaches the whole process group: only the parent handles it (and terminates the workers), so
+    # that a worker does not turn it into a failed episode and carry on with the next one.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        import torch
+
+        torch.set_num_threads(1)  # one core per worker: the workers are the parallelism
+    except ImportError:  # rule-based policies do not need torch
+        pass
+
+
+#: A worker's env and model, kept across its episodes: ``(key, env, model path, model)``.
+_worker_state: dict = {}
+
+
+def _worker_episode(policy: Any, env_config: dict | None, shield: bool, shield_penalty: float, backend: str, seed: int) -> EpisodeResult:
+    """One episode in a worker process, in the env (and with the model) of the worker's previous one."""
+    import json
+    import multiprocessing.util
+
+    state = _worker_state
+    key = (json.dumps(env_config, sort_keys=True, default=str), shield, shield_penalty, backend)
+    if state.get("key") != key:
+        if state.get("env") is not None:
+            state["env"].close()
+        state.update(key=key, env=make_env(backend, env_config, shield, shield_penalty))
+        multiprocessing.util.Finalize(None, state["env"].close, exitpriority=10)  # closed at the worker's exit (SUMO's logs)
+    if isinstance(policy, Path):
+        if state.get("model_path") != policy:
+            state.update(model_path=policy, model=load_model(policy))
+        policy = state["model"]
+    return run_episode(state["env"], policy, seed)
+
+
+def _run_parallel(policy: Any, env_config, seeds: list[int], shield: bool, shield_penalty: float, jobs: int, progress, backend: str = "highway-env") -> list[EpisodeResult]:
+    """Episodes in ``jobs`` worker processes, one task per episode; each episode's result does not depend on its worker.
+
+    :raises EvaluationInterrupted: on Ctrl-C (the workers are terminated at once), with the episodes that finished
+    """
+    import multiprocessing
+    import tempfile
+    from functools import partial
+
+    results: list[EpisodeResult] = []
+    with tempfile.TemporaryDirectory(prefix="highway_lc_eval_") as tmp:
+        if _is_sb3_model(policy):
+            # SB3 models travel as their own save file (a model object does not pickle reliably).
+            file = Path(tmp) / "policy.zip"
+            policy.save(file)
+            policy = file
+        pool = multiprocessing.get_context("spawn").Pool(jobs, initializer=_worker_init)
+        try:
+            for result in pool.imap_unordered(partial(_worker_episode, policy, env_config, shield, shield_penalty, backend), seeds):
+                results.append(result)
+                progress.update(1)
+        except KeyboardInterrupt:
+            pool.terminate()
+            pool.join()
+            raise EvaluationInterrupted(sorted(results, key=lambda r: r.seed)) from None
+        except BaseException:
+            pool.terminate()
+            pool.join()
+            raise
+        pool.close()
+        pool.join()
+    return sorted(results, key=lambda r: r.seed)
+
+
+def evaluate_policy(
+    policy: Any,
+    env_config: dict | None = None,
+    episodes: int = 50,
+    seed: int = 0,
+    shield: bool = False,
+    shield_penalty: float = -1.0,
+    progress: bool = False,
+    description: str = "evaluate",
+    jobs: int = 1,
+    backend: str = "highway-env",
+) -> dict:
+    """Evaluate ``policy`` on ``episodes`` episodes seeded ``seed``, ``seed + 1``, ...
+
+    :param policy: anything with SB3's ``predict``; or a name / model path for :func:`resolve_policy`
+    :param env_config: config overrides of the scenario
+    :param episodes: number of episodes (>= 1)
+    :param seed: seed of the first episode
+    :param shield: wrap the env in :class:`highway_lc.SafetyShield`
+    :param shield_penalty: the shield's penalty R_p
+    :param progress: show a progress bar on stderr
+    :param description: progress bar label
+    :param jobs: worker processes (1: in this process; 0: one per core). The results are the same for
+        any number of jobs: every episode is reset with its own seed.
+    :param backend: simulation backend, ``highway-env`` or ``sumo`` (libsumo: one simulation per worker process)
+    :return: :func:`summarize`'s metrics, plus ``seed`` and ``shield``
+    :raises ValueError: ``episodes`` not in [1, MAX_EPISODES], ``jobs`` not in [0, MAX_JOBS], a seed < 0, an
+        invalid config; :class:`EvaluationError` for a bad policy
+    :raises EvaluationInterrupted: on Ctrl-C, with the finished episodes and their summary (``metrics``)
+    """
+    check_evaluation_size(episodes, seed, jobs)
+    if isinstance(policy, (str, Path)):
+        policy = resolve_policy(str(policy), env_config=env_config)
+    from tqdm import tqdm
+
+    seeds = [int(seed) + i for i in range(int(episodes))]
+    jobs = min(int(jobs) or (os.cpu_count() or 1), len(seeds))
+    head = {"seed": int(seed), "shield": bool(shield), "backend": backend}
+    with tqdm(total=len(seeds), desc=description, unit="ep", disable=not progress, leave=False) as bar:
+        try:
+            if jobs <= 1:
+                results = _run_episodes(policy, env_config, seeds, shield, shield_penalty, on_episode=lambda: bar.update(1), backend=backend)
+            else:
+                results = _run_parallel(policy, env_config, seeds, shield, shield_penalty, jobs, bar, backend=backend)
+        except EvaluationInterrupted as stop:
+            stop.metrics = {**head, "interrupted": True, "episodes_planned": len(seeds), **summarize(stop.results)}
+            raise
+    return {**head, **summarize(results)}
+
+
+def check_evaluation_size(episodes: int, seed: int, jobs: int = 1) -> None:
+    """Check an evaluation's episodes, first seed and jobs before anything runs.
+
+    :raises ValueError: naming the bad value and its allowed range
+    """
+    if not 1 <= int(episodes) <= MAX_EPISODES:
+        raise ValueError(f"episodes must be in [1, {MAX_EPISODES:,}], got {episodes}")
+    if not 0 <= int(seed) <= SEED_LIMIT - int(episodes):
+        raise ValueError(f"seed must be in [0, 2**63 - episodes], got {seed}")
+    if not 0 <= int(jobs) <= MAX_JOBS:
+        raise ValueError(f"jobs must be in [0, {MAX_JOBS}] (0: one per core), got {jobs}")
