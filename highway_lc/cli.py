@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 from highway_lc.experiments.training import FINAL_EVAL_SEED
+from highway_lc.outputs import OutputError, check_output_dir, check_output_file, json_text, write_outputs
 
 logger = logging.getLogger(__name__)
 
@@ -66,25 +67,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-# --- evaluation, comparison, sweeps and rendering (highway_lc.experiments.evaluation, highway_lc.experiments.rendering)
-def _same_file(a: Path, b: Path) -> bool:
-    try:
-        return a.resolve() == b.resolve() or (a.exists() and b.exists() and a.samefile(b))
-    except OSError:
-        return False
-
-
-def check_not_input(file: Path, inputs: dict[str, str | None], what: str = "output file") -> None:
-    """Refuse to write ``file`` over one of the command's inputs (a model, a config, a saved evaluation).
-
-    :param inputs: ``{description: path}`` of the inputs (``None``: not given)
-    :raises CliError: naming the output and the input
-    """
-    for description, path in inputs.items():
-        if path is not None and _same_file(file, Path(path)):
-            raise CliError(f"{what} {file} is the {description}: it would be overwritten; choose another file")
-
-
+# --- evaluation, comparison, sweeps and rendering (highway_lc.experiments; output files: highway_lc.outputs)
 def command_inputs(args: argparse.Namespace) -> dict[str, str]:
     """The files a command reads (``--config``, model files, saved evaluations), ``{description: path}``."""
     inputs = {}
@@ -103,51 +86,6 @@ def command_inputs(args: argparse.Namespace) -> dict[str, str]:
         for name in getattr(args, option, None) or []:
             inputs[f"input file {name}"] = name
     return inputs
-
-
-def check_output_file(path: str, what: str = "output file", inputs: dict[str, str] | None = None) -> Path:
-    """Make sure ``path`` can be written, before any long run: creates missing parent directories.
-
-    :param inputs: the command's input files, which it must not overwrite (see :func:`command_inputs`)
-    :raises CliError: when it cannot be written, or is an input
-    """
-    file = Path(path)
-    check_not_input(file, inputs or {}, what)
-    if file.is_dir():
-        raise CliError(f"{what} {path} is a directory")
-    existed = file.exists()
-    ancestor = file.parent
-    while not ancestor.exists() and ancestor != ancestor.parent:
-        ancestor = ancestor.parent
-    if not ancestor.is_dir():
-        raise CliError(f"cannot write {what} {path}: {ancestor} is not a directory")
-    try:
-        file.parent.mkdir(parents=True, exist_ok=True)
-        with open(file, "a"):
-            pass
-    except OSError as error:
-        raise CliError(f"cannot write {what} {path}: {error.strerror or error}") from None
-    if not existed:
-        file.unlink()  # only a probe: the real content is written at the end
-    return file
-
-
-def check_output_dir(path: str, files: tuple[str, ...] = (), inputs: dict[str, str] | None = None) -> Path:
-    """Create ``path`` if needed and make sure files can be written in it.
-
-    :param files: the names the command writes in it, which must not be among its ``inputs``
-    """
-    directory = Path(path)
-    for name in files:
-        check_not_input(directory / name, inputs or {}, "output file")
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-        probe = directory / ".highway-lc-write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as error:
-        raise CliError(f"cannot write to output directory {path}: {error.strerror or error}") from None
-    return directory
 
 
 def _episodes(args: argparse.Namespace) -> int:
@@ -176,47 +114,6 @@ def _validated_config(path: str | None, backend: str = "highway-env") -> dict:
     config = load_env_config(path)
     make_env(config, backend=backend).close()
     return config
-
-
-def _finite(value):
-    """``value`` with non-finite floats as ``None``: JSON has no NaN or Infinity."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
-
-
-def json_text(data: dict) -> str:
-    """Strict JSON (no NaN/Infinity: they become null) of ``data``, numpy numbers included."""
-    def plain(value):
-        return value.item() if hasattr(value, "item") else float(value)
-
-    return json.dumps(_finite(json.loads(json.dumps(data, default=plain))), indent=2, allow_nan=False) + "\n"
-
-
-def write_outputs(files: dict[Path, str], results: dict) -> None:
-    """Write each file's text; if one cannot be written, save ``results`` as JSON in a fallback file and say where.
-
-    :raises CliError: naming the file that failed and the fallback (the work is never lost silently)
-    """
-    import tempfile
-
-    for file, text in files.items():
-        try:
-            file.write_text(text)
-        except OSError as error:
-            reason = error.strerror or str(error)
-            try:
-                handle, fallback = tempfile.mkstemp(prefix="highway-lc-results-", suffix=".json")
-                with open(handle, "w") as out:
-                    out.write(json_text(results))
-            except OSError as second:
-                raise CliError(f"cannot write {file} ({reason}), nor a fallback file ({second.strerror or second}): the results are lost") from None
-            raise CliError(f"cannot write {file} ({reason}); the results are saved in {fallback}") from None
-        logger.info(f"wrote {file}")
 
 
 def _write_json(file: Path | None, data: dict) -> None:
@@ -495,7 +392,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         return int(args.func(args) or 0)
-    except CliError as error:
+    except (CliError, OutputError) as error:
         print(f"highway-lc: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as interrupt:
