@@ -54,6 +54,6 @@ from __future__ import annotations
 from highway_lc.backends.fast_road.road import FastRoad
 from highway_lc.backends.fast_road.acceleration import accelerate
 from highway_lc.backends.fast_road.lanes import _power  # noqa: F401  (its identities are tested from here)
-from highway_lc.backends.fast_road.vehicles import fast_vehicle_class
+from highway_lc.backends.fast_road.vehicles import fast_vehicle_class, steering_angle
 
-__all__ = ["FastRoad", "accelerate", "fast_vehicle_class"]
+__all__ = ["FastRoad", "accelerate", "fast_vehicle_class", "steering_angle"]
