@@ -1,18 +1,24 @@
 """The ``highway-lc`` command line.
 
 Each subcommand is a function ``cmd_<name>(args) -> int``; bad input raises :class:`CliError`, which
-``main`` prints as one line and turns into exit code 2 (never a traceback from deep inside).
+``main`` prints as one line and turns into exit code 2 (never a traceback from deep inside). Results
+(tables, JSON) go to stdout; the library's log messages (``logging``, logger ``highway_lc``) go to
+stderr as ``highway-lc: message``, from INFO up.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import sys
 from pathlib import Path
 
 from highway_lc.experiments.seeds import FINAL_EVAL_SEED
+from highway_lc.outputs import OutputError, check_output_dir, check_output_file, json_text, write_outputs
+
+logger = logging.getLogger(__name__)
 
 
 class CliError(Exception):
@@ -40,13 +46,10 @@ def load_env_config(path: str | None) -> dict:
 
 def make_env(config: dict, render_mode: str | None = None, backend: str = "highway-env"):
     """The scenario with ``config`` overrides on a backend; config errors and a missing SUMO become :class:`CliError`."""
-    import gymnasium as gym
-
-    import highway_lc  # noqa: F401  (registers the ids)
-    from highway_lc.envs.registration import env_id_for
+    from highway_lc.experiments.env_factory import make_env as make_scenario
 
     try:
-        return gym.make(env_id_for(backend), config=config, render_mode=render_mode)
+        return make_scenario(backend, config, render_mode=render_mode)
     except (ValueError, ImportError) as error:
         raise CliError(str(error)) from None
 
@@ -54,54 +57,28 @@ def make_env(config: dict, render_mode: str | None = None, backend: str = "highw
 def cmd_run(args: argparse.Namespace) -> int:
     """Run one episode of a constant action and print its metrics as JSON."""
     _episodes(args)  # the seed
+    from highway_lc.experiments.rollouts import run_constant_action
+
     env = make_env(load_env_config(args.config))
-    obs, info = env.reset(seed=args.seed)
-    total, steps = 0.0, 0
-    terminated = truncated = False
-    while not (terminated or truncated):
-        obs, reward, terminated, truncated, info = env.step(args.action)
-        total += reward
-        steps += 1
-    metrics = {
-        "seed": args.seed,
-        "action": args.action,
-        "steps": steps,
-        "return": round(total, 3),
-        "is_success": info["is_success"],
-        "crashed": info["crashed"],
-        "distance_to_exit": round(info["distance_to_exit"], 2),
-        "episode_time": round(env.unwrapped.time, 2),
-    }
-    print(json.dumps(metrics))
-    env.close()
+    try:
+        print(json.dumps(run_constant_action(env, args.action, args.seed)))
+    finally:
+        env.close()
     return 0
 
 
-# --- evaluation, comparison, sweeps and rendering (highway_lc.experiments.evaluation, highway_lc.experiments.rendering)
-def _same_file(a: Path, b: Path) -> bool:
-    try:
-        return a.resolve() == b.resolve() or (a.exists() and b.exists() and a.samefile(b))
-    except OSError:
-        return False
-
-
-def check_not_input(file: Path, inputs: dict[str, str | None], what: str = "output file") -> None:
-    """Refuse to write ``file`` over one of the command's inputs (a model, a config, a saved evaluation).
-
-    :param inputs: ``{description: path}`` of the inputs (``None``: not given)
-    :raises CliError: naming the output and the input
-    """
-    for description, path in inputs.items():
-        if path is not None and _same_file(file, Path(path)):
-            raise CliError(f"{what} {file} is the {description}: it would be overwritten; choose another file")
-
-
+# --- evaluation, comparison, sweeps and rendering (highway_lc.experiments; output files: highway_lc.outputs)
 def command_inputs(args: argparse.Namespace) -> dict[str, str]:
     """The files a command reads (``--config``, model files, saved evaluations), ``{description: path}``."""
     inputs = {}
     if getattr(args, "config", None):
         inputs["--config file"] = args.config
-    candidates = [getattr(args, "policy", None)] + [parse_policy_entry(e)[0] for e in getattr(args, "policies", None) or []]
+    from highway_lc.experiments.comparison import parse_policy_entry
+
+    try:
+        candidates = [getattr(args, "policy", None)] + [parse_policy_entry(e)[0] for e in getattr(args, "policies", None) or []]
+    except ValueError as error:  # a bad entry: the same one-line error as when the comparison plans it
+        raise CliError(str(error)) from None
     for name in candidates:
         if name is not None and Path(name).is_file():
             inputs[f"model {name}"] = name
@@ -109,51 +86,6 @@ def command_inputs(args: argparse.Namespace) -> dict[str, str]:
         for name in getattr(args, option, None) or []:
             inputs[f"input file {name}"] = name
     return inputs
-
-
-def check_output_file(path: str, what: str = "output file", inputs: dict[str, str] | None = None) -> Path:
-    """Make sure ``path`` can be written, before any long run: creates missing parent directories.
-
-    :param inputs: the command's input files, which it must not overwrite (see :func:`command_inputs`)
-    :raises CliError: when it cannot be written, or is an input
-    """
-    file = Path(path)
-    check_not_input(file, inputs or {}, what)
-    if file.is_dir():
-        raise CliError(f"{what} {path} is a directory")
-    existed = file.exists()
-    ancestor = file.parent
-    while not ancestor.exists() and ancestor != ancestor.parent:
-        ancestor = ancestor.parent
-    if not ancestor.is_dir():
-        raise CliError(f"cannot write {what} {path}: {ancestor} is not a directory")
-    try:
-        file.parent.mkdir(parents=True, exist_ok=True)
-        with open(file, "a"):
-            pass
-    except OSError as error:
-        raise CliError(f"cannot write {what} {path}: {error.strerror or error}") from None
-    if not existed:
-        file.unlink()  # only a probe: the real content is written at the end
-    return file
-
-
-def check_output_dir(path: str, files: tuple[str, ...] = (), inputs: dict[str, str] | None = None) -> Path:
-    """Create ``path`` if needed and make sure files can be written in it.
-
-    :param files: the names the command writes in it, which must not be among its ``inputs``
-    """
-    directory = Path(path)
-    for name in files:
-        check_not_input(directory / name, inputs or {}, "output file")
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-        probe = directory / ".highway-lc-write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as error:
-        raise CliError(f"cannot write to output directory {path}: {error.strerror or error}") from None
-    return directory
 
 
 def _episodes(args: argparse.Namespace) -> int:
@@ -190,47 +122,6 @@ def _validated_config(path: str | None, backend: str = "highway-env") -> dict:
         raise CliError(str(error)) from None
 
 
-def _finite(value):
-    """``value`` with non-finite floats as ``None``: JSON has no NaN or Infinity."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
-
-
-def json_text(data: dict) -> str:
-    """Strict JSON (no NaN/Infinity: they become null) of ``data``, numpy numbers included."""
-    def plain(value):
-        return value.item() if hasattr(value, "item") else float(value)
-
-    return json.dumps(_finite(json.loads(json.dumps(data, default=plain))), indent=2, allow_nan=False) + "\n"
-
-
-def write_outputs(files: dict[Path, str], results: dict) -> None:
-    """Write each file's text; if one cannot be written, save ``results`` as JSON in a fallback file and say where.
-
-    :raises CliError: naming the file that failed and the fallback (the work is never lost silently)
-    """
-    import tempfile
-
-    for file, text in files.items():
-        try:
-            file.write_text(text)
-        except OSError as error:
-            reason = error.strerror or str(error)
-            try:
-                handle, fallback = tempfile.mkstemp(prefix="highway-lc-results-", suffix=".json")
-                with open(handle, "w") as out:
-                    out.write(json_text(results))
-            except OSError as second:
-                raise CliError(f"cannot write {file} ({reason}), nor a fallback file ({second.strerror or second}): the results are lost") from None
-            raise CliError(f"cannot write {file} ({reason}); the results are saved in {fallback}") from None
-        print(f"wrote {file}", file=sys.stderr)
-
-
 def _write_json(file: Path | None, data: dict) -> None:
     if file is not None:
         write_outputs({file: json_text(data)}, data)
@@ -250,114 +141,37 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         metrics = evaluate_policy(policy, config, episodes, args.seed, args.shield, progress=not args.no_progress, description=label, jobs=args.jobs, backend=args.backend)
     except EvaluationInterrupted as stop:
         metrics, code = stop.metrics, 130
-        print(f"highway-lc: interrupted after {metrics['episodes']} of {episodes} episodes" + (": writing those" if json_file else ""), file=sys.stderr)
+        logger.warning(f"interrupted after {metrics['episodes']} of {episodes} episodes" + (": writing those" if json_file else ""))
     print(format_summary(label, metrics))
     _write_json(json_file, {"policy": label, "config": config, **metrics})
     return code
 
 
-def parse_policy_entry(entry: str) -> tuple[str, float | None, bool]:
-    """``NAME[:THRESHOLD][+shield]`` -> (name, threshold, shield); e.g. ``gap:15``, ``pretrained+shield``."""
-    shield = entry.endswith("+shield")
-    name = entry[: -len("+shield")] if shield else entry
-    threshold = None
-    head, sep, tail = name.rpartition(":")
-    if sep and head in ("gap", "ttc"):
-        try:
-            threshold = float(tail)
-        except ValueError:
-            raise CliError(f"bad threshold in policy entry {entry!r}: {tail!r} is not a number") from None
-        name = head
-    if not name:
-        raise CliError(f"empty policy entry {entry!r}")
-    return name, threshold, shield
-
-
 def cmd_compare(args: argparse.Namespace) -> int:
     """Evaluate several policies on the same seeds (or read saved evaluations); write Table II as Markdown and CSV."""
-    out = check_output_dir(args.out, COMPARE_FILES, command_inputs(args))
-    code = 0
-    if args.from_json:
-        results, config, episodes, seed, backend = _saved_evaluations(args.from_json)
-    else:
-        results, config, episodes, seed, backend, code = _run_comparison(args)
-    from highway_lc.experiments.evaluation import table_csv, table_markdown
+    from highway_lc.experiments import comparison
 
-    markdown = table_markdown(results)
-    interrupted = " (interrupted: the last policy has fewer episodes)" if code else ""
+    out = check_output_dir(args.out, comparison.COMPARE_FILES, command_inputs(args))
+    interrupted = False
+    try:
+        if args.from_json:
+            results, config, episodes, seed, backend = comparison.saved_evaluations(args.from_json)
+        else:
+            if not args.policies:
+                raise CliError("give --policies ENTRY ... (or --from-json FILE ...)")
+            episodes, seed, backend = _episodes(args), args.seed, args.backend
+            config = _validated_config(args.config, backend)
+            shield_for = {name for item in (args.shield_for or []) for name in item.split(",") if name}
+            planned = comparison.plan_comparison(args.policies, config, shield_for)
+            results, interrupted = comparison.run_comparison(planned, config, episodes, seed, args.jobs, backend, progress=not args.no_progress)
+    except ValueError as error:  # EvaluationError: a bad entry, policy or saved file
+        raise CliError(str(error)) from None
     data = {"config": config, "backend": backend, "results": results}
-    files = {
-        out / "table2.md": f"Evaluation on {episodes} episodes, seeds {seed}..{seed + episodes - 1}, backend {backend}; "
-        f"95% Wilson confidence intervals{interrupted}.\n\n" + markdown + "\n",
-        out / "table2.csv": table_csv(results),
-        out / "results.json": json_text(data),
-    }
+    markdown, files = comparison.table_two(results, out, episodes, seed, backend, interrupted)
+    files[out / "results.json"] = json_text(data)
     write_outputs(files, data)
     print(markdown)
-    return code
-
-
-#: The files ``compare`` writes in ``--out``.
-COMPARE_FILES = ("table2.md", "table2.csv", "results.json")
-
-
-def _run_comparison(args: argparse.Namespace) -> tuple[dict, dict, int, int, str, int]:
-    """Evaluate ``--policies``; on Ctrl-C, those finished (the last one partially) and exit code 130."""
-    from highway_lc.experiments.evaluation import EvaluationInterrupted, evaluate_policy, policy_label
-
-    if not args.policies:
-        raise CliError("give --policies ENTRY ... (or --from-json FILE ...)")
-    episodes = _episodes(args)
-    config = _validated_config(args.config, args.backend)
-    shield_for = {name for item in (args.shield_for or []) for name in item.split(",") if name}
-    planned = {}  # everything is resolved (models loaded) before the first episode runs
-    for entry in args.policies:
-        name, threshold, shield = parse_policy_entry(entry)
-        shield = shield or name in shield_for
-        policy = _resolve(name, threshold, config)
-        label = policy_label(name, getattr(policy, "threshold", None), shield)
-        if label in planned:
-            raise CliError(f"policy {label} is listed twice")
-        planned[label] = (policy, shield)
-    results = {}
-    for label, (policy, shield) in planned.items():
-        try:
-            results[label] = evaluate_policy(policy, config, episodes, args.seed, shield, progress=not args.no_progress, description=label, jobs=args.jobs, backend=args.backend)
-        except EvaluationInterrupted as stop:
-            results[label] = stop.metrics
-            print(f"highway-lc: interrupted in {label} after {stop.metrics['episodes']} of {episodes} episodes: writing the finished ones", file=sys.stderr)
-            return results, config, episodes, args.seed, args.backend, 130
-    return results, config, episodes, args.seed, args.backend, 0
-
-
-#: What saved evaluations must share to sit in one table: the same episodes of the same scenario.
-_SAME_EPISODES = ("config", "seed", "episodes", "backend")
-
-
-def _saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int, str]:
-    """``{label: metrics}`` from ``evaluate --json`` files, which must cover the same episodes."""
-    from highway_lc.experiments.evaluation import EvaluationError, read_evaluation_json
-
-    results, first = {}, None
-    for name in files:
-        try:
-            data = read_evaluation_json(name)
-        except EvaluationError as error:
-            raise CliError(str(error)) from None
-        missing = [k for k in ("policy", *_SAME_EPISODES[:3], "success_rate", "collision_rate") if not isinstance(data, dict) or k not in data]
-        if missing:
-            raise CliError(f"{name} is not an evaluate --json file (missing {', '.join(missing)})")
-        data.setdefault("backend", "highway-env")  # files written before there was a SUMO backend
-        if first is None:
-            first = (name, data)
-        for key in _SAME_EPISODES:
-            if data[key] != first[1][key]:
-                raise CliError(f"{name} and {first[0]} cover different episodes: {key} {data[key]!r} != {first[1][key]!r}")
-        if data["policy"] in results:
-            raise CliError(f"policy {data['policy']} is in two files")
-        results[data["policy"]] = {k: v for k, v in data.items() if k not in ("policy", "config")}
-    _, data = first
-    return results, data["config"], int(data["episodes"]), int(data["seed"]), data["backend"]
+    return 130 if interrupted else 0  # the shell's code for Ctrl-C: the table holds the finished episodes
 
 
 def cmd_sim_to_sim(args: argparse.Namespace) -> int:
@@ -385,7 +199,7 @@ def cmd_sim_to_sim(args: argparse.Namespace) -> int:
 
 def cmd_sweep_baseline(args: argparse.Namespace) -> int:
     """Evaluate a rule-based baseline at several thresholds and report the best."""
-    from highway_lc.experiments.evaluation import sweep_baseline
+    from highway_lc.experiments.sweeps import sweep_baseline, sweep_table
 
     episodes = _episodes(args)
     json_file = check_output_file(args.json, "--json file", command_inputs(args)) if args.json else None
@@ -393,13 +207,7 @@ def cmd_sweep_baseline(args: argparse.Namespace) -> int:
     for threshold in args.thresholds:
         _resolve(args.baseline, threshold, config)  # a bad threshold fails before any episode
     sweep = sweep_baseline(args.baseline, args.thresholds, config, episodes, args.seed, args.shield, progress=not args.no_progress, jobs=args.jobs)
-    unit = "m" if args.baseline == "gap" else "s"
-    print(f"| {args.baseline} threshold ({unit}) | success rate (%) | collision rate (%) | average return |")
-    print("|---:|---:|---:|---:|")
-    for threshold, m in sweep["thresholds"].items():
-        best = " (best)" if threshold == sweep["best_threshold"] else ""
-        print(f"| {threshold:g}{best} | {100 * m['success_rate']:.1f} | {100 * m['collision_rate']:.1f} | {m['average_return']:.2f} |")
-    print(f"best threshold: {sweep['best_threshold']:g} {unit} ({sweep['rule']})")
+    print(sweep_table(sweep))
     _write_json(json_file, {"config": config, **sweep})
     return 0
 
@@ -447,9 +255,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         overrides = [load_config_file(args.config)] if args.config else []
         overrides += [parse_override(text) for text in args.set or []]
         overrides.append({k: v for k, v in flags.items() if v is not None})  # only what was given (resume keeps the rest)
-        cfg, changed = resolve_run_config(out, args.resume, overrides, args.overwrite, on_message=lambda note: print(f"highway-lc: {note}", file=sys.stderr))
+        cfg, changed = resolve_run_config(out, args.resume, overrides, args.overwrite)
         if changed:
-            print(f"highway-lc: resuming with changed settings: {', '.join(changed)}", file=sys.stderr)
+            logger.info(f"resuming with changed settings: {', '.join(changed)}")
         train(cfg, out, resume=args.resume, overwrite=args.overwrite)
     except TrainConfigError as error:
         raise CliError(str(error)) from None
@@ -557,7 +365,32 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _StderrHandler(logging.StreamHandler):
+    """A handler writing to the *current* ``sys.stderr`` (redirections and pytest's capture replace it)."""
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value) -> None:
+        pass
+
+
+_HANDLER = _StderrHandler()
+_HANDLER.setFormatter(logging.Formatter("highway-lc: %(message)s"))
+
+
+def configure_logging(level: int = logging.INFO) -> None:
+    """What a user of the command sees of the library's logging: ``level`` and up on stderr (idempotent)."""
+    package = logging.getLogger("highway_lc")
+    package.setLevel(level)
+    if _HANDLER not in package.handlers:
+        package.addHandler(_HANDLER)
+
+
 def main(argv: list[str] | None = None) -> int:
+    configure_logging()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
@@ -565,7 +398,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         return int(args.func(args) or 0)
-    except CliError as error:
+    except (CliError, OutputError) as error:
         print(f"highway-lc: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as interrupt:

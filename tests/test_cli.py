@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 import yaml
 
-from highway_lc.cli import main, parse_policy_entry, CliError
+from highway_lc.cli import main
+from highway_lc.experiments.comparison import parse_policy_entry
+from highway_lc.experiments.evaluation import EvaluationError
 
 QUICK = {"traffic_density": 10.0, "onramp_flow": 200.0, "duration": 10.0, "fast_simulation": True}
 
@@ -69,9 +71,9 @@ def test_bad_input_is_one_line(argv, message, tmp_path, monkeypatch, capsys):
 
 
 def test_pretrained_missing(monkeypatch, capsys, tmp_path):
-    import highway_lc.experiments.evaluation as evaluation
+    import highway_lc.policies.loading as loading  # where resolve_policy looks it up
 
-    monkeypatch.setattr(evaluation, "PRETRAINED_MODEL", tmp_path / "safe_ppo.zip")
+    monkeypatch.setattr(loading, "PRETRAINED_MODEL", tmp_path / "safe_ppo.zip")
     assert main(["evaluate", "--policy", "pretrained", "--episodes", "1"]) == 2
     assert "no pretrained model" in error_line(capsys)
 
@@ -89,12 +91,14 @@ def test_incompatible_and_corrupt_models(tmp_path, capsys):
 
 
 def test_unwritable_outputs_fail_before_running(tmp_path, capsys, monkeypatch):
+    import highway_lc.experiments.comparison as comparison
     import highway_lc.experiments.evaluation as evaluation
 
     def must_not_run(*args, **kwargs):
         raise AssertionError("episodes ran before the output path was checked")
 
     monkeypatch.setattr(evaluation, "evaluate_policy", must_not_run)
+    monkeypatch.setattr(comparison, "evaluate_policy", must_not_run)
     a_file = tmp_path / "file.txt"
     a_file.write_text("x")
     assert main(["evaluate", "--policy", "gap", "--json", str(a_file / "out.json")]) == 2
@@ -112,8 +116,10 @@ def test_parse_policy_entry():
     assert parse_policy_entry("ttc:2.5+shield") == ("ttc", 2.5, True)
     assert parse_policy_entry("pretrained+shield") == ("pretrained", None, True)
     assert parse_policy_entry("runs/model.zip") == ("runs/model.zip", None, False)
-    with pytest.raises(CliError):
+    with pytest.raises(EvaluationError, match="empty policy entry"):
         parse_policy_entry("+shield")
+    with pytest.raises(EvaluationError, match="'x' is not a number"):
+        parse_policy_entry("gap:x")
 
 
 def test_compare_writes_table_two(tmp_path, quick_config, capsys):
@@ -170,3 +176,16 @@ def test_render_gif(tmp_path, quick_config, capsys):
     frames = [np.asarray(f)[..., :3] for f in imageio.mimread(out)]
     assert len(frames) >= 10 and all(f.std() > 10 for f in frames)
     assert any(np.any(a != b) for a, b in zip(frames, frames[1:]))
+
+
+def test_cli_logging_shows_info_and_up_on_stderr_once(capsys):
+    import logging
+
+    from highway_lc.cli import configure_logging
+
+    configure_logging()
+    configure_logging()  # idempotent: one handler
+    logging.getLogger("highway_lc.some.module").info("a note")
+    logging.getLogger("highway_lc.some.module").debug("hidden")
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err == "highway-lc: a note\n"
