@@ -11,6 +11,7 @@ seed: 0                     # 0..999; training env seeds: seed*10000 + segment*1
 device: cpu
 torch_threads: 1            # torch threads of the learner (the env workers use the other cores); 0: torch's default
 backend: highway-env        # or sumo (pip install "highway-lc[sumo]"): SUMO's traffic, one SUMO per env worker
+algo: ppo                   # or maskable-ppo (sb3-contrib): the shield's action masks remove catastrophic actions instead of replacing them
 
 # --- policy: MlpPolicy. The paper gives no network; OpenAI Baselines' default MLP (whose PPO argument
 # names the paper's Table I uses): separate policy and value networks, 2 hidden layers of 64, tanh.

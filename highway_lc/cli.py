@@ -332,6 +332,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         "n_envs": args.n_envs,
         "shield": False if args.no_shield else None,
         "backend": args.backend,
+        "algo": args.algo,
         "progress_bar": False if args.no_progress else None,
     }
     try:
@@ -349,6 +350,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from highway_lc.envs.registration import BACKEND_IDS
+    from highway_lc.experiments.algorithms import ALGORITHMS
 
     parser = argparse.ArgumentParser(
         prog="highway-lc",
@@ -440,6 +442,10 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--out", default="runs/safe_ppo", help="run directory (default runs/safe_ppo)")
     train.add_argument("--no-shield", action="store_true", help="train without the safety shield (ablation)")
     train.add_argument("--backend", choices=tuple(BACKEND_IDS), help="simulation backend of training and its evaluations (default highway-env)")
+    train.add_argument(
+        "--algo", choices=tuple(ALGORITHMS),
+        help="ppo (default: the shield replaces catastrophic actions) or maskable-ppo (sb3-contrib: the shield's masks remove them)",
+    )
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
     train.add_argument("--set", action="append", metavar="KEY=VALUE", help="override any config key (YAML value), e.g. n_steps=256 or env.traffic_density=10")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")

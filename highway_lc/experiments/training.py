@@ -50,6 +50,7 @@ import yaml
 
 from highway_lc import config as env_schema
 from highway_lc.envs.registration import BACKEND_IDS
+from highway_lc.experiments.algorithms import ALGORITHMS, MASKING, algorithm_class
 
 #: Training env seeds are below this; periodic evaluation seeds start here.
 EVAL_SEED = 10_000_000
@@ -87,6 +88,7 @@ class TrainConfig:
     device: str = "cpu"
     torch_threads: int = 1  # the workers use the other cores; a 64x64 MLP does not need more
     backend: str = "highway-env"  # or "sumo" (the highway-lc[sumo] extra): where the training and evaluation episodes run
+    algo: str = "ppo"  # or "maskable-ppo": the shield's masks remove catastrophic actions (highway_lc.experiments.algorithms)
     # --- policy (the paper does not give its network: Baselines' default MLP, 2 x 64 tanh, separate pi/vf)
     net_arch: dict = field(default_factory=lambda: {"pi": [64, 64], "vf": [64, 64]})
     activation: str = "tanh"
@@ -130,7 +132,7 @@ class TrainConfig:
 
 _FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
 #: Keys that may not change on ``--resume`` (they define the experiment, not how long or how often).
-RESUME_FIXED = ("seed", "backend", "net_arch", "activation", "shield", "shield_penalty", "env", "eval_seed", "eval_episodes")
+RESUME_FIXED = ("seed", "backend", "algo", "net_arch", "activation", "shield", "shield_penalty", "env", "eval_seed", "eval_episodes")
 
 
 def _type_error(name: str, expected: str, value: Any) -> TrainConfigError:
@@ -204,6 +206,7 @@ def validate_train_config(cfg: TrainConfig) -> TrainConfig:
     _check_choice("device", cfg.device, ("cpu", "cuda", "auto"))
     _check_int("torch_threads", cfg.torch_threads, 0, 256)  # 0: leave torch's default
     _check_choice("backend", cfg.backend, tuple(BACKEND_IDS))
+    _check_choice("algo", cfg.algo, tuple(ALGORITHMS))
     cfg.net_arch = _check_net_arch(cfg.net_arch)
     _check_choice("activation", cfg.activation, ("tanh", "relu"))
     _check_int("n_steps", cfg.n_steps, 2)
@@ -222,6 +225,8 @@ def validate_train_config(cfg: TrainConfig) -> TrainConfig:
     _check_float("max_grad_norm", cfg.max_grad_norm, 0.0)
     _check_bool("normalize_advantage", cfg.normalize_advantage)
     _check_bool("shield", cfg.shield)
+    if cfg.algo in MASKING and not cfg.shield:
+        raise TrainConfigError(f"training config key 'algo' = {cfg.algo!r} takes its action masks from the shield; it cannot run with shield: false")
     _check_float("shield_penalty", cfg.shield_penalty, None, 0.0)
     _check_int("eval_freq", cfg.eval_freq, 0)  # 0: no periodic evaluation
     _check_int("eval_episodes", cfg.eval_episodes, 1, 100_000)
@@ -640,7 +645,6 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_messag
     :raises KeyboardInterrupt: after writing a checkpoint, when interrupted
     """
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.utils import set_random_seed
 
     out = Path(out_dir)
@@ -661,11 +665,16 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_messag
     set_random_seed(training_seed(cfg.seed, state.segment))
     vec_env = make_vec_env(cfg, state.segment)
     kwargs = _ppo_kwargs(cfg, out)
+    try:
+        algorithm = algorithm_class(cfg.algo)
+    except ValueError as error:
+        _close(vec_env)
+        raise TrainConfigError(str(error)) from None
     if resume and state.model:
-        model = PPO.load(out / state.model, env=vec_env, device=cfg.device, **kwargs)
+        model = algorithm.load(out / state.model, env=vec_env, device=cfg.device, **kwargs)
         on_message(f"resuming {out} at {model.num_timesteps} timesteps (segment {state.segment})")
     else:
-        model = PPO("MlpPolicy", vec_env, policy_kwargs=_policy_kwargs(cfg), device=cfg.device, **kwargs)
+        model = algorithm("MlpPolicy", vec_env, policy_kwargs=_policy_kwargs(cfg), device=cfg.device, **kwargs)
     # Episodes finished after the checkpoint (before an interrupt that could not save) are dropped.
     state.episodes = [e for e in state.episodes if e["timesteps"] <= model.num_timesteps]
     state.rollouts = [r for r in state.rollouts if r["timesteps"] <= model.num_timesteps]
@@ -678,7 +687,7 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, on_messag
                 total_timesteps=remaining,
                 callback=callback,
                 reset_num_timesteps=not resume,
-                tb_log_name="PPO",
+                tb_log_name=algorithm.__name__,
                 progress_bar=cfg.progress_bar,
             )
         else:
