@@ -126,6 +126,21 @@ def _jobs(value: int) -> int:
     return value
 
 
+def _executor(args: argparse.Namespace) -> dict:
+    """``executor``/``address`` of ``evaluate_policy``; with Ray, connected now (before any episode)."""
+    if args.executor != "ray":
+        if args.address:
+            raise CliError("--address needs --executor ray")
+        return {}
+    from highway_lc.integrations.ray_executor import connect
+
+    try:
+        connect(args.address)
+    except (ImportError, ConnectionError) as error:
+        raise CliError(str(error)) from None
+    return {"executor": "ray", "address": args.address}
+
+
 def _resolve(spec: str, threshold: float | None, env_config: dict):
     from highway_lc.experiments.evaluation import EvaluationError, resolve_policy
 
@@ -157,7 +172,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     config = _validated_config(args.config, args.backend)
     policy = _resolve(args.policy, args.threshold, config)
     label = policy_label(args.policy, getattr(policy, "threshold", None), args.shield)
-    metrics = evaluate_policy(policy, config, episodes, args.seed, args.shield, progress=not args.no_progress, description=label, jobs=_jobs(args.jobs), backend=args.backend)
+    metrics = evaluate_policy(policy, config, episodes, args.seed, args.shield, progress=not args.no_progress, description=label, jobs=_jobs(args.jobs), backend=args.backend, **_executor(args))
     print(format_summary(label, metrics))
     _write_json(json_file, {"policy": label, "config": config, **metrics})
     return 0
@@ -208,6 +223,7 @@ def _run_comparison(args: argparse.Namespace) -> tuple[dict, dict, int, int, str
     episodes = _episodes(args.episodes)
     jobs = _jobs(args.jobs)
     config = _validated_config(args.config, args.backend)
+    executor = _executor(args)
     shield_for = {name for item in (args.shield_for or []) for name in item.split(",") if name}
     planned = {}  # everything is resolved (models loaded) before the first episode runs
     for entry in args.policies:
@@ -220,7 +236,7 @@ def _run_comparison(args: argparse.Namespace) -> tuple[dict, dict, int, int, str
         planned[label] = (policy, shield)
     results = {}
     for label, (policy, shield) in planned.items():
-        results[label] = evaluate_policy(policy, config, episodes, args.seed, shield, progress=not args.no_progress, description=label, jobs=jobs, backend=args.backend)
+        results[label] = evaluate_policy(policy, config, episodes, args.seed, shield, progress=not args.no_progress, description=label, jobs=jobs, backend=args.backend, **executor)
     return results, config, episodes, args.seed, args.backend
 
 
@@ -351,6 +367,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from highway_lc.envs.registration import BACKEND_IDS
     from highway_lc.experiments.algorithms import ALGORITHMS
+    from highway_lc.integrations.ray_executor import EXECUTORS
 
     parser = argparse.ArgumentParser(
         prog="highway-lc",
@@ -385,6 +402,13 @@ def build_parser() -> argparse.ArgumentParser:
             help='simulation backend (default highway-env; sumo needs: pip install "highway-lc[sumo]")',
         )
 
+    def executor_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument(
+            "--executor", choices=EXECUTORS, default="process",
+            help='process: --jobs worker processes here (default); ray: Ray tasks over the cluster\'s CPUs (pip install "highway-lc[ray]")',
+        )
+        p.add_argument("--address", help="with --executor ray: the Ray cluster (e.g. ray://HEAD:10001, or auto); default: a new local Ray")
+
     evaluate = sub.add_parser("evaluate", help="evaluate a policy: success / collision rates with 95%% CIs")
     evaluate.add_argument("--policy", required=True, help=policy_help)
     evaluate.add_argument("--shield", action="store_true", help="wrap the env in the safety shield")
@@ -392,6 +416,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--json", help="write the metrics (and per-episode results) to this JSON file")
     common(evaluate)
     backend_option(evaluate)
+    executor_options(evaluate)
     evaluate.set_defaults(func=cmd_evaluate)
 
     compare = sub.add_parser("compare", help="evaluate several policies on the same seeds (the paper's Table II)")
@@ -408,6 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--out", required=True, help="directory for table2.md, table2.csv and results.json")
     common(compare)
     backend_option(compare)
+    executor_options(compare)
     compare.set_defaults(func=cmd_compare)
 
     sweep = sub.add_parser("sweep-baseline", help="evaluate gap / ttc at several thresholds and pick the best")

@@ -305,6 +305,8 @@ def evaluate_policy(
     description: str = "evaluate",
     jobs: int = 1,
     backend: str = "highway-env",
+    executor: str = "process",
+    address: str | None = None,
 ) -> dict:
     """Evaluate ``policy`` on ``episodes`` episodes seeded ``seed``, ``seed + 1``, ...
 
@@ -319,6 +321,9 @@ def evaluate_policy(
     :param jobs: worker processes (1: in this process; 0: one per core). The results are the same for
         any number of jobs: every episode is reset with its own seed.
     :param backend: simulation backend, ``highway-env`` or ``sumo`` (libsumo: one simulation per worker process)
+    :param executor: ``process`` (``jobs`` worker processes here) or ``ray`` (Ray tasks over the cluster's
+        CPUs, ``jobs`` unused; :mod:`highway_lc.integrations.ray_executor`): the same per-episode results
+    :param address: the Ray cluster of ``executor="ray"`` (default: the running Ray, else a new local one)
     :return: :func:`summarize`'s metrics, plus ``seed`` and ``shield``
     :raises ValueError: ``episodes < 1``, ``jobs < 0``, an invalid config; :class:`EvaluationError` for a bad policy
     """
@@ -326,6 +331,10 @@ def evaluate_policy(
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     if int(jobs) < 0:
         raise ValueError(f"jobs must be >= 0 (0: one per core), got {jobs}")
+    from highway_lc.integrations.ray_executor import EXECUTORS, run_episodes_ray
+
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
     if isinstance(policy, (str, Path)):
         policy = resolve_policy(str(policy), env_config=env_config)
     from tqdm import tqdm
@@ -333,7 +342,9 @@ def evaluate_policy(
     seeds = [int(seed) + i for i in range(int(episodes))]
     jobs = min(int(jobs) or (os.cpu_count() or 1), len(seeds))
     with tqdm(total=len(seeds), desc=description, unit="ep", disable=not progress, leave=False) as bar:
-        if jobs <= 1:
+        if executor == "ray":
+            results = run_episodes_ray(policy, env_config, seeds, shield, shield_penalty, bar, backend=backend, address=address)
+        elif jobs <= 1:
             results = _run_episodes(policy, env_config, seeds, shield, shield_penalty, on_episode=lambda: bar.update(1), backend=backend)
         else:
             results = _run_parallel(policy, env_config, seeds, shield, shield_penalty, jobs, bar, backend=backend)
