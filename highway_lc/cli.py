@@ -476,6 +476,10 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--set", action="append", metavar="KEY=VALUE", help="override any config key (YAML value), e.g. n_steps=256 or env.traffic_density=10")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.set_defaults(func=cmd_train)
+
+    from highway_lc.integrations.ray_tune import add_tune_command
+
+    add_tune_command(sub)
     return parser
 
 

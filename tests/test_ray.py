@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -47,3 +48,51 @@ def test_cli_evaluate_and_compare_with_the_ray_executor(local_ray, tmp_path, cap
     capsys.readouterr()
     assert main(["evaluate", "--policy", "keep", "--address", "localhost:1", *common]) == 2
     assert "--address needs --executor ray" in capsys.readouterr().err
+
+
+#: Two tiny trials: 64 steps each, one evaluation episode at the end.
+TUNE = {
+    "total_timesteps": 64, "n_steps": 32, "batch_size": 32, "n_epochs": 1, "eval_freq": 64, "eval_at_start": False,
+    "eval_episodes": 1, "checkpoint_freq": 64, "tensorboard": True, "env": TINY_ENV,
+}
+
+
+def test_tune_runs_train_trials_summarises_and_restores(local_ray, tmp_path, capsys):
+    config = tmp_path / "tune.yaml"
+    config.write_text(json.dumps(TUNE))
+    out = tmp_path / "exp"
+    command = ["tune", "--config", str(config), "--seeds", "0", "1", "--grid", "env.traffic_density=5", "--out", str(out)]
+    assert main(command) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert [t["seed"] for t in summary["trials"]] == [0, 1] and all(t["error"] is None for t in summary["trials"])
+    for trial in summary["trials"]:
+        run = Path(trial["run"])
+        metrics = json.loads((run / "metrics.json").read_text())  # a complete train run in the trial's directory
+        assert metrics["timesteps"] == 64 and metrics["config"]["seed"] == trial["seed"] and metrics["config"]["env"]["traffic_density"] == 5
+        assert trial["success_rate"] == metrics["final_evaluation"]["success_rate"]
+        assert (run / "final_model.zip").is_file() and list((run / "tensorboard").iterdir())
+        assert list(run.parent.glob("events.out.tfevents.*"))  # Tune's own TensorBoard log of the trial
+    (entry,) = summary["aggregate"]
+    assert entry["seeds"] == [0, 1] and entry["success_rate_mean"] == sum(t["success_rate"] for t in summary["trials"]) / 2
+    assert "mean +- std" in (out / "summary.md").read_text() and len((out / "summary.csv").read_text().splitlines()) == 3
+    # Restoring a finished experiment runs nothing again and rewrites the same summary.
+    # (Tune syncs the trial directories again, so compare contents, not modification times.)
+    runs = {t["run"]: (Path(t["run"]) / "metrics.json").read_text() for t in summary["trials"]}
+    assert main(["tune", "--resume", "--out", str(out)]) == 0
+    assert json.loads((out / "summary.json").read_text())["trials"] == summary["trials"]
+    assert runs == {run: (Path(run) / "metrics.json").read_text() for run in runs}
+    capsys.readouterr()
+    assert main(command) == 2
+    assert "already holds a tune experiment" in capsys.readouterr().err
+
+
+def test_tune_input_errors_are_one_line_before_ray(tmp_path, capsys):
+    for args, words in [
+        (["--grid", "lerning_rate=1e-4"], "unknown training config key 'lerning_rate'"),
+        (["--grid", "env.traffic_density=5,-1"], "traffic_density"),
+        (["--grid", "n_epochs"], "KEY=V1,V2"),
+        (["--resume"], "nothing to resume"),
+    ]:
+        assert main(["tune", "--out", str(tmp_path / "exp"), *args]) == 2
+        err = capsys.readouterr().err
+        assert words in err and len(err.strip().splitlines()) == 1, err
