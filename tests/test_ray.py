@@ -96,3 +96,31 @@ def test_tune_input_errors_are_one_line_before_ray(tmp_path, capsys):
         assert main(["tune", "--out", str(tmp_path / "exp"), *args]) == 2
         err = capsys.readouterr().err
         assert words in err and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.slow
+def test_tune_resumes_after_an_interrupt(tmp_path):
+    """Ctrl-C during the second of two sequential trials, then --resume: the first trial is kept, the second completes."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    config = tmp_path / "tune.yaml"
+    config.write_text(json.dumps({**TUNE, "total_timesteps": 256, "checkpoint_freq": 32}))
+    out = tmp_path / "exp"
+    command = [sys.executable, "-m", "highway_lc.cli", "tune", "--config", str(config), "--seeds", "0", "1", "--max-concurrent", "1", "--out", str(out)]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 500
+    while time.time() < deadline and not any(p.is_file() for p in out.glob("*seed=1*/run/checkpoint.json")):
+        time.sleep(0.5)
+    process.send_signal(signal.SIGINT)
+    process.wait(timeout=300)
+    first = [p for p in out.glob("*seed=0*/run/metrics.json")]
+    assert len(first) == 1 and json.loads(first[0].read_text())["finished"]
+    kept = first[0].read_text()
+    done = subprocess.run([sys.executable, "-m", "highway_lc.cli", "tune", "--resume", "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert [t["seed"] for t in summary["trials"]] == [0, 1] and all(t["error"] is None and t["timesteps"] == 256 for t in summary["trials"])
+    assert first[0].read_text() == kept  # the finished trial did not run again

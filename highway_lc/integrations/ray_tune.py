@@ -79,8 +79,9 @@ def run_trial(params: dict, overrides: list[dict], grid_keys: list[str]) -> None
     out = Path(tune.get_context().get_trial_dir()) / "run"
     trial = [*overrides, {"seed": params["seed"]}, *(_override(k, params[k]) for k in grid_keys)]
     resume = (out / STATE_FILE).is_file()
-    cfg, _ = resolve_run_config(out, resume, [] if resume else trial)
-    metrics = train(cfg, out, resume=resume)
+    # Without a checkpoint, whatever a restarted trial left there is replaced (Tune reruns it from scratch).
+    cfg, _ = resolve_run_config(out, resume, [] if resume else trial, overwrite=not resume)
+    metrics = train(cfg, out, resume=resume, overwrite=not resume)
     final = metrics.get("final_evaluation") or {}
     tune.report(
         {
