@@ -68,10 +68,11 @@ def run_episodes_ray(policy: Any, env_config: dict | None, seeds: list[int], shi
     :param policy: a policy object (SB3 model or rule-based)
     :param progress: a tqdm bar to advance (optional)
     :param address: the Ray cluster (see :func:`connect`)
+    :raises EvaluationInterrupted: on Ctrl-C, with the finished chunks' episodes (the others are cancelled)
     """
     import io
 
-    from highway_lc.experiments.evaluation import _is_sb3_model
+    from highway_lc.experiments.evaluation import EvaluationInterrupted, _is_sb3_model
 
     ray = connect(address)
     cpus = max(int(ray.cluster_resources().get("CPU", 1)), 1)
@@ -85,9 +86,14 @@ def run_episodes_ray(policy: Any, env_config: dict | None, seeds: list[int], shi
     shared = ray.put(model_bytes)
     pending = [task.remote(policy, shared, env_config, seeds[i : i + chunk], shield, shield_penalty, backend) for i in range(0, len(seeds), chunk)]
     results = []
-    while pending:
-        done, pending = ray.wait(pending, num_returns=1)
-        results.extend(ray.get(done[0]))
-        if progress is not None:
-            progress.update(len(results) - progress.n)
+    try:
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            results.extend(ray.get(done[0]))
+            if progress is not None:
+                progress.update(len(results) - progress.n)
+    except KeyboardInterrupt:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        raise EvaluationInterrupted(sorted(results, key=lambda r: r.seed)) from None
     return sorted(results, key=lambda r: r.seed)
