@@ -6,6 +6,7 @@ Each command runs in a subprocess for a few hundred steps on the tiny scenario o
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -20,13 +21,12 @@ from highway_lc.experiments.training import TrainConfig  # noqa: E402
 from highway_lc.integrations.zoo import HYPERPARAMS_FILE, hyperparams  # noqa: E402
 
 ENV_KWARGS = f"config:{TINY_ENV!r}"
-ZOO = ("--algo", "ppo", "--env", "exit-lane-change-v0", "--gym-packages", "highway_lc")
 
 
-def zoo(tmp_path, module: str, *args: str) -> str:
-    """Run ``python -m rl_zoo3.<module>`` in ``tmp_path``; its output (stdout + stderr)."""
+def zoo(tmp_path, module: str, *args: str, env: str = "exit-lane-change-v0") -> str:
+    """Run ``python -m rl_zoo3.<module>`` on ``env`` in ``tmp_path``; its output (stdout + stderr)."""
     done = subprocess.run(
-        [sys.executable, "-m", f"rl_zoo3.{module}", *ZOO, *args],
+        [sys.executable, "-m", f"rl_zoo3.{module}", "--algo", "ppo", "--env", env, "--gym-packages", "highway_lc", *args],
         cwd=tmp_path, capture_output=True, text=True, timeout=600,
     )
     output = done.stdout + done.stderr
@@ -44,6 +44,8 @@ def test_hyperparams_are_table_one_as_highway_lc_train_uses_it():
     assert f"net_arch=dict(pi={default.net_arch['pi']}, vf={default.net_arch['vf']})" in params["policy_kwargs"]
     assert "nn.Tanh" in params["policy_kwargs"] and default.activation == "tanh"
     assert params["env_wrapper"] == [{"highway_lc.policies.shield.SafetyShield": {"penalty": default.shield_penalty}}]
+    # The batched backend has no shield yet: the same Table I, without the wrapper.
+    assert hyperparams["exit-lane-change-batched-v0"] == {k: v for k, v in params.items() if k != "env_wrapper"}
     # The module's dict is the file's, and `python -m highway_lc.integrations.zoo` prints the file's path.
     assert yaml.safe_load(HYPERPARAMS_FILE.read_text()) == hyperparams
     printed = subprocess.run([sys.executable, "-m", "highway_lc.integrations.zoo"], capture_output=True, text=True, check=True).stdout.strip()
@@ -67,7 +69,7 @@ def test_the_zoo_wraps_each_env_in_the_shield():
 def test_zoo_train_then_enjoy_off_screen(tmp_path):
     output = zoo(tmp_path, "train", "--conf-file", str(HYPERPARAMS_FILE), "-n", "256", "-params", "n_steps:64", "--seed", "1", "--eval-freq", "-1", "-f", "logs", "--env-kwargs", ENV_KWARGS)
     run = tmp_path / "logs" / "ppo" / "exit-lane-change-v0_1"
-    assert "total_timesteps      | 256" in output and (run / "exit-lane-change-v0.zip").is_file()
+    assert re.search(r"total_timesteps\s*\| 256 ", output) and (run / "exit-lane-change-v0.zip").is_file()
     saved = (run / "exit-lane-change-v0" / "config.yml").read_text()
     assert "highway_lc.policies.shield.SafetyShield" in saved  # enjoy rebuilds the shielded env from it
     output = zoo(tmp_path, "enjoy", "-f", "logs", "--exp-id", "1", "--no-render", "-n", "150")
@@ -82,3 +84,14 @@ def test_zoo_optimize_runs_trials(tmp_path):
     )
     assert "Number of finished trials:  2" in output
     assert list((tmp_path / "logs" / "ppo").glob("report_exit-lane-change-v0_2-trials-64-random-none_*.csv"))
+
+
+@pytest.mark.slow
+def test_zoo_trains_on_the_batched_backend(tmp_path):
+    # Slow: the batched kernels compile on their first step in a fresh install (about 2 minutes).
+    output = zoo(
+        tmp_path, "train", "--conf-file", "highway_lc.integrations.zoo", "-n", "128", "-params", "n_steps:64", "--seed", "1", "--eval-freq", "-1", "-f", "logs",
+        env="exit-lane-change-batched-v0",
+    )
+    assert re.search(r"total_timesteps\s*\| 128 ", output)
+    assert (tmp_path / "logs" / "ppo" / "exit-lane-change-batched-v0_1" / "exit-lane-change-batched-v0.zip").is_file()

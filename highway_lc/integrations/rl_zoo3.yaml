@@ -8,23 +8,27 @@
 # are the env's reward without the shield's penalty R_p; the policy learns from the penalised reward).
 # `n_steps` is per env (one update: n_steps * n_envs samples, the paper's N*T with N = 2 actors).
 exit-lane-change-v0: &safe_ppo
-  policy: MlpPolicy
-  n_envs: 2
-  n_timesteps: !!float 5e5
-  n_steps: 512
-  batch_size: 64
-  n_epochs: 10
-  learning_rate: lin_1e-4          # 1e-4 linearly annealed to 0
-  gamma: 0.99
-  gae_lambda: 0.95
-  clip_range: 0.2
-  ent_coef: 0.0
-  vf_coef: 0.5
-  max_grad_norm: 0.5
-  normalize_advantage: true
-  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh)"
+  <<: &table_one
+    policy: MlpPolicy
+    n_envs: 2
+    n_timesteps: !!float 5e5
+    n_steps: 512
+    batch_size: 64
+    n_epochs: 10
+    learning_rate: lin_1e-4        # 1e-4 linearly annealed to 0
+    gamma: 0.99
+    gae_lambda: 0.95
+    clip_range: 0.2
+    ent_coef: 0.0
+    vf_coef: 0.5
+    max_grad_norm: 0.5
+    normalize_advantage: true
+    policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh)"
   env_wrapper:
     - highway_lc.policies.shield.SafetyShield:
         penalty: -1.0
 # The same for the light-traffic variant.
 exit-lane-change-light-v0: *safe_ppo
+# The batched backend (Numba kernels, one env per zoo env here): Table I without the shield, which that
+# backend does not have yet (it refuses one). The first step in a fresh install compiles (about 2 min).
+exit-lane-change-batched-v0: *table_one
