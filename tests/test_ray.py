@@ -92,6 +92,8 @@ def test_tune_input_errors_are_one_line_before_ray(tmp_path, capsys):
         (["--grid", "env.traffic_density=5,-1"], "traffic_density"),
         (["--grid", "n_epochs"], "KEY=V1,V2"),
         (["--resume"], "nothing to resume"),
+        (["--max-concurrent", "-1"], "--max-concurrent must be >= 0"),
+        (["--cpus-per-trial", "0"], "--cpus-per-trial must be >= 1"),
     ]:
         assert main(["tune", "--out", str(tmp_path / "exp"), *args]) == 2
         err = capsys.readouterr().err

@@ -243,6 +243,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     if args.cpus_per_trial < 1:
         raise CliError(f"--cpus-per-trial must be >= 1, got {args.cpus_per_trial}")
+    if args.max_concurrent < 0:
+        raise CliError(f"--max-concurrent must be >= 0 (0: as the CPUs allow), got {args.max_concurrent}")
     try:
         overrides = [load_config_file(args.config)] if args.config else []
         overrides += [parse_override(text) for text in args.set or []]
