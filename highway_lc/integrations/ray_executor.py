@@ -51,15 +51,16 @@ def _episodes_task(policy: Any, model_bytes: bytes | None, env_config, seeds: li
     import tempfile
     from pathlib import Path
 
-    from highway_lc.experiments import evaluation
+    from highway_lc.experiments import rollouts
+    from highway_lc.policies.loading import load_model
 
-    evaluation._worker_init()
+    rollouts._worker_init()
     if model_bytes is not None:
         with tempfile.TemporaryDirectory(prefix="highway_lc_ray_") as tmp:
             file = Path(tmp) / "policy.zip"
             file.write_bytes(model_bytes)
-            policy = evaluation.load_model(file)
-    return evaluation._run_episodes(policy, env_config, seeds, shield, shield_penalty, backend=backend)
+            policy = load_model(file)
+    return rollouts._run_episodes(policy, env_config, seeds, shield, shield_penalty, backend=backend)
 
 
 def run_episodes_ray(policy: Any, env_config: dict | None, seeds: list[int], shield: bool, shield_penalty: float, progress=None, backend: str = "highway-env", address: str | None = None) -> list:
@@ -72,7 +73,8 @@ def run_episodes_ray(policy: Any, env_config: dict | None, seeds: list[int], shi
     """
     import io
 
-    from highway_lc.experiments.evaluation import EvaluationInterrupted, _is_sb3_model
+    from highway_lc.experiments.rollouts import EvaluationInterrupted
+    from highway_lc.policies.loading import _is_sb3_model
 
     ray = connect(address)
     cpus = max(int(ray.cluster_resources().get("CPU", 1)), 1)
