@@ -100,6 +100,21 @@ def _episodes(args: argparse.Namespace) -> int:
     return episodes
 
 
+def _executor(args: argparse.Namespace) -> dict:
+    """``executor``/``address`` of ``evaluate_policy``; with Ray, connected now (before any episode)."""
+    if args.executor != "ray":
+        if args.address:
+            raise CliError("--address needs --executor ray")
+        return {}
+    from highway_lc.integrations.ray_executor import connect
+
+    try:
+        connect(args.address)
+    except (ImportError, ConnectionError) as error:
+        raise CliError(str(error)) from None
+    return {"executor": "ray", "address": args.address}
+
+
 def _resolve(spec: str, threshold: float | None, env_config: dict):
     from highway_lc.experiments.evaluation import EvaluationError, resolve_policy
 
@@ -136,9 +151,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     config = _validated_config(args.config, args.backend)
     policy = _resolve(args.policy, args.threshold, config)
     label = policy_label(args.policy, getattr(policy, "threshold", None), args.shield)
+    executor = _executor(args)
     code = 0
     try:
-        metrics = evaluate_policy(policy, config, episodes, args.seed, args.shield, progress=not args.no_progress, description=label, jobs=args.jobs, backend=args.backend)
+        metrics = evaluate_policy(policy, config, episodes, args.seed, args.shield, progress=not args.no_progress, description=label, jobs=args.jobs, backend=args.backend, **executor)
     except EvaluationInterrupted as stop:
         metrics, code = stop.metrics, 130
         logger.warning(f"interrupted after {metrics['episodes']} of {episodes} episodes" + (": writing those" if json_file else ""))
@@ -163,7 +179,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             config = _validated_config(args.config, backend)
             shield_for = {name for item in (args.shield_for or []) for name in item.split(",") if name}
             planned = comparison.plan_comparison(args.policies, config, shield_for)
-            results, interrupted = comparison.run_comparison(planned, config, episodes, seed, args.jobs, backend, progress=not args.no_progress)
+            results, interrupted = comparison.run_comparison(planned, config, episodes, seed, args.jobs, backend, progress=not args.no_progress, **_executor(args))
     except ValueError as error:  # EvaluationError: a bad entry, policy or saved file
         raise CliError(str(error)) from None
     data = {"config": config, "backend": backend, "results": results}
@@ -249,6 +265,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         "n_envs": args.n_envs,
         "shield": False if args.no_shield else None,
         "backend": args.backend,
+        "algo": args.algo,
         "progress_bar": False if args.no_progress else None,
     }
     try:
@@ -266,6 +283,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from highway_lc.envs.registration import BACKEND_IDS
+    from highway_lc.experiments.algorithms import ALGORITHMS
+    from highway_lc.integrations.ray_executor import EXECUTORS
 
     parser = argparse.ArgumentParser(
         prog="highway-lc",
@@ -300,6 +319,13 @@ def build_parser() -> argparse.ArgumentParser:
             help='simulation backend (default highway-env; sumo needs: pip install "highway-lc[sumo]")',
         )
 
+    def executor_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument(
+            "--executor", choices=EXECUTORS, default="process",
+            help='process: --jobs worker processes here (default); ray: Ray tasks over the cluster\'s CPUs (pip install "highway-lc[ray]")',
+        )
+        p.add_argument("--address", help="with --executor ray: the Ray cluster (e.g. ray://HEAD:10001, or auto); default: a new local Ray")
+
     evaluate = sub.add_parser("evaluate", help="evaluate a policy: success / collision rates with 95%% CIs")
     evaluate.add_argument("--policy", required=True, help=policy_help)
     evaluate.add_argument("--shield", action="store_true", help="wrap the env in the safety shield")
@@ -307,6 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--json", help="write the metrics (and per-episode results) to this JSON file")
     common(evaluate)
     backend_option(evaluate)
+    executor_options(evaluate)
     evaluate.set_defaults(func=cmd_evaluate)
 
     compare = sub.add_parser("compare", help="evaluate several policies on the same seeds (the paper's Table II)")
@@ -323,6 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--out", required=True, help="directory for table2.md, table2.csv and results.json")
     common(compare)
     backend_option(compare)
+    executor_options(compare)
     compare.set_defaults(func=cmd_compare)
 
     sweep = sub.add_parser("sweep-baseline", help="evaluate gap / ttc at several thresholds and pick the best")
@@ -357,11 +385,19 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--out", default="runs/safe_ppo", help="run directory (default runs/safe_ppo)")
     train.add_argument("--no-shield", action="store_true", help="train without the safety shield (ablation)")
     train.add_argument("--backend", choices=tuple(BACKEND_IDS), help="simulation backend of training and its evaluations (default highway-env)")
+    train.add_argument(
+        "--algo", choices=tuple(ALGORITHMS),
+        help="ppo (default: the shield replaces catastrophic actions) or maskable-ppo (sb3-contrib: the shield's masks remove them)",
+    )
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
     train.add_argument("--overwrite", action="store_true", help="start afresh in --out, first removing an earlier run's outputs there")
     train.add_argument("--set", action="append", metavar="KEY=VALUE", help="override any config key (YAML value), e.g. n_steps=256 or env.traffic_density=10")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.set_defaults(func=cmd_train)
+
+    from highway_lc.integrations.ray_tune import add_tune_command
+
+    add_tune_command(sub)
     return parser
 
 

@@ -70,7 +70,15 @@ def plan_comparison(entries: list[str], env_config: dict, shield_for: set[str] =
 
 
 def run_comparison(
-    planned: dict, env_config: dict, episodes: int, seed: int, jobs: int = 1, backend: str = "highway-env", progress: bool = False
+    planned: dict,
+    env_config: dict,
+    episodes: int,
+    seed: int,
+    jobs: int = 1,
+    backend: str = "highway-env",
+    progress: bool = False,
+    executor: str = "process",
+    address: str | None = None,
 ) -> tuple[dict, bool]:
     """``{label: metrics}``: every planned policy on the same episodes (:func:`evaluate_policy`'s arguments).
 
@@ -80,7 +88,7 @@ def run_comparison(
     results = {}
     for label, (policy, shield) in planned.items():
         try:
-            results[label] = evaluate_policy(policy, env_config, episodes, seed, shield, progress=progress, description=label, jobs=jobs, backend=backend)
+            results[label] = evaluate_policy(policy, env_config, episodes, seed, shield, progress=progress, description=label, jobs=jobs, backend=backend, executor=executor, address=address)
         except EvaluationInterrupted as stop:
             results[label] = stop.metrics
             logger.warning(f"interrupted in {label} after {stop.metrics['episodes']} of {episodes} episodes: writing the finished ones")

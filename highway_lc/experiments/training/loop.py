@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from highway_lc.experiments.algorithms import algorithm_class
 from highway_lc.experiments.seeds import training_seed
 from highway_lc.experiments.env_factory import make_env
 from highway_lc.experiments.training.callback import REWARD_COMPONENTS, _callback_class
@@ -171,7 +172,6 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, overwrite
     :raises TrainConfigError: no intact checkpoint to resume from
     """
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.utils import set_random_seed
 
     out = Path(out_dir)
@@ -197,16 +197,21 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, overwrite
     set_random_seed(training_seed(cfg.seed, state.segment))
     vec_env = make_vec_env(cfg, state.segment)
     kwargs = _ppo_kwargs(cfg, out)
+    try:
+        algorithm = algorithm_class(cfg.algo)
+    except ValueError as error:
+        _close(vec_env)
+        raise TrainConfigError(str(error)) from None
     if resume and state.model:
         # From the bytes: SB3 given a path appends ".zip" when it cannot open it (model_x.zip.zip).
         try:
-            model = PPO.load(io.BytesIO((out / state.model).read_bytes()), env=vec_env, device=cfg.device, **kwargs)
+            model = algorithm.load(io.BytesIO((out / state.model).read_bytes()), env=vec_env, device=cfg.device, **kwargs)
         except Exception as error:  # a complete zip that is not an SB3 PPO model of this run
             _close(vec_env)
             raise TrainConfigError(f"cannot load the checkpoint {out / state.model}: {type(error).__name__}: {error}") from None
         logger.info(f"resuming {out} at {model.num_timesteps} timesteps (segment {state.segment})")
     else:
-        model = PPO("MlpPolicy", vec_env, policy_kwargs=_policy_kwargs(cfg), device=cfg.device, **kwargs)
+        model = algorithm("MlpPolicy", vec_env, policy_kwargs=_policy_kwargs(cfg), device=cfg.device, **kwargs)
     # Episodes finished after the checkpoint (before an interrupt that could not save) are dropped.
     state.episodes = [e for e in state.episodes if e["timesteps"] <= model.num_timesteps]
     state.rollouts = [r for r in state.rollouts if r["timesteps"] <= model.num_timesteps]
@@ -220,7 +225,7 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, overwrite
                     total_timesteps=remaining,
                     callback=callback,
                     reset_num_timesteps=not resume,
-                    tb_log_name="PPO",
+                    tb_log_name=algorithm.__name__,
                     progress_bar=cfg.progress_bar and _progress_bar_available(),
                 )
             else:

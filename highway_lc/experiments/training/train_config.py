@@ -22,6 +22,7 @@ from highway_lc.experiments.seeds import (  # noqa: F401  (re-exported: the seed
     SEED_STRIDE,
     SEGMENT_STRIDE,
 )
+from highway_lc.experiments.algorithms import ALGORITHMS, MASKING
 
 #: Most samples of one rollout (n_steps * n_envs): its buffers are allocated up front (~0.2 KB a sample).
 MAX_ROLLOUT_SAMPLES = 2**22
@@ -50,6 +51,7 @@ class TrainConfig:
     device: str = "cpu"
     torch_threads: int = 1  # the workers use the other cores; a 64x64 MLP does not need more
     backend: str = "highway-env"  # or "sumo" (the highway-lc[sumo] extra): where the training and evaluation episodes run
+    algo: str = "ppo"  # or "maskable-ppo": the shield's masks remove catastrophic actions (highway_lc.experiments.algorithms)
     # --- policy (the paper does not give its network: Baselines' default MLP, 2 x 64 tanh, separate pi/vf)
     net_arch: dict = field(default_factory=lambda: {"pi": [64, 64], "vf": [64, 64]})
     activation: str = "tanh"
@@ -93,7 +95,7 @@ class TrainConfig:
 
 _FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
 #: Keys that may not change on ``--resume`` (they define the experiment, not how long or how often).
-RESUME_FIXED = ("seed", "backend", "net_arch", "activation", "shield", "shield_penalty", "env", "eval_seed", "eval_episodes")
+RESUME_FIXED = ("seed", "backend", "algo", "net_arch", "activation", "shield", "shield_penalty", "env", "eval_seed", "eval_episodes")
 
 
 _DEFAULTS = TrainConfig().to_dict()
@@ -106,6 +108,7 @@ _TRAIN_RULES: list[tuple[str, type | tuple, dict[str, Any]]] = [
     ("device", str, dict(choices=("cpu", "cuda", "auto"))),
     ("torch_threads", int, dict(low=0, high=256)),  # 0: leave torch's default
     ("backend", str, dict(choices=tuple(BACKEND_IDS))),
+    ("algo", str, dict(choices=tuple(ALGORITHMS))),
     ("net_arch", (dict, list, tuple), {}),
     ("activation", str, dict(choices=("tanh", "relu"))),
     ("n_steps", int, dict(low=2, high=MAX_ROLLOUT_SAMPLES)),
@@ -183,6 +186,10 @@ def validate_train_config(cfg: TrainConfig) -> TrainConfig:
         if name not in ("net_arch", "env"):  # numpy scalars as Python numbers: the saved config.yaml stays plain
             setattr(cfg, name, values[name])
     cfg.net_arch = _check_net_arch(cfg.net_arch)
+    if cfg.algo in MASKING and not cfg.shield:
+        raise TrainConfigError(
+            f"training config key 'algo' = {cfg.algo!r} takes its action masks from the shield; it cannot run with shield: false"
+        )
     if cfg.learning_rate <= 0:
         raise TrainConfigError("training config key 'learning_rate' must be > 0")
     if cfg.eval_seed + cfg.eval_episodes > FINAL_EVAL_SEED:
