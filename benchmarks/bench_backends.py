@@ -51,7 +51,15 @@ def measure(density: float, steps: int, seeds: int) -> Result:
     totals = {backend: Totals() for backend in BACKEND_IDS}
     for seed in range(seeds):
         for backend, env_id in BACKEND_IDS.items():
-            totals[backend].add(_run(lambda _fast, env_id=env_id: gym.make(env_id, config={"traffic_density": density}), True, seed, steps), steps)
+            totals[backend].add(
+                _run(
+                    lambda _fast, env_id=env_id: gym.make(env_id, config={"traffic_density": density}),
+                    True,
+                    seed,
+                    steps,
+                ),
+                steps,
+            )
     highway, sumo = totals["highway-env"], totals["sumo"]
     return Result(
         density=density,
@@ -65,8 +73,18 @@ def measure(density: float, steps: int, seeds: int) -> Result:
 
 
 def markdown(results: list[Result]) -> str:
-    rows = [[f"{r.density:g}", f"{r.highway_vehicles:.0f} / {r.sumo_vehicles:.0f}", f"{r.highway_sim_per_s:.1f}", f"{r.sumo_sim_per_s:.1f}",
-             f"{r.highway_policy_per_s:.2f}", f"{r.sumo_policy_per_s:.2f}", f"{r.sumo_sim_per_s / r.highway_sim_per_s:.1f}x"] for r in results]
+    rows = [
+        [
+            f"{r.density:g}",
+            f"{r.highway_vehicles:.0f} / {r.sumo_vehicles:.0f}",
+            f"{r.highway_sim_per_s:.1f}",
+            f"{r.sumo_sim_per_s:.1f}",
+            f"{r.highway_policy_per_s:.2f}",
+            f"{r.sumo_policy_per_s:.2f}",
+            f"{r.sumo_sim_per_s / r.highway_sim_per_s:.1f}x",
+        ]
+        for r in results
+    ]
     return markdown_table(
         "traffic density (veh/km/lane) | vehicles (highway-env / SUMO mirror) | highway-env sim steps/s | SUMO sim steps/s "
         "| highway-env policy steps/s | SUMO policy steps/s | SUMO / highway-env",
@@ -78,7 +96,9 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=40, help="policy steps per run (default 40)")
     parser.add_argument("--seeds", type=int, default=2, help="seeds per density (default 2)")
-    parser.add_argument("--densities", type=float, nargs="+", default=[10.0, 25.0], help="traffic densities (default 10 25)")
+    parser.add_argument(
+        "--densities", type=float, nargs="+", default=[10.0, 25.0], help="traffic densities (default 10 25)"
+    )
     parser.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     args = parser.parse_args(argv)
     results = []

@@ -72,8 +72,16 @@ def measure_highway(density: float, steps: int, seeds: int) -> Result:
     for seed in range(seeds):
         env.reset(seed=seed)
     reset_ms = (time.perf_counter() - t0) / seeds * 1e3
-    return Result("highway-env", density, 1, totals.mean_vehicles, totals.policy_per_s,
-                  totals.policy_steps / cpu, totals.sim_per_s, reset_ms)
+    return Result(
+        "highway-env",
+        density,
+        1,
+        totals.mean_vehicles,
+        totals.policy_per_s,
+        totals.policy_steps / cpu,
+        totals.sim_per_s,
+        reset_ms,
+    )
 
 
 def batch_bytes(sim: BatchSimulator) -> int:
@@ -106,8 +114,17 @@ def measure_batched(density: float, num_envs: int, steps: int) -> Result:
             sim.reset_envs(done, range(next_seed, next_seed + len(done)))
             reset_s, resets, next_seed = reset_s + time.perf_counter() - t0, resets + len(done), next_seed + len(done)
     decisions = steps * num_envs
-    return Result("batched", density, num_envs, float(np.mean(vehicles)), decisions / wall, decisions / cpu,
-                  decisions * sim.frames / wall, reset_s / resets * 1e3, batch_bytes(sim) / 1e6)
+    return Result(
+        "batched",
+        density,
+        num_envs,
+        float(np.mean(vehicles)),
+        decisions / wall,
+        decisions / cpu,
+        decisions * sim.frames / wall,
+        reset_s / resets * 1e3,
+        batch_bytes(sim) / 1e6,
+    )
 
 
 FIRST_CALL = (
@@ -121,16 +138,36 @@ def first_call_seconds() -> tuple[float, float]:
     """Seconds to the first decision in a new process: fresh Numba cache (compiling), then warm."""
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-        runs = [float(subprocess.run([sys.executable, "-c", FIRST_CALL], env=env, check=True, capture_output=True,
-                                     text=True).stdout.split()[-1]) for _ in range(2)]
+        runs = [
+            float(
+                subprocess.run(
+                    [sys.executable, "-c", FIRST_CALL], env=env, check=True, capture_output=True, text=True
+                ).stdout.split()[-1]
+            )
+            for _ in range(2)
+        ]
     return runs[0], runs[1]
 
 
 def markdown(results: list[Result]) -> str:
-    rows = [[r.backend, f"{r.density:g}", str(r.num_envs), f"{r.vehicles:.0f}", f"{r.decisions_per_s:,.0f}",
-             f"{r.decisions_per_cpu_s:,.0f}", f"{r.sim_per_s:,.0f}", f"{r.reset_ms:.1f}",
-             f"{r.batch_mb:.1f}" if r.backend == "batched" else "-"] for r in results]
-    return markdown_table("backend | density (veh/km/lane) | envs | vehicles/env | decisions/s | decisions/CPU-s | sim steps/s | reset ms/env | batch MB", rows)
+    rows = [
+        [
+            r.backend,
+            f"{r.density:g}",
+            str(r.num_envs),
+            f"{r.vehicles:.0f}",
+            f"{r.decisions_per_s:,.0f}",
+            f"{r.decisions_per_cpu_s:,.0f}",
+            f"{r.sim_per_s:,.0f}",
+            f"{r.reset_ms:.1f}",
+            f"{r.batch_mb:.1f}" if r.backend == "batched" else "-",
+        ]
+        for r in results
+    ]
+    return markdown_table(
+        "backend | density (veh/km/lane) | envs | vehicles/env | decisions/s | decisions/CPU-s | sim steps/s | reset ms/env | batch MB",
+        rows,
+    )
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -151,10 +188,21 @@ def main(argv: list[str] | None = None) -> None:
             results.append(measure_batched(density, num_envs, args.steps))
     cold, warm = first_call_seconds()
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    report(results, markdown, args.json, steps=args.steps, seeds=args.seeds, first_call_cold_s=cold,
-           first_call_warm_s=warm, peak_rss_mb=peak_mb, load_average=os.getloadavg()[0])
-    print(f"\nfirst decision in a new process: {cold:.1f} s compiling (fresh cache), {warm:.1f} s with the cache warm; "
-          f"peak memory of this process {peak_mb:.0f} MB; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    report(
+        results,
+        markdown,
+        args.json,
+        steps=args.steps,
+        seeds=args.seeds,
+        first_call_cold_s=cold,
+        first_call_warm_s=warm,
+        peak_rss_mb=peak_mb,
+        load_average=os.getloadavg()[0],
+    )
+    print(
+        f"\nfirst decision in a new process: {cold:.1f} s compiling (fresh cache), {warm:.1f} s with the cache warm; "
+        f"peak memory of this process {peak_mb:.0f} MB; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
+    )
 
 
 if __name__ == "__main__":

@@ -15,8 +15,8 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from typing import Callable
 
 import gymnasium as gym
 import highway_env  # noqa: F401  (registers highway-env's envs)
@@ -148,9 +148,22 @@ def measure(name: str, make: Callable[[bool], gym.Env], steps: int, seeds: int) 
 
 
 def markdown(results: list[Result]) -> str:
-    rows = [[r.scenario, f"{r.vehicles:.0f}", f"{r.stock_sim_per_s:.1f}", f"{r.fast_sim_per_s:.1f}",
-             f"{r.stock_policy_per_s:.2f}", f"{r.fast_policy_per_s:.2f}", f"{r.speedup:.1f}x"] for r in results]
-    return markdown_table("scenario | vehicles | stock sim steps/s | fast sim steps/s | stock policy steps/s | fast policy steps/s | speedup", rows)
+    rows = [
+        [
+            r.scenario,
+            f"{r.vehicles:.0f}",
+            f"{r.stock_sim_per_s:.1f}",
+            f"{r.fast_sim_per_s:.1f}",
+            f"{r.stock_policy_per_s:.2f}",
+            f"{r.fast_policy_per_s:.2f}",
+            f"{r.speedup:.1f}x",
+        ]
+        for r in results
+    ]
+    return markdown_table(
+        "scenario | vehicles | stock sim steps/s | fast sim steps/s | stock policy steps/s | fast policy steps/s | speedup",
+        rows,
+    )
 
 
 def main(argv: list[str] | None = None) -> None:

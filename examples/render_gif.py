@@ -31,4 +31,6 @@ policy = resolve_policy(args.policy, env_config=env_config)
 # Run the episode, capturing an annotated frame at every simulation step, and write the GIF.
 frames, summary = record_episode(policy, env_config, seed=args.seed, shield=args.shield, max_seconds=args.max_seconds)
 save_gif(frames, args.out, fps=summary["fps"])
-print(f"wrote {args.out}: {summary['frames']} frames, {summary['time']:.1f} s simulated, success={summary['success']}, collision={summary['collision']}")
+print(
+    f"wrote {args.out}: {summary['frames']} frames, {summary['time']:.1f} s simulated, success={summary['success']}, collision={summary['collision']}"
+)

@@ -7,11 +7,11 @@
 from __future__ import annotations
 
 from highway_lc import _moved
-from highway_lc.policies.baselines import ChangePolicy, GapBaseline, KeepPolicy, TTCBaseline, make_policy
-from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.backends.fast_road import FastRoad, accelerate
+from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.envs.registration import ENV_IDS, register_envs
 from highway_lc.experiments.evaluation import evaluate_policy
+from highway_lc.policies.baselines import ChangePolicy, GapBaseline, KeepPolicy, TTCBaseline, make_policy
 from highway_lc.policies.shield import SafetyShield, TrajectoryPredictor
 
 __version__ = "0.1.0"
@@ -26,4 +26,12 @@ __all__ = [
     "TTCBaseline",
     "evaluate_policy",
     "make_policy",
-    "ENV_IDS", "ExitLaneChangeEnv", "FastRoad", "accelerate", "SafetyShield", "TrajectoryPredictor", "register_envs", "__version__"]
+    "ENV_IDS",
+    "ExitLaneChangeEnv",
+    "FastRoad",
+    "accelerate",
+    "SafetyShield",
+    "TrajectoryPredictor",
+    "register_envs",
+    "__version__",
+]

@@ -76,7 +76,9 @@ def command_inputs(args: argparse.Namespace) -> dict[str, str]:
     from highway_lc.experiments.comparison import parse_policy_entry
 
     try:
-        candidates = [getattr(args, "policy", None)] + [parse_policy_entry(e)[0] for e in getattr(args, "policies", None) or []]
+        candidates = [getattr(args, "policy", None)] + [
+            parse_policy_entry(e)[0] for e in getattr(args, "policies", None) or []
+        ]
     except ValueError as error:  # a bad entry: the same one-line error as when the comparison plans it
         raise CliError(str(error)) from None
     for name in candidates:
@@ -154,10 +156,23 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     executor = _executor(args)
     code = 0
     try:
-        metrics = evaluate_policy(policy, config, episodes, args.seed, args.shield, progress=not args.no_progress, description=label, jobs=args.jobs, backend=args.backend, **executor)
+        metrics = evaluate_policy(
+            policy,
+            config,
+            episodes,
+            args.seed,
+            args.shield,
+            progress=not args.no_progress,
+            description=label,
+            jobs=args.jobs,
+            backend=args.backend,
+            **executor,
+        )
     except EvaluationInterrupted as stop:
         metrics, code = stop.metrics, 130
-        logger.warning(f"interrupted after {metrics['episodes']} of {episodes} episodes" + (": writing those" if json_file else ""))
+        logger.warning(
+            f"interrupted after {metrics['episodes']} of {episodes} episodes" + (": writing those" if json_file else "")
+        )
     print(format_summary(label, metrics))
     _write_json(json_file, {"policy": label, "config": config, **metrics})
     return code
@@ -179,7 +194,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
             config = _validated_config(args.config, backend)
             shield_for = {name for item in (args.shield_for or []) for name in item.split(",") if name}
             planned = comparison.plan_comparison(args.policies, config, shield_for)
-            results, interrupted = comparison.run_comparison(planned, config, episodes, seed, args.jobs, backend, progress=not args.no_progress, **_executor(args))
+            results, interrupted = comparison.run_comparison(
+                planned, config, episodes, seed, args.jobs, backend, progress=not args.no_progress, **_executor(args)
+            )
     except ValueError as error:  # EvaluationError: a bad entry, policy or saved file
         raise CliError(str(error)) from None
     data = {"config": config, "backend": backend, "results": results}
@@ -192,8 +209,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_sim_to_sim(args: argparse.Namespace) -> int:
     """The cross-simulator table: policies evaluated on both backends, paired by seed."""
-    from highway_lc.experiments.crosssim import check_same_scenario, merge_results, sim_to_sim_markdown, sim_to_sim_rows
     from highway_lc.config import backend_keys
+    from highway_lc.experiments.crosssim import check_same_scenario, merge_results, sim_to_sim_markdown, sim_to_sim_rows
 
     out = check_output_dir(args.out, ("sim_to_sim.md", "sim_to_sim.json"), command_inputs(args)) if args.out else None
     try:
@@ -204,7 +221,9 @@ def cmd_sim_to_sim(args: argparse.Namespace) -> int:
         raise CliError(str(error)) from None
     rows = sim_to_sim_rows(highway, sumo)
     if not rows:
-        raise CliError("no policy was evaluated on common seeds on both backends (labels must match, e.g. pretrained+shield)")
+        raise CliError(
+            "no policy was evaluated on common seeds on both backends (labels must match, e.g. pretrained+shield)"
+        )
     markdown = sim_to_sim_markdown(rows)
     print(markdown)
     if out is not None:
@@ -222,7 +241,16 @@ def cmd_sweep_baseline(args: argparse.Namespace) -> int:
     config = _validated_config(args.config)
     for threshold in args.thresholds:
         _resolve(args.baseline, threshold, config)  # a bad threshold fails before any episode
-    sweep = sweep_baseline(args.baseline, args.thresholds, config, episodes, args.seed, args.shield, progress=not args.no_progress, jobs=args.jobs)
+    sweep = sweep_baseline(
+        args.baseline,
+        args.thresholds,
+        config,
+        episodes,
+        args.seed,
+        args.shield,
+        progress=not args.no_progress,
+        jobs=args.jobs,
+    )
     print(sweep_table(sweep))
     _write_json(json_file, {"config": config, **sweep})
     return 0
@@ -252,13 +280,22 @@ def cmd_train(args: argparse.Namespace) -> int:
     Precedence: defaults (``configs/ppo_paper.yaml``) or the resumed run's saved config < ``--config``
     < ``--set KEY=VALUE`` < the named flags.
     """
-    from highway_lc.experiments.training import RUN_OUTPUTS, TrainConfigError, load_config_file, parse_override, resolve_run_config, train
+    from highway_lc.experiments.training import (
+        RUN_OUTPUTS,
+        TrainConfigError,
+        load_config_file,
+        parse_override,
+        resolve_run_config,
+        train,
+    )
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CliError(f"--out must be a directory, got the file {args.out}")
     if args.config and any(Path(args.config).resolve().is_relative_to((out / name).resolve()) for name in RUN_OUTPUTS):
-        raise CliError(f"--config {args.config} is an output of the run in {args.out} (training would overwrite it); copy it elsewhere")
+        raise CliError(
+            f"--config {args.config} is an output of the run in {args.out} (training would overwrite it); copy it elsewhere"
+        )
     flags = {
         "total_timesteps": args.timesteps,
         "seed": args.seed,
@@ -271,7 +308,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     try:
         overrides = [load_config_file(args.config)] if args.config else []
         overrides += [parse_override(text) for text in args.set or []]
-        overrides.append({k: v for k, v in flags.items() if v is not None})  # only what was given (resume keeps the rest)
+        overrides.append(
+            {k: v for k, v in flags.items() if v is not None}
+        )  # only what was given (resume keeps the rest)
         cfg, changed = resolve_run_config(out, args.resume, overrides, args.overwrite)
         if changed:
             logger.info(f"resuming with changed settings: {', '.join(changed)}")
@@ -311,20 +350,32 @@ def build_parser() -> argparse.ArgumentParser:
         if episodes:
             p.add_argument("--episodes", type=int, default=50, help="number of episodes (default 50, as the paper)")
             p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-            p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1; 0: one per core); results do not depend on it")
+            p.add_argument(
+                "--jobs",
+                type=int,
+                default=1,
+                help="worker processes (default 1; 0: one per core); results do not depend on it",
+            )
 
     def backend_option(p: argparse.ArgumentParser) -> None:
         p.add_argument(
-            "--backend", choices=tuple(BACKEND_IDS), default="highway-env",
+            "--backend",
+            choices=tuple(BACKEND_IDS),
+            default="highway-env",
             help='simulation backend (default highway-env; sumo needs: pip install "highway-lc[sumo]")',
         )
 
     def executor_options(p: argparse.ArgumentParser) -> None:
         p.add_argument(
-            "--executor", choices=EXECUTORS, default="process",
+            "--executor",
+            choices=EXECUTORS,
+            default="process",
             help='process: --jobs worker processes here (default); ray: Ray tasks over the cluster\'s CPUs (pip install "highway-lc[ray]")',
         )
-        p.add_argument("--address", help="with --executor ray: the Ray cluster (e.g. ray://HEAD:10001, or auto); default: a new local Ray")
+        p.add_argument(
+            "--address",
+            help="with --executor ray: the Ray cluster (e.g. ray://HEAD:10001, or auto); default: a new local Ray",
+        )
 
     evaluate = sub.add_parser("evaluate", help="evaluate a policy: success / collision rates with 95%% CIs")
     evaluate.add_argument("--policy", required=True, help=policy_help)
@@ -339,14 +390,23 @@ def build_parser() -> argparse.ArgumentParser:
     compare = sub.add_parser("compare", help="evaluate several policies on the same seeds (the paper's Table II)")
     sources = compare.add_mutually_exclusive_group(required=True)
     sources.add_argument(
-        "--policies", nargs="+", metavar="ENTRY",
+        "--policies",
+        nargs="+",
+        metavar="ENTRY",
         help="NAME[:THRESHOLD][+shield], e.g. gap:10 ttc:3 pretrained+shield model.zip",
     )
     sources.add_argument(
-        "--from-json", nargs="+", metavar="FILE",
+        "--from-json",
+        nargs="+",
+        metavar="FILE",
         help="build the table from saved `evaluate --json` files of the same episodes instead of running them",
     )
-    compare.add_argument("--shield-for", action="append", metavar="NAMES", help="comma-separated names to run with the shield (same as NAME+shield)")
+    compare.add_argument(
+        "--shield-for",
+        action="append",
+        metavar="NAMES",
+        help="comma-separated names to run with the shield (same as NAME+shield)",
+    )
     compare.add_argument("--out", required=True, help="directory for table2.md, table2.csv and results.json")
     common(compare)
     backend_option(compare)
@@ -361,9 +421,19 @@ def build_parser() -> argparse.ArgumentParser:
     common(sweep)
     sweep.set_defaults(func=cmd_sweep_baseline)
 
-    crosssim = sub.add_parser("sim-to-sim", help="the cross-simulator table: the same policies and seeds on both backends")
-    crosssim.add_argument("--highway-env", nargs="+", required=True, metavar="FILE", help="compare results.json / evaluate --json files of the highway-env backend")
-    crosssim.add_argument("--sumo", nargs="+", required=True, metavar="FILE", help="the same of the SUMO backend (--backend sumo)")
+    crosssim = sub.add_parser(
+        "sim-to-sim", help="the cross-simulator table: the same policies and seeds on both backends"
+    )
+    crosssim.add_argument(
+        "--highway-env",
+        nargs="+",
+        required=True,
+        metavar="FILE",
+        help="compare results.json / evaluate --json files of the highway-env backend",
+    )
+    crosssim.add_argument(
+        "--sumo", nargs="+", required=True, metavar="FILE", help="the same of the SUMO backend (--backend sumo)"
+    )
     crosssim.add_argument("--out", help="directory for sim_to_sim.md and sim_to_sim.json")
     crosssim.set_defaults(func=cmd_sim_to_sim)
 
@@ -372,26 +442,44 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--shield", action="store_true", help="wrap the env in the safety shield")
     render.add_argument("--threshold", type=float, help="threshold of gap [m] / ttc [s]")
     render.add_argument("--out", required=True, help="output .gif file")
-    render.add_argument("--max-seconds", type=float, help="stop after this much simulated time (default: whole episode)")
+    render.add_argument(
+        "--max-seconds", type=float, help="stop after this much simulated time (default: whole episode)"
+    )
     common(render, episodes=False)
     backend_option(render)
     render.set_defaults(func=cmd_render)
 
-    train = sub.add_parser("train", help="train Safe PPO (paper hyperparameters); resumable, with evaluation, checkpoints, plots")
+    train = sub.add_parser(
+        "train", help="train Safe PPO (paper hyperparameters); resumable, with evaluation, checkpoints, plots"
+    )
     train.add_argument("--config", help="training YAML (like configs/ppo_paper.yaml; env overrides under env:)")
     train.add_argument("--timesteps", type=int, help="total timesteps of the run (resume: the new total)")
-    train.add_argument("--seed", type=int, help="run seed 0..999 (training env seeds: seed*10000 + segment*100 + worker)")
+    train.add_argument(
+        "--seed", type=int, help="run seed 0..999 (training env seeds: seed*10000 + segment*100 + worker)"
+    )
     train.add_argument("--n-envs", type=int, help="parallel envs (default: os.cpu_count())")
     train.add_argument("--out", default="runs/safe_ppo", help="run directory (default runs/safe_ppo)")
     train.add_argument("--no-shield", action="store_true", help="train without the safety shield (ablation)")
-    train.add_argument("--backend", choices=tuple(BACKEND_IDS), help="simulation backend of training and its evaluations (default highway-env)")
     train.add_argument(
-        "--algo", choices=tuple(ALGORITHMS),
+        "--backend",
+        choices=tuple(BACKEND_IDS),
+        help="simulation backend of training and its evaluations (default highway-env)",
+    )
+    train.add_argument(
+        "--algo",
+        choices=tuple(ALGORITHMS),
         help="ppo (default: the shield replaces catastrophic actions) or maskable-ppo (sb3-contrib: the shield's masks remove them)",
     )
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
-    train.add_argument("--overwrite", action="store_true", help="start afresh in --out, first removing an earlier run's outputs there")
-    train.add_argument("--set", action="append", metavar="KEY=VALUE", help="override any config key (YAML value), e.g. n_steps=256 or env.traffic_density=10")
+    train.add_argument(
+        "--overwrite", action="store_true", help="start afresh in --out, first removing an earlier run's outputs there"
+    )
+    train.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override any config key (YAML value), e.g. n_steps=256 or env.traffic_density=10",
+    )
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.set_defaults(func=cmd_train)
 

@@ -76,43 +76,126 @@ SCENARIO_KEYS: dict[str, Key] = {
     "lanes_count": Key(3, int, "lanes", "main-road lanes; the rightmost one leads to the exit", low=2, high=6),
     "lane_width": Key(3.75, Number, "m", "lane width (the paper's 3.75 m)", low=2.5, high=5.0),
     "start_lane_offset": Key(1, int, "lanes", "lanes between the ego's start lane and the target lane", low=1, high=5),
-    "distance_to_exit": Key(800.0, Number, "m", "distance from the ego's start to the exit point", low=150.0, high=5000.0),
-    "upstream_length": Key(250.0, Number, "m", "main road upstream of the ego's start (traffic behind it)", low=50.0, high=2000.0),
+    "distance_to_exit": Key(
+        800.0, Number, "m", "distance from the ego's start to the exit point", low=150.0, high=5000.0
+    ),
+    "upstream_length": Key(
+        250.0, Number, "m", "main road upstream of the ego's start (traffic behind it)", low=50.0, high=2000.0
+    ),
     "downstream_length": Key(250.0, Number, "m", "main road downstream of the exit point", low=50.0, high=2000.0),
-    "onramp_position": Key(250.0, Number, "m", "where the on-ramp's acceleration lane starts, from the ego's start", low=0.0, high=5000.0),
+    "onramp_position": Key(
+        250.0, Number, "m", "where the on-ramp's acceleration lane starts, from the ego's start", low=0.0, high=5000.0
+    ),
     "onramp_length": Key(120.0, Number, "m", "length of the on-ramp's acceleration lane", low=40.0, high=500.0),
-    "deceleration_lane_length": Key(80.0, Number, "m", "parallel exit lane after the exit point, before the ramp curve", low=20.0, high=300.0),
+    "deceleration_lane_length": Key(
+        80.0, Number, "m", "parallel exit lane after the exit point, before the ramp curve", low=20.0, high=300.0
+    ),
     "speed_limit": Key(30.0, Number, "m/s", "speed limit of the main road", low=5.0, high=45.0),
     # --- traffic model
     "traffic_density": Key(25.0, Number, "veh/km/lane", "initial density on the main road", low=1.0, high=80.0),
-    "upstream_flow": Key(None, Number, "veh/h/lane", "Poisson inflow at the upstream boundary; null: density x equilibrium speed", low=0.0, high=3600.0, nullable=True),
+    "upstream_flow": Key(
+        None,
+        Number,
+        "veh/h/lane",
+        "Poisson inflow at the upstream boundary; null: density x equilibrium speed",
+        low=0.0,
+        high=3600.0,
+        nullable=True,
+    ),
     "onramp_flow": Key(400.0, Number, "veh/h", "Poisson inflow at the on-ramp", low=0.0, high=2400.0),
-    "exit_fraction": Key(0.2, Number, "-", "fraction of main-road traffic that wants the exit (and changes toward it)", low=0.0, high=1.0),
-    "desired_speed_mean": Key(25.0, Number, "m/s", "mean desired speed of traffic (normal distribution)", low=5.0, high=45.0),
+    "exit_fraction": Key(
+        0.2, Number, "-", "fraction of main-road traffic that wants the exit (and changes toward it)", low=0.0, high=1.0
+    ),
+    "desired_speed_mean": Key(
+        25.0, Number, "m/s", "mean desired speed of traffic (normal distribution)", low=5.0, high=45.0
+    ),
     "desired_speed_std": Key(3.0, Number, "m/s", "standard deviation of traffic's desired speed", low=0.0, high=15.0),
-    "max_acceleration": Key(2.5, Number, "m/s^2", "IDM maximum acceleration, all vehicles (paper: 2.5)", low=0.5, high=6.0),
-    "max_braking": Key(4.5, Number, "m/s^2", "braking limit, all vehicles (paper: 4.5, applied as -4.5)", low=1.0, high=10.0),
-    "cull_distance": Key(200.0, Number, "m", "vehicles this far behind the ego are removed (they can no longer reach it)", low=60.0, high=2000.0),
-    "min_insertion_gap": Key(15.0, Number, "m", "free distance needed to insert an arriving vehicle (it waits otherwise)", low=8.0, high=100.0),
+    "max_acceleration": Key(
+        2.5, Number, "m/s^2", "IDM maximum acceleration, all vehicles (paper: 2.5)", low=0.5, high=6.0
+    ),
+    "max_braking": Key(
+        4.5, Number, "m/s^2", "braking limit, all vehicles (paper: 4.5, applied as -4.5)", low=1.0, high=10.0
+    ),
+    "cull_distance": Key(
+        200.0,
+        Number,
+        "m",
+        "vehicles this far behind the ego are removed (they can no longer reach it)",
+        low=60.0,
+        high=2000.0,
+    ),
+    "min_insertion_gap": Key(
+        15.0,
+        Number,
+        "m",
+        "free distance needed to insert an arriving vehicle (it waits otherwise)",
+        low=8.0,
+        high=100.0,
+    ),
     # --- ego and MDP
-    "ego_initial_speed": Key(None, Number, "m/s", "ego speed at reset, capped by the speed from which it can still stop behind its leader (a feasible scene); null: the equilibrium speed of its gap", low=0.0, high=45.0, nullable=True),
-    "ego_desired_speed": Key(25.0, Number, "m/s", "V_desired of the speed reward and of the ego's IDM", low=5.0, high=45.0),
-    "lane_change_duration": Key(4.0, Number, "s", "duration of a full lane change (quintic lateral profile)", low=1.0, high=10.0),
-    "max_lateral_acceleration": Key(3.0, Number, "m/s^2", "bound on lateral acceleration (a normal 4 s change peaks at 1.35; aborts use more)", low=0.5, high=5.0),
-    "max_lateral_jerk": Key(8.0, Number, "m/s^3", "bound on lateral jerk (a normal 4 s change peaks at 3.5)", low=0.5, high=20.0),
-    "max_heading": Key(0.3, Number, "rad", "bound on the heading of the ego (lateral speed <= speed x tan(max_heading): a slow change takes longer, none moves sideways at standstill; a 4 s change is unaffected above 5.7 m/s) and of the steering command of highway-env's traffic", low=0.05, high=0.6),
-    "perception_distance": Key(100.0, Number, "m", "range of the neighbour search and of distance normalisation", low=20.0, high=300.0),
-    "duration": Key(100.0, Number, "s", "time limit (truncation); reaching the exit at 8 m/s takes 100 s", low=10.0, high=1000.0),
-    "terminate_on_success": Key(False, bool, "-", "end the episode when the change into the target lane completes (a training speed-up: afterwards no action changes anything laterally)"),
+    "ego_initial_speed": Key(
+        None,
+        Number,
+        "m/s",
+        "ego speed at reset, capped by the speed from which it can still stop behind its leader (a feasible scene); null: the equilibrium speed of its gap",
+        low=0.0,
+        high=45.0,
+        nullable=True,
+    ),
+    "ego_desired_speed": Key(
+        25.0, Number, "m/s", "V_desired of the speed reward and of the ego's IDM", low=5.0, high=45.0
+    ),
+    "lane_change_duration": Key(
+        4.0, Number, "s", "duration of a full lane change (quintic lateral profile)", low=1.0, high=10.0
+    ),
+    "max_lateral_acceleration": Key(
+        3.0,
+        Number,
+        "m/s^2",
+        "bound on lateral acceleration (a normal 4 s change peaks at 1.35; aborts use more)",
+        low=0.5,
+        high=5.0,
+    ),
+    "max_lateral_jerk": Key(
+        8.0, Number, "m/s^3", "bound on lateral jerk (a normal 4 s change peaks at 3.5)", low=0.5, high=20.0
+    ),
+    "max_heading": Key(
+        0.3,
+        Number,
+        "rad",
+        "bound on the heading of the ego (lateral speed <= speed x tan(max_heading): a slow change takes longer, none moves sideways at standstill; a 4 s change is unaffected above 5.7 m/s) and of the steering command of highway-env's traffic",
+        low=0.05,
+        high=0.6,
+    ),
+    "perception_distance": Key(
+        100.0, Number, "m", "range of the neighbour search and of distance normalisation", low=20.0, high=300.0
+    ),
+    "duration": Key(
+        100.0, Number, "s", "time limit (truncation); reaching the exit at 8 m/s takes 100 s", low=10.0, high=1000.0
+    ),
+    "terminate_on_success": Key(
+        False,
+        bool,
+        "-",
+        "end the episode when the change into the target lane completes (a training speed-up: afterwards no action changes anything laterally)",
+    ),
     "fast_simulation": Key(True, bool, "-", "use the fast road (same results, many times faster)"),
     # --- reward
-    "comfort_lateral_weight": Key(0.05, Number, "1/(m/s^3)^2", "alpha: weight of squared lateral jerk", low=0.0, high=MAX_WEIGHT),
-    "comfort_longitudinal_weight": Key(0.02, Number, "1/(m/s^3)^2", "beta: weight of squared longitudinal jerk", low=0.0, high=MAX_WEIGHT),
+    "comfort_lateral_weight": Key(
+        0.05, Number, "1/(m/s^3)^2", "alpha: weight of squared lateral jerk", low=0.0, high=MAX_WEIGHT
+    ),
+    "comfort_longitudinal_weight": Key(
+        0.02, Number, "1/(m/s^3)^2", "beta: weight of squared longitudinal jerk", low=0.0, high=MAX_WEIGHT
+    ),
     "time_weight": Key(1.0, Number, "1/s", "w_t: weight of R_time = -dt", low=0.0, high=MAX_WEIGHT),
-    "lane_weight": Key(0.2, Number, "1/m", "w_l: weight of R_lane = -|lateral - target lateral|", low=0.0, high=MAX_WEIGHT),
+    "lane_weight": Key(
+        0.2, Number, "1/m", "w_l: weight of R_lane = -|lateral - target lateral|", low=0.0, high=MAX_WEIGHT
+    ),
     "speed_weight": Key(0.05, Number, "1/(m/s)", "w_s: weight of R_speed = -|v - V_desired|", low=0.0, high=MAX_WEIGHT),
     "collision_reward": Key(-100.0, Number, "-", "R_collision on a collision", low=-MAX_WEIGHT, high=0.0),
-    "near_collision_distance": Key(10.0, Number, "m", "d_s: near-collision penalty applies closer than this", low=0.0, high=100.0),
+    "near_collision_distance": Key(
+        10.0, Number, "m", "d_s: near-collision penalty applies closer than this", low=0.0, high=100.0
+    ),
     "near_collision_weight": Key(1.0, Number, "-", "weight of the near-collision penalty F", low=0.0, high=MAX_WEIGHT),
 }
 
@@ -122,17 +205,27 @@ HIGHWAY_ENV_KEYS: dict[str, Key] = {
     "policy_frequency": Key(2, int, "Hz", "decision rate: 2 Hz gives 8 decisions per 4 s lane change", low=1, high=100),
     "screen_width": Key(900, int, "px", "render width", low=64, high=4096),
     "screen_height": Key(200, int, "px", "render height", low=32, high=4096),
-    "centering_position": Key([0.3, 0.5], (list, tuple), "-", "ego position on screen: a pair [x, y] of fractions in [0, 1]"),
+    "centering_position": Key(
+        [0.3, 0.5], (list, tuple), "-", "ego position on screen: a pair [x, y] of fractions in [0, 1]"
+    ),
     "scaling": Key(6.0, Number, "px/m", "render scale", low=0.5, high=50.0),
     "show_trajectories": Key(False, bool, "-", "draw vehicle trails"),
     "render_agent": Key(True, bool, "-", "highway-env viewer flag"),
     "offscreen_rendering": Key(None, bool, "-", "null: off-screen unless render_mode='human'", nullable=True),
     "manual_control": Key(False, bool, "-", "highway-env manual control (not supported by our action)"),
     "real_time_rendering": Key(False, bool, "-", "highway-env viewer flag"),
-    "neighbour_vehicles_connected_lanes": Key(True, bool, "-", "search leaders across road segments (highway-env >= 1.12)"),
+    "neighbour_vehicles_connected_lanes": Key(
+        True, bool, "-", "search leaders across road segments (highway-env >= 1.12)"
+    ),
     "observation": Key({"type": "LaneChangeObservation"}, dict, "-", "fixed: the paper's 21 features"),
     "action": Key({"type": "LaneChangeAction"}, dict, "-", "fixed: the paper's 6 actions"),
-    "other_vehicles_type": Key("highway_lc.road.traffic.TrafficVehicle", str, "-", "fixed: the traffic model places its own IDM/MOBIL vehicles", choices=("highway_lc.road.traffic.TrafficVehicle", "highway_lc.traffic.TrafficVehicle")),  # the old path: highway_lc._moved
+    "other_vehicles_type": Key(
+        "highway_lc.road.traffic.TrafficVehicle",
+        str,
+        "-",
+        "fixed: the traffic model places its own IDM/MOBIL vehicles",
+        choices=("highway_lc.road.traffic.TrafficVehicle", "highway_lc.traffic.TrafficVehicle"),
+    ),  # the old path: highway_lc._moved
 }
 
 ALL_KEYS: dict[str, Key] = {**SCENARIO_KEYS, **HIGHWAY_ENV_KEYS}
@@ -225,8 +318,7 @@ def _cross_checks(config: dict) -> None:
     lanes, offset = config["lanes_count"], config["start_lane_offset"]
     if offset >= lanes:
         raise ValueError(
-            f"config key 'start_lane_offset' = {offset} must be < lanes_count = {lanes}; "
-            f"allowed: [1, {lanes - 1}]"
+            f"config key 'start_lane_offset' = {offset} must be < lanes_count = {lanes}; allowed: [1, {lanes - 1}]"
         )
     # A change needs its duration at up to the speed limit, plus room to react: 150 m per lane to cross.
     minimum = 150.0 * offset
@@ -254,9 +346,12 @@ def _cross_checks(config: dict) -> None:
         raise ValueError("config key 'manual_control' is not supported by this environment")
     centering = plain_value(config["centering_position"])
     if len(centering) != 2 or not all(
-        isinstance(c, (int, float)) and not isinstance(c, bool) and 0.0 <= c <= 1.0 for c in centering  # NaN fails too
+        isinstance(c, (int, float)) and not isinstance(c, bool) and 0.0 <= c <= 1.0
+        for c in centering  # NaN fails too
     ):
-        raise ValueError(f"config key 'centering_position' must be a pair [x, y] of numbers in [0, 1], got {centering!r}")
+        raise ValueError(
+            f"config key 'centering_position' must be a pair [x, y] of numbers in [0, 1], got {centering!r}"
+        )
 
 
 def validate_config(config: dict, extra_keys: dict[str, Key] | None = None) -> None:

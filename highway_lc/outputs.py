@@ -92,6 +92,7 @@ def _finite(value):
 
 def json_text(data: dict) -> str:
     """Strict JSON (no NaN/Infinity: they become null) of ``data``, numpy numbers included."""
+
     def plain(value):
         return value.item() if hasattr(value, "item") else float(value)
 
@@ -115,6 +116,8 @@ def write_outputs(files: dict[Path, str], results: dict) -> None:
                 with open(handle, "w") as out:
                     out.write(json_text(results))
             except OSError as second:
-                raise OutputError(f"cannot write {file} ({reason}), nor a fallback file ({second.strerror or second}): the results are lost") from None
+                raise OutputError(
+                    f"cannot write {file} ({reason}), nor a fallback file ({second.strerror or second}): the results are lost"
+                ) from None
             raise OutputError(f"cannot write {file} ({reason}); the results are saved in {fallback}") from None
         logger.info(f"wrote {file}")

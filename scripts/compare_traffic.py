@@ -23,8 +23,12 @@ from highway_lc.envs.registration import env_id_for
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--seeds", type=int, default=4, help="episodes per backend (seeds SEED..SEED+N-1)")
 parser.add_argument("--seed", type=int, default=2000, help="first seed")
-parser.add_argument("--seconds", type=float, default=60.0, help="simulated time per episode (it stops earlier at the exit)")
-parser.add_argument("--radius", type=float, default=150.0, help="distance ahead and behind the ego that counts as near [m]")
+parser.add_argument(
+    "--seconds", type=float, default=60.0, help="simulated time per episode (it stops earlier at the exit)"
+)
+parser.add_argument(
+    "--radius", type=float, default=150.0, help="distance ahead and behind the ego that counts as near [m]"
+)
 args = parser.parse_args()
 
 WINDOW = 20.0  # s
@@ -43,16 +47,25 @@ for backend in ("highway-env", "sumo"):
         done, t = False, 0.0
         while not done and t < args.seconds:
             near = [
-                (v.lane_index[2], v.speed) for v in road_env.road.vehicles
-                if v is not ego and abs(v.position[0] - ego.position[0]) < args.radius and v.lane_index[2] <= geometry.target_lane
+                (v.lane_index[2], v.speed)
+                for v in road_env.road.vehicles
+                if v is not ego
+                and abs(v.position[0] - ego.position[0]) < args.radius
+                and v.lane_index[2] <= geometry.target_lane
             ]
             samples.append((t, near))
             _, _, terminated, truncated, _ = env.step(0)
             done, t = terminated or truncated, t + step_seconds
         if backend == "sumo":
-            counts = {"inserted": road_env.simulation.arrivals_inserted, "waiting at the road's start": road_env.simulation.arrivals_waiting()}
+            counts = {
+                "inserted": road_env.simulation.arrivals_inserted,
+                "waiting at the road's start": road_env.simulation.arrivals_waiting(),
+            }
         else:
-            counts = {"arrivals drawn": sum(road_env.traffic.stats.arrivals.values()), "inserted": sum(road_env.traffic.stats.inserted.values())}
+            counts = {
+                "arrivals drawn": sum(road_env.traffic.stats.arrivals.values()),
+                "inserted": sum(road_env.traffic.stats.inserted.values()),
+            }
         inflow = {k: inflow.get(k, 0) + v for k, v in counts.items()}
         env.close()
     inflows[backend] = inflow
@@ -61,12 +74,20 @@ for backend in ("highway-env", "sumo"):
         window = [near for t, near in samples if start <= t < start + WINDOW]
         if not window:
             continue
-        cells = [f"{np.mean([len(near) for near in window]) / (km_per_lane * lanes):.1f}",
-                 f"{np.mean([s for near in window for _, s in near]):.1f}"]
+        cells = [
+            f"{np.mean([len(near) for near in window]) / (km_per_lane * lanes):.1f}",
+            f"{np.mean([s for near in window for _, s in near]):.1f}",
+        ]
         for lane in range(lanes):
             speeds = [s for near in window for i, s in near if i == lane]
-            cells.append(f"{len(speeds) / len(window) / km_per_lane:.1f} / {np.mean(speeds) if speeds else float('nan'):.1f}")
-        tables.append(f"| {backend} | {start:.0f}-{min(start + WINDOW, args.seconds):.0f} | " + " | ".join(cells) + f" | {len(window)} |")
+            cells.append(
+                f"{len(speeds) / len(window) / km_per_lane:.1f} / {np.mean(speeds) if speeds else float('nan'):.1f}"
+            )
+        tables.append(
+            f"| {backend} | {start:.0f}-{min(start + WINDOW, args.seconds):.0f} | "
+            + " | ".join(cells)
+            + f" | {len(window)} |"
+        )
 
 lane_headers = " | ".join(f"lane {i}: veh/km, m/s" for i in range(lanes))
 print(f"| backend | window (s) | density near the ego (veh/km/lane) | mean speed (m/s) | {lane_headers} | samples |")

@@ -96,13 +96,27 @@ def run(policy_spec: str, shield: bool, episodes: int, seed: int, config: dict |
                 while crashed:  # pair each with its nearest crashed neighbour
                     a = crashed.pop(0)
                     if not crashed:  # hit an object (the acceleration lane's end) or the ego
-                        collisions.append({"seed": episode_seed, "t": round(road_env.time, 1), "cause": "single vehicle",
-                                           "speeds": [round(float(a.speed), 2)], "lanes": [[*a.lane_index[:2], int(a.lane_index[2])]],
-                                           "targets": [int(a.target_lane_index[2])], "x": round(float(a.position[0]), 1)})
+                        collisions.append(
+                            {
+                                "seed": episode_seed,
+                                "t": round(road_env.time, 1),
+                                "cause": "single vehicle",
+                                "speeds": [round(float(a.speed), 2)],
+                                "lanes": [[*a.lane_index[:2], int(a.lane_index[2])]],
+                                "targets": [int(a.target_lane_index[2])],
+                                "x": round(float(a.position[0]), 1),
+                            }
+                        )
                         break
                     b = min(crashed, key=lambda v: np.linalg.norm(v.position - a.position))
                     crashed.remove(b)
-                    collisions.append({"seed": episode_seed, "t": round(road_env.time, 1), **classify(a, b, road_env.geometry, change_start)})
+                    collisions.append(
+                        {
+                            "seed": episode_seed,
+                            "t": round(road_env.time, 1),
+                            **classify(a, b, road_env.geometry, change_start),
+                        }
+                    )
             remove(ego)
 
         road_env.traffic._remove = inspect

@@ -18,7 +18,7 @@ Python's ``math`` (the C library) and plain IEEE operations on every CPU.
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -6,7 +6,9 @@ import pytest
 from highway_lc.envs.action import describe_action, split_action
 
 
-@pytest.mark.parametrize("action, expected", [(0, (0, 0)), (1, (0, 1)), (2, (1, 0)), (3, (1, 1)), (4, (2, 0)), (5, (2, 1))])
+@pytest.mark.parametrize(
+    "action, expected", [(0, (0, 0)), (1, (0, 1)), (2, (1, 0)), (3, (1, 1)), (4, (2, 0)), (5, (2, 1))]
+)
 def test_split(action, expected):
     assert split_action(action) == expected
     assert split_action(np.int64(action)) == expected

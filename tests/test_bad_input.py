@@ -60,7 +60,12 @@ def test_reward_weights_are_bounded(name):
 
 
 def test_numpy_scalars_are_accepted_and_stored_as_python_numbers():
-    config = {"lanes_count": np.int64(4), "traffic_density": np.float32(10.0), "terminate_on_success": np.bool_(True), "centering_position": [np.float64(0.4), np.float32(0.5)]}
+    config = {
+        "lanes_count": np.int64(4),
+        "traffic_density": np.float32(10.0),
+        "terminate_on_success": np.bool_(True),
+        "centering_position": [np.float64(0.4), np.float32(0.5)],
+    }
     env = gym.make("highway_lc:exit-lane-change-v0", config=config)
     env.reset(seed=0)
     stored = env.unwrapped.config
@@ -106,7 +111,14 @@ def test_a_fast_initial_speed_gives_a_feasible_scene():
 
 # --- YAML as a user writes it (item 5)
 def test_yaml_numbers_are_read_as_written():
-    assert schema.load_yaml("a: 3e-4\nb: 1e5\nc: -.inf\nd: 1_000\ne: 0.5\nf: '3e-4'") == {"a": 3e-4, "b": 1e5, "c": -math.inf, "d": 1000, "e": 0.5, "f": "3e-4"}
+    assert schema.load_yaml("a: 3e-4\nb: 1e5\nc: -.inf\nd: 1_000\ne: 0.5\nf: '3e-4'") == {
+        "a": 3e-4,
+        "b": 1e5,
+        "c": -math.inf,
+        "d": 1000,
+        "e": 0.5,
+        "f": "3e-4",
+    }
     assert parse_override("learning_rate=3e-4") == {"learning_rate": 3e-4}
     assert config_from_dict(parse_override("learning_rate=3e-4")).learning_rate == 3e-4
 
@@ -159,7 +171,10 @@ def test_training_keys_are_finite_and_bounded(override, message):
         (["run", "--seed", "-5"], "--seed must be in [0,"),
         (["evaluate", "--policy", "keep", "--episodes", "10000000"], "--episodes must be in [1, 1,000,000]"),
         (["evaluate", "--policy", "keep", "--jobs", "100000"], "--jobs must be in [0, 256]"),
-        (["render", "--policy", "keep", "--out", "x.gif", "--max-seconds", "nan"], "--max-seconds must be a finite number"),
+        (
+            ["render", "--policy", "keep", "--out", "x.gif", "--max-seconds", "nan"],
+            "--max-seconds must be a finite number",
+        ),
         (["sweep-baseline", "gap", "--thresholds", "inf"], "threshold must be a finite number"),
     ],
 )
@@ -175,7 +190,17 @@ def test_evaluate_never_overwrites_its_inputs(target, tmp_path, quick_config, ca
     model.write_bytes(b"not really a model")
     out = model if target == "model" else Path(quick_config)
     before = out.read_bytes()
-    argv = ["evaluate", "--policy", str(model) if target == "model" else "keep", "--config", quick_config, "--episodes", "1", "--json", str(out)]
+    argv = [
+        "evaluate",
+        "--policy",
+        str(model) if target == "model" else "keep",
+        "--config",
+        quick_config,
+        "--episodes",
+        "1",
+        "--json",
+        str(out),
+    ]
     assert main(argv) == 2
     assert "it would be overwritten" in error_line(capsys)
     assert out.read_bytes() == before
@@ -197,7 +222,23 @@ def test_a_failed_json_write_keeps_the_results(quick_config, capsys, monkeypatch
     import tempfile
 
     monkeypatch.setattr(tempfile, "tempdir", None)  # re-read TMPDIR
-    assert main(["evaluate", "--policy", "keep", "--config", quick_config, "--episodes", "1", "--no-progress", "--json", "/dev/full"]) == 2
+    assert (
+        main(
+            [
+                "evaluate",
+                "--policy",
+                "keep",
+                "--config",
+                quick_config,
+                "--episodes",
+                "1",
+                "--no-progress",
+                "--json",
+                "/dev/full",
+            ]
+        )
+        == 2
+    )
     line = error_line(capsys)
     assert "cannot write /dev/full (No space left on device); the results are saved in" in line
     fallback = Path(line.rsplit(" ", 1)[1])
@@ -206,7 +247,12 @@ def test_a_failed_json_write_keeps_the_results(quick_config, capsys, monkeypatch
 
 def test_json_output_is_strict():
     text = json_text({"a": math.nan, "b": [math.inf, 1.5], "c": np.float32(2.5), "d": np.int64(3)})
-    assert json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}")) == {"a": None, "b": [None, 1.5], "c": 2.5, "d": 3}
+    assert json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}")) == {
+        "a": None,
+        "b": [None, 1.5],
+        "c": 2.5,
+        "d": 3,
+    }
 
 
 # --- Ctrl-C and lifecycle (item 6)
@@ -224,7 +270,23 @@ def test_ctrl_c_writes_the_finished_episodes(tmp_path, quick_config, capsys, mon
 
     monkeypatch.setattr(rollouts, "run_episode", interrupted_third)
     out = tmp_path / "part.json"
-    assert main(["evaluate", "--policy", "keep", "--config", quick_config, "--episodes", "5", "--no-progress", "--json", str(out)]) == 130
+    assert (
+        main(
+            [
+                "evaluate",
+                "--policy",
+                "keep",
+                "--config",
+                quick_config,
+                "--episodes",
+                "5",
+                "--no-progress",
+                "--json",
+                str(out),
+            ]
+        )
+        == 130
+    )
     assert "interrupted after 2 of 5 episodes: writing those" in capsys.readouterr().err
     data = json.loads(out.read_text())
     assert data["interrupted"] and data["episodes"] == 2 and data["episodes_planned"] == 5
@@ -234,7 +296,22 @@ def test_ctrl_c_writes_the_finished_episodes(tmp_path, quick_config, capsys, mon
 @pytest.mark.slow
 def test_ctrl_c_stops_a_parallel_evaluation_promptly(tmp_path, quick_config):
     out = tmp_path / "part.json"
-    command = [sys.executable, "-m", "highway_lc.cli", "evaluate", "--policy", "keep", "--config", quick_config, "--episodes", "400", "--jobs", "2", "--json", str(out)]
+    command = [
+        sys.executable,
+        "-m",
+        "highway_lc.cli",
+        "evaluate",
+        "--policy",
+        "keep",
+        "--config",
+        quick_config,
+        "--episodes",
+        "400",
+        "--jobs",
+        "2",
+        "--json",
+        str(out),
+    ]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     err = []
     reader = threading.Thread(target=lambda: err.extend(iter(lambda: process.stderr.read(1), "")), daemon=True)

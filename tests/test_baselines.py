@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import make_empty_env
 
+from highway_lc.envs.observation import OBSERVATION_SIZE
 from highway_lc.policies.baselines import (
     ChangePolicy,
     GapBaseline,
@@ -14,13 +16,13 @@ from highway_lc.policies.baselines import (
     observation_scales,
     time_to_collision,
 )
-from highway_lc.envs.observation import OBSERVATION_SIZE
-from conftest import make_empty_env
 
 SCALES = observation_scales()
 
 
-def observation(c1_dx: float = 100.0, c3_dx: float = -100.0, ego_v: float = 25.0, c1_v: float = 25.0, c3_v: float = 25.0) -> np.ndarray:
+def observation(
+    c1_dx: float = 100.0, c3_dx: float = -100.0, ego_v: float = 25.0, c1_v: float = 25.0, c3_v: float = 25.0
+) -> np.ndarray:
     """A normalised observation with the given target-lane leader C1 and follower C3 (SI inputs)."""
     si = np.zeros(OBSERVATION_SIZE)
     si[0], si[1] = 800.0, ego_v
@@ -58,7 +60,9 @@ def test_ttc_counts_only_closing_vehicles():
     # A close leader pulling away is never a collision course; an overlapping one always is.
     assert lateral(policy.predict(observation(c1_dx=8.0, c1_v=30.0))[0]) == 1
     assert lateral(policy.predict(observation(c1_dx=3.0, c1_v=30.0))[0]) == 2
-    np.testing.assert_array_equal(time_to_collision(np.array([10.0, 10.0, -1.0]), np.array([5.0, -1.0, 3.0])), [2.0, np.inf, 0.0])
+    np.testing.assert_array_equal(
+        time_to_collision(np.array([10.0, 10.0, -1.0]), np.array([5.0, -1.0, 3.0])), [2.0, np.inf, 0.0]
+    )
 
 
 def test_rules_follow_the_current_lane_leader_by_default():

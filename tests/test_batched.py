@@ -35,8 +35,17 @@ def assert_same(env, sim: BatchSimulator, e: int, obs, reward: float, terminated
     assert sim.reward()[e] == pytest.approx(reward, abs=TOLERANCE)
     assert bool(sim.terminated()[e]) == terminated
     batch_info = sim.info(e)
-    for key in ("is_success", "crashed", "lane_change_mode", "current_lane", "target_lane", "completed_changes",
-                "completed_aborts", "vehicles_count", "traffic_collisions"):
+    for key in (
+        "is_success",
+        "crashed",
+        "lane_change_mode",
+        "current_lane",
+        "target_lane",
+        "completed_changes",
+        "completed_aborts",
+        "vehicles_count",
+        "traffic_collisions",
+    ):
         assert batch_info[key] == info[key], key
     for key, value in info["rewards"].items():
         assert batch_info["rewards"][key] == pytest.approx(value, abs=TOLERANCE), key

@@ -31,18 +31,52 @@ def error_line(capsys) -> str:
 
 def test_evaluate_writes_json(tmp_path, quick_config, capsys):
     out = tmp_path / "sub" / "gap.json"
-    assert main(["evaluate", "--policy", "gap", "--threshold", "12", "--config", quick_config, "--episodes", "2", "--seed", "5", "--json", str(out), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--policy",
+                "gap",
+                "--threshold",
+                "12",
+                "--config",
+                quick_config,
+                "--episodes",
+                "2",
+                "--seed",
+                "5",
+                "--json",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "success rate" in printed and "gap(12)" in printed
     data = json.loads(out.read_text())
     assert data["episodes"] == 2 and data["seed"] == 5 and data["policy"] == "gap(12)"
-    for key in ("success_rate", "collision_rate", "average_return", "success_rate_ci95", "collision_rate_ci95", "mean_episode_time", "shield_intervention_rate", "reward_components"):
+    for key in (
+        "success_rate",
+        "collision_rate",
+        "average_return",
+        "success_rate_ci95",
+        "collision_rate_ci95",
+        "mean_episode_time",
+        "shield_intervention_rate",
+        "reward_components",
+    ):
         assert key in data
     assert set(data["reward_components"]) == {"comfort", "efficiency", "safety"}
 
 
 def test_evaluate_with_shield(quick_config, capsys):
-    assert main(["evaluate", "--policy", "change", "--shield", "--config", quick_config, "--episodes", "1", "--no-progress"]) == 0
+    assert (
+        main(
+            ["evaluate", "--policy", "change", "--shield", "--config", quick_config, "--episodes", "1", "--no-progress"]
+        )
+        == 0
+    )
     assert "change+shield" in capsys.readouterr().out
 
 
@@ -124,7 +158,23 @@ def test_parse_policy_entry():
 
 def test_compare_writes_table_two(tmp_path, quick_config, capsys):
     out = tmp_path / "table"
-    argv = ["compare", "--policies", "gap:10", "keep", "--shield-for", "keep", "--config", quick_config, "--episodes", "1", "--seed", "2", "--out", str(out), "--no-progress"]
+    argv = [
+        "compare",
+        "--policies",
+        "gap:10",
+        "keep",
+        "--shield-for",
+        "keep",
+        "--config",
+        quick_config,
+        "--episodes",
+        "1",
+        "--seed",
+        "2",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     assert main(argv) == 0
     printed = capsys.readouterr().out
     assert "| gap(10) |" in printed and "| keep+shield |" in printed
@@ -140,17 +190,57 @@ def test_compare_from_saved_evaluations(tmp_path, quick_config, capsys):
     for policy, name in (("gap", "a.json"), ("keep", "b.json")):
         assert main(["evaluate", "--policy", policy, *common, "--json", str(tmp_path / name)]) == 0
     assert main(["compare", "--policies", "gap:10", "keep", *common, "--out", str(tmp_path / "run")]) == 0
-    assert main(["compare", "--from-json", str(tmp_path / "a.json"), str(tmp_path / "b.json"), "--out", str(tmp_path / "saved")]) == 0
+    assert (
+        main(
+            [
+                "compare",
+                "--from-json",
+                str(tmp_path / "a.json"),
+                str(tmp_path / "b.json"),
+                "--out",
+                str(tmp_path / "saved"),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     # The table from saved evaluations is the one a compare run of the same episodes writes.
     assert (tmp_path / "saved" / "table2.md").read_text() == (tmp_path / "run" / "table2.md").read_text()
     assert (tmp_path / "saved" / "table2.csv").read_text() == (tmp_path / "run" / "table2.csv").read_text()
     # Evaluations of other episodes do not mix.
-    assert main(["evaluate", "--policy", "keep", "--config", quick_config, "--episodes", "1", "--seed", "3", "--no-progress", "--json", str(tmp_path / "c.json")]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--policy",
+                "keep",
+                "--config",
+                quick_config,
+                "--episodes",
+                "1",
+                "--seed",
+                "3",
+                "--no-progress",
+                "--json",
+                str(tmp_path / "c.json"),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
-    assert main(["compare", "--from-json", str(tmp_path / "a.json"), str(tmp_path / "c.json"), "--out", str(tmp_path / "x")]) == 2
+    assert (
+        main(
+            ["compare", "--from-json", str(tmp_path / "a.json"), str(tmp_path / "c.json"), "--out", str(tmp_path / "x")]
+        )
+        == 2
+    )
     assert "different episodes: seed 3 != 2" in error_line(capsys)
-    assert main(["compare", "--from-json", str(tmp_path / "a.json"), str(tmp_path / "a.json"), "--out", str(tmp_path / "x")]) == 2
+    assert (
+        main(
+            ["compare", "--from-json", str(tmp_path / "a.json"), str(tmp_path / "a.json"), "--out", str(tmp_path / "x")]
+        )
+        == 2
+    )
     assert "in two files" in error_line(capsys)
     (tmp_path / "bad.json").write_text("[1, 2]")
     assert main(["compare", "--from-json", str(tmp_path / "bad.json"), "--out", str(tmp_path / "x")]) == 2
@@ -161,7 +251,25 @@ def test_compare_from_saved_evaluations(tmp_path, quick_config, capsys):
 
 def test_sweep_baseline(tmp_path, quick_config, capsys):
     out = tmp_path / "sweep.json"
-    assert main(["sweep-baseline", "gap", "--thresholds", "5", "20", "--config", quick_config, "--episodes", "1", "--json", str(out), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "sweep-baseline",
+                "gap",
+                "--thresholds",
+                "5",
+                "20",
+                "--config",
+                quick_config,
+                "--episodes",
+                "1",
+                "--json",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "best threshold:" in printed and "(best)" in printed
     data = json.loads(out.read_text())
@@ -170,7 +278,25 @@ def test_sweep_baseline(tmp_path, quick_config, capsys):
 
 def test_render_gif(tmp_path, quick_config, capsys):
     out = tmp_path / "episode.gif"
-    assert main(["render", "--policy", "ttc", "--shield", "--config", quick_config, "--seed", "1", "--out", str(out), "--max-seconds", "1.5"]) == 0
+    assert (
+        main(
+            [
+                "render",
+                "--policy",
+                "ttc",
+                "--shield",
+                "--config",
+                quick_config,
+                "--seed",
+                "1",
+                "--out",
+                str(out),
+                "--max-seconds",
+                "1.5",
+            ]
+        )
+        == 0
+    )
     summary = json.loads(capsys.readouterr().out)
     assert summary["steps"] == 3 and summary["fps"] == 10
     frames = [np.asarray(f)[..., :3] for f in imageio.mimread(out)]

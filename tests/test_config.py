@@ -64,7 +64,9 @@ def test_readme_config_table_is_up_to_date():
     from pathlib import Path
 
     readme = (Path(__file__).parent.parent / "README.md").read_text()
-    assert config_table_markdown() in readme, "regenerate the README table with highway_lc.config.config_table_markdown()"
+    assert config_table_markdown() in readme, (
+        "regenerate the README table with highway_lc.config.config_table_markdown()"
+    )
 
 
 def test_backend_keys_come_from_the_backend_env_class():

@@ -9,8 +9,8 @@ import random
 
 import pytest
 
-from highway_lc.experiments import crosssim
 from highway_lc.cli import main
+from highway_lc.experiments import crosssim
 from highway_lc.experiments.crosssim import (
     PairedOutcomes,
     check_same_scenario,
@@ -76,16 +76,29 @@ def test_pair_outcomes_matches_by_seed_and_ignores_unshared_seeds():
 
 
 def _episode(seed: int, success: bool, collision: bool = False, **extra) -> dict:
-    record = {"seed": seed, "success": success, "collision": collision, "episode_return": -100.0 - seed % 7,
-              "episode_time": 50.0, "decisions": 100, "interventions": 2, "aborts": 0}
+    record = {
+        "seed": seed,
+        "success": success,
+        "collision": collision,
+        "episode_return": -100.0 - seed % 7,
+        "episode_time": 50.0,
+        "decisions": 100,
+        "interventions": 2,
+        "aborts": 0,
+    }
     return {**record, **extra}
 
 
 def _metrics(episodes: list[dict], backend: str) -> dict:
     n = len(episodes)
-    return {"seed": episodes[0]["seed"], "episodes": n, "backend": backend,
-            "success_rate": sum(e["success"] for e in episodes) / n, "collision_rate": sum(e["collision"] for e in episodes) / n,
-            "per_episode": episodes}
+    return {
+        "seed": episodes[0]["seed"],
+        "episodes": n,
+        "backend": backend,
+        "success_rate": sum(e["success"] for e in episodes) / n,
+        "collision_rate": sum(e["collision"] for e in episodes) / n,
+        "per_episode": episodes,
+    }
 
 
 def _write(path, data) -> str:
@@ -96,7 +109,10 @@ def _write(path, data) -> str:
 def test_rows_use_the_common_seeds_only(tmp_path):
     """A 10-episode highway-env run against a 5-episode SUMO run: rates over the 5 shared seeds."""
     highway = {"gap(5)": _metrics([_episode(s, s != 3, collision=s == 3) for s in range(10)], "highway-env")}
-    sumo = {"gap(5)": _metrics([_episode(s, s not in (1, 3), collision=s in (1, 3)) for s in range(5)], "sumo"), "other": {}}
+    sumo = {
+        "gap(5)": _metrics([_episode(s, s not in (1, 3), collision=s in (1, 3)) for s in range(5)], "sumo"),
+        "other": {},
+    }
     (row,) = sim_to_sim_rows(highway, sumo)
     assert row["episodes"] == 5
     assert row["success"]["highway-env"] == pytest.approx(0.8) and row["success"]["sumo"] == pytest.approx(0.6)
@@ -108,7 +124,9 @@ def test_rows_use_the_common_seeds_only(tmp_path):
 
 def test_read_results_accepts_compare_and_evaluate_files_and_names_bad_ones(tmp_path):
     episodes = [_episode(s, True) for s in range(3)]
-    compare = _write(tmp_path / "results.json", {"config": {}, "backend": "sumo", "results": {"ttc(2)": _metrics(episodes, "sumo")}})
+    compare = _write(
+        tmp_path / "results.json", {"config": {}, "backend": "sumo", "results": {"ttc(2)": _metrics(episodes, "sumo")}}
+    )
     evaluate = _write(tmp_path / "eval.json", {"policy": "keep", "config": {}, **_metrics(episodes, "highway-env")})
     assert read_results(compare)[0] == "sumo" and list(read_results(compare)[2]) == ["ttc(2)"]
     assert read_results(evaluate)[0] == "highway-env" and list(read_results(evaluate)[2]) == ["keep"]
@@ -125,7 +143,9 @@ def test_read_results_accepts_compare_and_evaluate_files_and_names_bad_ones(tmp_
 
 
 def test_scenario_configs_must_agree_apart_from_sumo_keys():
-    check_same_scenario({"traffic_density": 25}, {"traffic_density": 25, "sumo_lateral_resolution": 0.5}, {"sumo_lateral_resolution"})
+    check_same_scenario(
+        {"traffic_density": 25}, {"traffic_density": 25, "sumo_lateral_resolution": 0.5}, {"sumo_lateral_resolution"}
+    )
     with pytest.raises(ValueError, match="traffic_density"):
         check_same_scenario({"traffic_density": 25}, {"traffic_density": 10}, {"sumo_lateral_resolution"})
 
@@ -134,7 +154,10 @@ def test_cli_writes_the_table(tmp_path, capsys):
     highway = [_episode(s, s % 10 != 0) for s in range(20)]
     sumo = [_episode(s, s % 5 != 0, collision=s % 5 == 0) for s in range(20)]
     files = {
-        backend: _write(tmp_path / f"{backend}.json", {"config": {}, "backend": backend, "results": {"pretrained+shield": _metrics(episodes, backend)}})
+        backend: _write(
+            tmp_path / f"{backend}.json",
+            {"config": {}, "backend": backend, "results": {"pretrained+shield": _metrics(episodes, backend)}},
+        )
         for backend, episodes in (("highway-env", highway), ("sumo", sumo))
     }
     out = tmp_path / "table"

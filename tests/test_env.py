@@ -6,12 +6,11 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import make_empty_env
 from gymnasium.utils.env_checker import check_env
 
 import highway_lc
 from highway_lc import ExitLaneChangeEnv
-
-from conftest import make_empty_env
 
 ENV_ID = "highway_lc:exit-lane-change-v0"
 

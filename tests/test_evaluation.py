@@ -9,7 +9,6 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from highway_lc.policies.baselines import GapBaseline, KeepPolicy
 from highway_lc.experiments.evaluation import (
     EvaluationError,
     best_threshold,
@@ -21,6 +20,7 @@ from highway_lc.experiments.evaluation import (
     wilson_interval,
     write_table_csv,
 )
+from highway_lc.policies.baselines import GapBaseline, KeepPolicy
 
 #: Light traffic, 10 s episodes (20 decisions): a few seconds per evaluation.
 QUICK = {"traffic_density": 10.0, "onramp_flow": 200.0, "duration": 10.0, "fast_simulation": True}
@@ -60,7 +60,17 @@ def test_wilson_interval():
 def test_evaluate_policy_metrics_and_determinism():
     first = evaluate_policy(GapBaseline(10.0, QUICK), QUICK, episodes=2, seed=3)
     again = evaluate_policy("gap", QUICK, episodes=2, seed=3)
-    for key in ("episodes", "success_rate", "collision_rate", "average_return", "success_rate_ci95", "collision_rate_ci95", "mean_episode_time", "shield_intervention_rate", "reward_components"):
+    for key in (
+        "episodes",
+        "success_rate",
+        "collision_rate",
+        "average_return",
+        "success_rate_ci95",
+        "collision_rate_ci95",
+        "mean_episode_time",
+        "shield_intervention_rate",
+        "reward_components",
+    ):
         assert key in first
     assert first["episodes"] == 2 and [e["seed"] for e in first["per_episode"]] == [3, 4]
     assert first["average_return"] == again["average_return"]
@@ -78,7 +88,10 @@ def test_parallel_evaluation_gives_the_same_episodes(tmp_path):
     assert parallel["per_episode"] == serial["per_episode"]  # same seeds, same order, same outcomes
     # An SB3 model travels to the workers as its save file.
     model = load_model(save_ppo(tmp_path / "m.zip"))
-    assert evaluate_policy(model, QUICK, episodes=2, seed=0, jobs=2)["per_episode"] == evaluate_policy(model, QUICK, episodes=2, seed=0)["per_episode"]
+    assert (
+        evaluate_policy(model, QUICK, episodes=2, seed=0, jobs=2)["per_episode"]
+        == evaluate_policy(model, QUICK, episodes=2, seed=0)["per_episode"]
+    )
     with pytest.raises(ValueError, match="jobs"):
         evaluate_policy("keep", QUICK, episodes=1, jobs=-1)
 

@@ -18,7 +18,9 @@ TINY_ENV = (
 
 
 def run(script: str, *args: str, cwd: Path) -> str:
-    result = subprocess.run([sys.executable, str(EXAMPLES / script), *args], cwd=cwd, capture_output=True, text=True, timeout=240)
+    result = subprocess.run(
+        [sys.executable, str(EXAMPLES / script), *args], cwd=cwd, capture_output=True, text=True, timeout=240
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     return result.stdout
 
@@ -27,7 +29,20 @@ def run(script: str, *args: str, cwd: Path) -> str:
 def model_file(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("examples")
     out = tmp / "model.zip"
-    stdout = run("train_sb3.py", "--timesteps", "128", "--n-envs", "2", "--n-steps", "64", "--env", TINY_ENV, "--out", str(out), cwd=tmp)
+    stdout = run(
+        "train_sb3.py",
+        "--timesteps",
+        "128",
+        "--n-envs",
+        "2",
+        "--n-steps",
+        "64",
+        "--env",
+        TINY_ENV,
+        "--out",
+        str(out),
+        cwd=tmp,
+    )
     assert "saved" in stdout and out.is_file()
     return out
 
@@ -47,7 +62,18 @@ def test_render_gif(model_file, tmp_path):
     import imageio.v2 as imageio
 
     gif = tmp_path / "episode.gif"
-    stdout = run("render_gif.py", "--policy", str(model_file), "--out", str(gif), "--env", TINY_ENV, "--max-seconds", "2", cwd=tmp_path)
+    stdout = run(
+        "render_gif.py",
+        "--policy",
+        str(model_file),
+        "--out",
+        str(gif),
+        "--env",
+        TINY_ENV,
+        "--max-seconds",
+        "2",
+        cwd=tmp_path,
+    )
     assert "wrote" in stdout
     frames = imageio.mimread(gif)
     assert len(frames) >= 2 and np.mean(frames[0]) > 10  # drawn, not black

@@ -51,7 +51,10 @@ def test_numpy_dot_is_one_of_the_two_float_behaviours_the_references_model() -> 
         x0, x1, y0, y1 = map(float, (*x, *y))
         plain, fused = plain_dot2(x0, x1, y0, y1), fused_dot2(x0, x1, y0, y1)
         assert float(np.dot(x, y)) in (plain, fused, fma(x0, y0, x1 * y1))
-        assert float(np.linalg.norm(x)) in (math.sqrt(plain_dot2(x0, x1, x0, x1)), math.sqrt(fused_dot2(x0, x1, x0, x1)))
+        assert float(np.linalg.norm(x)) in (
+            math.sqrt(plain_dot2(x0, x1, x0, x1)),
+            math.sqrt(fused_dot2(x0, x1, x0, x1)),
+        )
         differ += plain != fused
     assert differ > 100  # the fused reference really is another float behaviour
     assert fma(0.1, 10.0, -1.0) == 5.551115123125783e-17 and 0.1 * 10.0 - 1.0 == 0.0
@@ -119,7 +122,9 @@ def _network() -> RoadNetwork:
 def _scene(road_class: type, seed: int, connected: bool = True) -> Road:
     """A dense scene with exact ties, vehicles on segment boundaries, an obstacle and a landmark."""
     rng = np.random.default_rng(seed)
-    road = road_class(network=_network(), np_random=np.random.RandomState(seed), neighbour_vehicles_connected_lanes=connected)
+    road = road_class(
+        network=_network(), np_random=np.random.RandomState(seed), neighbour_vehicles_connected_lanes=connected
+    )
     xs = list(rng.choice(np.arange(-10.0, 310.0, 2.5), size=40))
     xs += [100.0, 100.0, 180.0, 95.0, 105.0, -5.0, 305.0, 50.0, 50.0]  # boundaries (+- 5 m margin) and ties
     for x in xs:
@@ -317,7 +322,8 @@ def test_our_env_fast_equals_stock(model: str, seed: int, monkeypatch) -> None:
 
 
 @pytest.mark.parametrize(
-    "model, env_id", [("native", env_id) for env_id in HIGHWAY_ENVS] + [("plain", "highway-v0"), ("fused", "highway-v0")]
+    "model, env_id",
+    [("native", env_id) for env_id in HIGHWAY_ENVS] + [("plain", "highway-v0"), ("fused", "highway-v0")],
 )
 def test_accelerated_highway_env_equals_stock(model: str, env_id: str, monkeypatch) -> None:
     use_float_model(monkeypatch, model)
@@ -394,8 +400,16 @@ def test_mutant_with_a_broken_tie_break_fails_the_neighbour_check(monkeypatch) -
     def nearest_on_lane(order, s_values, offset, start, direction, items, vehicle, earlier):
         # The correct scan on negated indices -(k + 1) (items reversed, so that they still name the
         # same objects): every "largest index" comparison becomes "smallest" and vice versa.
-        found, k = correct([-k - 1 for k in order], s_values, offset, start, direction, items[::-1], vehicle,
-                           [{-j - 1 for j in e} for e in earlier])
+        found, k = correct(
+            [-k - 1 for k in order],
+            s_values,
+            offset,
+            start,
+            direction,
+            items[::-1],
+            vehicle,
+            [{-j - 1 for j in e} for e in earlier],
+        )
         return found, -k - 1 if found is not None else -1
 
     stock, fast = _scene(Road, 0), _scene(FastRoad, 0)

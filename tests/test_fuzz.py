@@ -21,8 +21,18 @@ from highway_lc import config as schema
 from highway_lc.envs.action import ACTIONS_COUNT
 
 #: The ``info`` keys the README documents (section "The scenario"), on reset and on every step.
-INFO_KEYS = {"is_success", "crashed", "distance_to_exit", "lane_change_mode", "current_lane", "target_lane",
-             "completed_changes", "completed_aborts", "vehicles_count", "traffic_collisions"}
+INFO_KEYS = {
+    "is_success",
+    "crashed",
+    "distance_to_exit",
+    "lane_change_mode",
+    "current_lane",
+    "target_lane",
+    "completed_changes",
+    "completed_aborts",
+    "vehicles_count",
+    "traffic_collisions",
+}
 STEP_INFO_KEYS = INFO_KEYS | {"rewards"}
 #: Keys drawn by the fuzzer: every number and flag of the scenario (rendering keys do not change a step).
 FUZZED = [name for name, key in schema.SCENARIO_KEYS.items() if key.kind != (dict,)]
@@ -61,7 +71,9 @@ def valid_configs(draw, cheap: bool) -> dict:
         config["start_lane_offset"] = draw(st.integers(1, lanes - 1))
     minimum = 150.0 * config.get("start_lane_offset", merged["start_lane_offset"])
     if merged["distance_to_exit"] < minimum:
-        config["distance_to_exit"] = draw(st.floats(minimum, max(minimum, _CHEAP_HIGH["distance_to_exit"] if cheap else 5000.0)))
+        config["distance_to_exit"] = draw(
+            st.floats(minimum, max(minimum, _CHEAP_HIGH["distance_to_exit"] if cheap else 5000.0))
+        )
     distance = config.get("distance_to_exit", merged["distance_to_exit"])
     if merged["onramp_position"] + merged["onramp_length"] > distance - 50.0:
         config["onramp_length"] = draw(st.floats(40.0, min(500.0, distance - 50.0)))
@@ -74,8 +86,16 @@ def valid_configs(draw, cheap: bool) -> dict:
 
 
 #: Upper bounds of the cheap configs (the fast test): the traffic and the road's length cost time.
-_CHEAP_HIGH = {"traffic_density": 15.0, "upstream_flow": 900.0, "onramp_flow": 400.0, "distance_to_exit": 600.0,
-               "upstream_length": 300.0, "downstream_length": 300.0, "duration": 60.0, "cull_distance": 300.0}
+_CHEAP_HIGH = {
+    "traffic_density": 15.0,
+    "upstream_flow": 900.0,
+    "onramp_flow": 400.0,
+    "distance_to_exit": 600.0,
+    "upstream_length": 300.0,
+    "downstream_length": 300.0,
+    "duration": 60.0,
+    "cull_distance": 300.0,
+}
 
 
 def _check(env, obs, info, keys: set) -> None:
@@ -113,7 +133,12 @@ def _fuzz(cheap: bool, decisions_per_case: int):
 DECISIONS = {"fast": 0, "slow": 0}
 
 
-@settings(max_examples=30, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@settings(
+    max_examples=30,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
 @_fuzz(cheap=True, decisions_per_case=70)
 def test_random_valid_configs_and_actions(config, actions, seed, shield):
     DECISIONS["fast"] += run_fuzz_case(config, actions, seed, shield)
@@ -127,7 +152,12 @@ def test_fast_fuzz_covered_thousands_of_decisions():
 
 
 @pytest.mark.slow
-@settings(max_examples=1000, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@settings(
+    max_examples=1000,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
 @_fuzz(cheap=False, decisions_per_case=100)
 def test_random_valid_configs_and_actions_at_scale(config, actions, seed, shield):
     DECISIONS["slow"] += run_fuzz_case(config, actions, seed, shield)
@@ -143,13 +173,24 @@ def test_slow_fuzz_covered_a_hundred_thousand_decisions():
 # --- invalid values
 def _invalid_values(key: schema.Key):
     """Values ``key`` must refuse: wrong types, and for numbers non-finite and out-of-range ones."""
-    wrong = [st.text(max_size=5).filter(lambda s: not key.choices or s not in key.choices), st.lists(st.integers(), max_size=2)]
+    wrong = [
+        st.text(max_size=5).filter(lambda s: not key.choices or s not in key.choices),
+        st.lists(st.integers(), max_size=2),
+    ]
     if key.kind == (bool,):
         return st.one_of(*wrong, st.integers(), st.floats())
     if key.kind == (dict,):
-        return st.one_of(st.dictionaries(st.just("type"), st.text(max_size=5).filter(lambda s: s not in ("LaneChangeObservation", "LaneChangeAction"))))
+        return st.one_of(
+            st.dictionaries(
+                st.just("type"),
+                st.text(max_size=5).filter(lambda s: s not in ("LaneChangeObservation", "LaneChangeAction")),
+            )
+        )
     if key.kind == (list, tuple):
-        return st.one_of(st.text(max_size=5), st.lists(st.floats(), max_size=4).filter(lambda v: len(v) != 2 or not all(0 <= c <= 1 for c in v)))
+        return st.one_of(
+            st.text(max_size=5),
+            st.lists(st.floats(), max_size=4).filter(lambda v: len(v) != 2 or not all(0 <= c <= 1 for c in v)),
+        )
     if key.kind == (str,):
         return st.one_of(*wrong[:1], st.integers())
     out = [st.booleans(), *wrong, st.sampled_from([math.inf, -math.inf, math.nan])]

@@ -6,7 +6,9 @@ import pytest
 from highway_lc.vehicle.lateral import QuinticProfile, plan_lateral
 
 
-@pytest.mark.parametrize("y0, v0, a0, y1, T", [(0, 0, 0, 3.75, 4.0), (1.5, 1.2, -0.4, 0.0, 3.0), (2.0, -0.8, 0.9, 3.75, 2.5)])
+@pytest.mark.parametrize(
+    "y0, v0, a0, y1, T", [(0, 0, 0, 3.75, 4.0), (1.5, 1.2, -0.4, 0.0, 3.0), (2.0, -0.8, 0.9, 3.75, 2.5)]
+)
 def test_boundary_conditions(y0, v0, a0, y1, T):
     p = QuinticProfile.between(10.0, T, y0, v0, a0, y1)
     y, v, a, _ = p.state(10.0)

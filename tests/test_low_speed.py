@@ -5,12 +5,11 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import make_empty_env
 
 from highway_lc import SafetyShield
+from highway_lc.vehicle import CHANGING, IDLE
 from highway_lc.vehicle.lateral import QuinticProfile, progress_rate, time_scaled_step
-from highway_lc.vehicle import ABORTING, CHANGING, IDLE
-
-from conftest import make_empty_env
 
 W = 3.75
 BOUND = 0.3  # the default max_heading
@@ -50,10 +49,14 @@ def test_time_scaled_step_bounds_the_heading_at_any_speed():
     rng = np.random.default_rng(0)
     tan_max = math.tan(BOUND)
     for _ in range(200):
-        p = QuinticProfile.between(0.0, float(rng.uniform(1.0, 6.0)), 0.0, float(rng.uniform(-2, 2)), float(rng.uniform(-3, 3)), W)
+        p = QuinticProfile.between(
+            0.0, float(rng.uniform(1.0, 6.0)), 0.0, float(rng.uniform(-2, 2)), float(rng.uniform(-3, 3)), W
+        )
         clock, vy, ay, speed = 0.0, 0.0, 0.0, float(rng.uniform(0.0, 8.0))
         for _ in range(80):
-            clock, y, vy, ay, jy, heading = time_scaled_step(*p.coefficients, p.t0, p.duration, clock, speed, DT, tan_max, vy, ay)
+            clock, y, vy, ay, jy, heading = time_scaled_step(
+                *p.coefficients, p.t0, p.duration, clock, speed, DT, tan_max, vy, ay
+            )
             assert abs(vy) <= speed * tan_max + 1e-12 and abs(heading) <= BOUND + 1e-12
             speed = max(0.0, speed + float(rng.uniform(-4.5, 2.5)) * DT)
 
@@ -131,7 +134,9 @@ def test_abort_at_one_metre_per_second():
     speed, y, heading, vy, modes = _trace(env, [4] * 80)
     assert ego.completed_aborts == 1 and ego.mode == IDLE
     assert ego.position[1] == pytest.approx(g.lane_center(1), abs=1e-9)
-    assert np.abs(heading).max() <= BOUND + 1e-12 and y.max() <= y_abort + 0.5  # the real, small lateral speed is braked
+    assert (
+        np.abs(heading).max() <= BOUND + 1e-12 and y.max() <= y_abort + 0.5
+    )  # the real, small lateral speed is braked
     assert np.all(np.abs(vy) <= 1.0 * math.tan(BOUND) + 1e-9)
 
 

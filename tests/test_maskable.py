@@ -20,14 +20,35 @@ from highway_lc.cli import main  # noqa: E402
 from highway_lc.experiments.training import FINAL_EVAL_SEED, resolve_run_config  # noqa: E402
 
 #: The tiny scenario with dense traffic: masks that exclude actions are frequent.
-DENSE = {**TINY, "total_timesteps": 128, "eval_freq": 64, "checkpoint_freq": 64, "env": {**TINY["env"], "traffic_density": 25.0}}
+DENSE = {
+    **TINY,
+    "total_timesteps": 128,
+    "eval_freq": 64,
+    "checkpoint_freq": 64,
+    "env": {**TINY["env"], "traffic_density": 25.0},
+}
 
 
 @pytest.fixture(scope="module")
 def maskable_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("maskable")
     out = tmp / "run"
-    assert main(["train", "--config", str(write_config(tmp, DENSE)), "--out", str(out), "--algo", "maskable-ppo", "--seed", "2"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--config",
+                str(write_config(tmp, DENSE)),
+                "--out",
+                str(out),
+                "--algo",
+                "maskable-ppo",
+                "--seed",
+                "2",
+            ]
+        )
+        == 0
+    )
     first = json.loads((out / "metrics.json").read_text())
     assert main(["train", "--resume", "--out", str(out), "--timesteps", "192"]) == 0
     env_file = tmp / "env.yaml"
@@ -38,7 +59,14 @@ def maskable_run(tmp_path_factory):
 def test_maskable_run_has_the_outputs_of_a_ppo_run_and_resumes(maskable_run):
     out, first, second, _ = maskable_run
     assert first["config"]["algo"] == "maskable-ppo" and first["timesteps"] == 128 and first["finished"]
-    for name in ("final_model.zip", "best_model.zip", "checkpoint.json", "config.yaml", "plots/rewards.png", "plots/training.png"):
+    for name in (
+        "final_model.zip",
+        "best_model.zip",
+        "checkpoint.json",
+        "config.yaml",
+        "plots/rewards.png",
+        "plots/training.png",
+    ):
         assert (out / name).is_file(), name
     assert [e["timesteps"] for e in first["evaluations"]] == [0, 64, 128]
     assert all(np.isfinite(r["loss"]) for r in first["rollouts"])
@@ -85,7 +113,9 @@ def test_evaluate_and_compare_take_a_maskable_model(maskable_run, tmp_path, caps
     assert main(["evaluate", "--policy", model, "--shield", "--json", str(tmp_path / "masked.json"), *common]) == 0
     masked = json.loads((tmp_path / "masked.json").read_text())
     assert masked["episodes"] == 2 and masked["shield_interventions"] == 0
-    assert main(["evaluate", "--policy", model, "--json", str(tmp_path / "raw.json"), *common]) == 0  # no shield: the raw policy
+    assert (
+        main(["evaluate", "--policy", model, "--json", str(tmp_path / "raw.json"), *common]) == 0
+    )  # no shield: the raw policy
     assert json.loads((tmp_path / "raw.json").read_text())["decisions"] > 0
     assert main(["compare", "--policies", f"{model}+shield", "ttc:2", "--out", str(tmp_path / "table"), *common]) == 0
     assert "final_model.zip+shield" in (tmp_path / "table" / "table2.md").read_text()

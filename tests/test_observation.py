@@ -2,10 +2,9 @@
 
 import numpy as np
 import pytest
+from conftest import make_empty_env
 
 from highway_lc.envs.observation import FEATURE_NAMES, OBSERVATION_SIZE
-
-from conftest import make_empty_env
 
 
 def test_names_and_space(empty_env):

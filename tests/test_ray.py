@@ -39,11 +39,44 @@ def test_cli_evaluate_and_compare_with_the_ray_executor(local_ray, tmp_path, cap
     env_file = tmp_path / "env.yaml"
     env_file.write_text(json.dumps({"env": TINY_ENV}))  # JSON is YAML
     common = ["--episodes", "3", "--config", str(env_file), "--no-progress"]
-    assert main(["evaluate", "--policy", "ttc", "--threshold", "2", "--json", str(tmp_path / "ray.json"), "--executor", "ray", *common]) == 0
-    assert main(["evaluate", "--policy", "ttc", "--threshold", "2", "--json", str(tmp_path / "serial.json"), *common]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--policy",
+                "ttc",
+                "--threshold",
+                "2",
+                "--json",
+                str(tmp_path / "ray.json"),
+                "--executor",
+                "ray",
+                *common,
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(["evaluate", "--policy", "ttc", "--threshold", "2", "--json", str(tmp_path / "serial.json"), *common]) == 0
+    )
     on_ray, serial = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("ray", "serial"))
     assert on_ray["per_episode"] == serial["per_episode"] and on_ray["episodes"] == 3
-    assert main(["compare", "--policies", "gap:5", "pretrained+shield", "--out", str(tmp_path / "table"), "--executor", "ray", *common]) == 0
+    assert (
+        main(
+            [
+                "compare",
+                "--policies",
+                "gap:5",
+                "pretrained+shield",
+                "--out",
+                str(tmp_path / "table"),
+                "--executor",
+                "ray",
+                *common,
+            ]
+        )
+        == 0
+    )
     assert "pretrained+shield" in (tmp_path / "table" / "table2.md").read_text()
     capsys.readouterr()
     assert main(["evaluate", "--policy", "keep", "--address", "localhost:1", *common]) == 2
@@ -52,8 +85,16 @@ def test_cli_evaluate_and_compare_with_the_ray_executor(local_ray, tmp_path, cap
 
 #: Two tiny trials: 64 steps each, one evaluation episode at the end.
 TUNE = {
-    "total_timesteps": 64, "n_steps": 32, "batch_size": 32, "n_epochs": 1, "eval_freq": 64, "eval_at_start": False,
-    "eval_episodes": 1, "checkpoint_freq": 64, "tensorboard": True, "env": TINY_ENV,
+    "total_timesteps": 64,
+    "n_steps": 32,
+    "batch_size": 32,
+    "n_epochs": 1,
+    "eval_freq": 64,
+    "eval_at_start": False,
+    "eval_episodes": 1,
+    "checkpoint_freq": 64,
+    "tensorboard": True,
+    "env": TINY_ENV,
 }
 
 
@@ -61,20 +102,39 @@ def test_tune_runs_train_trials_summarises_and_restores(local_ray, tmp_path, cap
     config = tmp_path / "tune.yaml"
     config.write_text(json.dumps(TUNE))
     out = tmp_path / "exp"
-    command = ["tune", "--config", str(config), "--seeds", "0", "1", "--grid", "env.traffic_density=5", "--out", str(out)]
+    command = [
+        "tune",
+        "--config",
+        str(config),
+        "--seeds",
+        "0",
+        "1",
+        "--grid",
+        "env.traffic_density=5",
+        "--out",
+        str(out),
+    ]
     assert main(command) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert [t["seed"] for t in summary["trials"]] == [0, 1] and all(t["error"] is None for t in summary["trials"])
     for trial in summary["trials"]:
         run = Path(trial["run"])
         metrics = json.loads((run / "metrics.json").read_text())  # a complete train run in the trial's directory
-        assert metrics["timesteps"] == 64 and metrics["config"]["seed"] == trial["seed"] and metrics["config"]["env"]["traffic_density"] == 5
+        assert (
+            metrics["timesteps"] == 64
+            and metrics["config"]["seed"] == trial["seed"]
+            and metrics["config"]["env"]["traffic_density"] == 5
+        )
         assert trial["success_rate"] == metrics["final_evaluation"]["success_rate"]
         assert (run / "final_model.zip").is_file() and list((run / "tensorboard").iterdir())
         assert list(run.parent.glob("events.out.tfevents.*"))  # Tune's own TensorBoard log of the trial
     (entry,) = summary["aggregate"]
-    assert entry["seeds"] == [0, 1] and entry["success_rate_mean"] == sum(t["success_rate"] for t in summary["trials"]) / 2
-    assert "mean +- std" in (out / "summary.md").read_text() and len((out / "summary.csv").read_text().splitlines()) == 3
+    assert (
+        entry["seeds"] == [0, 1] and entry["success_rate_mean"] == sum(t["success_rate"] for t in summary["trials"]) / 2
+    )
+    assert (
+        "mean +- std" in (out / "summary.md").read_text() and len((out / "summary.csv").read_text().splitlines()) == 3
+    )
     # Restoring a finished experiment runs nothing again and rewrites the same summary.
     # (Tune syncs the trial directories again, so compare contents, not modification times.)
     runs = {t["run"]: (Path(t["run"]) / "metrics.json").read_text() for t in summary["trials"]}
@@ -111,7 +171,21 @@ def test_tune_resumes_after_an_interrupt(tmp_path):
     config = tmp_path / "tune.yaml"
     config.write_text(json.dumps({**TUNE, "total_timesteps": 256, "checkpoint_freq": 32}))
     out = tmp_path / "exp"
-    command = [sys.executable, "-m", "highway_lc.cli", "tune", "--config", str(config), "--seeds", "0", "1", "--max-concurrent", "1", "--out", str(out)]
+    command = [
+        sys.executable,
+        "-m",
+        "highway_lc.cli",
+        "tune",
+        "--config",
+        str(config),
+        "--seeds",
+        "0",
+        "1",
+        "--max-concurrent",
+        "1",
+        "--out",
+        str(out),
+    ]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 500
     while time.time() < deadline and not any(p.is_file() for p in out.glob("*seed=1*/run/checkpoint.json")):
@@ -121,8 +195,15 @@ def test_tune_resumes_after_an_interrupt(tmp_path):
     first = [p for p in out.glob("*seed=0*/run/metrics.json")]
     assert len(first) == 1 and json.loads(first[0].read_text())["finished"]
     kept = first[0].read_text()
-    done = subprocess.run([sys.executable, "-m", "highway_lc.cli", "tune", "--resume", "--out", str(out)], capture_output=True, text=True, timeout=600)
+    done = subprocess.run(
+        [sys.executable, "-m", "highway_lc.cli", "tune", "--resume", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stderr[-2000:]
     summary = json.loads((out / "summary.json").read_text())
-    assert [t["seed"] for t in summary["trials"]] == [0, 1] and all(t["error"] is None and t["timesteps"] == 256 for t in summary["trials"])
+    assert [t["seed"] for t in summary["trials"]] == [0, 1] and all(
+        t["error"] is None and t["timesteps"] == 256 for t in summary["trials"]
+    )
     assert first[0].read_text() == kept  # the finished trial did not run again

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 from conftest import EMPTY_ROAD
 
-from highway_lc.policies.baselines import GapBaseline
 from highway_lc.experiments.env_factory import make_env
 from highway_lc.experiments.rendering import (
     ALERT_COLOUR,
@@ -20,6 +19,7 @@ from highway_lc.experiments.rendering import (
     save_gif,
     short_action,
 )
+from highway_lc.policies.baselines import GapBaseline
 
 QUICK = {"traffic_density": 10.0, "onramp_flow": 200.0, "fast_simulation": True}
 
@@ -55,7 +55,14 @@ def test_frames_are_not_blank_and_move(recorded):
 
 def test_hand_built_scene_shows_neighbours_labels_and_exit():
     """Ego with C0..C3 around it and the exit in view: every highlight is drawn."""
-    config = {**EMPTY_ROAD, "offscreen_rendering": True, "distance_to_exit": 150.0, "onramp_position": 0.0, "onramp_length": 50.0, "scaling": 4.0}
+    config = {
+        **EMPTY_ROAD,
+        "offscreen_rendering": True,
+        "distance_to_exit": 150.0,
+        "onramp_position": 0.0,
+        "onramp_length": 50.0,
+        "scaling": 4.0,
+    }
     env = make_env(config=config, render_mode="rgb_array")
     try:
         env.reset(seed=0)

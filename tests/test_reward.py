@@ -1,11 +1,9 @@
 """Reward terms on hand-built scenes, including each row of the paper's Table III."""
 
-import numpy as np
 import pytest
+from conftest import make_empty_env
 
 from highway_lc.envs.reward import JerkAccumulator, near_collision_penalty, near_collision_term, reward_components
-
-from conftest import make_empty_env
 
 
 def test_F_is_the_papers_formula():
@@ -51,7 +49,9 @@ def test_efficiency_terms():
     r = reward_components(env, 0, JerkAccumulator())
     assert r["time"] == -0.5 and r["lane"] == pytest.approx(-3.75) and r["speed"] == pytest.approx(-5.0)
     cfg = env.config
-    assert r["efficiency"] == pytest.approx(-0.5 * cfg["time_weight"] - 3.75 * cfg["lane_weight"] - 5.0 * cfg["speed_weight"])
+    assert r["efficiency"] == pytest.approx(
+        -0.5 * cfg["time_weight"] - 3.75 * cfg["lane_weight"] - 5.0 * cfg["speed_weight"]
+    )
     assert r["safety"] == 0.0 and r["comfort"] == 0.0
 
 
@@ -62,7 +62,9 @@ def test_comfort_uses_mean_squared_jerks():
     jerks.add(0.0, 3.0)
     r = reward_components(env, 0, jerks)
     cfg = env.config
-    assert r["comfort"] == pytest.approx(-cfg["comfort_lateral_weight"] * 2.0 - cfg["comfort_longitudinal_weight"] * 5.0)
+    assert r["comfort"] == pytest.approx(
+        -cfg["comfort_lateral_weight"] * 2.0 - cfg["comfort_longitudinal_weight"] * 5.0
+    )
 
 
 def test_collision_reward_and_shield_penalty():

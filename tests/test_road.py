@@ -61,7 +61,11 @@ def test_onramp_connects_into_acceleration_lane(network_and_geometry):
     assert acceleration.position(0, 0)[1] == pytest.approx(g.lane_center(g.target_lane) + 3.75)
     # The ramp comes from outside the main road (a real ramp, not a lane out of nowhere).
     assert approach.position(0, 0)[1] > acceleration.position(0, 0)[1] + 3.0
-    assert net.next_lane(("a", "b1", g.ramp_lane), position=approach.position(approach.length, 0)) == ("b1", "b", g.ramp_lane)
+    assert net.next_lane(("a", "b1", g.ramp_lane), position=approach.position(approach.length, 0)) == (
+        "b1",
+        "b",
+        g.ramp_lane,
+    )
 
 
 def test_offramp_curves_away(network_and_geometry):
@@ -72,7 +76,11 @@ def test_offramp_curves_away(network_and_geometry):
     np.testing.assert_allclose(deceleration.position(deceleration.length, 0), curve.position(0, 0), atol=1e-6)
     end = curve.position(curve.length, 0)
     assert end[1] > deceleration.position(0, 0)[1] + 10.0  # it leaves the highway to the right
-    assert net.next_lane(("d", "e", g.ramp_lane), position=deceleration.position(deceleration.length, 0)) == ("e", "f", g.ramp_lane)
+    assert net.next_lane(("d", "e", g.ramp_lane), position=deceleration.position(deceleration.length, 0)) == (
+        "e",
+        "f",
+        g.ramp_lane,
+    )
 
 
 def test_lane_counts_and_offsets_follow_config():

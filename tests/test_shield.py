@@ -3,12 +3,11 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import make_empty_env
 
 from highway_lc import SafetyShield
 from highway_lc.policies.shield import footprint_half_extents
 from highway_lc.vehicle.ego import CHANGING
-
-from conftest import make_empty_env
 
 
 def _run(env, action, steps):
@@ -34,7 +33,12 @@ def test_unshielded_change_into_a_neighbour_collides():
 def test_shielded_change_does_not_collide_and_is_replaced():
     env = SafetyShield(_alongside_scene(), penalty=-2.0)
     _, reward, _, _, info = env.step(2)
-    assert info["shield"] == {"intervened": True, "proposed_action": 2, "executed_action": info["shield"]["executed_action"], "penalty": -2.0}
+    assert info["shield"] == {
+        "intervened": True,
+        "proposed_action": 2,
+        "executed_action": info["shield"]["executed_action"],
+        "penalty": -2.0,
+    }
     assert info["shield"]["executed_action"] in (0, 1)  # lane keeping
     assert info["rewards"]["shield_penalty"] == -2.0
     assert info["rewards"]["safety"] == pytest.approx(info["rewards"]["near_collision"] - 2.0)

@@ -18,8 +18,8 @@ import pytest
 from conftest import EMPTY_ROAD
 
 import highway_lc
-from highway_lc.policies.baselines import GapBaseline, KeepPolicy, TTCBaseline
 from highway_lc.backends.sumo import MISSING_SUMO_MESSAGE
+from highway_lc.policies.baselines import GapBaseline, KeepPolicy, TTCBaseline
 
 try:
     import libsumo  # noqa: F401
@@ -84,15 +84,23 @@ def test_backend_ids():
 # --- the network
 @needs_sumo
 def test_network_has_the_configured_geometry(tmp_path):
+    from highway_lc.backends.sumo.network import build_sumo_network
     from highway_lc.config import default_config
     from highway_lc.road.geometry import geometry_from_config
-    from highway_lc.backends.sumo.network import build_sumo_network
 
     config = {**default_config(), "lanes_count": 4, "distance_to_exit": 900.0}
     g = geometry_from_config(config)
     net = sumolib.net.readNet(str(build_sumo_network(g, 30.0, tmp_path)))
     lanes = {e.getID(): e.getLanes() for e in net.getEdges()}
-    assert {k: len(v) for k, v in lanes.items()} == {"main_ab": 4, "main_bc": 5, "main_cd": 4, "main_de": 5, "main_ef": 4, "onramp": 1, "offramp": 1}
+    assert {k: len(v) for k, v in lanes.items()} == {
+        "main_ab": 4,
+        "main_bc": 5,
+        "main_cd": 4,
+        "main_de": 5,
+        "main_ef": 4,
+        "onramp": 1,
+        "offramp": 1,
+    }
     assert all(lane.getWidth() == pytest.approx(3.75) for edge in lanes.values() for lane in edge)
     # Our lane i is centred at y = i * 3.75 (SUMO's y flipped); SUMO lane 0 is the rightmost.
     for edge in ("main_ab", "main_cd", "main_ef"):
@@ -100,19 +108,28 @@ def test_network_has_the_configured_geometry(tmp_path):
             assert all(y == pytest.approx(-(3 - k) * 3.75) for _, y in lane.getShape())
     # The deceleration lane opens 900 m downstream of the ego's start (x = 0) beside the target lane.
     (x0, y0), (x1, _) = lanes["main_de"][0].getShape()[0], lanes["main_de"][0].getShape()[-1]
-    assert x0 == pytest.approx(900.0) and y0 == pytest.approx(-4 * 3.75) and x1 - x0 == pytest.approx(config["deceleration_lane_length"], abs=0.2)
+    assert (
+        x0 == pytest.approx(900.0)
+        and y0 == pytest.approx(-4 * 3.75)
+        and x1 - x0 == pytest.approx(config["deceleration_lane_length"], abs=0.2)
+    )
     assert [c.getTo().getID() for c in lanes["main_de"][0].getOutgoing()] == ["offramp"]
     assert lanes["main_de"][0].getIncoming() == []  # reached by a lane change only
     # The on-ramp joins the acceleration lane (SUMO lane 0 of main_bc: x_onramp..x_onramp_end), a dead end.
     accel = lanes["main_bc"][0]
-    assert accel.getShape()[0][0] == pytest.approx(g.x_onramp) and accel.getShape()[-1][0] == pytest.approx(g.x_onramp_end)
+    assert accel.getShape()[0][0] == pytest.approx(g.x_onramp) and accel.getShape()[-1][0] == pytest.approx(
+        g.x_onramp_end
+    )
     assert [lane.getEdge().getID() for lane in accel.getIncoming()] == ["onramp"]
     assert accel.getOutgoing() == []
     assert lanes["onramp"][0].getShape()[-1][1] == pytest.approx(-4 * 3.75, abs=0.05)
     # Lane-change restrictions of highway-env's road: nobody onto the acceleration lane, nobody off the deceleration lane.
     edges = ET.parse(tmp_path / "exit.edg.xml").getroot()
     restricted = {(e.get("id"), lane.get("index")): lane.attrib for e in edges for lane in e.findall("lane")}
-    assert restricted[("main_bc", "1")]["changeRight"] == "ignoring" and restricted[("main_de", "0")]["changeLeft"] == "ignoring"
+    assert (
+        restricted[("main_bc", "1")]["changeRight"] == "ignoring"
+        and restricted[("main_de", "0")]["changeLeft"] == "ignoring"
+    )
 
 
 # --- the env
@@ -120,7 +137,10 @@ def test_network_has_the_configured_geometry(tmp_path):
 def test_same_spaces_info_keys_and_initial_scene():
     sumo_env, highway_env = gym.make(SUMO_ID), gym.make(HIGHWAY_ID)
     try:
-        assert sumo_env.observation_space == highway_env.observation_space and sumo_env.action_space == highway_env.action_space
+        assert (
+            sumo_env.observation_space == highway_env.observation_space
+            and sumo_env.action_space == highway_env.action_space
+        )
         obs, info = sumo_env.reset(seed=3)
         reference, reference_info = highway_env.reset(seed=3)
         assert set(info) == set(reference_info)
@@ -136,16 +156,22 @@ def test_same_spaces_info_keys_and_initial_scene():
 
 
 @needs_sumo
-@pytest.mark.parametrize("vehicles", [
-    [("origin", 40.0, 0.0), ("target", 30.0, 0.0)],
-    [("origin", 25.0, -2.0), ("target", 18.0, 0.0), ("target", -35.0, 0.0)],
-], ids=["leaders", "close-leader-and-follower"])
+@pytest.mark.parametrize(
+    "vehicles",
+    [
+        [("origin", 40.0, 0.0), ("target", 30.0, 0.0)],
+        [("origin", 25.0, -2.0), ("target", 18.0, 0.0), ("target", -35.0, 0.0)],
+    ],
+    ids=["leaders", "close-leader-and-follower"],
+)
 def test_hand_built_scene_agrees_with_highway_env(vehicles):
     """Same scene in both backends: first observation equal, first decisions' observation and reward close."""
     sumo_env = hand_built(SUMO_ID, vehicles)
     highway_env = hand_built(HIGHWAY_ID, vehicles)
     try:
-        np.testing.assert_allclose(sumo_env.observation_type.observe(), highway_env.observation_type.observe(), atol=1e-5)
+        np.testing.assert_allclose(
+            sumo_env.observation_type.observe(), highway_env.observation_type.observe(), atol=1e-5
+        )
         for action in (0, 0):
             obs, reward, *_, info = sumo_env.step(action)
             reference, reference_reward, *_, reference_info = highway_env.step(action)
@@ -277,7 +303,9 @@ def test_inflow_counters_count_sumo_insertions():
             env.close()
     inserted, seen, waiting = counts[100.0]
     assert inserted == seen and 1 <= inserted and waiting == 0
-    inserted, seen, waiting = counts[3600.0]  # one vehicle per second per lane: beyond what IDM lets in at the road's start
+    inserted, seen, waiting = counts[
+        3600.0
+    ]  # one vehicle per second per lane: beyond what IDM lets in at the road's start
     assert inserted == seen and waiting > 0
 
 
@@ -308,7 +336,9 @@ def test_gap_baseline_evaluation_and_render_on_sumo(tmp_path):
     config = {"distance_to_exit": 300.0, "onramp_position": 100.0, "traffic_density": 15.0}
     metrics = evaluate_policy(GapBaseline(10.0, config), config, episodes=1, seed=20_000_000, backend="sumo")
     assert metrics["backend"] == "sumo" and metrics["episodes"] == 1
-    frames, summary = record_episode(GapBaseline(10.0, config), config, seed=0, max_seconds=1.0, hold_seconds=0.0, backend="sumo")
+    frames, summary = record_episode(
+        GapBaseline(10.0, config), config, seed=0, max_seconds=1.0, hold_seconds=0.0, backend="sumo"
+    )
     assert summary["fps"] == 10 and len(frames) == 11
     assert all(frame.std() > 10 for frame in frames) and np.any(frames[0] != frames[-1])
 
@@ -326,14 +356,68 @@ def test_cli_evaluate_compare_and_render_on_sumo(tmp_path, capsys):
     config = tmp_path / "quick.yaml"
     config.write_text(yaml.safe_dump({"env": QUICK_SUMO}))
     out = tmp_path / "keep.json"
-    assert main(["evaluate", "--policy", "keep", "--backend", "sumo", "--config", str(config), "--episodes", "1", "--json", str(out), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--policy",
+                "keep",
+                "--backend",
+                "sumo",
+                "--config",
+                str(config),
+                "--episodes",
+                "1",
+                "--json",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert "success rate" in capsys.readouterr().out
     data = json.loads(out.read_text())
     assert data["backend"] == "sumo" and data["success_rate"] == 0.0
-    assert main(["compare", "--policies", "keep", "change+shield", "--backend", "sumo", "--config", str(config), "--episodes", "1", "--out", str(tmp_path / "t2"), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "compare",
+                "--policies",
+                "keep",
+                "change+shield",
+                "--backend",
+                "sumo",
+                "--config",
+                str(config),
+                "--episodes",
+                "1",
+                "--out",
+                str(tmp_path / "t2"),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert "backend sumo" in (tmp_path / "t2" / "table2.md").read_text()
     gif = tmp_path / "sumo.gif"
-    assert main(["render", "--policy", "change", "--backend", "sumo", "--config", str(config), "--out", str(gif), "--max-seconds", "1"]) == 0
+    assert (
+        main(
+            [
+                "render",
+                "--policy",
+                "change",
+                "--backend",
+                "sumo",
+                "--config",
+                str(config),
+                "--out",
+                str(gif),
+                "--max-seconds",
+                "1",
+            ]
+        )
+        == 0
+    )
     assert gif.stat().st_size > 0
 
 

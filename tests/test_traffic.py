@@ -17,7 +17,13 @@ def test_initial_placement_density_and_spacing():
     g = env.geometry
     densities = []
     for lane_id in range(g.lanes_count):
-        xs = np.sort([v.position[0] for v in env.road.vehicles if v is not env.vehicle and abs(v.position[1] - g.lane_center(lane_id)) < 0.1])
+        xs = np.sort(
+            [
+                v.position[0]
+                for v in env.road.vehicles
+                if v is not env.vehicle and abs(v.position[1] - g.lane_center(lane_id)) < 0.1
+            ]
+        )
         assert np.diff(xs).min() >= MIN_SPACING - 1e-9
         densities.append(len(xs) / ((g.x_end - g.x_start) / 1000))
     assert np.mean(densities) == pytest.approx(25.0, rel=0.15)
@@ -92,10 +98,21 @@ def test_exit_and_ramp_traffic_change_toward_the_target_lane():
     env = gym.make(ENV_ID, config={"exit_fraction": 1.0}).unwrapped
     env.reset(seed=5)
     g = env.geometry
-    exiting = [v for v in env.road.vehicles if isinstance(v, TrafficVehicle) and v.position[0] > 0 and v.position[0] < 300 and v.lane_index[2] < g.target_lane]
+    exiting = [
+        v
+        for v in env.road.vehicles
+        if isinstance(v, TrafficVehicle)
+        and v.position[0] > 0
+        and v.position[0] < 300
+        and v.lane_index[2] < g.target_lane
+    ]
     for _ in range(30):
         env.step(0)
-    moved = [v for v in exiting if v in env.road.vehicles and v.lane_index[2] > 0 and v.target_lane_index[2] >= v.lane_index[2]]
+    moved = [
+        v
+        for v in exiting
+        if v in env.road.vehicles and v.lane_index[2] > 0 and v.target_lane_index[2] >= v.lane_index[2]
+    ]
     assert len(moved) > 0
     assert sum(v.position[1] for v in exiting if v in env.road.vehicles) > 0  # net motion to the right
 

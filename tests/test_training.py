@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 import yaml
 
-from highway_lc.experiments import training
 from highway_lc.cli import main
 from highway_lc.config import CONFIGS_DIR
+from highway_lc.experiments import training
 from highway_lc.experiments.training import (
     EVAL_SEED,
     FINAL_EVAL_SEED,
@@ -109,7 +109,10 @@ def test_docs_config_paths_name_the_shipped_configs_from_any_directory(tmp_path,
         ({"env": [1, 2]}, ["'env' must be a mapping"]),
         ({"backend": "carla"}, ["'backend'", "'sumo'"]),
         ({"env": {"sumo_lateral_resolution": 0.5}}, ["env: unknown config key 'sumo_lateral_resolution'"]),
-        ({"backend": "sumo", "env": {"sumo_lateral_resolution": 50.0}}, ["env: config key 'sumo_lateral_resolution'", "out of range"]),
+        (
+            {"backend": "sumo", "env": {"sumo_lateral_resolution": 50.0}},
+            ["env: config key 'sumo_lateral_resolution'", "out of range"],
+        ),
     ],
 )
 def test_bad_config_names_the_key(data, words):
@@ -184,14 +187,25 @@ def test_train_shows_its_progress_messages_through_logging(finished_run):
     lines = FINISHED_RUN_LOG[-1].splitlines()
     assert len(lines) == 4, lines
     assert lines[0].startswith("highway-lc: trained 256 timesteps in ") and lines[0].endswith(f" s; outputs in {out}")
-    assert lines[1:3] == ["highway-lc: resuming with changed settings: total_timesteps", f"highway-lc: resuming {out} at 256 timesteps (segment 1)"]
+    assert lines[1:3] == [
+        "highway-lc: resuming with changed settings: total_timesteps",
+        f"highway-lc: resuming {out} at 256 timesteps (segment 1)",
+    ]
     assert lines[3].startswith("highway-lc: trained 384 timesteps in ")
 
 
 def test_run_writes_every_output(finished_run):
     out, first, _ = finished_run
     assert first["timesteps"] == 256 and first["finished"]
-    for name in ("final_model.zip", "best_model.zip", "checkpoint.json", "config.yaml", "metrics.json", "plots/rewards.png", "plots/training.png"):
+    for name in (
+        "final_model.zip",
+        "best_model.zip",
+        "checkpoint.json",
+        "config.yaml",
+        "metrics.json",
+        "plots/rewards.png",
+        "plots/training.png",
+    ):
         assert (out / name).is_file(), name
     assert (out / "plots" / "rewards.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert first["wall_time_s"] > 0 and first["best_evaluation"] is not None
@@ -311,7 +325,18 @@ def test_training_improves_success_over_untrained(tmp_path):
     cfg, _ = resolve_run_config(
         tmp_path / "run",
         False,
-        [{"total_timesteps": 30_000, "n_envs": 2, "shield": False, "eval_freq": 30_000, "eval_episodes": 30, "progress_bar": False, "tensorboard": False, "env": env}],
+        [
+            {
+                "total_timesteps": 30_000,
+                "n_envs": 2,
+                "shield": False,
+                "eval_freq": 30_000,
+                "eval_episodes": 30,
+                "progress_bar": False,
+                "tensorboard": False,
+                "env": env,
+            }
+        ],
     )
     metrics = training.train(cfg, tmp_path / "run")
     start, end = metrics["evaluations"][0], metrics["evaluations"][-1]

@@ -9,8 +9,8 @@ from __future__ import annotations
 import json
 import os
 import random
-import signal
 import shutil
+import signal
 import subprocess
 import sys
 import zipfile
@@ -20,19 +20,31 @@ import pytest
 import torch
 from test_training import TINY, write_config
 
-from highway_lc.experiments import training
 from highway_lc.cli import main
+from highway_lc.experiments import training
 
 ROOT = Path(__file__).resolve().parent.parent
 DRIVER = Path(__file__).resolve().parent / "fault_driver.py"
 HIGHWAY_LC = Path(sys.executable).parent / "highway-lc"
 #: Every boundary checkpointed, a 1-episode evaluation every other update, so every fault hits some write;
 #: the default progress bar.
-FAULT_RUN = {**{k: v for k, v in TINY.items() if k != "progress_bar"}, "total_timesteps": 320, "checkpoint_freq": 64, "eval_freq": 128, "eval_episodes": 1}
+FAULT_RUN = {
+    **{k: v for k, v in TINY.items() if k != "progress_bar"},
+    "total_timesteps": 320,
+    "checkpoint_freq": 64,
+    "eval_freq": 128,
+    "eval_episodes": 1,
+}
 
 
 def run_driver(fault: str, k: int, args: list[str], timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(DRIVER), fault, str(k), "train", *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+    return subprocess.run(
+        [sys.executable, str(DRIVER), fault, str(k), "train", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+    )
 
 
 def assert_no_half_written_file(out: Path) -> None:
@@ -71,7 +83,13 @@ def test_train_command_as_typed_with_its_progress_bar(tmp_path):
     """``highway-lc train`` with the default progress bar (the issue: it needed rich, not a dependency)."""
     config = {k: v for k, v in TINY.items() if k != "progress_bar"}
     write_config(tmp_path, {**config, "total_timesteps": 64, "eval_freq": 0})
-    done = subprocess.run([str(HIGHWAY_LC), "train", "--config", "train.yaml", "--out", "run"], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    done = subprocess.run(
+        [str(HIGHWAY_LC), "train", "--config", "train.yaml", "--out", "run"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr and "no progress bar" not in done.stderr
     assert json.loads((tmp_path / "run" / "metrics.json").read_text())["timesteps"] == 64
@@ -123,13 +141,35 @@ def _edit_state(out: Path, edit) -> None:
 
 DAMAGE = {
     "empty": (lambda out: (out / "checkpoint.json").write_text(""), "checkpoint.json is empty", 128),
-    "truncated": (lambda out: (out / "checkpoint.json").write_text((out / "checkpoint.json").read_text()[:500]), "is not valid JSON", 128),
-    "list": (lambda out: (out / "checkpoint.json").write_text("[1, 2]"), "must hold a JSON object, got a JSON list", 128),
-    "no config": (lambda out: _edit_state(out, lambda d: {k: v for k, v in d.items() if k != "config"}), "missing the key 'config'", 128),
-    "segment str": (lambda out: _edit_state(out, lambda d: {**d, "segment": "1"}), "key 'segment' must be a count >= 0, got str '1'", 128),
-    "zip deleted": (lambda out: (out / "checkpoints" / "model_000000128.zip").unlink(), "model_000000128.zip is missing", 64),
+    "truncated": (
+        lambda out: (out / "checkpoint.json").write_text((out / "checkpoint.json").read_text()[:500]),
+        "is not valid JSON",
+        128,
+    ),
+    "list": (
+        lambda out: (out / "checkpoint.json").write_text("[1, 2]"),
+        "must hold a JSON object, got a JSON list",
+        128,
+    ),
+    "no config": (
+        lambda out: _edit_state(out, lambda d: {k: v for k, v in d.items() if k != "config"}),
+        "missing the key 'config'",
+        128,
+    ),
+    "segment str": (
+        lambda out: _edit_state(out, lambda d: {**d, "segment": "1"}),
+        "key 'segment' must be a count >= 0, got str '1'",
+        128,
+    ),
+    "zip deleted": (
+        lambda out: (out / "checkpoints" / "model_000000128.zip").unlink(),
+        "model_000000128.zip is missing",
+        64,
+    ),
     "zip truncated": (
-        lambda out: (out / "checkpoints" / "model_000000128.zip").write_bytes((out / "checkpoints" / "model_000000128.zip").read_bytes()[:3000]),
+        lambda out: (out / "checkpoints" / "model_000000128.zip").write_bytes(
+            (out / "checkpoints" / "model_000000128.zip").read_bytes()[:3000]
+        ),
         "model_000000128.zip is not a complete zip archive",
         64,
     ),
@@ -154,7 +194,9 @@ def test_damaged_run_dir_on_resume(two_checkpoints, tmp_path, capsys, damage):
         path.rename(out / "checkpoints" / path.name)
     assert main(["train", "--resume", "--out", str(out)]) == 0
     err = capsys.readouterr().err
-    assert words in err and f"falling back to the checkpoint {out / 'checkpoints'}/model_{fallback_steps:09d}.json" in err
+    assert (
+        words in err and f"falling back to the checkpoint {out / 'checkpoints'}/model_{fallback_steps:09d}.json" in err
+    )
     assert json.loads((out / "checkpoint.json").read_text())["num_timesteps"] == 128
     assert_run_consistent(out, 128, evaluated=False)
 
@@ -194,7 +236,9 @@ def test_interrupt_rewinds_to_the_last_complete_update(tmp_path, monkeypatch, wh
 
         monkeypatch.setattr(torch.nn.utils, "clip_grad_norm_", patched)
     out = tmp_path / "run"
-    cfg, _ = training.resolve_run_config(out, False, [{**TINY, "total_timesteps": 192, "checkpoint_freq": 0, "eval_freq": 0}])
+    cfg, _ = training.resolve_run_config(
+        out, False, [{**TINY, "total_timesteps": 192, "checkpoint_freq": 0, "eval_freq": 0}]
+    )
     with pytest.raises(training.TrainingInterrupted) as interrupt:
         training.train(cfg, out)
     assert interrupt.value.signum == (signal.SIGTERM if where == "sigterm" else signal.SIGINT)
@@ -232,7 +276,9 @@ def _fault_run(tmp_path: Path, faults: list[tuple[str, int]]) -> tuple[Path, lis
             assert json.loads((out / "checkpoint.json").read_text())["num_timesteps"] % 64 == 0
         if done.returncode == 0:  # the fault point lay beyond the end of the run
             break
-    done = subprocess.run([str(HIGHWAY_LC), "train", *_next_args(tmp_path, out)], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    done = subprocess.run(
+        [str(HIGHWAY_LC), "train", *_next_args(tmp_path, out)], capture_output=True, text=True, timeout=300, cwd=ROOT
+    )
     assert done.returncode == 0, done.stderr[-2000:]
     return out, runs
 
@@ -269,7 +315,13 @@ def test_sigterm_by_timing_then_resume(tmp_path):
 
     write_config(tmp_path, {**FAULT_RUN, "total_timesteps": 2048})
     out = tmp_path / "run"
-    process = subprocess.Popen([str(HIGHWAY_LC), "train", "--config", "train.yaml", "--out", "run"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        [str(HIGHWAY_LC), "train", "--config", "train.yaml", "--out", "run"],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.time() + 300
     while not (out / "checkpoint.json").exists() and time.time() < deadline and process.poll() is None:
         time.sleep(0.2)
@@ -277,6 +329,12 @@ def test_sigterm_by_timing_then_resume(tmp_path):
     process.send_signal(signal.SIGTERM)
     stdout, stderr = process.communicate(timeout=300)
     assert process.returncode == 143 and "checkpoint saved" in stdout and "Traceback" not in stderr, stderr[-2000:]
-    done = subprocess.run([str(HIGHWAY_LC), "train", "--resume", "--out", "run"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    done = subprocess.run(
+        [str(HIGHWAY_LC), "train", "--resume", "--out", "run"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stderr[-2000:]
     assert_run_consistent(out, 2048)

@@ -2,10 +2,9 @@
 
 import numpy as np
 import pytest
-
-from highway_lc.vehicle.ego import ABORTING, CHANGING, IDLE, FOLLOW_CURRENT, FOLLOW_TARGET
-
 from conftest import make_empty_env
+
+from highway_lc.vehicle.ego import ABORTING, CHANGING, FOLLOW_CURRENT, FOLLOW_TARGET, IDLE
 
 W = 3.75
 

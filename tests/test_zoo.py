@@ -26,8 +26,22 @@ ENV_KWARGS = f"config:{TINY_ENV!r}"
 def zoo(tmp_path, module: str, *args: str, env: str = "exit-lane-change-v0") -> str:
     """Run ``python -m rl_zoo3.<module>`` on ``env`` in ``tmp_path``; its output (stdout + stderr)."""
     done = subprocess.run(
-        [sys.executable, "-m", f"rl_zoo3.{module}", "--algo", "ppo", "--env", env, "--gym-packages", "highway_lc", *args],
-        cwd=tmp_path, capture_output=True, text=True, timeout=600,
+        [
+            sys.executable,
+            "-m",
+            f"rl_zoo3.{module}",
+            "--algo",
+            "ppo",
+            "--env",
+            env,
+            "--gym-packages",
+            "highway_lc",
+            *args,
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     output = done.stdout + done.stderr
     assert done.returncode == 0, output[-3000:]
@@ -37,7 +51,18 @@ def zoo(tmp_path, module: str, *args: str, env: str = "exit-lane-change-v0") -> 
 def test_hyperparams_are_table_one_as_highway_lc_train_uses_it():
     default = TrainConfig()
     params = hyperparams["exit-lane-change-v0"]
-    for key in ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "clip_range", "ent_coef", "vf_coef", "max_grad_norm", "normalize_advantage"):
+    for key in (
+        "n_steps",
+        "batch_size",
+        "n_epochs",
+        "gamma",
+        "gae_lambda",
+        "clip_range",
+        "ent_coef",
+        "vf_coef",
+        "max_grad_norm",
+        "normalize_advantage",
+    ):
         assert params[key] == getattr(default, key), key
     kind, _, value = params["learning_rate"].partition("_")  # the zoo's "lin_<initial>": annealed to 0
     assert (kind, float(value)) == ("lin", default.learning_rate) and default.lr_schedule == "linear"
@@ -48,7 +73,9 @@ def test_hyperparams_are_table_one_as_highway_lc_train_uses_it():
     assert hyperparams["exit-lane-change-batched-v0"] == {k: v for k, v in params.items() if k != "env_wrapper"}
     # The module's dict is the file's, and `python -m highway_lc.integrations.zoo` prints the file's path.
     assert yaml.safe_load(HYPERPARAMS_FILE.read_text()) == hyperparams
-    printed = subprocess.run([sys.executable, "-m", "highway_lc.integrations.zoo"], capture_output=True, text=True, check=True).stdout.strip()
+    printed = subprocess.run(
+        [sys.executable, "-m", "highway_lc.integrations.zoo"], capture_output=True, text=True, check=True
+    ).stdout.strip()
     assert printed == str(HYPERPARAMS_FILE)
 
 
@@ -67,7 +94,24 @@ def test_the_zoo_wraps_each_env_in_the_shield():
 
 
 def test_zoo_train_then_enjoy_off_screen(tmp_path):
-    output = zoo(tmp_path, "train", "--conf-file", str(HYPERPARAMS_FILE), "-n", "256", "-params", "n_steps:64", "--seed", "1", "--eval-freq", "-1", "-f", "logs", "--env-kwargs", ENV_KWARGS)
+    output = zoo(
+        tmp_path,
+        "train",
+        "--conf-file",
+        str(HYPERPARAMS_FILE),
+        "-n",
+        "256",
+        "-params",
+        "n_steps:64",
+        "--seed",
+        "1",
+        "--eval-freq",
+        "-1",
+        "-f",
+        "logs",
+        "--env-kwargs",
+        ENV_KWARGS,
+    )
     run = tmp_path / "logs" / "ppo" / "exit-lane-change-v0_1"
     assert re.search(r"total_timesteps\s*\| 256 ", output) and (run / "exit-lane-change-v0.zip").is_file()
     saved = (run / "exit-lane-change-v0" / "config.yml").read_text()
@@ -79,8 +123,29 @@ def test_zoo_train_then_enjoy_off_screen(tmp_path):
 def test_zoo_optimize_runs_trials(tmp_path):
     # The random sampler with seed 2 draws n_steps = 32 in both trials (the zoo samples up to 4096).
     output = zoo(
-        tmp_path, "train", "--conf-file", "highway_lc.integrations.zoo", "-optimize", "--n-trials", "2", "--n-timesteps", "64",
-        "--sampler", "random", "--pruner", "none", "--seed", "2", "--eval-episodes", "1", "--n-evaluations", "1", "-f", "logs", "--env-kwargs", ENV_KWARGS,
+        tmp_path,
+        "train",
+        "--conf-file",
+        "highway_lc.integrations.zoo",
+        "-optimize",
+        "--n-trials",
+        "2",
+        "--n-timesteps",
+        "64",
+        "--sampler",
+        "random",
+        "--pruner",
+        "none",
+        "--seed",
+        "2",
+        "--eval-episodes",
+        "1",
+        "--n-evaluations",
+        "1",
+        "-f",
+        "logs",
+        "--env-kwargs",
+        ENV_KWARGS,
     )
     assert "Number of finished trials:  2" in output
     assert list((tmp_path / "logs" / "ppo").glob("report_exit-lane-change-v0_2-trials-64-random-none_*.csv"))
@@ -90,7 +155,20 @@ def test_zoo_optimize_runs_trials(tmp_path):
 def test_zoo_trains_on_the_batched_backend(tmp_path):
     # Slow: the batched kernels compile on their first step in a fresh install (about 2 minutes).
     output = zoo(
-        tmp_path, "train", "--conf-file", "highway_lc.integrations.zoo", "-n", "128", "-params", "n_steps:64", "--seed", "1", "--eval-freq", "-1", "-f", "logs",
+        tmp_path,
+        "train",
+        "--conf-file",
+        "highway_lc.integrations.zoo",
+        "-n",
+        "128",
+        "-params",
+        "n_steps:64",
+        "--seed",
+        "1",
+        "--eval-freq",
+        "-1",
+        "-f",
+        "logs",
         env="exit-lane-change-batched-v0",
     )
     assert re.search(r"total_timesteps\s*\| 128 ", output)

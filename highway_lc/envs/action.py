@@ -25,8 +25,19 @@ from highway_lc.vehicle.ego import ABORT, CHANGE, FOLLOW_CURRENT, FOLLOW_TARGET,
 LATERAL_NAMES = ("keep", "change", "abort")  # indexed by KEEP, CHANGE, ABORT (the ego's lateral commands)
 LONGITUDINAL_NAMES = ("follow current-lane leader", "follow target-lane leader")  # FOLLOW_CURRENT, FOLLOW_TARGET
 ACTIONS_COUNT = len(LATERAL_NAMES) * len(LONGITUDINAL_NAMES)  # 6
-__all__ = ["ABORT", "ACTIONS_COUNT", "CHANGE", "FOLLOW_CURRENT", "FOLLOW_TARGET", "KEEP", "LaneChangeAction",
-           "check_action", "describe_action", "encode", "split_action"]
+__all__ = [
+    "ABORT",
+    "ACTIONS_COUNT",
+    "CHANGE",
+    "FOLLOW_CURRENT",
+    "FOLLOW_TARGET",
+    "KEEP",
+    "LaneChangeAction",
+    "check_action",
+    "describe_action",
+    "encode",
+    "split_action",
+]
 
 
 def encode(lateral, longitudinal):

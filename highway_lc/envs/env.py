@@ -19,8 +19,8 @@ from highway_env.road.road import Road
 from highway_env.vehicle.behavior import IDMVehicle
 
 from highway_lc import config as config_schema
-from highway_lc.envs.action import LaneChangeAction, split_action
 from highway_lc.backends.fast_road import FastRoad
+from highway_lc.envs.action import LaneChangeAction, split_action
 from highway_lc.envs.observation import LaneChangeObservation
 from highway_lc.envs.reward import REWARD_COMPONENTS, JerkAccumulator, reward_components
 from highway_lc.road.geometry import ExitRampGeometry, build_network, geometry_from_config
@@ -118,7 +118,9 @@ class ExitLaneChangeEnv(AbstractEnv):
         lane = self.road.network.get_lane(g.main_lane_index(0.0, lane_id))
         position = np.array([0.0, g.lane_center(lane_id)])
         speed = cfg["ego_initial_speed"]
-        ahead = [v for v in self.road.vehicles if abs(v.position[1] - position[1]) < g.lane_width / 2 and v.position[0] > 0]
+        ahead = [
+            v for v in self.road.vehicles if abs(v.position[1] - position[1]) < g.lane_width / 2 and v.position[0] > 0
+        ]
         leader = min(ahead, key=lambda v: v.position[0]) if ahead else None
         if speed is None:
             # As the traffic: the equilibrium speed of the gap, at most 2 m/s faster than the leader.
@@ -131,7 +133,9 @@ class ExitLaneChangeEnv(AbstractEnv):
         ego = self.action_type.vehicle_class(self.road, position, lane.heading_at(0.0), speed)
         ego.configure_behaviour(g, cfg, lane_id)
         # The vehicle behind the ego was placed for the gap to its old leader: slow it for the new one.
-        behind = [v for v in self.road.vehicles if abs(v.position[1] - position[1]) < g.lane_width / 2 and v.position[0] < 0]
+        behind = [
+            v for v in self.road.vehicles if abs(v.position[1] - position[1]) < g.lane_width / 2 and v.position[0] < 0
+        ]
         if behind:
             follower = max(behind, key=lambda v: v.position[0])
             follower.speed = min(follower.speed, equilibrium_speed(-follower.position[0], follower.target_speed))
@@ -143,7 +147,9 @@ class ExitLaneChangeEnv(AbstractEnv):
         """Remove every vehicle but the ego (inflows keep running unless their flows are 0)."""
         self.road.vehicles[:] = [self.vehicle]
 
-    def add_vehicle(self, lane_id: int, x: float, speed: float, target_speed: float | None = None, wants_exit: bool = False):
+    def add_vehicle(
+        self, lane_id: int, x: float, speed: float, target_speed: float | None = None, wants_exit: bool = False
+    ):
         """Place a traffic vehicle on main lane ``lane_id`` at longitudinal position ``x``.
 
         :param lane_id: main lane id (0 is the leftmost)

@@ -24,10 +24,15 @@ ENTRY_POINTS: dict[str, str] = {
     "exit-lane-change-batched-v0": "highway_lc.backends.batched.envs:BatchedExitLaneChangeEnv",
 }
 #: ``gym.make_vec`` entry points (one batch of compiled envs instead of N copies).
-VECTOR_ENTRY_POINTS: dict[str, str] = {"exit-lane-change-batched-v0": "highway_lc.backends.batched.envs:BatchedVectorEnv"}
+VECTOR_ENTRY_POINTS: dict[str, str] = {
+    "exit-lane-change-batched-v0": "highway_lc.backends.batched.envs:BatchedVectorEnv"
+}
 DEFAULT_ENTRY_POINT = "highway_lc.envs.env:ExitLaneChangeEnv"
 #: Registered id of each simulation backend (``--backend`` of the command line).
-BACKEND_IDS: dict[str, str] = {"highway-env": "highway_lc:exit-lane-change-v0", "sumo": "highway_lc:exit-lane-change-sumo-v0"}
+BACKEND_IDS: dict[str, str] = {
+    "highway-env": "highway_lc:exit-lane-change-v0",
+    "sumo": "highway_lc:exit-lane-change-sumo-v0",
+}
 
 
 def env_id_for(backend: str) -> str:

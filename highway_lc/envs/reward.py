@@ -45,7 +45,11 @@ def near_collision_penalty(ego, lateral: int, distance_threshold: float) -> floa
         ABORT: (s.current_leader, s.current_follower),
     }[lateral]
     x = ego.position[0]
-    terms = [near_collision_term(x, v.position[0]) for v in involved if v is not None and abs(v.position[0] - x) < distance_threshold]
+    terms = [
+        near_collision_term(x, v.position[0])
+        for v in involved
+        if v is not None and abs(v.position[0] - x) < distance_threshold
+    ]
     return min(terms) if terms else 0.0
 
 

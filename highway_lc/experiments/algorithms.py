@@ -16,13 +16,18 @@ Both algorithms take the same hyperparameters (Table I), so their runs differ on
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # SB3 (and torch) are imported only when an algorithm is asked for
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
 #: ``--algo`` name -> (module, class).
 ALGORITHMS = {"ppo": ("stable_baselines3", "PPO"), "maskable-ppo": ("sb3_contrib", "MaskablePPO")}
 #: The algorithms that take the shield's action masks.
 MASKING = ("maskable-ppo",)
 
 
-def algorithm_class(name: str) -> type:
+def algorithm_class(name: str) -> type[BaseAlgorithm]:
     """The SB3 class of an ``--algo`` name.
 
     :param name: a key of :data:`ALGORITHMS`
@@ -36,5 +41,6 @@ def algorithm_class(name: str) -> type:
     try:
         return getattr(importlib.import_module(module), cls)
     except ImportError:
-        raise ValueError(f"algorithm {name!r} needs {module.replace('_', '-')}: pip install {module.replace('_', '-')}") from None
-
+        raise ValueError(
+            f"algorithm {name!r} needs {module.replace('_', '-')}: pip install {module.replace('_', '-')}"
+        ) from None

@@ -88,10 +88,24 @@ def run_comparison(
     results = {}
     for label, (policy, shield) in planned.items():
         try:
-            results[label] = evaluate_policy(policy, env_config, episodes, seed, shield, progress=progress, description=label, jobs=jobs, backend=backend, executor=executor, address=address)
+            results[label] = evaluate_policy(
+                policy,
+                env_config,
+                episodes,
+                seed,
+                shield,
+                progress=progress,
+                description=label,
+                jobs=jobs,
+                backend=backend,
+                executor=executor,
+                address=address,
+            )
         except EvaluationInterrupted as stop:
             results[label] = stop.metrics
-            logger.warning(f"interrupted in {label} after {stop.metrics['episodes']} of {episodes} episodes: writing the finished ones")
+            logger.warning(
+                f"interrupted in {label} after {stop.metrics['episodes']} of {episodes} episodes: writing the finished ones"
+            )
             return results, True
     return results, False
 
@@ -105,7 +119,11 @@ def saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int, str]:
     results, first = {}, None
     for name in files:
         data = read_evaluation_json(name)
-        missing = [k for k in ("policy", *SAME_EPISODES[:3], "success_rate", "collision_rate") if not isinstance(data, dict) or k not in data]
+        missing = [
+            k
+            for k in ("policy", *SAME_EPISODES[:3], "success_rate", "collision_rate")
+            if not isinstance(data, dict) or k not in data
+        ]
         if missing:
             raise EvaluationError(f"{name} is not an evaluate --json file (missing {', '.join(missing)})")
         data.setdefault("backend", "highway-env")  # files written before there was a SUMO backend
@@ -113,7 +131,9 @@ def saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int, str]:
             first = (name, data)
         for key in SAME_EPISODES:
             if data[key] != first[1][key]:
-                raise EvaluationError(f"{name} and {first[0]} cover different episodes: {key} {data[key]!r} != {first[1][key]!r}")
+                raise EvaluationError(
+                    f"{name} and {first[0]} cover different episodes: {key} {data[key]!r} != {first[1][key]!r}"
+                )
         if data["policy"] in results:
             raise EvaluationError(f"policy {data['policy']} is in two files")
         results[data["policy"]] = {k: v for k, v in data.items() if k not in ("policy", "config")}
@@ -121,7 +141,9 @@ def saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int, str]:
     return results, data["config"], int(data["episodes"]), int(data["seed"]), data["backend"]
 
 
-def table_two(results: dict, out_dir: Path, episodes: int, seed: int, backend: str, interrupted: bool = False) -> tuple[str, dict[Path, str]]:
+def table_two(
+    results: dict, out_dir: Path, episodes: int, seed: int, backend: str, interrupted: bool = False
+) -> tuple[str, dict[Path, str]]:
     """The paper's Table II as Markdown, and the texts of ``table2.md`` (saying which episodes) and ``table2.csv``.
 
     :return: the Markdown table and ``{path in out_dir: text}`` (written by the caller)
@@ -129,7 +151,8 @@ def table_two(results: dict, out_dir: Path, episodes: int, seed: int, backend: s
     markdown = table_markdown(results)
     note = " (interrupted: the last policy has fewer episodes)" if interrupted else ""
     files = {
-        out_dir / "table2.md": f"Evaluation on {episodes} episodes, seeds {seed}..{seed + episodes - 1}, backend {backend}; "
+        out_dir
+        / "table2.md": f"Evaluation on {episodes} episodes, seeds {seed}..{seed + episodes - 1}, backend {backend}; "
         f"95% Wilson confidence intervals{note}.\n\n" + markdown + "\n",
         out_dir / "table2.csv": table_csv(results),
     }

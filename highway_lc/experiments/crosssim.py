@@ -177,8 +177,15 @@ def sim_to_sim_rows(highway: dict[str, dict], sumo: dict[str, dict]) -> list[dic
         for key in ("success", "collision"):
             paired = pair_outcomes(first, second, key)
             low, high = paired.difference_interval()
-            row[key] = {"highway-env": paired.rates[0], "sumo": paired.rates[1], "gap": paired.difference, "gap_ci95": (low, high),
-                        "only_highway_env": paired.only_first, "only_sumo": paired.only_second, "mcnemar_p": paired.mcnemar_p}
+            row[key] = {
+                "highway-env": paired.rates[0],
+                "sumo": paired.rates[1],
+                "gap": paired.difference,
+                "gap_ci95": (low, high),
+                "only_highway_env": paired.only_first,
+                "only_sumo": paired.only_second,
+                "mcnemar_p": paired.mcnemar_p,
+            }
         for backend, episodes in zip(BACKENDS, (first, second)):
             decisions = sum(e["decisions"] for e in episodes)
             row[backend] = {

@@ -20,8 +20,8 @@ intervals, summaries), :mod:`~highway_lc.experiments.reports` (Markdown, CSV, sa
 from __future__ import annotations
 
 from highway_lc.experiments.reports import (  # noqa: F401
-    format_summary,
     _pct_ci,
+    format_summary,
     read_evaluation_json,
     table_csv,
     table_markdown,
@@ -29,23 +29,23 @@ from highway_lc.experiments.reports import (  # noqa: F401
     write_table_csv,
 )
 from highway_lc.experiments.rollouts import (  # noqa: F401
-    act,
-    check_evaluation_size,
-    evaluate_policy,
-    EvaluationInterrupted,
     MAX_EPISODES,
     MAX_JOBS,
-    run_episode,
+    SEED_LIMIT,
+    EvaluationInterrupted,
     _run_episodes,
     _run_parallel,
-    SEED_LIMIT,
     _worker_episode,
     _worker_init,
     _worker_state,
+    act,
+    check_evaluation_size,
+    evaluate_policy,
+    run_episode,
 )
 from highway_lc.experiments.statistics import (  # noqa: F401
-    EpisodeResult,
     REWARD_COMPONENTS,
+    EpisodeResult,
     summarize,
     wilson_interval,
 )
@@ -54,14 +54,14 @@ from highway_lc.experiments.sweeps import (  # noqa: F401
     sweep_baseline,
 )
 from highway_lc.policies.loading import (  # noqa: F401
-    check_model_spaces,
+    _TRAINING_SCHEDULES,
+    PRETRAINED_MODEL,
     EvaluationError,
     _is_sb3_model,
+    check_model_spaces,
     load_model,
     policy_label,
-    PRETRAINED_MODEL,
     resolve_policy,
-    _TRAINING_SCHEDULES,
 )
 
 __all__ = [

@@ -187,7 +187,15 @@ def outcome_text(info: dict, terminated: bool) -> str:
     return "MISSED THE EXIT" if terminated else "TIME LIMIT"
 
 
-def record_episode(policy: Any, env_config: dict | None = None, seed: int = 0, shield: bool = False, max_seconds: float | None = None, hold_seconds: float = 1.0, backend: str = "highway-env") -> tuple[list[np.ndarray], dict]:
+def record_episode(
+    policy: Any,
+    env_config: dict | None = None,
+    seed: int = 0,
+    shield: bool = False,
+    max_seconds: float | None = None,
+    hold_seconds: float = 1.0,
+    backend: str = "highway-env",
+) -> tuple[list[np.ndarray], dict]:
     """Run one episode of ``policy`` and capture its annotated frames at the simulation rate.
 
     :param policy: anything with SB3's ``predict`` (see :func:`highway_lc.experiments.evaluation.resolve_policy`)
@@ -208,7 +216,7 @@ def record_episode(policy: Any, env_config: dict | None = None, seed: int = 0, s
         recorder = EpisodeRecorder(env)
         obs, info = env.reset(seed=seed)
         recorder.capture()
-        base = env.unwrapped
+        base: Any = env.unwrapped  # the scenario env (time, config), not gymnasium's Env interface
         steps = interventions = 0
         done = False
         while not done and (max_seconds is None or base.time < max_seconds - 1e-9):

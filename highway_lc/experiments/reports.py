@@ -32,14 +32,24 @@ def format_summary(name: str, metrics: dict) -> str:
     comps = metrics["reward_components"]
     rows = [
         ("policy", name),
-        ("episodes", f"{metrics['episodes']} of {metrics['episodes_planned']} (interrupted)" if metrics.get("interrupted")
-         else f"{metrics['episodes']} (seeds {metrics['seed']}..{metrics['seed'] + metrics['episodes'] - 1})"),
+        (
+            "episodes",
+            f"{metrics['episodes']} of {metrics['episodes_planned']} (interrupted)"
+            if metrics.get("interrupted")
+            else f"{metrics['episodes']} (seeds {metrics['seed']}..{metrics['seed'] + metrics['episodes'] - 1})",
+        ),
         ("success rate", f"{100 * metrics['success_rate']:.1f}%  [95% CI {100 * s_lo:.1f}, {100 * s_hi:.1f}]"),
         ("collision rate", f"{100 * metrics['collision_rate']:.1f}%  [95% CI {100 * c_lo:.1f}, {100 * c_hi:.1f}]"),
         ("average return", f"{metrics['average_return']:.2f}  (std {metrics['return_std']:.2f})"),
-        ("  comfort / efficiency / safety", f"{comps['comfort']:.2f} / {comps['efficiency']:.2f} / {comps['safety']:.2f}"),
+        (
+            "  comfort / efficiency / safety",
+            f"{comps['comfort']:.2f} / {comps['efficiency']:.2f} / {comps['safety']:.2f}",
+        ),
         ("mean episode time", f"{metrics['mean_episode_time']:.1f} s"),
-        ("shield interventions", f"{100 * metrics['shield_intervention_rate']:.2f}% of {metrics['decisions']} decisions"),
+        (
+            "shield interventions",
+            f"{100 * metrics['shield_intervention_rate']:.2f}% of {metrics['decisions']} decisions",
+        ),
         ("episodes with an abort", str(metrics.get("episodes_with_abort", 0))),
     ]
     width = max(len(k) for k, _ in rows)

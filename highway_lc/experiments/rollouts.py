@@ -15,7 +15,6 @@ from highway_lc.experiments.env_factory import make_env
 from highway_lc.experiments.statistics import REWARD_COMPONENTS, EpisodeResult, summarize
 from highway_lc.policies.loading import _is_sb3_model, load_model, resolve_policy
 
-
 #: Most episodes of one evaluation (their per-episode results are kept in memory and in the JSON).
 MAX_EPISODES = 1_000_000
 #: Most worker processes of one evaluation.
@@ -30,7 +29,7 @@ class EvaluationInterrupted(KeyboardInterrupt):
     :param results: the finished episodes, by seed
     """
 
-    def __init__(self, results: list["EpisodeResult"]):
+    def __init__(self, results: list[EpisodeResult]):
         super().__init__()
         self.results = results
         self.metrics: dict | None = None  # set by evaluate_policy: the summary of ``results``
@@ -97,7 +96,15 @@ def run_constant_action(env, action: int, seed: int) -> dict:
     }
 
 
-def _run_episodes(policy: Any, env_config: dict | None, seeds: list[int], shield: bool, shield_penalty: float, on_episode=None, backend: str = "highway-env") -> list[EpisodeResult]:
+def _run_episodes(
+    policy: Any,
+    env_config: dict | None,
+    seeds: list[int],
+    shield: bool,
+    shield_penalty: float,
+    on_episode=None,
+    backend: str = "highway-env",
+) -> list[EpisodeResult]:
     """The episodes of ``seeds`` in this process.
 
     :raises EvaluationInterrupted: on Ctrl-C, with the episodes that finished
@@ -134,7 +141,9 @@ def _worker_init() -> None:
 _worker_state: dict = {}
 
 
-def _worker_episode(policy: Any, env_config: dict | None, shield: bool, shield_penalty: float, backend: str, seed: int) -> EpisodeResult:
+def _worker_episode(
+    policy: Any, env_config: dict | None, shield: bool, shield_penalty: float, backend: str, seed: int
+) -> EpisodeResult:
     """One episode in a worker process, in the env (and with the model) of the worker's previous one."""
     import json
     import multiprocessing.util
@@ -145,7 +154,9 @@ def _worker_episode(policy: Any, env_config: dict | None, shield: bool, shield_p
         if state.get("env") is not None:
             state["env"].close()
         state.update(key=key, env=make_env(backend, env_config, shield, shield_penalty))
-        multiprocessing.util.Finalize(None, state["env"].close, exitpriority=10)  # closed at the worker's exit (SUMO's logs)
+        multiprocessing.util.Finalize(
+            None, state["env"].close, exitpriority=10
+        )  # closed at the worker's exit (SUMO's logs)
     if isinstance(policy, Path):
         if state.get("model_path") != policy:
             state.update(model_path=policy, model=load_model(policy))
@@ -153,7 +164,16 @@ def _worker_episode(policy: Any, env_config: dict | None, shield: bool, shield_p
     return run_episode(state["env"], policy, seed)
 
 
-def _run_parallel(policy: Any, env_config, seeds: list[int], shield: bool, shield_penalty: float, jobs: int, progress, backend: str = "highway-env") -> list[EpisodeResult]:
+def _run_parallel(
+    policy: Any,
+    env_config,
+    seeds: list[int],
+    shield: bool,
+    shield_penalty: float,
+    jobs: int,
+    progress,
+    backend: str = "highway-env",
+) -> list[EpisodeResult]:
     """Episodes in ``jobs`` worker processes, one task per episode; each episode's result does not depend on its worker.
 
     :raises EvaluationInterrupted: on Ctrl-C (the workers are terminated at once), with the episodes that finished
@@ -171,7 +191,9 @@ def _run_parallel(policy: Any, env_config, seeds: list[int], shield: bool, shiel
             policy = file
         pool = multiprocessing.get_context("spawn").Pool(jobs, initializer=_worker_init)
         try:
-            for result in pool.imap_unordered(partial(_worker_episode, policy, env_config, shield, shield_penalty, backend), seeds):
+            for result in pool.imap_unordered(
+                partial(_worker_episode, policy, env_config, shield, shield_penalty, backend), seeds
+            ):
                 results.append(result)
                 progress.update(1)
         except KeyboardInterrupt:
@@ -237,9 +259,13 @@ def evaluate_policy(
     with tqdm(total=len(seeds), desc=description, unit="ep", disable=not progress, leave=False) as bar:
         try:
             if executor == "ray":
-                results = run_episodes_ray(policy, env_config, seeds, shield, shield_penalty, bar, backend=backend, address=address)
+                results = run_episodes_ray(
+                    policy, env_config, seeds, shield, shield_penalty, bar, backend=backend, address=address
+                )
             elif jobs <= 1:
-                results = _run_episodes(policy, env_config, seeds, shield, shield_penalty, on_episode=lambda: bar.update(1), backend=backend)
+                results = _run_episodes(
+                    policy, env_config, seeds, shield, shield_penalty, on_episode=lambda: bar.update(1), backend=backend
+                )
             else:
                 results = _run_parallel(policy, env_config, seeds, shield, shield_penalty, jobs, bar, backend=backend)
         except EvaluationInterrupted as stop:

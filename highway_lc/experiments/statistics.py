@@ -12,8 +12,6 @@ import numpy as np
 from highway_lc.envs.reward import REWARD_COMPONENTS  # summed over an episode and averaged over episodes
 
 
-
-
 @dataclass
 class EpisodeResult:
     """Outcome of one episode."""
@@ -66,6 +64,8 @@ def summarize(results: list[EpisodeResult]) -> dict:
         "shield_interventions": interventions,
         "shield_intervention_rate": interventions / decisions if decisions else 0.0,
         "episodes_with_abort": sum(r.aborts > 0 for r in results),
-        "reward_components": {k: float(np.mean([r.rewards[k] for r in results])) if n else 0.0 for k in REWARD_COMPONENTS},
+        "reward_components": {
+            k: float(np.mean([r.rewards[k] for r in results])) if n else 0.0 for k in REWARD_COMPONENTS
+        },
         "per_episode": [asdict(r) for r in results],
     }

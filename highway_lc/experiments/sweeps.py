@@ -21,7 +21,9 @@ def best_threshold(sweep: dict[float, dict]) -> float:
     """
     if not sweep:
         raise ValueError("empty sweep")
-    return max(sweep, key=lambda t: (sweep[t]["success_rate"] - sweep[t]["collision_rate"], sweep[t]["success_rate"], -t))
+    return max(
+        sweep, key=lambda t: (sweep[t]["success_rate"] - sweep[t]["collision_rate"], sweep[t]["success_rate"], -t)
+    )
 
 
 def sweep_baseline(
@@ -48,7 +50,9 @@ def sweep_baseline(
     policies = {float(t): resolve_policy(name, float(t), env_config) for t in thresholds}  # validate all first
     results = {}
     for t, policy in policies.items():
-        results[t] = evaluate_policy(policy, env_config, episodes, seed, shield, progress=progress, description=f"{name} {t:g}", jobs=jobs)
+        results[t] = evaluate_policy(
+            policy, env_config, episodes, seed, shield, progress=progress, description=f"{name} {t:g}", jobs=jobs
+        )
     return {
         "policy": name,
         "shield": shield,
@@ -63,9 +67,14 @@ def sweep_baseline(
 def sweep_table(sweep: dict) -> str:
     """A threshold sweep (:func:`~highway_lc.experiments.evaluation.sweep_baseline`) as Markdown and its choice."""
     unit = "m" if sweep["policy"] == "gap" else "s"
-    lines = [f"| {sweep['policy']} threshold ({unit}) | success rate (%) | collision rate (%) | average return |", "|---:|---:|---:|---:|"]
+    lines = [
+        f"| {sweep['policy']} threshold ({unit}) | success rate (%) | collision rate (%) | average return |",
+        "|---:|---:|---:|---:|",
+    ]
     for threshold, m in sweep["thresholds"].items():
         best = " (best)" if threshold == sweep["best_threshold"] else ""
-        lines.append(f"| {threshold:g}{best} | {100 * m['success_rate']:.1f} | {100 * m['collision_rate']:.1f} | {m['average_return']:.2f} |")
+        lines.append(
+            f"| {threshold:g}{best} | {100 * m['success_rate']:.1f} | {100 * m['collision_rate']:.1f} | {m['average_return']:.2f} |"
+        )
     lines.append(f"best threshold: {sweep['best_threshold']:g} {unit} ({sweep['rule']})")
     return "\n".join(lines)

@@ -46,7 +46,15 @@ def connect(address: str | None = None):
     return ray
 
 
-def _episodes_task(policy: Any, model_bytes: bytes | None, env_config, seeds: list[int], shield: bool, shield_penalty: float, backend: str):
+def _episodes_task(
+    policy: Any,
+    model_bytes: bytes | None,
+    env_config,
+    seeds: list[int],
+    shield: bool,
+    shield_penalty: float,
+    backend: str,
+):
     """One chunk of episodes in a Ray worker (the model rebuilt from its bytes)."""
     import tempfile
     from pathlib import Path
@@ -63,7 +71,16 @@ def _episodes_task(policy: Any, model_bytes: bytes | None, env_config, seeds: li
     return rollouts._run_episodes(policy, env_config, seeds, shield, shield_penalty, backend=backend)
 
 
-def run_episodes_ray(policy: Any, env_config: dict | None, seeds: list[int], shield: bool, shield_penalty: float, progress=None, backend: str = "highway-env", address: str | None = None) -> list:
+def run_episodes_ray(
+    policy: Any,
+    env_config: dict | None,
+    seeds: list[int],
+    shield: bool,
+    shield_penalty: float,
+    progress=None,
+    backend: str = "highway-env",
+    address: str | None = None,
+) -> list:
     """Episodes of ``seeds`` on Ray workers; :class:`EpisodeResult` rows sorted by seed.
 
     :param policy: a policy object (SB3 model or rule-based)
@@ -86,7 +103,10 @@ def run_episodes_ray(policy: Any, env_config: dict | None, seeds: list[int], shi
         model_bytes, policy = buffer.getvalue(), None
     task = ray.remote(num_cpus=1)(_episodes_task)
     shared = ray.put(model_bytes)
-    pending = [task.remote(policy, shared, env_config, seeds[i : i + chunk], shield, shield_penalty, backend) for i in range(0, len(seeds), chunk)]
+    pending = [
+        task.remote(policy, shared, env_config, seeds[i : i + chunk], shield, shield_penalty, backend)
+        for i in range(0, len(seeds), chunk)
+    ]
     results = []
     try:
         while pending:

@@ -37,13 +37,19 @@ def parse_grid(text: str) -> tuple[str, list]:
     """
     key, sep, raw = text.partition("=")
     if not sep or not key.strip() or not raw.strip():
-        raise ValueError(f"--grid {text!r} must look like KEY=V1,V2,... (e.g. learning_rate=1e-4,3e-4 or env.traffic_density=15,25)")
+        raise ValueError(
+            f"--grid {text!r} must look like KEY=V1,V2,... (e.g. learning_rate=1e-4,3e-4 or env.traffic_density=15,25)"
+        )
     from highway_lc.experiments.training import parse_override
 
     values = []
     for item in raw.split(","):
         parsed = parse_override(f"{key.strip()}={item.strip()}")
-        values.append(parsed["env"][key.strip()[4:]] if "env" in parsed and key.strip().startswith("env.") else parsed[key.strip()])
+        values.append(
+            parsed["env"][key.strip()[4:]]
+            if "env" in parsed and key.strip().startswith("env.")
+            else parsed[key.strip()]
+        )
     return key.strip(), values
 
 
@@ -116,9 +122,8 @@ def tune_training(
     :param max_concurrent: at most this many trials at once (0: as many as the CPUs allow)
     :raises ValueError: bad keys or values, nothing to resume, or an experiment already in ``out_dir``
     """
-    from highway_lc.integrations.ray_executor import connect
-
     from highway_lc.experiments.training import write_json_atomic
+    from highway_lc.integrations.ray_executor import connect
 
     out = Path(out_dir).resolve()
     if resume:
@@ -133,19 +138,29 @@ def tune_training(
             overrides = [*overrides, {"n_envs": cpus_per_trial}]
         overrides = [*overrides, {"progress_bar": False}]  # trials share a terminal: Tune's reporter shows progress
         check_grid(overrides, seeds, grid)
-        write_json_atomic(out / SPEC_FILE, {"overrides": overrides, "seeds": list(seeds), "grid": grid, "cpus_per_trial": cpus_per_trial})
+        write_json_atomic(
+            out / SPEC_FILE,
+            {"overrides": overrides, "seeds": list(seeds), "grid": grid, "cpus_per_trial": cpus_per_trial},
+        )
     connect(address)
     from ray import tune
 
-    trainable = tune.with_resources(tune.with_parameters(run_trial, overrides=overrides, grid_keys=list(grid)), {"cpu": cpus_per_trial})
+    trainable = tune.with_resources(
+        tune.with_parameters(run_trial, overrides=overrides, grid_keys=list(grid)), {"cpu": cpus_per_trial}
+    )
     if resume:
         if not tune.Tuner.can_restore(str(out)):
-            raise ValueError(f"cannot resume {out}: Tune saved no experiment state there (interrupted before the first trial started?); remove it and start again")
+            raise ValueError(
+                f"cannot resume {out}: Tune saved no experiment state there (interrupted before the first trial started?); remove it and start again"
+            )
         tuner = tune.Tuner.restore(str(out), trainable, resume_errored=True)
     else:
         tuner = tune.Tuner(
             trainable,
-            param_space={"seed": tune.grid_search(list(seeds)), **{key: tune.grid_search(values) for key, values in grid.items()}},
+            param_space={
+                "seed": tune.grid_search(list(seeds)),
+                **{key: tune.grid_search(values) for key, values in grid.items()},
+            },
             tune_config=tune.TuneConfig(max_concurrent_trials=max_concurrent or None),
             run_config=tune.RunConfig(name=out.name, storage_path=str(out.parent)),
         )
@@ -179,7 +194,11 @@ def summarize_results(results, grid_keys: list[str]) -> dict:
     aggregate = []
     for rows in groups.values():
         done = [r for r in rows if r["error"] is None and r["success_rate"] is not None]
-        entry = {**{k: rows[0][k] for k in grid_keys}, "seeds": [r["seed"] for r in done], "failed": len(rows) - len(done)}
+        entry = {
+            **{k: rows[0][k] for k in grid_keys},
+            "seeds": [r["seed"] for r in done],
+            "failed": len(rows) - len(done),
+        }
         for key in METRICS:
             values = np.array([r[key] for r in done], dtype=float)
             entry[f"{key}_mean"] = float(values.mean()) if len(values) else None
@@ -200,15 +219,23 @@ def summary_markdown(summary: dict) -> str:
     """The two tables: per trial, and per grid point over seeds (mean +- std)."""
     keys = summary["grid_keys"]
     lines = [
-        "| trial | seed | " + "".join(f"{k} | " for k in keys) + "success (%) | collision (%) | average return | timesteps | wall time (s) | error |",
+        "| trial | seed | "
+        + "".join(f"{k} | " for k in keys)
+        + "success (%) | collision (%) | average return | timesteps | wall time (s) | error |",
         "|---|---:|" + "---|" * len(keys) + "---:|---:|---:|---:|---:|---|",
     ]
     for r in summary["trials"]:
         lines.append(
-            f"| {r['trial']} | {r['seed']} | " + "".join(f"{r[k]} | " for k in keys)
+            f"| {r['trial']} | {r['seed']} | "
+            + "".join(f"{r[k]} | " for k in keys)
             + f"{_fmt(r['success_rate'], True)} | {_fmt(r['collision_rate'], True)} | {_fmt(r['average_return'])} | {_fmt(r['timesteps'])} | {_fmt(r['wall_time_s'])} | {r['error'] or ''} |"
         )
-    lines += ["", "| " + "".join(f"{k} | " for k in keys) + "seeds | success (%) mean +- std | collision (%) mean +- std | average return mean +- std | failed |"]
+    lines += [
+        "",
+        "| "
+        + "".join(f"{k} | " for k in keys)
+        + "seeds | success (%) mean +- std | collision (%) mean +- std | average return mean +- std | failed |",
+    ]
     lines.append("|" + "---|" * len(keys) + "---|---:|---:|---:|---:|")
 
     def pm(entry: dict, key: str, pct: bool) -> str:
@@ -217,7 +244,9 @@ def summary_markdown(summary: dict) -> str:
 
     for e in summary["aggregate"]:
         lines.append(
-            "| " + "".join(f"{e[k]} | " for k in keys) + f"{', '.join(map(str, e['seeds']))} | {pm(e, 'success_rate', True)} | "
+            "| "
+            + "".join(f"{e[k]} | " for k in keys)
+            + f"{', '.join(map(str, e['seeds']))} | {pm(e, 'success_rate', True)} | "
             f"{pm(e, 'collision_rate', True)} | {pm(e, 'average_return', False)} | {e['failed']} |"
         )
     return "\n".join(lines)
@@ -249,7 +278,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
         overrides = [load_config_file(args.config)] if args.config else []
         overrides += [parse_override(text) for text in args.set or []]
         grid = dict(parse_grid(text) for text in args.grid or [])
-        summary = tune_training(args.out, overrides, args.seeds, grid, args.cpus_per_trial, args.resume, args.address, args.max_concurrent)
+        summary = tune_training(
+            args.out, overrides, args.seeds, grid, args.cpus_per_trial, args.resume, args.address, args.max_concurrent
+        )
     except (TrainConfigError, ValueError, ImportError, ConnectionError) as error:
         raise CliError(str(error).splitlines()[0]) from None
     print(summary_markdown(summary))
@@ -259,14 +290,38 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 def add_tune_command(sub) -> None:
     """The ``tune`` subcommand of ``highway-lc``."""
-    tune = sub.add_parser("tune", help='Ray Tune over training seeds x a grid of config keys (pip install "highway-lc[ray]")')
+    tune = sub.add_parser(
+        "tune", help='Ray Tune over training seeds x a grid of config keys (pip install "highway-lc[ray]")'
+    )
     tune.add_argument("--config", help="training YAML applied to every trial (like configs/ppo_paper.yaml)")
-    tune.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key in every trial (as in train)")
-    tune.add_argument("--grid", action="append", metavar="KEY=V1,V2,...", help="a grid over a config key (any --set key, e.g. env.traffic_density=15,25); repeat for a product")
-    tune.add_argument("--seeds", type=int, nargs="+", default=[0], help="training seeds (default 0); one trial per seed and grid point")
+    tune.add_argument(
+        "--set", action="append", metavar="KEY=VALUE", help="override a config key in every trial (as in train)"
+    )
+    tune.add_argument(
+        "--grid",
+        action="append",
+        metavar="KEY=V1,V2,...",
+        help="a grid over a config key (any --set key, e.g. env.traffic_density=15,25); repeat for a product",
+    )
+    tune.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=[0],
+        help="training seeds (default 0); one trial per seed and grid point",
+    )
     tune.add_argument("--out", default="runs/tune", help="the experiment directory (default runs/tune)")
-    tune.add_argument("--cpus-per-trial", type=int, default=1, help="CPUs per trial (default 1; also its n_envs unless the config sets n_envs)")
-    tune.add_argument("--max-concurrent", type=int, default=0, help="at most this many trials at once (default 0: as the CPUs allow)")
-    tune.add_argument("--resume", action="store_true", help="continue the experiment in --out after an interruption (Tune's restore)")
+    tune.add_argument(
+        "--cpus-per-trial",
+        type=int,
+        default=1,
+        help="CPUs per trial (default 1; also its n_envs unless the config sets n_envs)",
+    )
+    tune.add_argument(
+        "--max-concurrent", type=int, default=0, help="at most this many trials at once (default 0: as the CPUs allow)"
+    )
+    tune.add_argument(
+        "--resume", action="store_true", help="continue the experiment in --out after an interruption (Tune's restore)"
+    )
     tune.add_argument("--address", help="the Ray cluster (e.g. ray://HEAD:10001, or auto); default: a new local Ray")
     tune.set_defaults(func=cmd_tune)

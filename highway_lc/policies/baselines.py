@@ -22,8 +22,8 @@ blocks a change.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from types import SimpleNamespace
-from typing import Callable
 
 import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
@@ -60,7 +60,9 @@ def _as_batch(observation) -> tuple[np.ndarray, bool]:
     single = obs.ndim == 1
     batch = obs.reshape(1, -1) if single else obs
     if batch.ndim != 2 or batch.shape[1] != OBSERVATION_SIZE:
-        raise ValueError(f"observation must have shape ({OBSERVATION_SIZE},) or (n, {OBSERVATION_SIZE}), got {obs.shape}")
+        raise ValueError(
+            f"observation must have shape ({OBSERVATION_SIZE},) or (n, {OBSERVATION_SIZE}), got {obs.shape}"
+        )
     return batch, single
 
 
@@ -127,7 +129,9 @@ class RuleBaseline(Policy):
     default_threshold = 0.0
     unit = ""
 
-    def __init__(self, threshold: float | None = None, env_config: dict | None = None, follow_target: bool = False) -> None:
+    def __init__(
+        self, threshold: float | None = None, env_config: dict | None = None, follow_target: bool = False
+    ) -> None:
         threshold = self.default_threshold if threshold is None else float(threshold)
         if not np.isfinite(threshold) or threshold < 0:
             raise ValueError(f"{self.name} threshold must be a finite number >= 0, got {threshold}")

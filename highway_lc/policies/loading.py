@@ -13,7 +13,6 @@ from highway_lc.envs.action import ACTIONS_COUNT
 from highway_lc.envs.observation import OBSERVATION_SIZE
 from highway_lc.policies.baselines import POLICIES, make_policy
 
-
 #: The model shipped with the package (trained by ``highway-lc train``).
 PRETRAINED_MODEL = Path(__file__).resolve().parent / "models" / "safe_ppo.zip"
 
@@ -34,7 +33,9 @@ def check_model_spaces(model: Any, source: str = "model") -> None:
     obs_shape = getattr(model.observation_space, "shape", None)
     n_actions = getattr(model.action_space, "n", None)
     if obs_shape != (OBSERVATION_SIZE,):
-        raise EvaluationError(f"{source} expects observations of shape {obs_shape}, this env gives ({OBSERVATION_SIZE},)")
+        raise EvaluationError(
+            f"{source} expects observations of shape {obs_shape}, this env gives ({OBSERVATION_SIZE},)"
+        )
     if n_actions is None or int(n_actions) != ACTIONS_COUNT:
         raise EvaluationError(f"{source} has action space {model.action_space}, this env has Discrete({ACTIONS_COUNT})")
 
@@ -61,7 +62,7 @@ def load_model(path: str | Path):
     from stable_baselines3 import PPO
 
     errors = []
-    loaders = [PPO]
+    loaders: list[Any] = [PPO]  # PPO and MaskablePPO: classes with .load (no common base for the type checker)
     try:
         from sb3_contrib import MaskablePPO
 
@@ -95,11 +96,15 @@ def resolve_policy(spec: str, threshold: float | None = None, env_config: dict |
             raise EvaluationError(str(error)) from None
     if spec == "pretrained":
         if not PRETRAINED_MODEL.is_file():
-            raise EvaluationError(f"no pretrained model shipped yet: {PRETRAINED_MODEL} does not exist (train one, or pass a PATH.zip)")
+            raise EvaluationError(
+                f"no pretrained model shipped yet: {PRETRAINED_MODEL} does not exist (train one, or pass a PATH.zip)"
+            )
         return load_model(PRETRAINED_MODEL)
     if spec.endswith(".zip") or Path(spec).exists():
         return load_model(spec)
-    raise EvaluationError(f"unknown policy {spec!r}; choose one of {', '.join([*POLICIES, 'pretrained'])} or a model PATH.zip")
+    raise EvaluationError(
+        f"unknown policy {spec!r}; choose one of {', '.join([*POLICIES, 'pretrained'])} or a model PATH.zip"
+    )
 
 
 def policy_label(spec: str, threshold: float | None = None, shield: bool = False) -> str:

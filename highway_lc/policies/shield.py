@@ -35,8 +35,8 @@ import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
 
 from highway_lc.envs.action import ACTIONS_COUNT, FOLLOW_CURRENT, check_action, encode, split_action
-from highway_lc.vehicle.neighbours import PHYSICAL_CORRIDOR
 from highway_lc.vehicle.ego import ABORT, CHANGING, KEEP, idm_acceleration
+from highway_lc.vehicle.neighbours import PHYSICAL_CORRIDOR
 
 #: Vehicle length and width [m] (highway-env's).
 LENGTH, WIDTH = Vehicle.LENGTH, Vehicle.WIDTH
@@ -82,7 +82,15 @@ class TrajectoryPredictor:
     :param min_ttc: time-to-collision threshold at the horizon's end [s]
     """
 
-    def __init__(self, horizon: float = 3.0, dt: float = 0.2, window: float = 80.0, margin: float = 1.0, lateral_margin: float = 0.3, min_ttc: float = 1.5):
+    def __init__(
+        self,
+        horizon: float = 3.0,
+        dt: float = 0.2,
+        window: float = 80.0,
+        margin: float = 1.0,
+        lateral_margin: float = 0.3,
+        min_ttc: float = 1.5,
+    ):
         self.horizon, self.dt, self.window = horizon, dt, window
         self.margin, self.lateral_margin, self.min_ttc = margin, lateral_margin, min_ttc
 
@@ -91,7 +99,9 @@ class TrajectoryPredictor:
         others = [
             v
             for v in env.road.vehicles
-            if v is not ego and abs(v.position[0] - ego.position[0]) < self.window and v.position[1] < g.lane_center(g.ramp_lane) + g.lane_width
+            if v is not ego
+            and abs(v.position[0] - ego.position[0]) < self.window
+            and v.position[1] < g.lane_center(g.ramp_lane) + g.lane_width
         ]
         x = np.array([v.position[0] for v in others], dtype=float)
         y = np.array([v.position[1] for v in others], dtype=float)
@@ -165,9 +175,22 @@ class TrajectoryPredictor:
             # The ego: modified IDM, chosen leader and physical leader.
             acc_ego = idm_acceleration(ev, ego.target_speed, None, 0.0, ego.max_acceleration, ego.max_braking)
             if chosen is not None:
-                acc_ego = min(acc_ego, idm_acceleration(ev, ego.target_speed, max(x[chosen] - ex, 1e-3), v[chosen], ego.max_acceleration, ego.max_braking))
+                acc_ego = min(
+                    acc_ego,
+                    idm_acceleration(
+                        ev,
+                        ego.target_speed,
+                        max(x[chosen] - ex, 1e-3),
+                        v[chosen],
+                        ego.max_acceleration,
+                        ego.max_braking,
+                    ),
+                )
             if has_leader[-1]:
-                acc_ego = min(acc_ego, idm_acceleration(ev, ego.target_speed, gap[-1], front_v[-1], ego.max_acceleration, ego.max_braking))
+                acc_ego = min(
+                    acc_ego,
+                    idm_acceleration(ev, ego.target_speed, gap[-1], front_v[-1], ego.max_acceleration, ego.max_braking),
+                )
             acc_ego = float(np.clip(acc_ego, -ego.max_braking, ego.max_acceleration))
             x = x + v * self.dt
             v = np.maximum(v + acc_others * self.dt, 0.0)
@@ -273,7 +296,16 @@ class SafetyShield(gym.Wrapper):
         penalty = self.penalty if intervened else 0.0
         obs, reward, terminated, truncated, info = self.env.step(executed)
         self._scores = None
-        info["shield"] = {"intervened": intervened, "proposed_action": proposed, "executed_action": executed, "penalty": penalty}
+        info["shield"] = {
+            "intervened": intervened,
+            "proposed_action": proposed,
+            "executed_action": executed,
+            "penalty": penalty,
+        }
         if "rewards" in info:
-            info["rewards"] = {**info["rewards"], "shield_penalty": penalty, "safety": info["rewards"]["safety"] + penalty}
+            info["rewards"] = {
+                **info["rewards"],
+                "shield_penalty": penalty,
+                "safety": info["rewards"]["safety"] + penalty,
+            }
         return obs, reward + penalty, terminated, truncated, info

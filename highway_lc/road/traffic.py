@@ -218,15 +218,21 @@ class TrafficModel:
         self.stats.inserted = {name: 0 for name in self.sources}
 
     # --- vehicles
-    def make_vehicle(self, lane_index: LaneIndex, longitudinal: float, speed: float | None, wants_exit: bool | None = None) -> TrafficVehicle:
+    def make_vehicle(
+        self, lane_index: LaneIndex, longitudinal: float, speed: float | None, wants_exit: bool | None = None
+    ) -> TrafficVehicle:
         """Create a traffic vehicle on a lane (not yet added to the road)."""
         cfg = self.config
         lane = self.road.network.get_lane(lane_index)
-        desired = float(np.clip(self.rng.normal(cfg["desired_speed_mean"], cfg["desired_speed_std"]), 5.0, cfg["speed_limit"]))
+        desired = float(
+            np.clip(self.rng.normal(cfg["desired_speed_mean"], cfg["desired_speed_std"]), 5.0, cfg["speed_limit"])
+        )
         if wants_exit is None:
             wants_exit = bool(self.rng.random() < cfg["exit_fraction"])
         speed = desired if speed is None else min(speed, desired)
-        vehicle = TrafficVehicle(self.road, lane.position(longitudinal, 0.0), lane.heading_at(longitudinal), speed, target_speed=desired)
+        vehicle = TrafficVehicle(
+            self.road, lane.position(longitudinal, 0.0), lane.heading_at(longitudinal), speed, target_speed=desired
+        )
         vehicle.configure_behaviour(self.geometry, cfg)
         vehicle.wants_exit = wants_exit
         return vehicle
@@ -276,7 +282,9 @@ class TrafficModel:
         # (at their desired speed the first one crashed into it within seconds).
         self._place_column(placed, lane_positions=True, stop=end.position(end.length, 0.0))
 
-    def _place_column(self, placements: list[tuple[LaneIndex, float]], lane_positions: bool = False, stop: np.ndarray | None = None) -> None:
+    def _place_column(
+        self, placements: list[tuple[LaneIndex, float]], lane_positions: bool = False, stop: np.ndarray | None = None
+    ) -> None:
         """Add vehicles of one lane (or lane chain), front to back, at their gap's equilibrium speed.
 
         :param placements: (lane index, position) of each vehicle
@@ -296,7 +304,9 @@ class TrafficModel:
             # The equilibrium speed is for a *moving* leader; at a standstill ahead the first vehicle must be
             # able to stop: braking distance at half the braking limit within the gap minus the jam distance.
             first = vehicles[-1]
-            room = max(float(np.linalg.norm(np.asarray(stop, dtype=float) - first.position)) - IDMVehicle.DISTANCE_WANTED, 0.0)
+            room = max(
+                float(np.linalg.norm(np.asarray(stop, dtype=float) - first.position)) - IDMVehicle.DISTANCE_WANTED, 0.0
+            )
             first.speed = min(first.speed, math.sqrt(first.ACC_MAX * room))  # v^2 / (2 b/2) <= room
         leader_position, leader_speed = None, np.inf
         for vehicle in reversed(vehicles):
@@ -402,6 +412,8 @@ class TrafficModel:
         count = sum(
             1
             for v in self.road.vehicles
-            if v is not exclude and low <= v.position[0] < high and -g.lane_width / 2 <= v.position[1] < g.lane_center(g.target_lane) + g.lane_width / 2
+            if v is not exclude
+            and low <= v.position[0] < high
+            and -g.lane_width / 2 <= v.position[1] < g.lane_center(g.target_lane) + g.lane_width / 2
         )
         return count / ((high - low) / 1000.0 * g.lanes_count)

@@ -40,9 +40,9 @@ import numpy as np
 from highway_env.vehicle.controller import ControlledVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
+from highway_lc.road.geometry import ExitRampGeometry
 from highway_lc.vehicle.lateral import QuinticProfile, plan_lateral
 from highway_lc.vehicle.neighbours import Surroundings, find_surroundings
-from highway_lc.road.geometry import ExitRampGeometry
 
 IDLE, CHANGING, ABORTING = "idle", "changing", "aborting"
 KEEP, CHANGE, ABORT = 0, 1, 2
@@ -154,7 +154,12 @@ class LaneChangeVehicle(ControlledVehicle):
             return idm_acceleration(self.speed, self.target_speed, None, 0.0, self.max_acceleration, self.max_braking)
         gap = front.position[0] - self.position[0]
         return idm_acceleration(
-            self.speed, self.target_speed, gap, front.speed * np.cos(front.heading), self.max_acceleration, self.max_braking
+            self.speed,
+            self.target_speed,
+            gap,
+            front.speed * np.cos(front.heading),
+            self.max_acceleration,
+            self.max_braking,
         )
 
     def observe_surroundings(self) -> Surroundings:

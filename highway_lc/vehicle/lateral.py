@@ -25,9 +25,8 @@ function of scalars, which the ego and the shield both call.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -76,9 +75,27 @@ class QuinticProfile:
         """Lateral position, speed, acceleration and jerk at (plan) time t."""
         return quintic_state(*self.coefficients, self.t0, self.duration, t)
 
-    def step(self, clock: float, speed: float, dt: float, tan_max_heading: float, lateral_speed: float, lateral_acceleration: float) -> tuple[float, ...]:
+    def step(
+        self,
+        clock: float,
+        speed: float,
+        dt: float,
+        tan_max_heading: float,
+        lateral_speed: float,
+        lateral_acceleration: float,
+    ) -> tuple[float, ...]:
         """:func:`time_scaled_step` on this profile (the same parameters after the profile's own)."""
-        return time_scaled_step(*self.coefficients, self.t0, self.duration, clock, speed, dt, tan_max_heading, lateral_speed, lateral_acceleration)
+        return time_scaled_step(
+            *self.coefficients,
+            self.t0,
+            self.duration,
+            clock,
+            speed,
+            dt,
+            tan_max_heading,
+            lateral_speed,
+            lateral_acceleration,
+        )
 
     def peaks(self) -> tuple[float, float]:
         """Peak |acceleration| and |jerk| over the profile."""
@@ -126,7 +143,9 @@ def plan_lateral(
     return best
 
 
-def quintic_state(c0: float, c1: float, c2: float, c3: float, c4: float, c5: float, t0: float, duration: float, t: float) -> tuple[float, float, float, float]:
+def quintic_state(
+    c0: float, c1: float, c2: float, c3: float, c4: float, c5: float, t0: float, duration: float, t: float
+) -> tuple[float, float, float, float]:
     """Position, speed, acceleration and jerk of ``q(t) = sum_k c_k tau^k``, ``tau = clip(t - t0, 0, duration)``.
 
     After the end the profile is at rest: speed, acceleration and jerk are 0.
@@ -202,7 +221,9 @@ def time_scaled_step(
     """
     plan_speed_now = quintic_state(c0, c1, c2, c3, c4, c5, t0, duration, clock)[1]
     plan_speed_ahead = quintic_state(c0, c1, c2, c3, c4, c5, t0, duration, clock + dt)[1]
-    rate = min(progress_rate(plan_speed_now, speed, tan_max_heading), progress_rate(plan_speed_ahead, speed, tan_max_heading))
+    rate = min(
+        progress_rate(plan_speed_now, speed, tan_max_heading), progress_rate(plan_speed_ahead, speed, tan_max_heading)
+    )
     clock += rate * dt
     y, plan_speed, plan_acceleration, plan_jerk = quintic_state(c0, c1, c2, c3, c4, c5, t0, duration, clock)
     rate_new = progress_rate(plan_speed, speed, tan_max_heading)

@@ -52,7 +52,9 @@ def _lane_neighbours(vehicles, ego, x: float, y_lane: float, half_width: float, 
     return leader, follower
 
 
-def find_surroundings(vehicles, ego, current_y: float, target_y: float, lane_width: float, distance: float) -> Surroundings:
+def find_surroundings(
+    vehicles, ego, current_y: float, target_y: float, lane_width: float, distance: float
+) -> Surroundings:
     """Leaders and followers of ``ego`` in the current and target lanes, within ``distance``.
 
     :param vehicles: the road's vehicles

@@ -77,10 +77,14 @@ class BatchSimulator:
         obstacle = self.template.road.objects[0].position
         self.scene = scene.scene_parameters(self.config, self.geometry, (float(obstacle[0]), float(obstacle[1])))
         ramp = self.geometry.ramp_lane
-        self.ramp_chain = np.array([self.table.flat(i) for i in (("a", "b1", ramp), ("b1", "b", ramp), ("b", "c", ramp))], dtype=np.int64)
+        self.ramp_chain = np.array(
+            [self.table.flat(i) for i in (("a", "b1", ramp), ("b1", "b", ramp), ("b", "c", ramp))], dtype=np.int64
+        )
         self.spacing_buffer = np.zeros(int((self.geometry.x_end - self.geometry.x_start) / MIN_SPACING) + 8)
         self.scales = self.template.observation_type.scales()
-        self.state = BatchState(self.num_envs, len(self.template.road.vehicles) + 1 + SPARE_SLOTS, len(self.source_names))
+        self.state = BatchState(
+            self.num_envs, len(self.template.road.vehicles) + 1 + SPARE_SLOTS, len(self.source_names)
+        )
         self._scratch()
         self.rngs = typed.List([np.random.default_rng(0) for _ in range(self.num_envs)])
         self._seeded = np.zeros(self.num_envs, dtype=bool)
@@ -95,10 +99,16 @@ class BatchSimulator:
         lanes = len(self.table.indexes)
         # x-sorted items and their positions in that order; each item's lanes with its coordinate on them;
         # the sorted count; a flag per slot; collision hits (pair, flags, translation); polygon corners.
-        self.scratch = (np.zeros(shape, dtype=np.int64), np.zeros(shape, dtype=np.int64),
-                        np.zeros((*shape, lanes)), np.zeros((*shape, lanes), dtype=np.bool_),
-                        np.zeros(self.num_envs, dtype=np.int64), np.zeros(shape, dtype=np.bool_),
-                        np.zeros((self.num_envs, 64, 4)), np.zeros((self.num_envs, 2, 5, 2)))
+        self.scratch = (
+            np.zeros(shape, dtype=np.int64),
+            np.zeros(shape, dtype=np.int64),
+            np.zeros((*shape, lanes)),
+            np.zeros((*shape, lanes), dtype=np.bool_),
+            np.zeros(self.num_envs, dtype=np.int64),
+            np.zeros(shape, dtype=np.bool_),
+            np.zeros((self.num_envs, 64, 4)),
+            np.zeros((self.num_envs, 2, 5, 2)),
+        )
 
     def _grow(self) -> None:
         """Double the vehicle slots of every env (keeps the state)."""
@@ -142,19 +152,45 @@ class BatchSimulator:
                 s.origin_lane[e] = int(self.scene[scene.S_EGO_LANE])
                 s.plan[e] = 0.0
                 s.plan[e, 2] = s.origin_lane[e] * self.geometry.lane_width
-                for name in ("clock", "mode", "longitudinal_command", "lateral_acceleration", "lateral_jerk",
-                             "longitudinal_acceleration", "longitudinal_jerk", "completed_changes", "completed_aborts"):
+                for name in (
+                    "clock",
+                    "mode",
+                    "longitudinal_command",
+                    "lateral_acceleration",
+                    "lateral_jerk",
+                    "longitudinal_acceleration",
+                    "longitudinal_jerk",
+                    "completed_changes",
+                    "completed_aborts",
+                ):
                     getattr(s, name)[e] = 0
-                if scene.populate(self.cfg, self.scene, self.road, self.geometry.lanes_count, self.ramp_chain,
-                                  s.vehicles(), rng, e, self.spacing_buffer):
+                if scene.populate(
+                    self.cfg,
+                    self.scene,
+                    self.road,
+                    self.geometry.lanes_count,
+                    self.ramp_chain,
+                    s.vehicles(),
+                    rng,
+                    e,
+                    self.spacing_buffer,
+                ):
                     break
                 rng.bit_generator.state = before  # redo the draws in a bigger batch
                 self._grow()
             s.ego_slot[e] = s.order[e, s.count[e] - 1]
             self.scratch[4][e] = 0  # a new scene: no previous x order
             self.episode[e] = 0.0
-        simulation.observe_all(self.cfg, self.ids, self.state.vehicles(), self.state.ego(), self.scales,
-                               np.array(envs, dtype=np.int64), self.obs_si, self.obs)
+        simulation.observe_all(
+            self.cfg,
+            self.ids,
+            self.state.vehicles(),
+            self.state.ego(),
+            self.scales,
+            np.array(envs, dtype=np.int64),
+            self.obs_si,
+            self.obs,
+        )
 
     def reset_envs_from_highway_env(self, envs, seeds) -> None:
         """:meth:`reset_envs` through the highway-env backend's own reset (slow; the scene's reference).
@@ -188,8 +224,16 @@ class BatchSimulator:
         self.episode[e] = 0.0
         self.episode[e, simulation.E_TIME] = env.time
         self.episode[e, simulation.E_REACHED] = float(env._reached_target)
-        simulation.observe_all(self.cfg, self.ids, self.state.vehicles(), self.state.ego(), self.scales,
-                               np.array([e], dtype=np.int64), self.obs_si, self.obs)
+        simulation.observe_all(
+            self.cfg,
+            self.ids,
+            self.state.vehicles(),
+            self.state.ego(),
+            self.scales,
+            np.array([e], dtype=np.int64),
+            self.obs_si,
+            self.obs,
+        )
 
     def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> None:
         """One decision of every active env (results in ``obs``, ``rewards``, ``terminated()`` ...).
@@ -200,7 +244,9 @@ class BatchSimulator:
         """
         actions = np.asarray(actions)
         if actions.shape != (self.num_envs,) or not np.issubdtype(actions.dtype, np.integer):
-            raise ValueError(f"actions must be {self.num_envs} integers in 0..5, got shape {actions.shape} dtype {actions.dtype}")
+            raise ValueError(
+                f"actions must be {self.num_envs} integers in 0..5, got shape {actions.shape} dtype {actions.dtype}"
+            )
         if actions.size and (actions.min() < 0 or actions.max() > 5):
             raise ValueError(f"actions must be integers in 0..5, got {actions.min()}..{actions.max()}")
         active = np.ones(self.num_envs, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
@@ -209,9 +255,26 @@ class BatchSimulator:
             self._grow()
         self.last_actions = actions.astype(np.int64)
         decide = simulation.decide_parallel if self.parallel else simulation.decide
-        decide(self.cfg, self.weights, self.road, self.ids, self.state.vehicles(), self.state.ego(), self.state.traffic(),
-               self.rates, self.rngs, self.scratch, self.episode, self.scales, self.last_actions, active, self.frames,
-               self.obs_si, self.obs, self.rewards)
+        decide(
+            self.cfg,
+            self.weights,
+            self.road,
+            self.ids,
+            self.state.vehicles(),
+            self.state.ego(),
+            self.state.traffic(),
+            self.rates,
+            self.rngs,
+            self.scratch,
+            self.episode,
+            self.scales,
+            self.last_actions,
+            active,
+            self.frames,
+            self.obs_si,
+            self.obs,
+            self.rewards,
+        )
 
     # --- episode status, per env
     def crashed(self) -> np.ndarray:

@@ -28,9 +28,9 @@ from highway_lc.backends.batched.state import (
     IDLE,
 )
 from highway_lc.backends.batched.traffic import kinematics_step
+from highway_lc.vehicle.ego import ABORT, CHANGE, FOLLOW_CURRENT, IDM_DELTA, IDM_DISTANCE_WANTED, IDM_TIME_WANTED
 from highway_lc.vehicle.lateral import CHECK_SAMPLES, DURATION_STEP, quintic_coefficients
 from highway_lc.vehicle.neighbours import PHYSICAL_CORRIDOR
-from highway_lc.vehicle.ego import ABORT, CHANGE, FOLLOW_CURRENT, IDM_DELTA, IDM_DISTANCE_WANTED, IDM_TIME_WANTED
 
 #: Vehicle.MIN_SPEED: the stock kinematics the ego falls back to once it crashed.
 EGO_CRASHED_MIN_SPEED = -40.0
@@ -71,8 +71,18 @@ def _peaks(T: float, c2: float, c3: float, c4: float, c5: float):
 
 
 @kernel
-def plan_lateral(plan, e: int, t0: float, y0: float, v0: float, a0: float, y1: float, nominal: float,
-                 max_acceleration: float, max_jerk: float) -> None:
+def plan_lateral(
+    plan,
+    e: int,
+    t0: float,
+    y0: float,
+    v0: float,
+    a0: float,
+    y1: float,
+    nominal: float,
+    max_acceleration: float,
+    max_jerk: float,
+) -> None:
     """``lateral.plan_lateral`` into ``plan[e]``: the shortest quintic within the bounds."""
     duration = max(nominal, DURATION_STEP)
     best_duration, best_excess = duration, np.inf
@@ -168,7 +178,13 @@ def observe_surroundings(cfg, ids, veh, ego_state, e: int) -> None:
     else:
         c1, c3 = _lane_neighbours(veh, e, q, x[e, q], target_y, w / 2, distance)
     ahead, _ = _lane_neighbours(veh, e, q, x[e, q], y[e, q], PHYSICAL_CORRIDOR, distance)
-    surroundings[e, 0], surroundings[e, 1], surroundings[e, 2], surroundings[e, 3], surroundings[e, 4] = c0, c1, c2, c3, ahead
+    surroundings[e, 0], surroundings[e, 1], surroundings[e, 2], surroundings[e, 3], surroundings[e, 4] = (
+        c0,
+        c1,
+        c2,
+        c3,
+        ahead,
+    )
 
 
 @kernel

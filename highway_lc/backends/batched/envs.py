@@ -22,8 +22,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from highway_lc.envs.action import ACTIONS_COUNT, split_action
 from highway_lc.backends.batched.batch import BatchSimulator
+from highway_lc.envs.action import ACTIONS_COUNT, split_action
 from highway_lc.envs.observation import CLIP, OBSERVATION_SIZE
 
 SHIELD_MESSAGE = "the batched backend has no safety shield yet (shield=True is not supported)"
@@ -69,8 +69,14 @@ class BatchedVectorEnv(VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int = 1, config: dict | None = None, shield: bool = False, render_mode: str | None = None,
-                 **kwargs: Any) -> None:
+    def __init__(
+        self,
+        num_envs: int = 1,
+        config: dict | None = None,
+        shield: bool = False,
+        render_mode: str | None = None,
+        **kwargs: Any,
+    ) -> None:
         if shield:
             raise ValueError(SHIELD_MESSAGE)
         if render_mode is not None:
@@ -167,5 +173,10 @@ class BatchedExitLaneChangeEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         self.sim.step(np.array([int(action)], dtype=np.int64))
         sim = self.sim
-        return (sim.observations()[0], float(sim.reward()[0]), bool(sim.terminated()[0]), bool(sim.truncated()[0]),
-                sim.info(0, int(action)))
+        return (
+            sim.observations()[0],
+            float(sim.reward()[0]),
+            bool(sim.terminated()[0]),
+            bool(sim.truncated()[0]),
+            sim.info(0, int(action)),
+        )

@@ -35,8 +35,14 @@ class Fidelity:
     same_vehicles: bool
 
 
-def compare(seed: int, decisions: int = 20, action: int = 0, config: dict | None = None, tolerance: float = 1e-3,
-            sim: BatchSimulator | None = None) -> Fidelity:
+def compare(
+    seed: int,
+    decisions: int = 20,
+    action: int = 0,
+    config: dict | None = None,
+    tolerance: float = 1e-3,
+    sim: BatchSimulator | None = None,
+) -> Fidelity:
     """Run one seed on both backends with a constant action and compare every vehicle's position.
 
     :param seed: the episode's seed
@@ -79,12 +85,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--tolerance", type=float, default=1e-3, help="[m]")
     args = parser.parse_args(argv)
     sim = BatchSimulator(1, NO_INFLOW)
-    results = [compare(seed, args.decisions, tolerance=args.tolerance, sim=sim)
-               for seed in range(args.first_seed, args.first_seed + args.seeds)]
+    results = [
+        compare(seed, args.decisions, tolerance=args.tolerance, sim=sim)
+        for seed in range(args.first_seed, args.first_seed + args.seeds)
+    ]
     print("| seed | max position error (m) | first decision over tolerance | same vehicles |")
     print("|---:|---:|---:|---|")
     for r in results:
-        print(f"| {r.seed} | {r.max_position_error:.2e} | {'-' if r.first_divergence is None else r.first_divergence} | {r.same_vehicles} |")
+        print(
+            f"| {r.seed} | {r.max_position_error:.2e} | {'-' if r.first_divergence is None else r.first_divergence} | {r.same_vehicles} |"
+        )
     agree = sum(r.first_divergence is None for r in results)
     print(f"\n{agree} of {len(results)} seeds agree within {args.tolerance:g} m over {args.decisions / 2:g} s")
 

@@ -21,7 +21,23 @@ from numba import njit
 
 STRAIGHT, SINE, CIRCULAR = 1, 2, 3
 #: Columns of :attr:`LaneTable.params`.
-P_X, P_Y, P_D0, P_D1, P_L0, P_L1, P_HEADING, P_LENGTH, P_WIDTH, P_AMP, P_PULS, P_PHASE, P_START_PHASE, P_DIRECTION, P_RADIUS = range(15)
+(
+    P_X,
+    P_Y,
+    P_D0,
+    P_D1,
+    P_L0,
+    P_L1,
+    P_HEADING,
+    P_LENGTH,
+    P_WIDTH,
+    P_AMP,
+    P_PULS,
+    P_PHASE,
+    P_START_PHASE,
+    P_DIRECTION,
+    P_RADIUS,
+) = range(15)
 #: highway-env's ``AbstractLane.VEHICLE_LENGTH``.
 LANE_VEHICLE_LENGTH = 5.0
 #: Most lanes ``Road.neighbour_vehicles`` searches for one query (the lane, its successors, its predecessors).
@@ -89,7 +105,11 @@ def _lane_params(lane) -> tuple[int, list[float]]:
         return STRAIGHT, p
     if t is CircularLane:
         p[P_X], p[P_Y] = float(lane.center[0]), float(lane.center[1])
-        p[P_START_PHASE], p[P_DIRECTION], p[P_RADIUS] = float(lane.start_phase), float(lane.direction), float(lane.radius)
+        p[P_START_PHASE], p[P_DIRECTION], p[P_RADIUS] = (
+            float(lane.start_phase),
+            float(lane.direction),
+            float(lane.radius),
+        )
         p[P_LENGTH], p[P_WIDTH] = float(lane.length), float(lane.width)
         return CIRCULAR, p
     raise ValueError(f"the batched backend has no kernel for lanes of type {t.__name__}")
@@ -297,9 +317,21 @@ def road_arrays(table: LaneTable, geometry) -> tuple:
     main = geometry.segments()
     main_segment = np.array([table.segment_of(_from, _to) for _from, _to, _, _ in main], dtype=np.int64)
     main_x1 = np.array([x1 for _, _, _, x1 in main], dtype=np.float64)
-    return (table.kind, table.params, table.segment, table.lane_id, table.segment_first, table.segment_count,
-            table.successors, table.search_lane, table.search_offset, exit_segment, main_segment, main_x1,
-            lane_boxes(table))
+    return (
+        table.kind,
+        table.params,
+        table.segment,
+        table.lane_id,
+        table.segment_first,
+        table.segment_count,
+        table.successors,
+        table.search_lane,
+        table.search_offset,
+        exit_segment,
+        main_segment,
+        main_x1,
+        lane_boxes(table),
+    )
 
 
 def lane_boxes(table: LaneTable) -> np.ndarray:
@@ -309,9 +341,11 @@ def lane_boxes(table: LaneTable) -> np.ndarray:
     boxes = np.zeros((len(table.indexes), 4))
     for k in range(len(table.indexes)):
         length, half = table.params[k, P_LENGTH], table.params[k, P_WIDTH] / 2 + 1.0
-        points = [position(table.kind, table.params, k, s, r)
-                  for s in np.linspace(-LANE_VEHICLE_LENGTH - 1.0, length + LANE_VEHICLE_LENGTH + 1.0, 400)
-                  for r in (-half - 0.5, half + 0.5)]
+        points = [
+            position(table.kind, table.params, k, s, r)
+            for s in np.linspace(-LANE_VEHICLE_LENGTH - 1.0, length + LANE_VEHICLE_LENGTH + 1.0, 400)
+            for r in (-half - 0.5, half + 0.5)
+        ]
         xs, ys = np.array(points).T
         pad = 2.0 + (length + 12.0) / 400
         boxes[k] = xs.min() - pad, xs.max() + pad, ys.min() - pad, ys.max() + pad

@@ -8,9 +8,9 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from highway_lc.envs.action import ACTIONS_COUNT
 from highway_lc.backends.batched.batch import BatchSimulator
 from highway_lc.backends.batched.envs import _batch_actions, _observation_space, _seeds
+from highway_lc.envs.action import ACTIONS_COUNT
 
 
 class BatchedSB3VecEnv(VecEnv):

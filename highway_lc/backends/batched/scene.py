@@ -14,7 +14,14 @@ import math
 import numpy as np
 from numba import njit
 
-from highway_lc.backends.batched.geometry import P_LENGTH, closest_lane, heading_at, local_coordinates, main_lane, position
+from highway_lc.backends.batched.geometry import (
+    P_LENGTH,
+    closest_lane,
+    heading_at,
+    local_coordinates,
+    main_lane,
+    position,
+)
 from highway_lc.backends.batched.state import (
     C_BRAKE,
     C_EXIT_FRACTION,
@@ -38,7 +45,9 @@ from highway_lc.backends.batched.traffic import equilibrium_speed
 from highway_lc.road.traffic import MIN_SPACING
 
 # Indices of the scene parameters (``scene_parameters``).
-S_DENSITY, S_ONRAMP_DENSITY, S_EGO_CLEARANCE, S_EGO_SPEED, S_EGO_DESIRED, S_EGO_LANE, S_OBSTACLE_X, S_OBSTACLE_Y = range(8)
+S_DENSITY, S_ONRAMP_DENSITY, S_EGO_CLEARANCE, S_EGO_SPEED, S_EGO_DESIRED, S_EGO_LANE, S_OBSTACLE_X, S_OBSTACLE_Y = (
+    range(8)
+)
 
 
 @njit(cache=True)
@@ -121,7 +130,12 @@ def populate(cfg, scene, road, ids_lanes, ramp_chain, veh, rng, e: int, buffer) 
     lane, target_lane, vkind, serial, alive = veh[13], veh[14], veh[15], veh[16], veh[17]
     order, count, next_serial = veh[21], veh[22], veh[23]
     # the ramp-end obstacle (road.objects), slot 0
-    x[e, 0], y[e, 0], length[e, 0], width[e, 0] = scene[S_OBSTACLE_X], scene[S_OBSTACLE_Y], OBSTACLE_LENGTH, OBSTACLE_WIDTH
+    x[e, 0], y[e, 0], length[e, 0], width[e, 0] = (
+        scene[S_OBSTACLE_X],
+        scene[S_OBSTACLE_Y],
+        OBSTACLE_LENGTH,
+        OBSTACLE_WIDTH,
+    )
     vkind[e, 0], alive[e, 0], serial[e, 0] = OBSTACLE, True, np.iinfo(np.int64).max
     ego_lane = int(scene[S_EGO_LANE])
     for lane_id in range(ids_lanes):
@@ -192,7 +206,9 @@ def scene_parameters(config: dict, geometry, obstacle_position) -> np.ndarray:
 
     scene = np.zeros(8)
     scene[S_DENSITY] = config["traffic_density"]
-    scene[S_ONRAMP_DENSITY] = config["onramp_flow"] / (3.6 * config["desired_speed_mean"]) if config["onramp_flow"] > 0 else 0.0
+    scene[S_ONRAMP_DENSITY] = (
+        config["onramp_flow"] / (3.6 * config["desired_speed_mean"]) if config["onramp_flow"] > 0 else 0.0
+    )
     scene[S_EGO_CLEARANCE] = EGO_CLEARANCE
     scene[S_EGO_SPEED] = np.nan if config["ego_initial_speed"] is None else config["ego_initial_speed"]
     scene[S_EGO_DESIRED] = config["ego_desired_speed"]

@@ -11,24 +11,52 @@ kernels it calls run without it (see ``geometry.kernel``).
 from __future__ import annotations
 
 import numpy as np
-
 from numba import njit, prange
 
-from highway_lc.backends.batched.geometry import kernel
 from highway_lc.backends.batched.ego import command, ego_act, ego_step, observe_surroundings, target_lane_id
+from highway_lc.backends.batched.geometry import kernel
 from highway_lc.backends.batched.state import C_DT, C_LANE_WIDTH, C_PERCEPTION, C_X_EXIT, EGO, I_TARGET_LANE, IDLE
-from highway_lc.backends.batched.traffic import collisions, inflow, prepare_scene, remove_vehicles, traffic_act, traffic_step
+from highway_lc.backends.batched.traffic import (
+    collisions,
+    inflow,
+    prepare_scene,
+    remove_vehicles,
+    traffic_act,
+    traffic_step,
+)
 from highway_lc.envs.observation import CLIP, OBSERVATION_SIZE
 
 # Columns of the per-env episode accumulators (``BatchSimulator.episode``).
 E_JERK_LAT, E_JERK_LONG, E_JERK_STEPS, E_REACHED, E_TIME = range(5)
 EPISODE_SIZE = 5
 # Columns of the reward terms (``reward_terms``), the keys of ``info["rewards"]`` in this order.
-REWARD_KEYS = ("comfort", "efficiency", "safety", "jerk_lateral_sq", "jerk_longitudinal_sq", "time", "lane",
-               "speed", "near_collision", "collision", "shield_penalty")
+REWARD_KEYS = (
+    "comfort",
+    "efficiency",
+    "safety",
+    "jerk_lateral_sq",
+    "jerk_longitudinal_sq",
+    "time",
+    "lane",
+    "speed",
+    "near_collision",
+    "collision",
+    "shield_penalty",
+)
 # Indices of the reward weights vector.
-(W_ALPHA, W_BETA, W_TIME, W_LANE, W_SPEED, W_COLLISION, W_NEAR_DISTANCE, W_NEAR_WEIGHT, W_DESIRED_SPEED, W_POLICY_DT,
- W_LANE_WIDTH) = range(11)
+(
+    W_ALPHA,
+    W_BETA,
+    W_TIME,
+    W_LANE,
+    W_SPEED,
+    W_COLLISION,
+    W_NEAR_DISTANCE,
+    W_NEAR_WEIGHT,
+    W_DESIRED_SPEED,
+    W_POLICY_DT,
+    W_LANE_WIDTH,
+) = range(11)
 
 
 @kernel
@@ -58,7 +86,13 @@ def move(cfg, road, ids, veh, ego_state, scratch, e: int, action: int) -> None:
 def account(cfg, ids, veh, ego_state, episode, e: int) -> None:
     """The decision's jerk accumulator and the success flag, after a simulation step."""
     x, crashed = veh[0], veh[19]
-    ego_slot, mode, origin_lane, lateral_jerk, longitudinal_jerk = ego_state[0], ego_state[2], ego_state[3], ego_state[7], ego_state[9]
+    ego_slot, mode, origin_lane, lateral_jerk, longitudinal_jerk = (
+        ego_state[0],
+        ego_state[2],
+        ego_state[3],
+        ego_state[7],
+        ego_state[9],
+    )
     q = ego_slot[e]
     episode[e, E_JERK_LAT] += lateral_jerk[e] ** 2
     episode[e, E_JERK_LONG] += longitudinal_jerk[e] ** 2
@@ -89,7 +123,12 @@ def observe(cfg, ids, veh, ego_state, scales, e: int, si, normalised) -> None:
         v = surroundings[e, k]
         col = 5 + 4 * k
         if v < 0:
-            si[e, col], si[e, col + 1], si[e, col + 2], si[e, col + 3] = sign * cfg[C_PERCEPTION], speed[e, q], 0.0, y_target - lane * w
+            si[e, col], si[e, col + 1], si[e, col + 2], si[e, col + 3] = (
+                sign * cfg[C_PERCEPTION],
+                speed[e, q],
+                0.0,
+                y_target - lane * w,
+            )
         else:
             si[e, col] = x[e, v] - x[e, q]
             si[e, col + 1] = speed[e, v] * np.cos(heading[e, v])
@@ -138,8 +177,26 @@ def reward_terms(weights, ids, veh, ego_state, episode, e: int, lateral: int, ou
 
 
 @njit(cache=True)
-def decide_env(cfg, weights, road, ids, veh, ego_state, traffic, rates, rngs, scratch, episode, scales,
-               actions, frames: int, si, normalised, rewards, e: int) -> None:
+def decide_env(
+    cfg,
+    weights,
+    road,
+    ids,
+    veh,
+    ego_state,
+    traffic,
+    rates,
+    rngs,
+    scratch,
+    episode,
+    scales,
+    actions,
+    frames: int,
+    si,
+    normalised,
+    rewards,
+    e: int,
+) -> None:
     """One decision of env ``e``: ``frames`` simulation steps, then its observation and reward terms."""
     episode[e, E_JERK_LAT] = episode[e, E_JERK_LONG] = episode[e, E_JERK_STEPS] = 0.0
     rng = rngs[e]
@@ -155,24 +212,96 @@ def decide_env(cfg, weights, road, ids, veh, ego_state, traffic, rates, rngs, sc
 
 
 @njit(cache=True)
-def decide(cfg, weights, road, ids, veh, ego_state, traffic, rates, rngs, scratch, episode, scales,
-           actions, active, frames: int, si, normalised, rewards) -> None:
+def decide(
+    cfg,
+    weights,
+    road,
+    ids,
+    veh,
+    ego_state,
+    traffic,
+    rates,
+    rngs,
+    scratch,
+    episode,
+    scales,
+    actions,
+    active,
+    frames: int,
+    si,
+    normalised,
+    rewards,
+) -> None:
     """One decision of every active env, one after the other."""
     for e in range(actions.shape[0]):
         if active[e]:
-            decide_env(cfg, weights, road, ids, veh, ego_state, traffic, rates, rngs, scratch, episode, scales,
-                       actions, frames, si, normalised, rewards, e)
+            decide_env(
+                cfg,
+                weights,
+                road,
+                ids,
+                veh,
+                ego_state,
+                traffic,
+                rates,
+                rngs,
+                scratch,
+                episode,
+                scales,
+                actions,
+                frames,
+                si,
+                normalised,
+                rewards,
+                e,
+            )
 
 
 @njit(cache=True, parallel=True)
-def decide_parallel(cfg, weights, road, ids, veh, ego_state, traffic, rates, rngs, scratch, episode, scales,
-                    actions, active, frames: int, si, normalised, rewards) -> None:
+def decide_parallel(
+    cfg,
+    weights,
+    road,
+    ids,
+    veh,
+    ego_state,
+    traffic,
+    rates,
+    rngs,
+    scratch,
+    episode,
+    scales,
+    actions,
+    active,
+    frames: int,
+    si,
+    normalised,
+    rewards,
+) -> None:
     """:func:`decide` with the envs spread over Numba's threads (every env writes only its own rows)."""
     for j in prange(actions.shape[0]):
         e = np.int64(j)  # (prange counts in uint64)
         if active[e]:
-            decide_env(cfg, weights, road, ids, veh, ego_state, traffic, rates, rngs, scratch, episode, scales,
-                       actions, frames, si, normalised, rewards, e)
+            decide_env(
+                cfg,
+                weights,
+                road,
+                ids,
+                veh,
+                ego_state,
+                traffic,
+                rates,
+                rngs,
+                scratch,
+                episode,
+                scales,
+                actions,
+                frames,
+                si,
+                normalised,
+                rewards,
+                e,
+            )
 
 
 @njit(cache=True)

@@ -24,9 +24,26 @@ MODE_NAMES = ("idle", "changing", "aborting")
 
 # Indices of the parameter vector (``BatchState.cfg``).
 (
-    C_DT, C_ACC, C_BRAKE, C_SPEED_LIMIT, C_CULL, C_MIN_GAP, C_SPEED_MEAN, C_SPEED_STD, C_EXIT_FRACTION,
-    C_X_START, C_X_END, C_X_EXIT, C_LANE_WIDTH, C_EGO_SPEED, C_LCD, C_MAX_LAT_ACC, C_MAX_LAT_JERK,
-    C_PERCEPTION, C_DISCRETIONARY, C_ONRAMP_X0,
+    C_DT,
+    C_ACC,
+    C_BRAKE,
+    C_SPEED_LIMIT,
+    C_CULL,
+    C_MIN_GAP,
+    C_SPEED_MEAN,
+    C_SPEED_STD,
+    C_EXIT_FRACTION,
+    C_X_START,
+    C_X_END,
+    C_X_EXIT,
+    C_LANE_WIDTH,
+    C_EGO_SPEED,
+    C_LCD,
+    C_MAX_LAT_ACC,
+    C_MAX_LAT_JERK,
+    C_PERCEPTION,
+    C_DISCRETIONARY,
+    C_ONRAMP_X0,
 ) = range(20)
 CFG_SIZE = 20
 # Indices of the integer road constants (``BatchState.ids``).
@@ -36,7 +53,10 @@ IDS_SIZE = 7
 #: highway-env's IDM / MOBIL / controller constants, read from its classes (not retyped).
 _IDM, _CONTROLLED = IDMVehicle, ControlledVehicle
 DISTANCE_WANTED, TIME_WANTED, DELTA = _IDM.DISTANCE_WANTED, _IDM.TIME_WANTED, _IDM.DELTA
-LANE_CHANGE_MIN_ACC_GAIN, LANE_CHANGE_MAX_BRAKING_IMPOSED = _IDM.LANE_CHANGE_MIN_ACC_GAIN, _IDM.LANE_CHANGE_MAX_BRAKING_IMPOSED
+LANE_CHANGE_MIN_ACC_GAIN, LANE_CHANGE_MAX_BRAKING_IMPOSED = (
+    _IDM.LANE_CHANGE_MIN_ACC_GAIN,
+    _IDM.LANE_CHANGE_MAX_BRAKING_IMPOSED,
+)
 LANE_CHANGE_DELAY = _IDM.LANE_CHANGE_DELAY
 # The kernels' MOBIL has no politeness term (highway-env's default, which TrafficVehicle keeps).
 assert _IDM.POLITENESS == 0, "the batched backend's MOBIL assumes highway-env's politeness 0"
@@ -54,8 +74,21 @@ class BatchState:
     :param sources: inflow sources per env (main lanes, then the on-ramp)
     """
 
-    FLOAT_FIELDS = ("x", "y", "heading", "speed", "target_speed", "timer", "steering", "acceleration",
-                    "impact_x", "impact_y", "length", "width", "lateral_speed")
+    FLOAT_FIELDS = (
+        "x",
+        "y",
+        "heading",
+        "speed",
+        "target_speed",
+        "timer",
+        "steering",
+        "acceleration",
+        "impact_x",
+        "impact_y",
+        "length",
+        "width",
+        "lateral_speed",
+    )
     INT_FIELDS = ("lane", "target_lane", "kind", "serial")
     BOOL_FIELDS = ("alive", "wants_exit", "crashed", "has_impact")
 
@@ -96,21 +129,62 @@ class BatchState:
 
     def vehicles(self) -> tuple:
         """The per-slot arrays, in the order the kernels unpack them."""
-        return (self.x, self.y, self.heading, self.speed, self.target_speed, self.timer, self.steering,
-                self.acceleration, self.impact_x, self.impact_y, self.length, self.width, self.lateral_speed,
-                self.lane, self.target_lane, self.kind, self.serial, self.alive, self.wants_exit, self.crashed,
-                self.has_impact, self.order, self.count, self.next_serial)
+        return (
+            self.x,
+            self.y,
+            self.heading,
+            self.speed,
+            self.target_speed,
+            self.timer,
+            self.steering,
+            self.acceleration,
+            self.impact_x,
+            self.impact_y,
+            self.length,
+            self.width,
+            self.lateral_speed,
+            self.lane,
+            self.target_lane,
+            self.kind,
+            self.serial,
+            self.alive,
+            self.wants_exit,
+            self.crashed,
+            self.has_impact,
+            self.order,
+            self.count,
+            self.next_serial,
+        )
 
     def ego(self) -> tuple:
         """The per-env ego arrays, in the order the kernels unpack them."""
-        return (self.ego_slot, self.clock, self.mode, self.origin_lane, self.plan, self.longitudinal_command,
-                self.lateral_acceleration, self.lateral_jerk, self.longitudinal_acceleration,
-                self.longitudinal_jerk, self.completed_changes, self.completed_aborts, self.surroundings)
+        return (
+            self.ego_slot,
+            self.clock,
+            self.mode,
+            self.origin_lane,
+            self.plan,
+            self.longitudinal_command,
+            self.lateral_acceleration,
+            self.lateral_jerk,
+            self.longitudinal_acceleration,
+            self.longitudinal_jerk,
+            self.completed_changes,
+            self.completed_aborts,
+            self.surroundings,
+        )
 
     def traffic(self) -> tuple:
         """The per-env traffic-model arrays, in the order the kernels unpack them."""
-        return (self.pending, self.arrivals, self.inserted, self.removed_behind, self.removed_downstream,
-                self.traffic_collisions, self.overflow)
+        return (
+            self.pending,
+            self.arrivals,
+            self.inserted,
+            self.removed_behind,
+            self.removed_downstream,
+            self.traffic_collisions,
+            self.overflow,
+        )
 
     # --- import of a highway-env scene
     def clear_env(self, e: int) -> None:
@@ -175,7 +249,10 @@ class BatchState:
         self.plan[e] = (ego.plan.t0, ego.plan.duration, *ego.plan.coefficients)
         self.longitudinal_command[e] = ego.longitudinal_command
         self.lateral_acceleration[e], self.lateral_jerk[e] = ego.lateral_acceleration, ego.lateral_jerk
-        self.longitudinal_acceleration[e], self.longitudinal_jerk[e] = ego.longitudinal_acceleration, ego.longitudinal_jerk
+        self.longitudinal_acceleration[e], self.longitudinal_jerk[e] = (
+            ego.longitudinal_acceleration,
+            ego.longitudinal_jerk,
+        )
         self.completed_changes[e], self.completed_aborts[e] = ego.completed_changes, ego.completed_aborts
         traffic = env.traffic
         for j, name in enumerate(traffic.sources):
@@ -187,7 +264,9 @@ class BatchState:
         self.traffic_collisions[e] = traffic.stats.traffic_collisions
 
 
-def parameters(config: dict, geometry: ExitRampGeometry, table: LaneTable, onramp_x0: float) -> tuple[np.ndarray, np.ndarray]:
+def parameters(
+    config: dict, geometry: ExitRampGeometry, table: LaneTable, onramp_x0: float
+) -> tuple[np.ndarray, np.ndarray]:
     """The kernels' float parameter vector and integer road constants for a (validated) config.
 
     :param config: the env config
@@ -200,7 +279,11 @@ def parameters(config: dict, geometry: ExitRampGeometry, table: LaneTable, onram
     cfg = np.zeros(CFG_SIZE)
     cfg[C_DT] = 1.0 / config["simulation_frequency"]
     cfg[C_ACC], cfg[C_BRAKE] = config["max_acceleration"], config["max_braking"]
-    cfg[C_SPEED_LIMIT], cfg[C_CULL], cfg[C_MIN_GAP] = config["speed_limit"], config["cull_distance"], config["min_insertion_gap"]
+    cfg[C_SPEED_LIMIT], cfg[C_CULL], cfg[C_MIN_GAP] = (
+        config["speed_limit"],
+        config["cull_distance"],
+        config["min_insertion_gap"],
+    )
     cfg[C_SPEED_MEAN], cfg[C_SPEED_STD] = config["desired_speed_mean"], config["desired_speed_std"]
     cfg[C_EXIT_FRACTION] = config["exit_fraction"]
     cfg[C_X_START], cfg[C_X_END], cfg[C_X_EXIT] = geometry.x_start, geometry.x_end, geometry.x_exit
@@ -212,7 +295,11 @@ def parameters(config: dict, geometry: ExitRampGeometry, table: LaneTable, onram
     cfg[C_DISCRETIONARY] = DISCRETIONARY_MIN_SPEED
     cfg[C_ONRAMP_X0] = onramp_x0
     ids = np.zeros(IDS_SIZE, dtype=np.int64)
-    ids[I_SEG_BC], ids[I_SEG_DE], ids[I_SEG_EF] = table.segment_of("b", "c"), table.segment_of("d", "e"), table.segment_of("e", "f")
+    ids[I_SEG_BC], ids[I_SEG_DE], ids[I_SEG_EF] = (
+        table.segment_of("b", "c"),
+        table.segment_of("d", "e"),
+        table.segment_of("e", "f"),
+    )
     ids[I_RAMP_LANE], ids[I_TARGET_LANE], ids[I_LANES] = geometry.ramp_lane, geometry.target_lane, geometry.lanes_count
     ids[I_ONRAMP_ENTRY] = table.flat(geometry.onramp_entry)
     return cfg, ids

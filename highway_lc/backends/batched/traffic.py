@@ -20,11 +20,11 @@ from numba import njit
 
 from highway_lc.backends.batched.geometry import (
     MAX_SEARCH,
-    kernel,
     P_LENGTH,
     P_WIDTH,
     closest_lane,
     heading_at,
+    kernel,
     local_coordinates,
     main_lane,
     next_lane,
@@ -290,7 +290,9 @@ def _allowed(ids, seg: int, lid: int, side: int, preferred: int) -> bool:
     """One side lane of ``TrafficVehicle.allowed_lanes``."""
     ramp = ids[I_RAMP_LANE]
     if side == ramp or lid == ramp:
-        if not ((seg == ids[I_SEG_BC] and lid == ramp) or (seg == ids[I_SEG_DE] and preferred == ramp and side == ramp)):
+        if not (
+            (seg == ids[I_SEG_BC] and lid == ramp) or (seg == ids[I_SEG_DE] and preferred == ramp and side == ramp)
+        ):
             return False
     if preferred >= 0 and abs(side - preferred) > abs(lid - preferred):
         return False
@@ -375,14 +377,24 @@ def steering_control(road, veh, e: int, i: int, k: int) -> float:
 @kernel
 def traffic_act(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
     """``IDMVehicle.act`` of a traffic vehicle: follow the road, MOBIL, steering, IDM."""
-    kind, p, segment, lane_id, segment_first, segment_count, successors = road[0], road[1], road[2], road[3], road[4], road[5], road[6]
+    kind, p, segment, lane_id, segment_first, segment_count, successors = (
+        road[0],
+        road[1],
+        road[2],
+        road[3],
+        road[4],
+        road[5],
+        road[6],
+    )
     x, y, steering, acceleration, lane, target_lane, crashed = veh[0], veh[1], veh[6], veh[7], veh[13], veh[14], veh[19]
     if crashed[e, i]:
         return
     k = target_lane[e, i]
     s, _ = local_coordinates(kind, p, k, x[e, i], y[e, i])
     if s > p[k, P_LENGTH] - 5.0 / 2:  # follow_road: the lane's after_end
-        target_lane[e, i] = next_lane(kind, p, segment, lane_id, segment_first, segment_count, successors, k, x[e, i], y[e, i])
+        target_lane[e, i] = next_lane(
+            kind, p, segment, lane_id, segment_first, segment_count, successors, k, x[e, i], y[e, i]
+        )
     change_lane_policy(cfg, road, ids, veh, scratch, n, e, i)
     steering[e, i] = steering_control(road, veh, e, i, target_lane[e, i])
     front, _ = neighbours(road, veh, scratch, n, e, i, lane[e, i])
@@ -644,7 +656,16 @@ def try_insert(cfg, road, ids, veh, traffic, rng, e: int, ego: int, source: int,
     kind, p = road[0], road[1]
     x, y, heading, speed, target_speed, timer = veh[0], veh[1], veh[2], veh[3], veh[4], veh[5]
     steering, acceleration, length, width, lateral_speed = veh[6], veh[7], veh[10], veh[11], veh[12]
-    lane, target_lane, vkind, serial, alive, wants_exit, crashed, has_impact = veh[13], veh[14], veh[15], veh[16], veh[17], veh[18], veh[19], veh[20]
+    lane, target_lane, vkind, serial, alive, wants_exit, crashed, has_impact = (
+        veh[13],
+        veh[14],
+        veh[15],
+        veh[16],
+        veh[17],
+        veh[18],
+        veh[19],
+        veh[20],
+    )
     order, count, next_serial = veh[21], veh[22], veh[23]
     pending, inserted, overflow = traffic[0], traffic[2], traffic[6]
     k, s0 = _entry(cfg, road, ids, veh, e, ego, source, sources)
@@ -702,4 +723,3 @@ def inflow(cfg, road, ids, veh, traffic, rates, rng, e: int, ego: int) -> None:
         pending[e, source] += n
         if pending[e, source]:
             try_insert(cfg, road, ids, veh, traffic, rng, e, ego, source, sources)
-

@@ -50,10 +50,11 @@ vehicle methods, their class factory and pickling), :mod:`~.acceleration` (:func
 
 from __future__ import annotations
 
-# road first: it imports the vehicles, which refer back to it (see vehicles.py)
-from highway_lc.backends.fast_road.road import FastRoad
 from highway_lc.backends.fast_road.acceleration import accelerate
 from highway_lc.backends.fast_road.lanes import _power  # noqa: F401  (its identities are tested from here)
+
+# road first: it imports the vehicles, which refer back to it (see vehicles.py)
+from highway_lc.backends.fast_road.road import FastRoad
 from highway_lc.backends.fast_road.vehicles import fast_vehicle_class, steering_angle
 
 __all__ = ["FastRoad", "accelerate", "fast_vehicle_class", "steering_angle"]

@@ -8,7 +8,6 @@ import math
 import numpy as np
 from highway_env.road.lane import AbstractLane, CircularLane, SineLane, StraightLane
 
-
 _PI = np.pi
 _TWO_PI = 2 * np.pi
 _NAN = float("nan")
@@ -31,11 +30,32 @@ def _lane_geometry(lane: AbstractLane) -> tuple:
         l0, l1 = float(lane.direction_lateral[0]), float(lane.direction_lateral[1])
         if t is StraightLane:
             return (_STRAIGHT, sx, sy, d0, d1, l0, l1, lane.heading, lane.length, lane.width)
-        return (_SINE, sx, sy, d0, d1, l0, l1, lane.heading, lane.length, lane.width,
-                lane.amplitude, lane.pulsation, lane.phase)
+        return (
+            _SINE,
+            sx,
+            sy,
+            d0,
+            d1,
+            l0,
+            l1,
+            lane.heading,
+            lane.length,
+            lane.width,
+            lane.amplitude,
+            lane.pulsation,
+            lane.phase,
+        )
     if t is CircularLane:
-        return (_CIRCULAR, float(lane.center[0]), float(lane.center[1]), lane.start_phase, lane.direction,
-                lane.radius, lane.length, lane.width)
+        return (
+            _CIRCULAR,
+            float(lane.center[0]),
+            float(lane.center[1]),
+            lane.start_phase,
+            lane.direction,
+            lane.radius,
+            lane.length,
+            lane.width,
+        )
     return (_GENERIC,)
 
 
@@ -91,8 +111,16 @@ def _lane_distance_with_heading(geom: tuple, lane: AbstractLane, position: np.nd
     return abs(r) + max(s - length, 0) + max(0 - s, 0) + 1.0 * angle
 
 
-def _nearest_on_lane(order: list[int], s_values: list[float], offset: float, start: int, direction: int,
-                     items: list, vehicle: object, earlier: list[set[int]]) -> tuple[float | None, int]:
+def _nearest_on_lane(
+    order: list[int],
+    s_values: list[float],
+    offset: float,
+    start: int,
+    direction: int,
+    items: list,
+    vehicle: object,
+    earlier: list[set[int]],
+) -> tuple[float | None, int]:
     """The first eligible object from ``start`` in ``direction`` (+1 ahead, -1 behind) on a lane's sorted list.
 
     Returns ``(s, snapshot index)``, ``(None, -1)`` if there is none. Among objects at the same ``s`` it

@@ -15,11 +15,11 @@ from highway_env.vehicle.objects import Landmark, RoadObject
 
 from highway_lc.backends.fast_road.lanes import (
     _PI,
-    _TWO_PI,
     _STRAIGHT,
+    _TWO_PI,
+    _lane_distance_with_heading,
     _lane_geometry,
     _local,
-    _lane_distance_with_heading,
     _nearest_on_lane,
 )
 from highway_lc.backends.fast_road.vehicles import _DEFERRING_STEPS, _FastVehicleMixin, fast_vehicle_class
@@ -199,7 +199,12 @@ class FastRoad(Road):
             s_values = np.linspace(-lane.VEHICLE_LENGTH - 1.0, lane.length + lane.VEHICLE_LENGTH + 1.0, 400)
             points = np.array([lane.position(s, r) for s in s_values for r in (-half - 0.5, half + 0.5)])
             pad = 2.0 + (lane.length + 12.0) / 400
-            box = (points[:, 0].min() - pad, points[:, 0].max() + pad, points[:, 1].min() - pad, points[:, 1].max() + pad)
+            box = (
+                points[:, 0].min() - pad,
+                points[:, 0].max() + pad,
+                points[:, 1].min() - pad,
+                points[:, 1].max() + pad,
+            )
         self._aabbs[id(lane)] = (lane, box)
         return box
 
@@ -292,7 +297,9 @@ class FastRoad(Road):
                     lanes_offsets.append((prev_lane, -prev_lane.length))
         return lanes_offsets
 
-    def neighbour_vehicles(self, vehicle: Vehicle, lane_index: LaneIndex = None) -> tuple[Vehicle | None, Vehicle | None]:
+    def neighbour_vehicles(
+        self, vehicle: Vehicle, lane_index: LaneIndex = None
+    ) -> tuple[Vehicle | None, Vehicle | None]:
         """Preceding and following vehicles, identical to the stock method (including ties).
 
         Stock semantics reproduced: each object counts on the *first* searched lane it is on; the front
@@ -440,7 +447,10 @@ class FastRoad(Road):
             return []
         for o in items:
             t = type(o)
-            if t.handle_collisions is not RoadObject.handle_collisions or t._is_colliding is not RoadObject._is_colliding:
+            if (
+                t.handle_collisions is not RoadObject.handle_collisions
+                or t._is_colliding is not RoadObject._is_colliding
+            ):
                 return None
         xs = [float(o.position[0]) for o in items]
         diag = max(float(o.diagonal) for o in items)

@@ -5,7 +5,8 @@ as the original class."""
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from highway_env.road.lane import AbstractLane
@@ -15,16 +16,18 @@ from highway_env.vehicle.controller import ControlledVehicle
 from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import RoadObject
 
-from highway_lc.backends.fast_road import road as _road  # FastRoad; a cycle (road uses the vehicles), resolved at call time
+from highway_lc.backends.fast_road import (
+    road as _road,
+)  # FastRoad; a cycle (road uses the vehicles), resolved at call time
 from highway_lc.backends.fast_road.lanes import (
     _PI,
-    _lane_geometry,
-    _wrap_to_pi,
-    _local,
-    _heading_at,
     _clip,
+    _heading_at,
+    _lane_geometry,
+    _local,
     _not_zero,
     _power,
+    _wrap_to_pi,
 )
 
 
@@ -174,7 +177,9 @@ class _FastVehicleMixin:
         action["acceleration"] = _clip(acceleration, -self.ACC_MAX, self.ACC_MAX)
         Vehicle.act(self, action)
 
-    def acceleration(self, ego_vehicle: ControlledVehicle, front_vehicle: Vehicle = None, rear_vehicle: Vehicle = None) -> float:
+    def acceleration(
+        self, ego_vehicle: ControlledVehicle, front_vehicle: Vehicle = None, rear_vehicle: Vehicle = None
+    ) -> float:
         if not ego_vehicle or not isinstance(ego_vehicle, Vehicle):
             return 0
         ego_target_speed = getattr(ego_vehicle, "target_speed", 0)
@@ -185,7 +190,9 @@ class _FastVehicleMixin:
         )
         if front_vehicle:
             d = ego_vehicle.lane_distance_to(front_vehicle)
-            acceleration -= self.COMFORT_ACC_MAX * _power(self.desired_gap(ego_vehicle, front_vehicle) / _not_zero(d), 2)
+            acceleration -= self.COMFORT_ACC_MAX * _power(
+                self.desired_gap(ego_vehicle, front_vehicle) / _not_zero(d), 2
+            )
         return acceleration
 
     def desired_gap(self, ego_vehicle: Vehicle, front_vehicle: Vehicle = None, projected: bool = True) -> float:

@@ -40,19 +40,27 @@ from highway_env.vehicle.graphics import VehicleGraphics
 from highway_env.vehicle.kinematics import Vehicle
 
 from highway_lc import config as config_schema
+from highway_lc.backends.sumo import require_sumo
 from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.road.geometry import RAMP_CONVERGE_LENGTH, ExitRampGeometry, build_network
-from highway_lc.backends.sumo import require_sumo
 
 #: SUMO-only configuration keys (validated with the scenario's schema).
 SUMO_KEYS: dict[str, config_schema.Key] = {
     "sumo_lateral_resolution": config_schema.Key(
-        0.75, config_schema.Number, "m", "SUMO's sublane width (--lateral-resolution); the ego's lateral motion needs the sublane model",
-        low=0.1, high=5.0,
+        0.75,
+        config_schema.Number,
+        "m",
+        "SUMO's sublane width (--lateral-resolution); the ego's lateral motion needs the sublane model",
+        low=0.1,
+        high=5.0,
     ),
     "sumo_traffic_max_lateral_speed": config_schema.Key(
-        1.5, config_schema.Number, "m/s", "SL2015 maxSpeedLat of SUMO's traffic (a lane change takes about lane_width / this)",
-        low=0.1, high=5.0,
+        1.5,
+        config_schema.Number,
+        "m/s",
+        "SL2015 maxSpeedLat of SUMO's traffic (a lane change takes about lane_width / this)",
+        low=0.1,
+        high=5.0,
     ),
 }
 #: Lateral speed above which a mirrored vehicle counts as changing lanes [m/s] (SL2015 also drifts slowly within its lane).
@@ -213,9 +221,25 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
             vehicle_id = getattr(vehicle, "sumo_id", None)
             if vehicle_id is None:
                 vehicle_id, self._next_id = f"v{self._next_id}", self._next_id + 1
-            scene.append(SceneVehicle(vehicle_id, float(vehicle.position[0]), float(vehicle.position[1]), float(vehicle.heading),
-                                      float(vehicle.speed), float(getattr(vehicle, "target_speed", vehicle.speed)), bool(getattr(vehicle, "wants_exit", False))))
-        ego_scene = SceneVehicle(EGO_ID, float(ego.position[0]), float(ego.position[1]), float(ego.heading), float(ego.speed), float(ego.target_speed))
+            scene.append(
+                SceneVehicle(
+                    vehicle_id,
+                    float(vehicle.position[0]),
+                    float(vehicle.position[1]),
+                    float(vehicle.heading),
+                    float(vehicle.speed),
+                    float(getattr(vehicle, "target_speed", vehicle.speed)),
+                    bool(getattr(vehicle, "wants_exit", False)),
+                )
+            )
+        ego_scene = SceneVehicle(
+            EGO_ID,
+            float(ego.position[0]),
+            float(ego.position[1]),
+            float(ego.heading),
+            float(ego.speed),
+            float(ego.target_speed),
+        )
         sources = {name: rate for name, (_, rate) in self.traffic.sources.items()}
         seed = int(self.np_random.integers(0, 2**31 - 1))
         report = self._simulation().load(scene, ego_scene, sources, seed)
@@ -229,7 +253,9 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
         super().clear_traffic()
         self.load_scene()
 
-    def add_vehicle(self, lane_id: int, x: float, speed: float, target_speed: float | None = None, wants_exit: bool = False):
+    def add_vehicle(
+        self, lane_id: int, x: float, speed: float, target_speed: float | None = None, wants_exit: bool = False
+    ):
         """:meth:`ExitLaneChangeEnv.add_vehicle <highway_lc.envs.env.ExitLaneChangeEnv.add_vehicle>` (same parameters),
         in SUMO too: the scene is reloaded with the new vehicle; returns its mirror."""
         vehicle = super().add_vehicle(lane_id, x, speed, target_speed, wants_exit)
@@ -263,7 +289,9 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
         cfg, ego = self.config, self.vehicle
         mirrors = {}
         for vehicle_id, state in report.vehicles.items():
-            mirror = self._mirrors.get(vehicle_id) or MirrorVehicle(self.road, vehicle_id, cfg["max_acceleration"], cfg["max_braking"])
+            mirror = self._mirrors.get(vehicle_id) or MirrorVehicle(
+                self.road, vehicle_id, cfg["max_acceleration"], cfg["max_braking"]
+            )
             mirror.update(state, self._locator)
             mirrors[vehicle_id] = mirror
         self._mirrors = mirrors

@@ -33,8 +33,13 @@ from highway_lc.road.geometry import (
 )
 
 #: Main-road edges in driving order: (id, from node, to node, a ramp lane beside the target lane).
-MAIN_EDGES = (("main_ab", "a", "b", False), ("main_bc", "b", "c", True), ("main_cd", "c", "d", False),
-              ("main_de", "d", "e", True), ("main_ef", "e", "f", False))
+MAIN_EDGES = (
+    ("main_ab", "a", "b", False),
+    ("main_bc", "b", "c", True),
+    ("main_cd", "c", "d", False),
+    ("main_de", "d", "e", True),
+    ("main_ef", "e", "f", False),
+)
 #: Points per metre of the ramps' curved shapes.
 SHAPE_RESOLUTION = 0.2
 #: SUMO vehicle class of every vehicle (the lanes that allow changes only to "ignoring" forbid them to it).
@@ -76,17 +81,34 @@ def plain_xml(geometry: ExitRampGeometry, speed_limit: float) -> dict[str, ET.El
     nodes, edges, connections = ET.Element("nodes"), ET.Element("edges"), ET.Element("connections")
     # Main edges are drawn along their left border (spreadType "right"), so lane 0's centre is at y = 0.
     border = w / 2
-    main_nodes = {"a": g.x_start, "b": g.x_onramp, "c": g.x_onramp_end, "d": g.x_exit, "e": g.x_ramp_curve, "f": g.x_end}
+    main_nodes = {
+        "a": g.x_start,
+        "b": g.x_onramp,
+        "c": g.x_onramp_end,
+        "d": g.x_exit,
+        "e": g.x_ramp_curve,
+        "f": g.x_end,
+    }
     for name, x in main_nodes.items():
         # radius 0: no junction area, so every edge starts and ends exactly at the geometry's positions.
         ET.SubElement(nodes, "node", id=name, x=f"{x:.3f}", y=f"{border:.3f}", type="priority", radius="0")
     onramp, offramp = _onramp_shape(g), _offramp_shape(g)
     ET.SubElement(nodes, "node", id="onramp_start", x=f"{onramp[0][0]:.3f}", y=f"{onramp[0][1]:.3f}", type="priority")
-    ET.SubElement(nodes, "node", id="offramp_end", x=f"{offramp[-1][0]:.3f}", y=f"{offramp[-1][1]:.3f}", type="priority")
+    ET.SubElement(
+        nodes, "node", id="offramp_end", x=f"{offramp[-1][0]:.3f}", y=f"{offramp[-1][1]:.3f}", type="priority"
+    )
     for name, a, b, ramp in MAIN_EDGES:
         lanes = g.lanes_count + int(ramp)
-        edge = ET.SubElement(edges, "edge", id=name, attrib={"from": a, "to": b}, numLanes=str(lanes),
-                             speed=f"{speed_limit:.3f}", width=f"{w:.3f}", spreadType="right")
+        edge = ET.SubElement(
+            edges,
+            "edge",
+            id=name,
+            attrib={"from": a, "to": b},
+            numLanes=str(lanes),
+            speed=f"{speed_limit:.3f}",
+            width=f"{w:.3f}",
+            spreadType="right",
+        )
         if name == "main_bc":
             # Main traffic never changes onto the acceleration lane (highway-env forbids it too).
             ET.SubElement(edge, "lane", index="1", changeRight="ignoring")
@@ -94,12 +116,23 @@ def plain_xml(geometry: ExitRampGeometry, speed_limit: float) -> dict[str, ET.El
             # The deceleration lane is left only by the off-ramp.
             ET.SubElement(edge, "lane", index="0", changeLeft="ignoring")
     for name, a, b, shape in (("onramp", "onramp_start", "b", onramp), ("offramp", "e", "offramp_end", offramp)):
-        ET.SubElement(edges, "edge", id=name, attrib={"from": a, "to": b}, numLanes="1", speed=f"{speed_limit:.3f}",
-                      width=f"{w:.3f}", spreadType="center", shape=_shape(shape))
+        ET.SubElement(
+            edges,
+            "edge",
+            id=name,
+            attrib={"from": a, "to": b},
+            numLanes="1",
+            speed=f"{speed_limit:.3f}",
+            width=f"{w:.3f}",
+            spreadType="center",
+            shape=_shape(shape),
+        )
     n = g.lanes_count
 
     def connect(a: str, b: str, from_lane: int, to_lane: int) -> None:
-        ET.SubElement(connections, "connection", attrib={"from": a, "to": b, "fromLane": str(from_lane), "toLane": str(to_lane)})
+        ET.SubElement(
+            connections, "connection", attrib={"from": a, "to": b, "fromLane": str(from_lane), "toLane": str(to_lane)}
+        )
 
     for i in range(n):
         connect("main_ab", "main_bc", i, i + 1)
@@ -149,12 +182,22 @@ def build_sumo_network(geometry: ExitRampGeometry, speed_limit: float, directory
     net = directory / "exit.net.xml"
     command = [
         netconvert_binary(),
-        "--node-files", str(files["nod"]), "--edge-files", str(files["edg"]), "--connection-files", str(files["con"]),
-        "--output-file", str(net),
-        "--offset.disable-normalization", "true",  # keep our coordinates
-        "--no-turnarounds", "true",
-        "--default.lanewidth", f"{geometry.lane_width:.3f}",
-        "--no-warnings", "false",
+        "--node-files",
+        str(files["nod"]),
+        "--edge-files",
+        str(files["edg"]),
+        "--connection-files",
+        str(files["con"]),
+        "--output-file",
+        str(net),
+        "--offset.disable-normalization",
+        "true",  # keep our coordinates
+        "--no-turnarounds",
+        "true",
+        "--default.lanewidth",
+        f"{geometry.lane_width:.3f}",
+        "--no-warnings",
+        "false",
     ]
     result = subprocess.run(command, capture_output=True, text=True)
     if result.returncode != 0 or not net.is_file():

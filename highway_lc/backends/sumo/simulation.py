@@ -34,8 +34,8 @@ from pathlib import Path
 
 from highway_env.vehicle.kinematics import Vehicle
 
-from highway_lc.road.geometry import ExitRampGeometry
 from highway_lc.backends.sumo.network import MAIN_EDGES, VCLASS, build_sumo_network
+from highway_lc.road.geometry import ExitRampGeometry
 from highway_lc.vehicle.ego import IDM_DELTA, IDM_DISTANCE_WANTED, IDM_TIME_WANTED
 
 #: Vehicle length and width [m], as highway-env's.
@@ -53,7 +53,7 @@ THROUGH_ROUTE = tuple(name for name, *_ in MAIN_EDGES)
 EXIT_ROUTE = THROUGH_ROUTE[:-1] + ("offramp",)
 ONRAMP_ROUTES = (("onramp",) + THROUGH_ROUTE[1:], ("onramp",) + EXIT_ROUTE[1:])
 
-_OPEN: list["SumoSimulation"] = []
+_OPEN: list[SumoSimulation] = []
 
 
 def _check_single() -> None:
@@ -175,24 +175,41 @@ class SumoSimulation:
         self._desired: dict[str, tuple[float, bool]] = {}  # id -> (desired speed, wants the exit)
         self.arrivals_inserted = 0  # flow vehicles SUMO has inserted since the scene was loaded
         self._lanes = self._read_lanes()
-        self._variables = [self.tc.VAR_POSITION, self.tc.VAR_ANGLE, self.tc.VAR_SPEED, self.tc.VAR_SPEED_LAT, self.tc.VAR_ACCELERATION, self.tc.VAR_ROAD_ID]
+        self._variables = [
+            self.tc.VAR_POSITION,
+            self.tc.VAR_ANGLE,
+            self.tc.VAR_SPEED,
+            self.tc.VAR_SPEED_LAT,
+            self.tc.VAR_ACCELERATION,
+            self.tc.VAR_ROAD_ID,
+        ]
 
     def _read_lanes(self) -> list[tuple[str, str, int, object]]:
         """(lane id, edge id, index, sumolib lane) of every non-internal lane, for placing scene vehicles."""
         import sumolib
 
         net = sumolib.net.readNet(str(self.net_file))
-        return [(lane.getID(), edge.getID(), lane.getIndex(), lane) for edge in net.getEdges() for lane in edge.getLanes()]
+        return [
+            (lane.getID(), edge.getID(), lane.getIndex(), lane) for edge in net.getEdges() for lane in edge.getLanes()
+        ]
 
     # --- scene files
     def _vtypes(self, root: ET.Element) -> None:
         cfg = self.config
         limit = cfg["speed_limit"]
         common = {
-            "vClass": VCLASS, "length": f"{LENGTH}", "width": f"{WIDTH}", "minGap": f"{MIN_GAP}",
-            "carFollowModel": "IDM", "accel": f"{cfg['max_acceleration']}", "decel": f"{cfg['max_braking']}",
-            "tau": f"{IDM_TIME_WANTED}", "delta": f"{IDM_DELTA}", "maxSpeed": f"{max(limit, 1.0) * 1.5:.3f}",
-            "laneChangeModel": "SL2015", "latAlignment": "center",
+            "vClass": VCLASS,
+            "length": f"{LENGTH}",
+            "width": f"{WIDTH}",
+            "minGap": f"{MIN_GAP}",
+            "carFollowModel": "IDM",
+            "accel": f"{cfg['max_acceleration']}",
+            "decel": f"{cfg['max_braking']}",
+            "tau": f"{IDM_TIME_WANTED}",
+            "delta": f"{IDM_DELTA}",
+            "maxSpeed": f"{max(limit, 1.0) * 1.5:.3f}",
+            "laneChangeModel": "SL2015",
+            "latAlignment": "center",
             # highway-env's traffic has no rule against passing on the right; SUMO's default makes a
             # right-lane vehicle brake hard (up to its limit) not to pass a slightly slower one on its left.
             "lcOvertakeRight": "1",
@@ -201,9 +218,24 @@ class SumoSimulation:
         # (SUMO redraws outside the bounds where highway-env clips to them).
         mean, std = cfg["desired_speed_mean"] / limit, max(cfg["desired_speed_std"], 1e-6) / limit
         speed_factor = f"normc({mean:.5f},{std:.5f},{min(5.0 / limit, 1.0):.5f},1.0)"
-        ET.SubElement(root, "vType", id="traffic", speedFactor=speed_factor, emergencyDecel=f"{cfg['max_braking']}",
-                      maxSpeedLat=f"{cfg['sumo_traffic_max_lateral_speed']}", attrib=common)
-        ET.SubElement(root, "vType", id="ego", speedFactor="1", emergencyDecel=f"{EGO_EMERGENCY_DECEL}", color="0,200,50", attrib=common)
+        ET.SubElement(
+            root,
+            "vType",
+            id="traffic",
+            speedFactor=speed_factor,
+            emergencyDecel=f"{cfg['max_braking']}",
+            maxSpeedLat=f"{cfg['sumo_traffic_max_lateral_speed']}",
+            attrib=common,
+        )
+        ET.SubElement(
+            root,
+            "vType",
+            id="ego",
+            speedFactor="1",
+            emergencyDecel=f"{EGO_EMERGENCY_DECEL}",
+            color="0,200,50",
+            attrib=common,
+        )
 
     def _flows(self, root: ET.Element, sources: dict[str, float]) -> None:
         """Poisson flows: ``period="exp(rate)"`` per main lane at the upstream end, and at the on-ramp.
@@ -221,14 +253,23 @@ class SumoSimulation:
             if name == "onramp":
                 routes, lane = ONRAMP_ROUTES, "0"
             else:
-                routes, lane = (THROUGH_ROUTE, EXIT_ROUTE), str(g.lanes_count - 1 - int(name[len("lane"):]))
+                routes, lane = (THROUGH_ROUTE, EXIT_ROUTE), str(g.lanes_count - 1 - int(name[len("lane") :]))
             # Independent Poisson flows of rates (1-f) r and f r add up to one of rate r with a fraction f exiting.
             for route, share in zip(routes, (1.0 - fraction, fraction)):
                 if share * rate <= 0:
                     continue
-                flow = ET.SubElement(root, "flow", id=f"{name}_{'exit' if route[-1] == 'offramp' else 'through'}", type="traffic",
-                                     begin="0", end="1e9", period=f"exp({share * rate:.8f})", departLane=lane,
-                                     departPos="base", departSpeed="avg")
+                flow = ET.SubElement(
+                    root,
+                    "flow",
+                    id=f"{name}_{'exit' if route[-1] == 'offramp' else 'through'}",
+                    type="traffic",
+                    begin="0",
+                    end="1e9",
+                    period=f"exp({share * rate:.8f})",
+                    departLane=lane,
+                    departPos="base",
+                    departSpeed="avg",
+                )
                 ET.SubElement(flow, "route", edges=" ".join(route))
 
     def _locate(self, v: SceneVehicle) -> tuple[str, int, float, float]:
@@ -245,7 +286,10 @@ class SumoSimulation:
 
         cx, cy = v.x, -v.y
         centre_pos, distance = lane.getClosestLanePosAndDist((cx, cy))
-        (x0, y0), (x1, y1) = positionAtShapeOffset(lane.getShape(), centre_pos), positionAtShapeOffset(lane.getShape(), centre_pos + 0.5)
+        (x0, y0), (x1, y1) = (
+            positionAtShapeOffset(lane.getShape(), centre_pos),
+            positionAtShapeOffset(lane.getShape(), centre_pos + 0.5),
+        )
         side = (x1 - x0) * (cy - y0) - (y1 - y0) * (cx - x0)
         offset = math.copysign(distance, side) if distance > 1e-9 else 0.0
         return edge, index, min(max(pos, 0.0), lane.getLength()), offset
@@ -254,8 +298,8 @@ class SumoSimulation:
         """Route of a scene vehicle from its edge: through, or to the off-ramp if it wants the exit and can make it."""
         g = self.geometry
         if edge == "offramp" or (edge == "main_de" and lane_index == 0):
-            return EXIT_ROUTE[EXIT_ROUTE.index(edge):]
-        route = ONRAMP_ROUTES[0] if edge == "onramp" else THROUGH_ROUTE[THROUGH_ROUTE.index(edge):]
+            return EXIT_ROUTE[EXIT_ROUTE.index(edge) :]
+        route = ONRAMP_ROUTES[0] if edge == "onramp" else THROUGH_ROUTE[THROUGH_ROUTE.index(edge) :]
         if wants_exit and edge != "main_ef":
             # Lane changes to the deceleration lane (SUMO lane 0 of main_de), counted from this edge.
             lanes_to_cross = {"onramp": 2, "main_bc": max(lane_index, 1)}.get(edge, lane_index + 1)
@@ -278,10 +322,19 @@ class SumoSimulation:
             edge, index, pos, offset = self._locate(v)
             is_ego = v.vehicle_id == EGO_ID
             route = self._route(edge, index, v.x, v.wants_exit)
-            element = ET.SubElement(root, "vehicle", id=v.vehicle_id, type="ego" if is_ego else "traffic", depart="0",
-                                    departLane=str(index), departPos=f"{pos:.4f}", departPosLat=f"{offset:.4f}",
-                                    departSpeed=f"{max(v.speed, 0.0):.4f}", speedFactor=f"{v.desired_speed / limit:.9f}",
-                                    insertionChecks="none")
+            element = ET.SubElement(
+                root,
+                "vehicle",
+                id=v.vehicle_id,
+                type="ego" if is_ego else "traffic",
+                depart="0",
+                departLane=str(index),
+                departPos=f"{pos:.4f}",
+                departPosLat=f"{offset:.4f}",
+                departSpeed=f"{max(v.speed, 0.0):.4f}",
+                speedFactor=f"{v.desired_speed / limit:.9f}",
+                insertionChecks="none",
+            )
             ET.SubElement(element, "route", edges=" ".join(route))
             self._desired[v.vehicle_id] = (v.desired_speed, route[-1] == "offramp")
         self._flows(root, sources)
@@ -294,17 +347,34 @@ class SumoSimulation:
     def arguments(self, routes: Path, seed: int) -> list[str]:
         """SUMO's command line for a scene."""
         return [
-            "-n", str(self.net_file), "-r", str(routes),
-            "--step-length", f"{1.0 / self.config['simulation_frequency']}",
-            "--lateral-resolution", f"{self.config['sumo_lateral_resolution']}",
-            "--seed", str(int(seed)),
+            "-n",
+            str(self.net_file),
+            "-r",
+            str(routes),
+            "--step-length",
+            f"{1.0 / self.config['simulation_frequency']}",
+            "--lateral-resolution",
+            f"{self.config['sumo_lateral_resolution']}",
+            "--seed",
+            str(int(seed)),
             # Collisions: we decide (the ego's ends the episode; traffic-traffic ones are removed, as in
             # highway-env); only physical contact counts, not a gap below minGap.
-            "--collision.action", "warn", "--collision.mingap-factor", "0", "--collision.check-junctions", "true",
+            "--collision.action",
+            "warn",
+            "--collision.mingap-factor",
+            "0",
+            "--collision.check-junctions",
+            "true",
             # Warnings go to the log file only (they would interleave with progress bars); libsumo
             # writes it out when the simulation is closed or reloaded.
-            "--error-log", str(self.error_log), "--no-warnings", "true",
-            "--no-step-log", "true", "--duration-log.disable", "true",
+            "--error-log",
+            str(self.error_log),
+            "--no-warnings",
+            "true",
+            "--no-step-log",
+            "true",
+            "--duration-log.disable",
+            "true",
         ]
 
     def load(self, vehicles: list[SceneVehicle], ego: SceneVehicle, sources: dict[str, float], seed: int) -> StepReport:
@@ -363,9 +433,15 @@ class SumoSimulation:
             x, y, heading = from_sumo(fx, fy, values[tc.VAR_ANGLE])
             desired, wants_exit = self._desired.get(vehicle_id, unknown)
             states[vehicle_id] = VehicleState(
-                x=x, y=y, heading=heading, speed=values[tc.VAR_SPEED], lateral_speed=-values[tc.VAR_SPEED_LAT],
-                acceleration=values[tc.VAR_ACCELERATION], edge=values[tc.VAR_ROAD_ID],
-                desired_speed=desired, wants_exit=wants_exit,
+                x=x,
+                y=y,
+                heading=heading,
+                speed=values[tc.VAR_SPEED],
+                lateral_speed=-values[tc.VAR_SPEED_LAT],
+                acceleration=values[tc.VAR_ACCELERATION],
+                edge=values[tc.VAR_ROAD_ID],
+                desired_speed=desired,
+                wants_exit=wants_exit,
             )
         collisions = [(c.collider, c.victim) for c in ls.simulation.getCollisions()]
         return StepReport(states, collisions, list(ls.simulation.getStartingTeleportIDList()))

@@ -17,7 +17,6 @@ from highway_lc.experiments.training.train_config import TrainConfig
 logger = logging.getLogger(__name__)
 
 
-
 # ---------------------------------------------------------------------------------------- evaluation
 def evaluate(policy, cfg: TrainConfig) -> dict:
     """Periodic evaluation: :func:`highway_lc.experiments.evaluation.evaluate_policy` on the fixed evaluation seeds.
@@ -27,7 +26,9 @@ def evaluate(policy, cfg: TrainConfig) -> dict:
     """
     from highway_lc.experiments.evaluation import evaluate_policy
 
-    result = evaluate_policy(policy, cfg.env, cfg.eval_episodes, cfg.eval_seed, cfg.shield, cfg.shield_penalty, backend=cfg.backend)
+    result = evaluate_policy(
+        policy, cfg.env, cfg.eval_episodes, cfg.eval_seed, cfg.shield, cfg.shield_penalty, backend=cfg.backend
+    )
     result.pop("per_episode", None)
     return result
 
@@ -95,7 +96,10 @@ def _callback_class():
                 save_model_atomic(self.model, self.out_dir / "best_model.zip")
             # SB3's verbose setting also decides whether a user sees the evaluations (debug otherwise).
             level = logging.INFO if self.verbose else logging.DEBUG
-            logger.log(level, f"[eval @ {self.num_timesteps}] success {result['success_rate']:.2f} collision {result['collision_rate']:.2f}")
+            logger.log(
+                level,
+                f"[eval @ {self.num_timesteps}] success {result['success_rate']:.2f} collision {result['collision_rate']:.2f}",
+            )
             return row
 
         def checkpoint(self) -> None:
@@ -175,7 +179,9 @@ def _callback_class():
         def boundary(self) -> None:
             if self.num_timesteps == 0:
                 return
-            if self.cfg.eval_freq and (self._last_eval is None or self.num_timesteps - self._last_eval >= self.cfg.eval_freq):
+            if self.cfg.eval_freq and (
+                self._last_eval is None or self.num_timesteps - self._last_eval >= self.cfg.eval_freq
+            ):
                 self.evaluate_now()
             if self.cfg.checkpoint_freq and self.num_timesteps - self._last_checkpoint >= self.cfg.checkpoint_freq:
                 self.checkpoint()

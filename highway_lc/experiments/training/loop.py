@@ -10,12 +10,13 @@ import signal
 import threading
 from functools import partial
 from pathlib import Path
+
 import numpy as np
 import yaml
 
 from highway_lc.experiments.algorithms import algorithm_class
-from highway_lc.experiments.seeds import training_seed
 from highway_lc.experiments.env_factory import make_env
+from highway_lc.experiments.seeds import training_seed
 from highway_lc.experiments.training.callback import REWARD_COMPONENTS, _callback_class
 from highway_lc.experiments.training.plots import plot_training
 from highway_lc.experiments.training.run_files import (
@@ -35,14 +36,12 @@ from highway_lc.experiments.training.train_config import (
     _FIELDS,
     FINAL_EVAL_SEED,
     RESUME_FIXED,
-    SEED_STRIDE,
     SEGMENT_STRIDE,
     TrainConfig,
     TrainConfigError,
     config_from_dict,
     validate_train_config,
 )
-
 
 logger = logging.getLogger(__name__)
 
@@ -108,7 +107,10 @@ def _tensorboard_dir(cfg: TrainConfig, out_dir: Path) -> str | None:
 def _policy_kwargs(cfg: TrainConfig) -> dict:
     import torch
 
-    return {"net_arch": dict(cfg.net_arch), "activation_fn": {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[cfg.activation]}
+    return {
+        "net_arch": dict(cfg.net_arch),
+        "activation_fn": {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[cfg.activation],
+    }
 
 
 # ------------------------------------------------------------------------------------------ train
@@ -141,11 +143,15 @@ def resolve_run_config(
         changed = [k for k in _FIELDS if getattr(cfg, k) != getattr(saved, k)]
         fixed = [k for k in changed if k in RESUME_FIXED]
         if fixed:
-            raise TrainConfigError(f"--resume cannot change {', '.join(fixed)} (saved run: {', '.join(f'{k}={getattr(saved, k)!r}' for k in fixed)})")
+            raise TrainConfigError(
+                f"--resume cannot change {', '.join(fixed)} (saved run: {', '.join(f'{k}={getattr(saved, k)!r}' for k in fixed)})"
+            )
         return cfg, changed
     if not overwrite:
         if checkpoint_exists(out):
-            raise TrainConfigError(f"{out} already holds a training run; use --resume to continue it, --overwrite to replace it, or another --out")
+            raise TrainConfigError(
+                f"{out} already holds a training run; use --resume to continue it, --overwrite to replace it, or another --out"
+            )
         found = existing_outputs(out)
         if found:
             raise TrainConfigError(
@@ -205,10 +211,14 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, overwrite
     if resume and state.model:
         # From the bytes: SB3 given a path appends ".zip" when it cannot open it (model_x.zip.zip).
         try:
-            model = algorithm.load(io.BytesIO((out / state.model).read_bytes()), env=vec_env, device=cfg.device, **kwargs)
+            model = algorithm.load(
+                io.BytesIO((out / state.model).read_bytes()), env=vec_env, device=cfg.device, **kwargs
+            )
         except Exception as error:  # a complete zip that is not an SB3 PPO model of this run
             _close(vec_env)
-            raise TrainConfigError(f"cannot load the checkpoint {out / state.model}: {type(error).__name__}: {error}") from None
+            raise TrainConfigError(
+                f"cannot load the checkpoint {out / state.model}: {type(error).__name__}: {error}"
+            ) from None
         logger.info(f"resuming {out} at {model.num_timesteps} timesteps (segment {state.segment})")
     else:
         model = algorithm("MlpPolicy", vec_env, policy_kwargs=_policy_kwargs(cfg), device=cfg.device, **kwargs)

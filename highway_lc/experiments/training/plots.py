@@ -33,7 +33,9 @@ def plot_training(state: TrainingState, plot_dir: Path) -> list[Path]:
     x = np.array([e["timesteps"] for e in episodes], dtype=float)
     window = max(1, len(episodes) // 50)
     fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
-    for ax, (key, title) in zip(axes.flat, [("return", "total"), ("comfort", "comfort"), ("efficiency", "efficiency"), ("safety", "safety")]):
+    for ax, (key, title) in zip(
+        axes.flat, [("return", "total"), ("comfort", "comfort"), ("efficiency", "efficiency"), ("safety", "safety")]
+    ):
         y = np.array([e[key] for e in episodes], dtype=float)
         if len(y):
             ax.plot(x, y, ".", ms=2, alpha=0.3, color="tab:blue")

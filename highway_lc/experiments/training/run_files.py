@@ -20,7 +20,16 @@ from highway_lc.experiments.training.train_config import TrainConfigError, confi
 STATE_FILE = "checkpoint.json"
 CHECKPOINT_DIR = "checkpoints"
 #: Everything a run writes into its directory (``--overwrite`` removes these, and nothing else).
-RUN_OUTPUTS = ("config.yaml", STATE_FILE, CHECKPOINT_DIR, "best_model.zip", "final_model.zip", "metrics.json", "plots", "tensorboard")
+RUN_OUTPUTS = (
+    "config.yaml",
+    STATE_FILE,
+    CHECKPOINT_DIR,
+    "best_model.zip",
+    "final_model.zip",
+    "metrics.json",
+    "plots",
+    "tensorboard",
+)
 #: The state JSONs kept next to the newest checkpoint zips (the fallbacks of a damaged ``checkpoint.json``).
 STATE_COPIES_KEPT = 3
 
@@ -86,7 +95,7 @@ class TrainingState:
     finished: bool = False
 
     @classmethod
-    def read(cls, path: Path, out_dir: Path) -> "TrainingState":
+    def read(cls, path: Path, out_dir: Path) -> TrainingState:
         """The state in ``path`` (``checkpoint.json`` or a copy in ``checkpoints/``), checked with its model zip.
 
         :param path: the state JSON
@@ -102,15 +111,23 @@ class TrainingState:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as error:
-            raise TrainConfigError(f"{path} is not valid JSON (truncated?): {error.msg} at line {error.lineno} column {error.colno}") from None
+            raise TrainConfigError(
+                f"{path} is not valid JSON (truncated?): {error.msg} at line {error.lineno} column {error.colno}"
+            ) from None
         if not isinstance(data, dict):
             raise TrainConfigError(f"{path} must hold a JSON object, got a JSON {type(data).__name__}")
         for name, (types, expected) in _STATE_SCHEMA.items():
             if name not in data:
                 raise TrainConfigError(f"{path} is missing the key {name!r}")
             value = data[name]
-            if not isinstance(value, types) or (isinstance(value, bool) and bool not in types) or (expected == "a count >= 0" and value < 0):
-                raise TrainConfigError(f"{path}: key {name!r} must be {expected}, got {type(value).__name__} {value!r:.60}")
+            if (
+                not isinstance(value, types)
+                or (isinstance(value, bool) and bool not in types)
+                or (expected == "a count >= 0" and value < 0)
+            ):
+                raise TrainConfigError(
+                    f"{path}: key {name!r} must be {expected}, got {type(value).__name__} {value!r:.60}"
+                )
         for name in ("episodes", "rollouts", "evaluations"):
             if not all(isinstance(row, dict) and isinstance(row.get("timesteps"), int) for row in data[name]):
                 raise TrainConfigError(f"{path}: key {name!r} must be a list of rows with integer 'timesteps'")
@@ -186,7 +203,6 @@ def load_checkpoint(out_dir: str | Path) -> tuple[TrainingState, str | None]:
             continue
         return state, f"{problem}; falling back to the checkpoint {candidate} ({state.num_timesteps} timesteps)"
     raise problem
-
 
 
 def existing_outputs(out_dir: str | Path) -> list[str]:

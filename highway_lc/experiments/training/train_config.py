@@ -10,11 +10,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
 
 from highway_lc import config as env_schema
 from highway_lc.envs.registration import BACKEND_IDS
+from highway_lc.experiments.algorithms import ALGORITHMS, MASKING
 from highway_lc.experiments.seeds import (  # noqa: F401  (re-exported: the seed layout is part of the training API)
     EVAL_SEED,
     FINAL_EVAL_SEED,
@@ -22,7 +22,6 @@ from highway_lc.experiments.seeds import (  # noqa: F401  (re-exported: the seed
     SEED_STRIDE,
     SEGMENT_STRIDE,
 )
-from highway_lc.experiments.algorithms import ALGORITHMS, MASKING
 
 #: Most samples of one rollout (n_steps * n_envs): its buffers are allocated up front (~0.2 KB a sample).
 MAX_ROLLOUT_SAMPLES = 2**22
@@ -30,7 +29,6 @@ MAX_ROLLOUT_SAMPLES = 2**22
 
 class TrainConfigError(ValueError):
     """An invalid training configuration (unknown key or bad value); the message names the key."""
-
 
 
 # ---------------------------------------------------------------------------------------------- config
@@ -50,8 +48,12 @@ class TrainConfig:
     seed: int = 0
     device: str = "cpu"
     torch_threads: int = 1  # the workers use the other cores; a 64x64 MLP does not need more
-    backend: str = "highway-env"  # or "sumo" (the highway-lc[sumo] extra): where the training and evaluation episodes run
-    algo: str = "ppo"  # or "maskable-ppo": the shield's masks remove catastrophic actions (highway_lc.experiments.algorithms)
+    backend: str = (
+        "highway-env"  # or "sumo" (the highway-lc[sumo] extra): where the training and evaluation episodes run
+    )
+    algo: str = (
+        "ppo"  # or "maskable-ppo": the shield's masks remove catastrophic actions (highway_lc.experiments.algorithms)
+    )
     # --- policy (the paper does not give its network: Baselines' default MLP, 2 x 64 tanh, separate pi/vf)
     net_arch: dict = field(default_factory=lambda: {"pi": [64, 64], "vf": [64, 64]})
     activation: str = "tanh"
@@ -95,7 +97,18 @@ class TrainConfig:
 
 _FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
 #: Keys that may not change on ``--resume`` (they define the experiment, not how long or how often).
-RESUME_FIXED = ("seed", "backend", "algo", "net_arch", "activation", "shield", "shield_penalty", "env", "eval_seed", "eval_episodes")
+RESUME_FIXED = (
+    "seed",
+    "backend",
+    "algo",
+    "net_arch",
+    "activation",
+    "shield",
+    "shield_penalty",
+    "env",
+    "eval_seed",
+    "eval_episodes",
+)
 
 
 _DEFAULTS = TrainConfig().to_dict()
@@ -148,10 +161,16 @@ def _check_net_arch(value: Any) -> dict:
     if isinstance(value, (list, tuple)):
         value = {"pi": list(value), "vf": list(value)}
     if not isinstance(value, dict) or set(value) != {"pi", "vf"}:
-        raise TrainConfigError(f"training config key 'net_arch' must be a list of layer sizes or {{pi: [...], vf: [...]}}, got {value!r}")
+        raise TrainConfigError(
+            f"training config key 'net_arch' must be a list of layer sizes or {{pi: [...], vf: [...]}}, got {value!r}"
+        )
     for part, layers in value.items():
-        if not isinstance(layers, (list, tuple)) or not all(isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 4096 for n in layers):
-            raise TrainConfigError(f"training config key 'net_arch.{part}' must be a list of layer sizes in [1, 4096], got {layers!r}")
+        if not isinstance(layers, (list, tuple)) or not all(
+            isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 4096 for n in layers
+        ):
+            raise TrainConfigError(
+                f"training config key 'net_arch.{part}' must be a list of layer sizes in [1, 4096], got {layers!r}"
+            )
     return {"pi": list(value["pi"]), "vf": list(value["vf"])}
 
 
@@ -202,9 +221,13 @@ def validate_train_config(cfg: TrainConfig) -> TrainConfig:
     if n_envs > SEGMENT_STRIDE:
         raise TrainConfigError(f"n_envs = {n_envs} (os.cpu_count()) exceeds {SEGMENT_STRIDE}; set 'n_envs' explicitly")
     if cfg.n_steps * n_envs > MAX_ROLLOUT_SAMPLES:
-        raise TrainConfigError(f"training config keys 'n_steps' * 'n_envs' = {cfg.n_steps * n_envs} samples per rollout exceed {MAX_ROLLOUT_SAMPLES} (its buffers would not fit in memory)")
+        raise TrainConfigError(
+            f"training config keys 'n_steps' * 'n_envs' = {cfg.n_steps * n_envs} samples per rollout exceed {MAX_ROLLOUT_SAMPLES} (its buffers would not fit in memory)"
+        )
     if cfg.n_steps * n_envs < cfg.batch_size:
-        raise TrainConfigError(f"training config key 'batch_size' = {cfg.batch_size} exceeds a rollout of n_steps * n_envs = {cfg.n_steps * n_envs} samples")
+        raise TrainConfigError(
+            f"training config key 'batch_size' = {cfg.batch_size} exceeds a rollout of n_steps * n_envs = {cfg.n_steps * n_envs} samples"
+        )
     return cfg
 
 
@@ -251,7 +274,9 @@ def parse_override(text: str) -> dict:
     """
     key, sep, raw = text.partition("=")
     if not sep or not key.strip():
-        raise TrainConfigError(f"override {text!r} must look like KEY=VALUE (e.g. n_steps=256 or env.traffic_density=10)")
+        raise TrainConfigError(
+            f"override {text!r} must look like KEY=VALUE (e.g. n_steps=256 or env.traffic_density=10)"
+        )
     try:
         value = env_schema.load_yaml(raw)  # numbers as written: 3e-4 is a float
     except yaml.YAMLError:
