@@ -31,7 +31,8 @@ from collections import Counter
 
 import numpy as np
 
-from highway_lc.experiments.evaluation import act, make_eval_env, resolve_policy
+from highway_lc.experiments.env_factory import make_env
+from highway_lc.experiments.evaluation import act, resolve_policy
 
 SLOW = 5.0  # m/s
 #: A vehicle yawed by more than this to its lane is still finishing a change [rad].
@@ -72,7 +73,7 @@ def classify(a, b, geometry, change_start: dict) -> dict:
 def run(policy_spec: str, shield: bool, episodes: int, seed: int, config: dict | None = None) -> dict:
     """Episodes ``seed .. seed + episodes - 1``; the collisions, classified, and the traffic's extremes."""
     policy = resolve_policy(policy_spec)
-    env = make_eval_env(config, shield=shield)
+    env = make_env(config=config, shield=shield)
     road_env = env.unwrapped
     collisions, worst_heading, negative_speed_steps, vehicle_steps, reported = [], 0.0, 0, 0, 0
     for episode_seed in range(seed, seed + episodes):

@@ -56,12 +56,13 @@ def test_maskable_run_has_the_outputs_of_a_ppo_run_and_resumes(maskable_run):
 def test_maskable_model_loads_as_maskable_and_its_masks_bind(maskable_run):
     from sb3_contrib import MaskablePPO
 
-    from highway_lc.experiments.evaluation import act, load_model, make_eval_env
+    from highway_lc.experiments.env_factory import make_env
+    from highway_lc.experiments.evaluation import act, load_model
 
     out, _, _, _ = maskable_run
     model = load_model(out / "final_model.zip")
     assert isinstance(model, MaskablePPO) and model.num_timesteps == 192
-    env = make_eval_env(DENSE["env"], shield=True)
+    env = make_env(config=DENSE["env"], shield=True)
     restricted = interventions = 0
     for seed in range(FINAL_EVAL_SEED, FINAL_EVAL_SEED + 3):
         obs, _ = env.reset(seed=seed)

@@ -186,9 +186,9 @@ def test_traffic_collisions_at_most_one_per_100_episodes():
     ``python scripts/traffic_collisions.py --policy keep --episodes 300`` runs the same episodes and
     classifies every collision by its cause.
     """
-    from highway_lc.experiments.evaluation import make_eval_env
+    from highway_lc.experiments.env_factory import make_env
 
-    env = make_eval_env()
+    env = make_env()
     collisions = 0
     for seed in range(40_000_000, 40_000_300):
         env.reset(seed=seed)
