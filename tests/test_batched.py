@@ -188,6 +188,92 @@ def test_culling_behind_the_ego_and_inflow_draws(empty_sim):
     assert sim.state.inserted[0].sum() >= 3 and sim.state.inserted[0, -1] >= 1
 
 
+def test_ramp_column_front_starts_able_to_stop_at_the_lane_end():
+    seeds = [3, 6]  # scenes whose front ramp vehicle would start too fast to stop at the lane's end
+    sim = BatchSimulator(len(seeds))
+    sim.reset_envs(range(len(seeds)), seeds)
+    for e, seed in enumerate(seeds):
+        env = ExitLaneChangeEnv()
+        env.reset(seed=seed)
+        np.testing.assert_allclose(batch_scene(sim, e), object_scene(env), rtol=0, atol=1e-9)
+        g = env.geometry
+        lane = env.road.network.get_lane(("b", "c", g.ramp_lane))
+        front = max((v for v in env.road.vehicles if v.lane_index == ("b", "c", g.ramp_lane)), key=lambda v: v.position[0])
+        room = float(np.linalg.norm(lane.position(lane.length, 0.0) - front.position)) - 10.0
+        assert front.speed == pytest.approx(np.sqrt(4.5 * room), abs=1e-9)  # the rule set its speed
+
+
+def _record(env, sim: BatchSimulator, actions, slot: int) -> np.ndarray:
+    """``run_both``, recording the batch's (speed, heading, lane id) of ``slot`` after every decision."""
+    rows = []
+    for action in actions:
+        run_both(env, sim, [action])
+        s = sim.state
+        rows.append((s.speed[0, slot], s.heading[0, slot], sim.table.indexes[s.lane[0, slot]][2]))
+    return np.array(rows)
+
+
+def test_traffic_brakes_to_a_stop_without_reversing(empty_sim):
+    env = hand_built(ego_initial_speed=0.0)
+    env.add_vehicle(0, 60.0, 0.0)  # stopped cars in lanes 0 and 1: the follower can only brake
+    env.add_vehicle(1, 60.0, 0.0)
+    env.add_vehicle(0, 35.0, 12.0, target_speed=12.0)
+    empty_sim.load_scene(0, env)
+    rows = _record(env, empty_sim, [0] * 20, _slot(empty_sim, 3))
+    assert rows[-1, 0] == 0.0 and rows[:, 0].min() >= 0.0 and rows[-1, 2] == 0  # stopped in its lane
+
+
+def test_slow_traffic_change_keeps_the_heading_bound(empty_sim):
+    env = hand_built(ego_initial_speed=0.0)
+    env.add_vehicle(0, 30.0, 2.0, target_speed=2.0, wants_exit=True)  # must go right, crawling
+    empty_sim.load_scene(0, env)
+    rows = _record(env, empty_sim, [0] * 12, _slot(empty_sim, 1))
+    assert rows[-1, 2] > 0 and np.abs(rows[:, 1]).max() <= 0.3 + 0.02  # changed; stock steering yaws to 0.78
+
+
+def test_traffic_abandons_a_change_that_became_unsafe(empty_sim, monkeypatch):
+    from highway_lc.road.traffic import TrafficVehicle
+
+    abandoned = []
+    change_lane_policy = TrafficVehicle.change_lane_policy
+
+    def spy(vehicle):  # the object model's repeated safety test fired (not highway-env's contested rule)
+        target = vehicle.target_lane_index
+        ongoing = vehicle.lane_index != target and vehicle.lane_index[:2] == target[:2]
+        change_lane_policy(vehicle)
+        if ongoing and vehicle.target_lane_index == vehicle.lane_index and not vehicle._is_safe_change(target):
+            abandoned.append(vehicle)
+
+    monkeypatch.setattr(TrafficVehicle, "change_lane_policy", spy)
+    env = hand_built()
+    changer = env.add_vehicle(1, 100.0, 10.0, target_speed=10.0, wants_exit=True)
+    env.add_vehicle(2, 20.0, 20.0, target_speed=20.0)  # closes in on the changer's target lane
+    empty_sim.load_scene(0, env)
+    rows = _record(env, empty_sim, [0] * 8, _slot(empty_sim, 1))
+    assert abandoned == [changer] and rows[-1, 2] == 1
+
+
+def test_ego_change_while_braking_to_a_stop_is_time_scaled(empty_sim):
+    env = hand_built(ego_initial_speed=6.0)
+    env.add_vehicle(1, 18.0, 0.0)  # a stopped car ahead in the ego's lane
+    empty_sim.load_scene(0, env)
+    q = int(empty_sim.state.ego_slot[0])
+    rows = _record(env, empty_sim, [2] * 10, q)
+    s = empty_sim.state
+    assert rows[-1, 0] == 0.0 and s.mode[0] == 1 and s.clock[0] < s.plan[0, 0] + s.plan[0, 1]  # frozen mid-change
+    assert np.abs(rows[:, 1]).max() <= 0.3 + 1e-12
+
+
+def test_ego_abort_at_low_speed_brakes_the_real_lateral_speed():
+    config = {"ego_initial_speed": 1.0, "ego_desired_speed": 5.0}  # below 5.7 m/s: the plan's clock runs slow
+    env = hand_built(**config)
+    sim = BatchSimulator(1, {**EMPTY_ROAD, **config})
+    sim.load_scene(0, env)
+    rows = _record(env, sim, [2] * 4 + [4] * 16, int(sim.state.ego_slot[0]))
+    assert sim.state.completed_aborts[0] == 1 and rows[:, 0].max() <= 5.0
+    assert np.abs(rows[:, 1]).max() <= 0.3 + 1e-12
+
+
 def test_unsupported_config_is_refused_by_name():
     with pytest.raises(ValueError, match="show_trajectories"):
         batched_config({"show_trajectories": True})

@@ -1,6 +1,7 @@
 """Compiled ego: ``LaneChangeVehicle`` (:mod:`highway_lc.vehicle.ego`) with its quintic lateral plans
-(:mod:`highway_lc.vehicle.lateral`), the command table (change, abort, resume), the surroundings C0..C3 and
-the physical leader (:mod:`highway_lc.vehicle.neighbours`), and the modified IDM.
+followed on the time-scaled clock of the heading bound (:mod:`highway_lc.vehicle.lateral`), the command
+table (change, abort, resume), the surroundings C0..C3 and the physical leader
+(:mod:`highway_lc.vehicle.neighbours`), and the modified IDM.
 
 The ego's plan is ``plan[e] = (t0, duration, c0, ..., c5)``, a :class:`~highway_lc.vehicle.lateral.QuinticProfile`.
 """
@@ -11,7 +12,7 @@ import math
 
 import numpy as np
 
-from highway_lc.backends.batched.geometry import closest_lane, kernel, main_lane
+from highway_lc.backends.batched.geometry import closest_lane, kernel, kernel_calling, main_lane
 from highway_lc.backends.batched.state import (
     ABORTING,
     C_ACC,
@@ -23,11 +24,13 @@ from highway_lc.backends.batched.state import (
     C_MAX_LAT_ACC,
     C_MAX_LAT_JERK,
     C_PERCEPTION,
+    C_TAN_MAX_HEADING,
     CHANGING,
     I_TARGET_LANE,
     IDLE,
 )
 from highway_lc.backends.batched.traffic import kinematics_step
+from highway_lc.vehicle import lateral
 from highway_lc.vehicle.lateral import CHECK_SAMPLES, DURATION_STEP, quintic_coefficients
 from highway_lc.vehicle.neighbours import PHYSICAL_CORRIDOR
 from highway_lc.vehicle.ego import ABORT, CHANGE, FOLLOW_CURRENT, IDM_DELTA, IDM_DISTANCE_WANTED, IDM_TIME_WANTED
@@ -39,19 +42,18 @@ EGO_CRASHED_MIN_SPEED = -40.0
 # --------------------------------------------------------------------------- quintic plans
 
 
+#: ``lateral.quintic_state``, ``lateral.progress_rate`` and ``lateral.time_scaled_step``: the object
+#: model's own functions, compiled.
+_quintic_state = kernel(lateral.quintic_state)
+_time_scaled_step = kernel_calling(
+    lateral.time_scaled_step, quintic_state=_quintic_state, progress_rate=kernel(lateral.progress_rate)
+)
+
+
 @kernel
 def plan_state(plan, e: int, t: float):
     """``QuinticProfile.state(t)``: lateral position, speed, acceleration, jerk."""
-    t0, duration = plan[e, 0], plan[e, 1]
-    tau = min(max(t - t0, 0.0), duration)
-    c0, c1, c2, c3, c4, c5 = plan[e, 2], plan[e, 3], plan[e, 4], plan[e, 5], plan[e, 6], plan[e, 7]
-    y = c0 + tau * (c1 + tau * (c2 + tau * (c3 + tau * (c4 + tau * c5))))
-    if t - t0 >= duration:
-        return y, 0.0, 0.0, 0.0
-    v = c1 + tau * (2 * c2 + tau * (3 * c3 + tau * (4 * c4 + tau * 5 * c5)))
-    a = 2 * c2 + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
-    j = 6 * c3 + tau * (24 * c4 + tau * 60 * c5)
-    return y, v, a, j
+    return _quintic_state(plan[e, 2], plan[e, 3], plan[e, 4], plan[e, 5], plan[e, 6], plan[e, 7], plan[e, 0], plan[e, 1], t)
 
 
 #: ``QuinticProfile.between``'s coefficients c0..c5: the object model's own function, compiled.
@@ -109,9 +111,11 @@ def sync_lane_indices(cfg, road, ids, veh, ego_state, e: int) -> None:
 
 
 @kernel
-def _replan(cfg, ego_state, e: int, lane: int) -> None:
-    clock, plan = ego_state[1], ego_state[4]
-    y, v, a, _ = plan_state(plan, e, clock[e])
+def _replan(cfg, veh, ego_state, e: int, lane: int) -> None:
+    clock, plan, lateral_acceleration = ego_state[1], ego_state[4], ego_state[6]
+    lateral_speed, q = veh[12], ego_state[0][e]
+    # From the physical lateral speed and acceleration (LaneChangeVehicle._replan).
+    y, v, a = plan_state(plan, e, clock[e])[0], lateral_speed[e, q], lateral_acceleration[e]
     y1 = lane * cfg[C_LANE_WIDTH]
     nominal = max(1.0, cfg[C_LCD] * abs(y1 - y) / cfg[C_LANE_WIDTH])
     plan_lateral(plan, e, clock[e], y, v, a, y1, nominal, cfg[C_MAX_LAT_ACC], cfg[C_MAX_LAT_JERK])
@@ -124,10 +128,10 @@ def command(cfg, road, ids, veh, ego_state, e: int, lateral: int, longitudinal: 
     longitudinal_command[e] = longitudinal
     target = target_lane_id(ids, origin_lane[e])
     if lateral == CHANGE and (mode[e] == IDLE or mode[e] == ABORTING) and target != origin_lane[e]:
-        _replan(cfg, ego_state, e, target)
+        _replan(cfg, veh, ego_state, e, target)
         mode[e] = CHANGING
     elif lateral == ABORT and mode[e] == CHANGING:
-        _replan(cfg, ego_state, e, origin_lane[e])
+        _replan(cfg, veh, ego_state, e, origin_lane[e])
         mode[e] = ABORTING
     sync_lane_indices(cfg, road, ids, veh, ego_state, e)
 
@@ -206,7 +210,7 @@ def ego_act(cfg, ids, veh, ego_state, e: int) -> None:
 
 @kernel
 def ego_step(cfg, road, ids, veh, ego_state, e: int) -> None:
-    """``LaneChangeVehicle.step(dt)``: x by Euler, y from the plan, heading along the velocity."""
+    """``LaneChangeVehicle.step(dt)``: x by Euler, the lateral state by the time-scaled plan."""
     kind, p = road[0], road[1]
     x, y, heading, speed, acceleration, lateral_speed = veh[0], veh[1], veh[2], veh[3], veh[7], veh[12]
     lane, crashed, has_impact = veh[13], veh[19], veh[20]
@@ -216,18 +220,19 @@ def ego_step(cfg, road, ids, veh, ego_state, e: int) -> None:
     completed_changes, completed_aborts = ego_state[10], ego_state[11]
     q, dt = ego_slot[e], cfg[C_DT]
     if crashed[e, q] or has_impact[e, q]:
-        kinematics_step(road, veh, e, q, dt, EGO_CRASHED_MIN_SPEED)
+        kinematics_step(road, veh, e, q, dt, EGO_CRASHED_MIN_SPEED, False)
         return
     a = max(acceleration[e, q], -speed[e, q] / dt)  # never reverse
-    clock[e] += dt
-    yy, vy, ay, jy = plan_state(plan, e, clock[e])
+    clock[e], yy, vy, ay, jy, heading[e, q] = _time_scaled_step(
+        plan[e, 2], plan[e, 3], plan[e, 4], plan[e, 5], plan[e, 6], plan[e, 7], plan[e, 0], plan[e, 1],
+        clock[e], speed[e, q], dt, cfg[C_TAN_MAX_HEADING], lateral_speed[e, q], lateral_acceleration[e],
+    )
     x[e, q] = x[e, q] + speed[e, q] * dt
     y[e, q] = yy
-    heading[e, q] = math.atan2(vy, max(speed[e, q], 1e-3))
     longitudinal_jerk[e] = (a - longitudinal_acceleration[e]) / dt
     longitudinal_acceleration[e] = a
     lateral_speed[e, q], lateral_acceleration[e], lateral_jerk[e] = vy, ay, jy
-    speed[e, q] += a * dt
+    speed[e, q] = max(speed[e, q] + a * dt, 0.0)  # (rounding could leave -1e-17)
     if mode[e] != IDLE and clock[e] >= plan[e, 0] + plan[e, 1]:
         if mode[e] == CHANGING:
             origin_lane[e] = target_lane_id(ids, origin_lane[e])

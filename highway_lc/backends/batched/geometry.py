@@ -12,7 +12,9 @@ and ``RoadNetwork.next_lane`` / the connected-lane search table of ``Road.neighb
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from types import FunctionType
 
 import numpy as np
 from highway_env.road.lane import CircularLane, SineLane, StraightLane
@@ -32,6 +34,25 @@ MAX_SUCCESSORS = 4
 #: atomic increments on every array taken from a tuple cost more than the kernels' arithmetic. So the
 #: kernels allocate nothing: every buffer is preallocated by the Python driver.
 kernel = njit(cache=True, _nrt=False)
+
+
+def kernel_calling(func: FunctionType, **callees) -> Callable:
+    """:data:`kernel` of a pure scalar function of the object model that calls others of its module.
+
+    Numba resolves a called global at compile time and cannot call a plain Python function; so the
+    function is compiled as a copy whose globals name the compiled callees (the object model keeps
+    calling the Python originals: one source for both).
+
+    :param func: the function to compile
+    :param callees: name -> compiled function, for each function ``func`` calls
+    :return: the compiled function
+    """
+    missing = set(callees) - set(func.__code__.co_names)
+    if missing:
+        raise ValueError(f"{func.__name__} calls none of {sorted(missing)}")
+    clone = FunctionType(func.__code__, {**func.__globals__, **callees}, func.__name__, func.__defaults__, func.__closure__)
+    clone.__qualname__, clone.__module__, clone.__doc__ = func.__qualname__, func.__module__, func.__doc__
+    return kernel(clone)
 
 
 @dataclass

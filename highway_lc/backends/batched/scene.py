@@ -1,7 +1,8 @@
 """The initial scene, compiled: ``ExitLaneChangeEnv._reset`` with the same random draws, in the same order.
 
 ``TrafficModel.populate`` (hard-core Poisson spacings per main lane, then the on-ramp chain; per vehicle
-a normal desired speed and an exit draw; equilibrium speeds front to back), the ramp-end obstacle, then
+a normal desired speed and an exit draw; equilibrium speeds front to back, the ramp column's front
+vehicle able to stop at the acceleration lane's end), the ramp-end obstacle, then
 ``_create_ego`` (its speed from the gap ahead, the follower slowed for the new gap). Vehicles get
 highway-env's constructor state (closest lane, IDM timer from the position). The generator is the env's:
 seeded as gymnasium seeds an env, so a seed gives the highway-env backend's scene.
@@ -88,8 +89,11 @@ def _add_traffic(cfg, road, veh, rng, e: int, k: int, s: float) -> bool:
 
 
 @njit(cache=True)
-def _equilibrium_column(veh, e: int, first: int) -> None:
-    """``TrafficModel._place_column``'s ordering and speeds for the vehicles from list position ``first``."""
+def _equilibrium_column(cfg, veh, e: int, first: int, stop_x: float, stop_y: float) -> None:
+    """``TrafficModel._place_column``'s ordering and speeds for the vehicles from list position ``first``.
+
+    :param stop_x: x of where the column ends at a standstill (NaN: nowhere), ``stop_y`` likewise
+    """
     x, y, speed, target_speed, serial, order, count = veh[0], veh[1], veh[3], veh[4], veh[16], veh[21], veh[22]
     for a in range(first + 1, count[e]):  # stable sort by x (Python's sort)
         slot = order[e, a]
@@ -100,6 +104,10 @@ def _equilibrium_column(veh, e: int, first: int) -> None:
         order[e, b + 1] = slot
     for a in range(first, count[e]):
         serial[e, order[e, a]] = a
+    if stop_x == stop_x and count[e] > first:  # the front vehicle must be able to stop there
+        v = order[e, count[e] - 1]
+        room = max(math.sqrt((stop_x - x[e, v]) ** 2 + (stop_y - y[e, v]) ** 2) - DISTANCE_WANTED, 0.0)
+        speed[e, v] = min(speed[e, v], math.sqrt(cfg[C_BRAKE] * room))
     for a in range(count[e] - 2, first - 1, -1):
         v, leader = order[e, a], order[e, a + 1]
         gap = math.sqrt((x[e, leader] - x[e, v]) ** 2 + (y[e, leader] - y[e, v]) ** 2)
@@ -134,7 +142,7 @@ def populate(cfg, scene, road, ids_lanes, ramp_chain, veh, rng, e: int, buffer) 
             k = main_lane(segment_first, main_segment, main_x1, xs, lane_id)
             if not _add_traffic(cfg, road, veh, rng, e, k, local_coordinates(kind, p, k, xs, 0.0)[0]):
                 return False
-        _equilibrium_column(veh, e, first)
+        _equilibrium_column(cfg, veh, e, first, np.nan, np.nan)
     if scene[S_ONRAMP_DENSITY] > 0:
         first = count[e]
         total = 0.0
@@ -149,7 +157,9 @@ def populate(cfg, scene, road, ids_lanes, ramp_chain, veh, rng, e: int, buffer) 
                         return False
                     break
                 s -= p[ramp_chain[c], P_LENGTH]
-        _equilibrium_column(veh, e, first)
+        end = ramp_chain[ramp_chain.shape[0] - 1]  # the acceleration lane, which ends at the obstacle
+        stop_x, stop_y = position(kind, p, end, p[end, P_LENGTH], 0.0)
+        _equilibrium_column(cfg, veh, e, first, stop_x, stop_y)
     # the ego (ExitLaneChangeEnv._create_ego)
     w = cfg[C_LANE_WIDTH]
     y_ego = ego_lane * w

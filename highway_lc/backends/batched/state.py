@@ -26,9 +26,9 @@ MODE_NAMES = ("idle", "changing", "aborting")
 (
     C_DT, C_ACC, C_BRAKE, C_SPEED_LIMIT, C_CULL, C_MIN_GAP, C_SPEED_MEAN, C_SPEED_STD, C_EXIT_FRACTION,
     C_X_START, C_X_END, C_X_EXIT, C_LANE_WIDTH, C_EGO_SPEED, C_LCD, C_MAX_LAT_ACC, C_MAX_LAT_JERK,
-    C_PERCEPTION, C_DISCRETIONARY, C_ONRAMP_X0,
-) = range(20)
-CFG_SIZE = 20
+    C_PERCEPTION, C_DISCRETIONARY, C_ONRAMP_X0, C_MAX_HEADING, C_TAN_MAX_HEADING,
+) = range(22)
+CFG_SIZE = 22
 # Indices of the integer road constants (``BatchState.ids``).
 I_SEG_BC, I_SEG_DE, I_SEG_EF, I_RAMP_LANE, I_TARGET_LANE, I_LANES, I_ONRAMP_ENTRY = range(7)
 IDS_SIZE = 7
@@ -211,6 +211,8 @@ def parameters(config: dict, geometry: ExitRampGeometry, table: LaneTable, onram
     cfg[C_PERCEPTION] = config["perception_distance"]
     cfg[C_DISCRETIONARY] = DISCRETIONARY_MIN_SPEED
     cfg[C_ONRAMP_X0] = onramp_x0
+    cfg[C_MAX_HEADING] = config["max_heading"]
+    cfg[C_TAN_MAX_HEADING] = np.tan(config["max_heading"])  # as LaneChangeVehicle computes it
     ids = np.zeros(IDS_SIZE, dtype=np.int64)
     ids[I_SEG_BC], ids[I_SEG_DE], ids[I_SEG_EF] = table.segment_of("b", "c"), table.segment_of("d", "e"), table.segment_of("e", "f")
     ids[I_RAMP_LANE], ids[I_TARGET_LANE], ids[I_LANES] = geometry.ramp_lane, geometry.target_lane, geometry.lanes_count

@@ -39,6 +39,7 @@ from highway_lc.backends.batched.state import (
     C_DISCRETIONARY,
     C_DT,
     C_EXIT_FRACTION,
+    C_MAX_HEADING,
     C_MIN_GAP,
     C_ONRAMP_X0,
     C_SPEED_LIMIT,
@@ -322,11 +323,15 @@ def _mobil(cfg, road, veh, scratch, n, e: int, i: int, k: int) -> bool:
 
 @kernel
 def change_lane_policy(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
-    """``TrafficVehicle.change_lane_policy`` (with highway-env's abort of a contested change)."""
+    """``TrafficVehicle.change_lane_policy`` (the repeated safety test, then highway-env's abort of a contested change)."""
     segment, lane_id, segment_first, segment_count = road[2], road[3], road[4], road[5]
     speed, timer, lane, target_lane, kind = veh[3], veh[5], veh[13], veh[14], veh[15]
     order, count = veh[21], veh[22]
     if lane[e, i] != target_lane[e, i]:
+        # Ongoing change: MOBIL's safety test repeated every step, the change abandoned while it fails.
+        if segment[lane[e, i]] == segment[target_lane[e, i]] and not _is_safe_change(cfg, road, veh, scratch, n, e, i, target_lane[e, i]):
+            target_lane[e, i] = lane[e, i]
+            return
         if segment[lane[e, i]] == segment[target_lane[e, i]]:
             for a in range(count[e]):
                 v = order[e, a]
@@ -359,14 +364,15 @@ def change_lane_policy(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
 
 
 @kernel
-def steering_control(road, veh, e: int, i: int, k: int) -> float:
-    """``ControlledVehicle.steering_control(lane k)``, clipped to the steering limit."""
+def steering_control(road, veh, e: int, i: int, k: int, max_heading_command: float) -> float:
+    """``fast_road.steering_angle(vehicle i, lane k, max_heading_command)``: highway-env's steering control
+    with its heading command bounded (``TrafficVehicle.steering_control``: ``max_heading``)."""
     kind, p = road[0], road[1]
     x, y, heading, speed, length = veh[0], veh[1], veh[2], veh[3], veh[10]
     s, r = local_coordinates(kind, p, k, x[e, i], y[e, i])
     future_heading = heading_at(kind, p, k, s + speed[e, i] * TAU_PURSUIT)
     heading_command = math.asin(clip(-KP_LATERAL * r / not_zero(speed[e, i]), -1.0, 1.0))
-    heading_ref = future_heading + clip(heading_command, -math.pi / 4, math.pi / 4)
+    heading_ref = future_heading + clip(heading_command, -max_heading_command, max_heading_command)
     heading_rate = KP_HEADING * wrap_to_pi(heading_ref - heading[e, i])
     slip = math.asin(clip(length[e, i] / 2 / not_zero(speed[e, i]) * heading_rate, -1.0, 1.0))
     return clip(math.atan(2 * math.tan(slip)), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
@@ -384,7 +390,7 @@ def traffic_act(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
     if s > p[k, P_LENGTH] - 5.0 / 2:  # follow_road: the lane's after_end
         target_lane[e, i] = next_lane(kind, p, segment, lane_id, segment_first, segment_count, successors, k, x[e, i], y[e, i])
     change_lane_policy(cfg, road, ids, veh, scratch, n, e, i)
-    steering[e, i] = steering_control(road, veh, e, i, target_lane[e, i])
+    steering[e, i] = steering_control(road, veh, e, i, target_lane[e, i], cfg[C_MAX_HEADING])
     front, _ = neighbours(road, veh, scratch, n, e, i, lane[e, i])
     a = idm(cfg, road, veh, e, i, front)
     if lane[e, i] != target_lane[e, i]:
@@ -397,8 +403,11 @@ def traffic_act(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
 
 
 @kernel
-def kinematics_step(road, veh, e: int, i: int, dt: float, min_speed: float) -> None:
-    """``Vehicle.step``: clip the action, bicycle model, impact, relocate on the closest lane."""
+def kinematics_step(road, veh, e: int, i: int, dt: float, min_speed: float, stop_within_step: bool) -> None:
+    """``Vehicle.step``: clip the action, bicycle model, impact, relocate on the closest lane.
+
+    :param stop_within_step: ``TrafficVehicle.clip_actions``' rule: braking stops the vehicle within the step
+    """
     kind, p = road[0], road[1]
     x, y, heading, speed, steering, acceleration = veh[0], veh[1], veh[2], veh[3], veh[6], veh[7]
     impact_x, impact_y, length, lane, crashed, has_impact = veh[8], veh[9], veh[10], veh[13], veh[19], veh[20]
@@ -409,6 +418,11 @@ def kinematics_step(road, veh, e: int, i: int, dt: float, min_speed: float) -> N
         acceleration[e, i] = min(acceleration[e, i], 1.0 * (MAX_SPEED - speed[e, i]))
     elif speed[e, i] < min_speed:
         acceleration[e, i] = max(acceleration[e, i], 1.0 * (min_speed - speed[e, i]))
+    if stop_within_step:
+        stop = -speed[e, i] / dt
+        if acceleration[e, i] < stop:
+            # nextafter toward 0: speed + stop * dt may round below 0; one ulp less braking never does.
+            acceleration[e, i] = stop if speed[e, i] + stop * dt >= 0.0 else np.nextafter(stop, 0.0)
     beta = math.atan(1 / 2 * math.tan(steering[e, i]))
     v, h = speed[e, i], heading[e, i]
     x[e, i] += v * math.cos(h + beta) * dt
@@ -425,10 +439,10 @@ def kinematics_step(road, veh, e: int, i: int, dt: float, min_speed: float) -> N
 
 @kernel
 def traffic_step(road, veh, e: int, i: int, dt: float) -> None:
-    """``IDMVehicle.step`` (timer, then kinematics) with the traffic's no-reversing limit."""
+    """``IDMVehicle.step`` (timer, then kinematics) with the traffic's no-reversing rules."""
     timer = veh[5]
     timer[e, i] += dt
-    kinematics_step(road, veh, e, i, dt, TRAFFIC_MIN_SPEED)
+    kinematics_step(road, veh, e, i, dt, TRAFFIC_MIN_SPEED, True)
 
 
 # --------------------------------------------------------------------------- collisions
