@@ -44,8 +44,10 @@ MODE_NAMES = ("idle", "changing", "aborting")
     C_PERCEPTION,
     C_DISCRETIONARY,
     C_ONRAMP_X0,
-) = range(20)
-CFG_SIZE = 20
+    C_MAX_HEADING,
+    C_TAN_MAX_HEADING,
+) = range(22)
+CFG_SIZE = 22
 # Indices of the integer road constants (``BatchState.ids``).
 I_SEG_BC, I_SEG_DE, I_SEG_EF, I_RAMP_LANE, I_TARGET_LANE, I_LANES, I_ONRAMP_ENTRY = range(7)
 IDS_SIZE = 7
@@ -294,6 +296,8 @@ def parameters(
     cfg[C_PERCEPTION] = config["perception_distance"]
     cfg[C_DISCRETIONARY] = DISCRETIONARY_MIN_SPEED
     cfg[C_ONRAMP_X0] = onramp_x0
+    cfg[C_MAX_HEADING] = config["max_heading"]
+    cfg[C_TAN_MAX_HEADING] = np.tan(config["max_heading"])  # as LaneChangeVehicle computes it
     ids = np.zeros(IDS_SIZE, dtype=np.int64)
     ids[I_SEG_BC], ids[I_SEG_DE], ids[I_SEG_EF] = (
         table.segment_of("b", "c"),
