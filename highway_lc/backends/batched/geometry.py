@@ -52,7 +52,7 @@ MAX_SUCCESSORS = 4
 kernel = njit(cache=True, _nrt=False)
 
 
-def kernel_calling(func: FunctionType, **callees) -> Callable:
+def kernel_calling(func: Callable, **callees) -> Callable:
     """:data:`kernel` of a pure scalar function of the object model that calls others of its module.
 
     Numba resolves a called global at compile time and cannot call a plain Python function; so the
