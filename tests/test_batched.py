@@ -344,8 +344,8 @@ def test_single_env_passes_gymnasium_check_env_and_matches_the_highway_env_backe
         assert reward == pytest.approx(expected_reward, abs=1e-6)
     with pytest.raises(ValueError, match="action must be an integer in 0..5"):
         env.step(6)
-    with pytest.raises(ValueError, match="shield"):
-        gym.make("highway_lc:exit-lane-change-batched-v0", shield=True)
+    with pytest.raises(ValueError, match="shield penalty must be <= 0"):
+        gym.make("highway_lc:exit-lane-change-batched-v0", shield=True, shield_penalty=1.0)
     with pytest.raises(ValueError, match="reset options"):
         env.reset(options={"config": {"traffic_density": 5}})
 

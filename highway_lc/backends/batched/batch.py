@@ -14,10 +14,13 @@ from numba import typed
 
 from highway_lc import config as config_schema
 from highway_lc.backends.batched import scene, simulation
+from highway_lc.backends.batched import shield as batched_shield
 from highway_lc.backends.batched.geometry import lane_table, road_arrays
 from highway_lc.backends.batched.state import MODE_NAMES, BatchState, parameters
+from highway_lc.envs.action import ACTIONS_COUNT
 from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.envs.observation import OBSERVATION_SIZE
+from highway_lc.policies.shield import TrajectoryPredictor
 from highway_lc.road.traffic import MIN_SPACING
 
 #: Keys whose non-default values the kernels do not implement, with the reason.
@@ -44,6 +47,21 @@ def batched_config(config: dict | None) -> dict:
     return merged
 
 
+def _check_actions(actions, num_envs: int) -> np.ndarray:
+    """``actions`` as an array of ``num_envs`` integers in 0..5.
+
+    :raises ValueError: a bad action array
+    """
+    actions = np.asarray(actions)
+    if actions.shape != (num_envs,) or not np.issubdtype(actions.dtype, np.integer):
+        raise ValueError(
+            f"actions must be {num_envs} integers in 0..5, got shape {actions.shape} dtype {actions.dtype}"
+        )
+    if actions.size and (actions.min() < 0 or actions.max() > 5):
+        raise ValueError(f"actions must be integers in 0..5, got {actions.min()}..{actions.max()}")
+    return actions
+
+
 class BatchSimulator:
     """The scenario for ``num_envs`` envs at once (no autoreset: see the vector envs for that).
 
@@ -51,13 +69,29 @@ class BatchSimulator:
     :param config: config overrides (same schema as the other backends)
     :param parallel: spread the envs over Numba's threads (``NUMBA_NUM_THREADS``, default one per core);
         default: from 16 envs on (the parallel kernel compiles once, in about a minute)
+    :param shield: replace catastrophic actions before simulating them, as
+        :class:`~highway_lc.policies.shield.SafetyShield` does (:mod:`.shield`: the same predictor, compiled)
+    :param shield_penalty: R_p, added to the reward and its safety term when the shield intervenes (<= 0)
     """
 
     PARALLEL_FROM = 16
 
-    def __init__(self, num_envs: int, config: dict | None = None, parallel: bool | None = None) -> None:
+    def __init__(
+        self,
+        num_envs: int,
+        config: dict | None = None,
+        parallel: bool | None = None,
+        shield: bool = False,
+        shield_penalty: float = -1.0,
+    ) -> None:
         if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if not isinstance(shield_penalty, (int, float, np.integer, np.floating)) or isinstance(shield_penalty, bool):
+            raise ValueError(f"shield_penalty must be a number <= 0, got {shield_penalty!r}")
+        if shield_penalty > 0:
+            raise ValueError(f"shield penalty must be <= 0, got {shield_penalty}")
+        self.shield = bool(shield)
+        self.shield_penalty = float(shield_penalty)
         self.num_envs = int(num_envs)
         self.parallel = self.num_envs >= self.PARALLEL_FROM if parallel is None else bool(parallel)
         self.config = batched_config(config)
@@ -93,6 +127,20 @@ class BatchSimulator:
         self.obs = np.zeros((self.num_envs, OBSERVATION_SIZE), dtype=np.float64)
         self.rewards = np.zeros((self.num_envs, len(simulation.REWARD_KEYS)))
         self.last_actions = np.zeros(self.num_envs, dtype=np.int64)
+        # The shield: its predictor's parameters, the scores of the current scenes (``_stale``: to redo),
+        # and the last decision's proposed actions (``last_actions`` are the executed ones).
+        g = self.geometry
+        self.predictor_params = batched_shield.predictor_parameters(
+            TrajectoryPredictor(), g.lane_center(g.ramp_lane) + g.lane_width
+        )
+        self.scores = np.zeros((self.num_envs, ACTIONS_COUNT))
+        self._stale = np.ones(self.num_envs, dtype=np.bool_)
+        self.proposed_actions = np.zeros(self.num_envs, dtype=np.int64)
+        self._ego_scratch = (
+            np.zeros(self.num_envs, dtype=np.int64),
+            np.zeros((self.num_envs, 8)),
+            np.zeros(self.num_envs, dtype=np.int64),
+        )
 
     def _scratch(self) -> None:
         shape = (self.num_envs, self.state.capacity)
@@ -108,6 +156,12 @@ class BatchSimulator:
             np.zeros(shape, dtype=np.bool_),
             np.zeros((self.num_envs, 64, 4)),
             np.zeros((self.num_envs, 2, 5, 2)),
+        )
+        # The shield's traffic buffer, selected slots and per-action keys (see :mod:`.shield`).
+        self.shield_buffers = (
+            np.zeros((*shape, batched_shield.F_SIZE)),
+            np.zeros(shape, dtype=np.int64),
+            np.zeros((self.num_envs, ACTIONS_COUNT, batched_shield.K_SIZE)),
         )
 
     def _grow(self) -> None:
@@ -179,6 +233,7 @@ class BatchSimulator:
                 rng.bit_generator.state = before  # redo the draws in a bigger batch
                 self._grow()
             s.ego_slot[e] = s.order[e, s.count[e] - 1]
+            self._stale[e] = True
             self.scratch[4][e] = 0  # a new scene: no previous x order
             self.episode[e] = 0.0
         simulation.observe_all(
@@ -216,6 +271,7 @@ class BatchSimulator:
         while len(env.road.vehicles) + 1 + 4 > self.state.capacity:
             self._grow()
         self.state.load_env(e, env, self.table)
+        self._stale[e] = True
         self.scratch[4][e] = 0
         rng = np.random.default_rng()
         rng.bit_generator.state = env.np_random.bit_generator.state
@@ -242,18 +298,17 @@ class BatchSimulator:
         :param active: envs to step (default: all)
         :raises ValueError: a bad action array
         """
-        actions = np.asarray(actions)
-        if actions.shape != (self.num_envs,) or not np.issubdtype(actions.dtype, np.integer):
-            raise ValueError(
-                f"actions must be {self.num_envs} integers in 0..5, got shape {actions.shape} dtype {actions.dtype}"
-            )
-        if actions.size and (actions.min() < 0 or actions.max() > 5):
-            raise ValueError(f"actions must be integers in 0..5, got {actions.min()}..{actions.max()}")
+        actions = _check_actions(actions, self.num_envs)
         active = np.ones(self.num_envs, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
         # At most one arrival per source and step enters: room for one decision's arrivals.
         while int(self.state.count.max()) + 1 + self.frames * len(self.source_names) > self.state.capacity:
             self._grow()
         self.last_actions = actions.astype(np.int64)
+        if self.shield:
+            self.proposed_actions = self.last_actions.copy()
+            executed = np.where(active, self.last_actions, -1)
+            self._run_shield(executed)  # replaces in place
+            self.last_actions = np.where(active, executed, self.proposed_actions)
         decide = simulation.decide_parallel if self.parallel else simulation.decide
         decide(
             self.cfg,
@@ -275,6 +330,60 @@ class BatchSimulator:
             self.obs,
             self.rewards,
         )
+        if self.shield:
+            # R_p on the reward's safety term and as its own term (SafetyShield's info["rewards"]).
+            penalty = np.where(self.last_actions != self.proposed_actions, self.shield_penalty, 0.0)
+            self.rewards[active, 2] += penalty[active]
+            self.rewards[active, len(simulation.REWARD_KEYS) - 1] = penalty[active]
+        self._stale |= active
+
+    # --- the shield
+    def _run_shield(self, actions: np.ndarray) -> None:
+        """Scores of the stale envs; each ``actions[e] >= 0`` replaced in place by the shield's choice."""
+        ego = self.state.ego()
+        mode, plan, longitudinal = self._ego_scratch
+        ego_scratch = (ego[0], ego[1], mode, ego[3], plan, longitudinal, *ego[6:])
+        run = batched_shield.shield_all_parallel if self.parallel else batched_shield.shield_all
+        run(
+            self.cfg,
+            self.road,
+            self.ids,
+            self.predictor_params,
+            self.state.vehicles(),
+            ego,
+            ego_scratch,
+            self.shield_buffers,
+            self.scores,
+            self._stale,
+            actions,
+        )
+
+    def shield_scores(self) -> np.ndarray:
+        """``TrajectoryPredictor.clearances`` of every env's current scene, shape (num_envs, 6) (a copy)."""
+        if self._stale.any():
+            self._run_shield(np.full(self.num_envs, -1, dtype=np.int64))
+        return self.scores.copy()
+
+    def replacements(self, actions: np.ndarray) -> np.ndarray:
+        """The actions the shield would execute instead of ``actions`` in the current scenes
+        (``SafetyShield.replacement``; needs ``shield=True``).
+
+        :param actions: one proposed action in 0..5 per env
+        """
+        if not self.shield:
+            raise RuntimeError("replacements() needs a BatchSimulator with shield=True")
+        executed = _check_actions(actions, self.num_envs).astype(np.int64)
+        self._run_shield(executed)
+        return executed
+
+    def action_masks(self) -> np.ndarray:
+        """``SafetyShield.action_masks`` of every env, shape (num_envs, 6): the safe actions, or the least
+        catastrophic one if none is safe."""
+        scores = self.shield_scores()
+        masks = scores >= 0.0
+        none = ~masks.any(axis=1)
+        masks[none, np.argmax(scores[none], axis=1)] = True
+        return masks
 
     # --- episode status, per env
     def crashed(self) -> np.ndarray:
@@ -299,9 +408,23 @@ class BatchSimulator:
         return self.rewards[:, 0] + self.rewards[:, 1] + self.rewards[:, 2]
 
     def info(self, e: int, action=None) -> dict:
-        """``ExitLaneChangeEnv``'s info dict of env ``e``."""
+        """``ExitLaneChangeEnv``'s info dict of env ``e`` (after a step, ``action`` given); with the shield,
+        ``info["shield"]`` as :class:`~highway_lc.policies.shield.SafetyShield` has it and ``info["action"]``
+        the executed action, as the wrapped env sees it."""
         s, q = self.state, int(self.state.ego_slot[e])
         origin = int(s.origin_lane[e])
+        shielded = {}
+        if self.shield and action is not None:
+            proposed, executed = int(self.proposed_actions[e]), int(self.last_actions[e])
+            action = executed
+            shielded = {
+                "shield": {
+                    "intervened": executed != proposed,
+                    "proposed_action": proposed,
+                    "executed_action": executed,
+                    "penalty": self.shield_penalty if executed != proposed else 0.0,
+                }
+            }
         return {
             "speed": float(s.speed[e, q]),
             "crashed": bool(s.crashed[e, q]),
@@ -316,6 +439,7 @@ class BatchSimulator:
             "completed_aborts": int(s.completed_aborts[e]),
             "vehicles_count": int(s.count[e]),
             "traffic_collisions": int(s.traffic_collisions[e]),
+            **shielded,
         }
 
     def observations(self) -> np.ndarray:

@@ -8,6 +8,9 @@
 - :class:`BatchedExitLaneChangeEnv`: one env as a ``gym.Env`` (``gym.make``), no autoreset.
 - :class:`~highway_lc.backends.batched.sb3.BatchedSB3VecEnv`: an SB3 ``VecEnv`` over the same batch.
 
+``shield=True`` puts the batched safety shield (:mod:`.shield`, ``SafetyShield``'s semantics) in front of
+every env: ``info["shield"]``, the penalty in the reward, and ``action_masks()`` for ``MaskablePPO``.
+
 Seeding: ``reset(seed=s)`` gives env ``i`` the seed ``s + i`` (a list gives one seed per env), and a seed
 gives the same scene as on the highway-env backend.
 """
@@ -25,8 +28,6 @@ from gymnasium.vector.utils import batch_space
 from highway_lc.backends.batched.batch import BatchSimulator
 from highway_lc.envs.action import ACTIONS_COUNT, split_action
 from highway_lc.envs.observation import CLIP, OBSERVATION_SIZE
-
-SHIELD_MESSAGE = "the batched backend has no safety shield yet (shield=True is not supported)"
 
 
 def _observation_space() -> spaces.Box:
@@ -63,7 +64,8 @@ class BatchedVectorEnv(VectorEnv):
 
     :param num_envs: number of envs
     :param config: config overrides (the schema of :mod:`highway_lc.config`)
-    :param shield: not supported yet (refused)
+    :param shield: put the batched safety shield in front of every env
+    :param shield_penalty: its R_p (<= 0)
     :param render_mode: not supported (None)
     """
 
@@ -75,17 +77,16 @@ class BatchedVectorEnv(VectorEnv):
         config: dict | None = None,
         shield: bool = False,
         render_mode: str | None = None,
+        shield_penalty: float = -1.0,
         **kwargs: Any,
     ) -> None:
-        if shield:
-            raise ValueError(SHIELD_MESSAGE)
         if render_mode is not None:
             raise ValueError(f"the batched backend does not render (render_mode={render_mode!r})")
         if kwargs.pop("max_episode_steps", None) is not None:
             raise ValueError("max_episode_steps is not supported: the episode length is config key 'duration'")
         if kwargs:
             raise ValueError(f"unknown argument(s) of the batched env: {', '.join(map(repr, kwargs))}")
-        self.sim = BatchSimulator(num_envs, config)
+        self.sim = BatchSimulator(num_envs, config, shield=shield, shield_penalty=shield_penalty)
         self.num_envs = self.sim.num_envs
         self.render_mode = None
         self.single_observation_space = _observation_space()
@@ -134,23 +135,38 @@ class BatchedVectorEnv(VectorEnv):
                 infos = self._add_info(infos, sim.info(e, int(actions[e])), e)
         return obs, rewards, terminated, truncated, infos
 
+    def action_masks(self) -> np.ndarray:
+        """The shield's safe actions of every env, shape (num_envs, 6) (needs ``shield=True``)."""
+        return _masks(self.sim)
+
+
+def _masks(sim: BatchSimulator) -> np.ndarray:
+    if not sim.shield:
+        raise RuntimeError("action_masks() needs the shield: make the env with shield=True")
+    return sim.action_masks()
+
 
 class BatchedExitLaneChangeEnv(gym.Env):
     """One env of the batched backend as a ``gym.Env`` (same observations, rewards, info as the others).
 
     :param config: config overrides
-    :param shield: not supported yet (refused)
+    :param shield: put the batched safety shield in front of the env
     :param render_mode: not supported (None)
+    :param shield_penalty: the shield's R_p (<= 0)
     """
 
     metadata = {"render_modes": []}
 
-    def __init__(self, config: dict | None = None, shield: bool = False, render_mode: str | None = None) -> None:
-        if shield:
-            raise ValueError(SHIELD_MESSAGE)
+    def __init__(
+        self,
+        config: dict | None = None,
+        shield: bool = False,
+        render_mode: str | None = None,
+        shield_penalty: float = -1.0,
+    ) -> None:
         if render_mode is not None:
             raise ValueError(f"the batched backend does not render (render_mode={render_mode!r})")
-        self.sim = BatchSimulator(1, config)
+        self.sim = BatchSimulator(1, config, shield=shield, shield_penalty=shield_penalty)
         self.observation_space = _observation_space()
         self.action_space = spaces.Discrete(ACTIONS_COUNT)
         self._started = False
@@ -180,3 +196,12 @@ class BatchedExitLaneChangeEnv(gym.Env):
             bool(sim.truncated()[0]),
             sim.info(0, int(action)),
         )
+
+    def action_masks(self) -> np.ndarray:
+        """The shield's safe actions, shape (6,) (needs ``shield=True``).
+
+        :raises RuntimeError: before the first ``reset()``
+        """
+        if not self._started:
+            raise RuntimeError("action_masks() needs a scene: call reset() first")
+        return _masks(self.sim)[0]

@@ -9,7 +9,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from highway_lc.backends.batched.batch import BatchSimulator
-from highway_lc.backends.batched.envs import _batch_actions, _observation_space, _seeds
+from highway_lc.backends.batched.envs import _batch_actions, _masks, _observation_space, _seeds
 from highway_lc.envs.action import ACTIONS_COUNT
 
 
@@ -20,10 +20,20 @@ class BatchedSB3VecEnv(VecEnv):
     :param num_envs: number of envs
     :param config: config overrides
     :param seed: seed of the first reset (env i gets ``seed + i``); None: unseeded
+    :param shield: put the batched safety shield in front of every env (``env_method("action_masks")``
+        gives its masks, as ``MaskablePPO`` asks a ``VecEnv`` for them)
+    :param shield_penalty: its R_p (<= 0)
     """
 
-    def __init__(self, num_envs: int, config: dict | None = None, seed: int | None = None) -> None:
-        self.sim = BatchSimulator(num_envs, config)
+    def __init__(
+        self,
+        num_envs: int,
+        config: dict | None = None,
+        seed: int | None = None,
+        shield: bool = False,
+        shield_penalty: float = -1.0,
+    ) -> None:
+        self.sim = BatchSimulator(num_envs, config, shield=shield, shield_penalty=shield_penalty)
         self.render_mode = None
         super().__init__(self.sim.num_envs, _observation_space(), spaces.Discrete(ACTIONS_COUNT))
         self._first_seed = seed
@@ -67,6 +77,9 @@ class BatchedSB3VecEnv(VecEnv):
         raise AttributeError(f"the batched vec env's envs have no settable attribute {attr_name!r}")
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
+        if method_name == "action_masks" and not method_args and not method_kwargs:
+            masks = _masks(self.sim)
+            return [masks[e] for e in self._get_indices(indices)]
         raise AttributeError(f"the batched vec env's envs have no method {method_name!r}")
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list:
