@@ -2,16 +2,18 @@
 
 Prints a Markdown table of decisions/s (policy steps, 5 simulation steps each) and simulation steps/s
 per env, with random actions, at each traffic density, for the highway-env backend (one env) and the
-batched backend with ``num_envs`` envs in one batch; then the first-call compile time (a fresh Numba
+batched backend with ``num_envs`` envs in one batch, without and with the safety shield (``SafetyShield``
+on the highway-env backend, ``BatchSimulator(shield=True)`` batched: rows ``... + shield``); then the first-call compile time (a fresh Numba
 cache, then the cache warm, each in a new process), the batch's array memory and the process's peak
 memory::
 
     python benchmarks/bench_batched.py                    # a few minutes on 2 cores
     python benchmarks/bench_batched.py --densities 25 --num-envs 1 64 --steps 10 --json bench.json
+    python benchmarks/bench_batched.py --densities 25 --num-envs 1 64 256 --shield on   # shielded rows only
 
 Timing as ``bench_simulation``: only ``step`` calls are timed; an episode that ends is reset (untimed)
 with the next seed. Both wall-clock and CPU time are given: on a shared machine the CPU time is the
-one that says what the code costs. The batched backend has no shield yet.
+one that says what the code costs.
 """
 
 from __future__ import annotations
@@ -31,13 +33,17 @@ from bench_simulation import Totals, _run, markdown_table, report  # the FastRoa
 
 import highway_lc  # noqa: F401  (registers the envs)
 from highway_lc.backends.batched.batch import BatchSimulator
+from highway_lc.policies.shield import SafetyShield
+
+#: ``--shield``: which variants to measure.
+SHIELD_VARIANTS = {"off": (False,), "on": (True,), "both": (False, True)}
 
 
 @dataclass
 class Result:
     """One (backend, density, num_envs) measurement.
 
-    :param backend: ``highway-env`` or ``batched``
+    :param backend: ``highway-env`` or ``batched``, ``+ shield`` when shielded
     :param density: traffic density [veh/km/lane]
     :param num_envs: envs stepped together
     :param vehicles: mean vehicles per env
@@ -59,12 +65,21 @@ class Result:
     batch_mb: float = 0.0
 
 
-def measure_highway(density: float, steps: int, seeds: int) -> Result:
-    """The highway-env backend (FastRoad), one env, as ``bench_simulation`` times it."""
+def _label(backend: str, shield: bool) -> str:
+    return f"{backend} + shield" if shield else backend
+
+
+def measure_highway(density: float, steps: int, seeds: int, shield: bool = False) -> Result:
+    """The highway-env backend (FastRoad), one env, as ``bench_simulation`` times it (behind
+    ``SafetyShield`` if ``shield``)."""
     totals = Totals()
     cpu0 = time.process_time()
+
+    def make(_fast: bool) -> gym.Env:
+        env = gym.make("highway_lc:exit-lane-change-v0", config={"traffic_density": density})
+        return SafetyShield(env) if shield else env
+
     for seed in range(seeds):
-        make = lambda _fast: gym.make("highway_lc:exit-lane-change-v0", config={"traffic_density": density})  # noqa: E731
         totals.add(_run(make, True, seed, steps), steps)
     cpu = time.process_time() - cpu0  # includes the untimed resets: a lower bound of the CPU rate
     env = gym.make("highway_lc:exit-lane-change-v0", config={"traffic_density": density})
@@ -73,7 +88,7 @@ def measure_highway(density: float, steps: int, seeds: int) -> Result:
         env.reset(seed=seed)
     reset_ms = (time.perf_counter() - t0) / seeds * 1e3
     return Result(
-        "highway-env",
+        _label("highway-env", shield),
         density,
         1,
         totals.mean_vehicles,
@@ -87,13 +102,13 @@ def measure_highway(density: float, steps: int, seeds: int) -> Result:
 def batch_bytes(sim: BatchSimulator) -> int:
     """Bytes of every array of the batch (state, scratch, results)."""
     arrays = [v for v in vars(sim.state).values() if isinstance(v, np.ndarray)] + list(sim.scratch)
-    arrays += [sim.episode, sim.obs, sim.obs_si, sim.rewards]
+    arrays += [sim.episode, sim.obs, sim.obs_si, sim.rewards, *sim.shield_buffers, sim.scores]
     return sum(a.nbytes for a in arrays)
 
 
-def measure_batched(density: float, num_envs: int, steps: int) -> Result:
-    """The batched backend: ``steps`` decisions of ``num_envs`` envs with random actions."""
-    sim = BatchSimulator(num_envs, {"traffic_density": density})
+def measure_batched(density: float, num_envs: int, steps: int, shield: bool = False) -> Result:
+    """The batched backend: ``steps`` decisions of ``num_envs`` envs with random actions (shielded if ``shield``)."""
+    sim = BatchSimulator(num_envs, {"traffic_density": density}, shield=shield)
     t0 = time.perf_counter()
     sim.reset_envs(range(num_envs), range(num_envs))
     reset_s, resets = time.perf_counter() - t0, num_envs
@@ -115,7 +130,7 @@ def measure_batched(density: float, num_envs: int, steps: int) -> Result:
             reset_s, resets, next_seed = reset_s + time.perf_counter() - t0, resets + len(done), next_seed + len(done)
     decisions = steps * num_envs
     return Result(
-        "batched",
+        _label("batched", shield),
         density,
         num_envs,
         float(np.mean(vehicles)),
@@ -160,7 +175,7 @@ def markdown(results: list[Result]) -> str:
             f"{r.decisions_per_cpu_s:,.0f}",
             f"{r.sim_per_s:,.0f}",
             f"{r.reset_ms:.1f}",
-            f"{r.batch_mb:.1f}" if r.backend == "batched" else "-",
+            f"{r.batch_mb:.1f}" if r.backend.startswith("batched") else "-",
         ]
         for r in results
     ]
@@ -177,15 +192,22 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--steps", type=int, default=20, help="decisions per measurement")
     parser.add_argument("--seeds", type=int, default=3, help="episodes of the highway-env backend per density")
     parser.add_argument("--json", default=None, help="also write the results to this JSON file")
+    parser.add_argument(
+        "--shield", choices=sorted(SHIELD_VARIANTS), default="both", help="random actions unshielded, shielded, or both"
+    )
     args = parser.parse_args(argv)
-    warm = BatchSimulator(1)  # compile (or load the cache) before timing
-    warm.reset_envs([0], [0])
-    warm.step(np.zeros(1, dtype=np.int64))
+    variants = SHIELD_VARIANTS[args.shield]
+    for shield in variants:  # compile (or load the cache) before timing
+        for parallel in sorted({n >= BatchSimulator.PARALLEL_FROM for n in args.num_envs}):
+            warm = BatchSimulator(1, parallel=parallel, shield=shield)
+            warm.reset_envs([0], [0])
+            warm.step(np.zeros(1, dtype=np.int64))
     results = []
     for density in args.densities:
-        results.append(measure_highway(density, args.steps, args.seeds))
-        for num_envs in args.num_envs:
-            results.append(measure_batched(density, num_envs, args.steps))
+        for shield in variants:
+            results.append(measure_highway(density, args.steps, args.seeds, shield))
+            for num_envs in args.num_envs:
+                results.append(measure_batched(density, num_envs, args.steps, shield))
     cold, warm = first_call_seconds()
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     report(
@@ -194,6 +216,7 @@ def main(argv: list[str] | None = None) -> None:
         args.json,
         steps=args.steps,
         seeds=args.seeds,
+        shield=args.shield,
         first_call_cold_s=cold,
         first_call_warm_s=warm,
         peak_rss_mb=peak_mb,

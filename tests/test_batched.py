@@ -404,6 +404,7 @@ def test_benchmark_prints_both_backends_side_by_side(monkeypatch, capsys):
     bench.main(["--densities", "10", "--num-envs", "2", "--steps", "2", "--seeds", "1"])
     out = capsys.readouterr().out
     assert "| highway-env | 10 | 1 |" in out and "| batched | 10 | 2 |" in out and "compiling" in out
+    assert "| highway-env + shield | 10 | 1 |" in out and "| batched + shield | 10 | 2 |" in out  # side by side
 
 
 @pytest.mark.slow
@@ -411,3 +412,4 @@ def test_benchmark_default_path(capsys):
     _bench_module().main([])
     out = capsys.readouterr().out
     assert out.count("| batched |") == 12 and out.count("| highway-env |") == 3
+    assert out.count("| batched + shield |") == 12 and out.count("| highway-env + shield |") == 3
