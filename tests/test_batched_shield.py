@@ -226,3 +226,15 @@ def test_shielded_gym_and_sb3_interfaces():
     assert all("shield" in info for info in infos)
     with pytest.raises(RuntimeError, match="shield=True"):
         BatchedSB3VecEnv(1).env_method("action_masks")
+    assert venv.has_attr("action_masks") and not BatchedSB3VecEnv(1).has_attr("action_masks")
+
+
+def test_maskable_ppo_trains_on_the_shielded_batch():
+    from sb3_contrib import MaskablePPO
+
+    from highway_lc.backends.batched.sb3 import BatchedSB3VecEnv
+
+    venv = BatchedSB3VecEnv(2, config={"duration": 10.0}, seed=0, shield=True)
+    model = MaskablePPO("MlpPolicy", venv, n_steps=16, batch_size=32, n_epochs=1, seed=0)
+    model.learn(32)
+    assert model.num_timesteps == 32

@@ -71,6 +71,10 @@ class BatchedSB3VecEnv(VecEnv):
         pass
 
     def get_attr(self, attr_name: str, indices=None) -> list:
+        if attr_name == "action_masks":  # each env's masks method (MaskablePPO checks has_attr first)
+            if not self.sim.shield:
+                raise AttributeError("the batched vec env has action masks only with shield=True")
+            return [lambda e=e: _masks(self.sim)[e] for e in self._get_indices(indices)]
         return [getattr(self, attr_name) for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
