@@ -83,7 +83,9 @@ def test_scores_of_a_stopped_ego_on_an_empty_road_and_behind_a_stopped_car():
     env.add_vehicle(env.geometry.target_lane, x=-20.0, speed=15.0)
     env.vehicle.observe_surroundings()
     sim.load_scene(0, env)
-    assert_scores_equal(sim.shield_scores()[0], TrajectoryPredictor().clearances(env))
+    scores = sim.shield_scores()[0]
+    assert np.isfinite(scores).all()  # both cars overlap the ego's footprint at some point
+    assert_scores_equal(scores, TrajectoryPredictor().clearances(env))
 
 
 def _alongside_scene():
