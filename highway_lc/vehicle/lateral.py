@@ -39,13 +39,19 @@ CHECK_SAMPLES = 64
 def quintic_coefficients(T: float, y0: float, v0: float, a0: float, y1: float) -> tuple:
     """c_0 .. c_5 of the quintic from (y0, v0, a0) to (y1, 0, 0) in T seconds (scalar code: the batched
     backend compiles this very function)."""
-    d = y1 - y0 - v0 * T - 0.5 * a0 * T**2
+    # The powers as products: Python's ``T**3`` is the C library's pow, Numba's repeated multiplication,
+    # which round differently (the batched ego's plans parted from these by an ulp).
+    T2 = T * T
+    T3 = T2 * T
+    T4 = T3 * T
+    T5 = T4 * T
+    d = y1 - y0 - v0 * T - 0.5 * a0 * T2
     dv = -v0 - a0 * T
     da = -a0
     # Solve for c3, c4, c5 (closed form of the standard boundary-value problem).
-    c3 = (10 * d - 4 * dv * T + 0.5 * da * T**2) / T**3
-    c4 = (-15 * d + 7 * dv * T - da * T**2) / T**4
-    c5 = (6 * d - 3 * dv * T + 0.5 * da * T**2) / T**5
+    c3 = (10 * d - 4 * dv * T + 0.5 * da * T2) / T3
+    c4 = (-15 * d + 7 * dv * T - da * T2) / T4
+    c5 = (6 * d - 3 * dv * T + 0.5 * da * T2) / T5
     return (y0, v0, 0.5 * a0, c3, c4, c5)
 
 

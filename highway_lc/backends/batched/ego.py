@@ -66,8 +66,9 @@ _between = kernel(quintic_coefficients)
 def _peaks(T: float, c2: float, c3: float, c4: float, c5: float):
     """``QuinticProfile.peaks``: peak |acceleration| and |jerk| on CHECK_SAMPLES samples."""
     acc, jerk = 0.0, 0.0
+    step = T / (CHECK_SAMPLES - 1)
     for m in range(CHECK_SAMPLES):
-        tau = T * m / (CHECK_SAMPLES - 1)
+        tau = m * step if m < CHECK_SAMPLES - 1 else T  # np.linspace's samples, to the last bit
         a = 2 * c2 + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
         j = 6 * c3 + tau * (24 * c4 + tau * 60 * c5)
         acc, jerk = max(acc, abs(a)), max(jerk, abs(j))

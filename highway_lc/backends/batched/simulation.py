@@ -177,6 +177,33 @@ def reward_terms(weights, ids, veh, ego_state, episode, e: int, lateral: int, ou
 
 
 @njit(cache=True)
+def begin_decision(episode, e: int) -> None:
+    """Before a decision's simulation steps: empty its jerk accumulator."""
+    episode[e, E_JERK_LAT] = episode[e, E_JERK_LONG] = episode[e, E_JERK_STEPS] = 0.0
+
+
+@njit(cache=True)
+def frame(cfg, road, ids, veh, ego_state, traffic, rates, rng, scratch, episode, e: int, action: int) -> None:
+    """One simulation step of env ``e`` (``ExitLaneChangeEnv._simulate``'s loop body; ``action`` >= 0 on
+    a decision's first step, else -1)."""
+    q = ego_state[0][e]
+    move(cfg, road, ids, veh, ego_state, scratch, e, action)
+    remove_vehicles(cfg, road, ids, veh, traffic, e, q)
+    inflow(cfg, road, ids, veh, traffic, rates, rng, e, q)
+    account(cfg, ids, veh, ego_state, episode, e)
+
+
+@njit(cache=True)
+def end_decision(
+    cfg, weights, ids, veh, ego_state, episode, scales, e: int, action: int, si, normalised, rewards
+) -> None:
+    """After a decision's simulation steps: the clock, the observation and the reward terms."""
+    episode[e, E_TIME] += weights[W_POLICY_DT]
+    observe(cfg, ids, veh, ego_state, scales, e, si, normalised)
+    reward_terms(weights, ids, veh, ego_state, episode, e, action // 2, rewards)
+
+
+@njit(cache=True)
 def decide_env(
     cfg,
     weights,
@@ -198,17 +225,11 @@ def decide_env(
     e: int,
 ) -> None:
     """One decision of env ``e``: ``frames`` simulation steps, then its observation and reward terms."""
-    episode[e, E_JERK_LAT] = episode[e, E_JERK_LONG] = episode[e, E_JERK_STEPS] = 0.0
+    begin_decision(episode, e)
     rng = rngs[e]
-    q = ego_state[0][e]
-    for frame in range(frames):
-        move(cfg, road, ids, veh, ego_state, scratch, e, actions[e] if frame == 0 else -1)
-        remove_vehicles(cfg, road, ids, veh, traffic, e, q)
-        inflow(cfg, road, ids, veh, traffic, rates, rng, e, q)
-        account(cfg, ids, veh, ego_state, episode, e)
-    episode[e, E_TIME] += weights[W_POLICY_DT]
-    observe(cfg, ids, veh, ego_state, scales, e, si, normalised)
-    reward_terms(weights, ids, veh, ego_state, episode, e, actions[e] // 2, rewards)
+    for k in range(frames):
+        frame(cfg, road, ids, veh, ego_state, traffic, rates, rng, scratch, episode, e, actions[e] if k == 0 else -1)
+    end_decision(cfg, weights, ids, veh, ego_state, episode, scales, e, actions[e], si, normalised, rewards)
 
 
 @njit(cache=True)

@@ -264,7 +264,7 @@ def idm(cfg, road, veh, e: int, i: int, j: int) -> float:
     if j >= 0:
         d = lane_distance_to(road, veh, e, i, j)
         ratio = desired_gap(cfg, veh, e, i, j) / not_zero(d)
-        acceleration -= a * ratio * ratio
+        acceleration -= a * (ratio * ratio)  # a * power(ratio, 2), as the object model rounds it
     return acceleration
 
 
