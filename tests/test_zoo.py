@@ -69,8 +69,10 @@ def test_hyperparams_are_table_one_as_highway_lc_train_uses_it():
     assert f"net_arch=dict(pi={default.net_arch['pi']}, vf={default.net_arch['vf']})" in params["policy_kwargs"]
     assert "nn.Tanh" in params["policy_kwargs"] and default.activation == "tanh"
     assert params["env_wrapper"] == [{"highway_lc.policies.shield.SafetyShield": {"penalty": default.shield_penalty}}]
-    # The batched backend has no shield yet: the same Table I, without the wrapper.
-    assert hyperparams["exit-lane-change-batched-v0"] == {k: v for k, v in params.items() if k != "env_wrapper"}
+    # The batched backend: the same Table I, its compiled shield an env argument instead of the wrapper.
+    batched = dict(hyperparams["exit-lane-change-batched-v0"])
+    assert batched.pop("env_kwargs") == {"shield": True, "shield_penalty": default.shield_penalty}
+    assert batched == {k: v for k, v in params.items() if k != "env_wrapper"}
     # The module's dict is the file's, and `python -m highway_lc.integrations.zoo` prints the file's path.
     assert yaml.safe_load(HYPERPARAMS_FILE.read_text()) == hyperparams
     printed = subprocess.run(
@@ -90,6 +92,21 @@ def test_the_zoo_wraps_each_env_in_the_shield():
     assert isinstance(env, SafetyShield) and env.penalty == -1.0
     env.reset(seed=0)
     assert "shield" in env.step(2)[4]
+    env.close()
+
+
+def test_the_zoo_makes_the_batched_env_shielded():
+    import gymnasium as gym
+    from rl_zoo3.utils import get_wrapper_class
+
+    params = dict(hyperparams["exit-lane-change-batched-v0"])
+    assert get_wrapper_class(params) is None  # no SafetyShield around the batched env: its own shield
+    # As the zoo's make_vec_env does: gym.make(env id, **env_kwargs).
+    env = gym.make("highway_lc:exit-lane-change-batched-v0", **params["env_kwargs"], config=TINY_ENV)
+    env.reset(seed=0)
+    info = env.step(2)[4]
+    assert set(info["shield"]) == {"intervened", "proposed_action", "executed_action", "penalty"}
+    assert env.unwrapped.action_masks().shape == (6,)
     env.close()
 
 
@@ -172,4 +189,6 @@ def test_zoo_trains_on_the_batched_backend(tmp_path):
         env="exit-lane-change-batched-v0",
     )
     assert re.search(r"total_timesteps\s*\| 128 ", output)
-    assert (tmp_path / "logs" / "ppo" / "exit-lane-change-batched-v0_1" / "exit-lane-change-batched-v0.zip").is_file()
+    run = tmp_path / "logs" / "ppo" / "exit-lane-change-batched-v0_1"
+    assert (run / "exit-lane-change-batched-v0.zip").is_file()
+    assert "shield" in (run / "exit-lane-change-batched-v0" / "config.yml").read_text()  # trained shielded

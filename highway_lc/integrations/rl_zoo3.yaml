@@ -29,6 +29,12 @@ exit-lane-change-v0: &safe_ppo
         penalty: -1.0
 # The same for the light-traffic variant.
 exit-lane-change-light-v0: *safe_ppo
-# The batched backend (Numba kernels, one env per zoo env here): Table I without the shield, which that
-# backend does not have yet (it refuses one). The first step in a fresh install compiles (about 2 min).
-exit-lane-change-batched-v0: *table_one
+# The batched backend (Numba kernels, one env per zoo env here): Table I with its own compiled shield,
+# an env argument (`shield=True`, the same predictor, replacement rule and R_p as SafetyShield). It sits
+# inside the zoo's Monitor, so there the episode returns include R_p. `--env-kwargs` on the command
+# line replaces these: pass `shield:True` with it. The first step in a fresh install compiles (minutes).
+exit-lane-change-batched-v0:
+  <<: *table_one
+  env_kwargs:
+    shield: true
+    shield_penalty: -1.0
