@@ -79,3 +79,35 @@ def test_dense_whole_episode_stays_together_step_by_step():
     result = compare_episode(32, 35.0, tolerance=1e-9, actions=shielded_actions(32, 35.0))
     assert result.decisions > 100
     assert result.parted is None and result.onset is None, result
+
+
+def test_first_difference_names_the_event():
+    from highway_lc.backends.batched.fidelity import ONSET, _first_difference
+
+    lane, other = ("a", "b1", 0), ("a", "b1", 1)
+    a = (10.0, 0.0, 0.0, 20.0, lane, lane, False)
+    assert _first_difference([a], [a]) == (None, -1, 0.0)
+    assert _first_difference([a], [a, a])[0] == "count"
+    assert _first_difference([a, a], [a, (*a[:5], other, False)])[:2] == ("target lane", 1)
+    assert _first_difference([a], [(*a[:4], other, lane, False)])[0] == "lane"
+    assert _first_difference([a], [(*a[:6], True)])[0] == "crash"
+    event, vehicle, worst = _first_difference([a], [(10.0, 3 * ONSET, *a[2:])])
+    assert (event, vehicle) == ("continuous", 0) and worst == pytest.approx(3 * ONSET)
+    assert _first_difference([a], [(10.0, ONSET / 2, *a[2:])])[0] is None  # rounding, not yet parted
+
+
+def test_fidelity_episodes_command(capsys):
+    """``--episodes`` as a user runs it (short: light traffic, random actions, one seed)."""
+    from highway_lc.backends.batched.fidelity import main
+
+    main(["--episodes", "--densities", "10", "--seeds", "1", "--actions", "random"])
+    out = capsys.readouterr().out
+    assert "| 10 | 0 |" in out and "1 of 1 whole episodes never parted by more than 1e-06 m" in out
+    with pytest.raises(SystemExit):
+        main(["--episodes", "--seeds", "0"])
+    assert "--seeds must be >= 1" in capsys.readouterr().err
+
+
+def test_compare_episode_replays_given_actions_step_by_step():
+    result = compare_episode(5, 25.0, actions=[2, 0, 4, 0, 3, 0])
+    assert result.decisions == 6 and result.parted is None and result.onset is None

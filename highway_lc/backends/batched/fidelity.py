@@ -141,6 +141,18 @@ def _record(env) -> list:
     ]
 
 
+class _RecordingEnv(ExitLaneChangeEnv):
+    """The highway-env backend, every vehicle recorded (:func:`_record`) after each simulation step."""
+
+    def __init__(self, config: dict) -> None:
+        self.records: list = []
+        super().__init__(config=config)
+
+    def _advance(self, dt: float) -> None:
+        super()._advance(dt)
+        self.records.append(_record(self))
+
+
 def _batch_record(sim: BatchSimulator) -> list:
     """:func:`_record` of env 0 of a batch."""
     s, lanes = sim.state, sim.table.indexes
@@ -229,17 +241,10 @@ def compare_episode(
     """
     config = {"traffic_density": float(density)}
     sim = BatchSimulator(1, config) if sim is None else sim
-    env = ExitLaneChangeEnv(config=dict(config))
+    env = _RecordingEnv(config=dict(config))
     env.reset(seed=seed)
     sim.reset_envs([0], [seed])
-    steps: list = []
-    advance = env._advance
-
-    def recorded_advance(dt: float) -> None:  # the object model's step, recorded after each
-        advance(dt)
-        steps.append(_record(env))
-
-    env._advance = recorded_advance
+    steps = env.records
     result = EpisodeFidelity(seed, float(density), 0, None, None, None, -1, 0.0)
 
     def check(k: int) -> None:  # after step k of decision result.decisions, on both
