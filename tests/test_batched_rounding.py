@@ -75,7 +75,8 @@ def test_ego_plans_round_as_the_object_model(seed):
 @pytest.mark.slow
 def test_dense_whole_episode_stays_together_step_by_step():
     """Seed 32 at 35 veh/km/lane, inflows on, the shield's executed actions replayed without it: every
-    vehicle after every simulation step (it parted at decision 83 before the rounding fixes)."""
+    vehicle after every simulation step (before the rounding fixes vehicle 112 parted by more than
+    1e-9 m at decision 59)."""
     result = compare_episode(32, 35.0, tolerance=1e-9, actions=shielded_actions(32, 35.0))
     assert result.decisions > 100
     assert result.parted is None and result.onset is None, result
