@@ -23,6 +23,9 @@ from bench_simulation import Totals, _run, markdown_table, report  # the FastRoa
 import highway_lc  # noqa: F401  (registers the envs)
 from highway_lc.envs.registration import BACKEND_IDS
 
+#: The two backends this benchmark compares (the batched one has its own: bench_batched.py).
+COMPARED = ("highway-env", "sumo")
+
 
 @dataclass
 class Result:
@@ -48,9 +51,10 @@ class Result:
 
 def measure(density: float, steps: int, seeds: int) -> Result:
     """Both backends, alternating, on the same seeds and actions."""
-    totals = {backend: Totals() for backend in BACKEND_IDS}
+    totals = {backend: Totals() for backend in COMPARED}
     for seed in range(seeds):
-        for backend, env_id in BACKEND_IDS.items():
+        for backend in COMPARED:
+            env_id = BACKEND_IDS[backend]
             totals[backend].add(
                 _run(
                     lambda _fast, env_id=env_id: gym.make(env_id, config={"traffic_density": density}),

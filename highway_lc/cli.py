@@ -84,7 +84,7 @@ def command_inputs(args: argparse.Namespace) -> dict[str, str]:
     for name in candidates:
         if name is not None and Path(name).is_file():
             inputs[f"model {name}"] = name
-    for option in ("from_json", "highway_env", "sumo"):
+    for option in ("from_json", "highway_env", "sumo", "batched", "first", "second"):
         for name in getattr(args, option, None) or []:
             inputs[f"input file {name}"] = name
     return inputs
@@ -100,6 +100,19 @@ def _episodes(args: argparse.Namespace) -> int:
     except ValueError as error:
         raise CliError(f"--{error}") from None
     return episodes
+
+
+def _check_batched(args: argparse.Namespace) -> None:
+    """``--num-envs`` with ``--backend``, ``--jobs`` and ``--executor``, checked before anything runs."""
+    from highway_lc.experiments.rollouts import check_batched_options
+
+    try:
+        check_batched_options(args.backend, args.num_envs, args.jobs, args.executor, args.episodes)
+    except ValueError as error:
+        message = str(error)
+        for name, flag in (("num_envs", "--num-envs"), ("jobs ", "--jobs "), ("executor ", "--executor ")):
+            message = message.replace(name, flag)  # the API's parameter names as the command's options
+        raise CliError(message) from None
 
 
 def _executor(args: argparse.Namespace) -> dict:
@@ -149,6 +162,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from highway_lc.experiments.evaluation import EvaluationInterrupted, evaluate_policy, format_summary, policy_label
 
     episodes = _episodes(args)
+    _check_batched(args)
     json_file = check_output_file(args.json, "--json file", command_inputs(args)) if args.json else None
     config = _validated_config(args.config, args.backend)
     policy = _resolve(args.policy, args.threshold, config)
@@ -166,8 +180,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             description=label,
             jobs=args.jobs,
             backend=args.backend,
+            num_envs=args.num_envs,
             **executor,
         )
+    except ValueError as error:  # what the backend refuses when it is built (e.g. the batched shield)
+        raise CliError(str(error)) from None
     except EvaluationInterrupted as stop:
         metrics, code = stop.metrics, 130
         logger.warning(
@@ -191,11 +208,20 @@ def cmd_compare(args: argparse.Namespace) -> int:
             if not args.policies:
                 raise CliError("give --policies ENTRY ... (or --from-json FILE ...)")
             episodes, seed, backend = _episodes(args), args.seed, args.backend
+            _check_batched(args)
             config = _validated_config(args.config, backend)
             shield_for = {name for item in (args.shield_for or []) for name in item.split(",") if name}
             planned = comparison.plan_comparison(args.policies, config, shield_for)
             results, interrupted = comparison.run_comparison(
-                planned, config, episodes, seed, args.jobs, backend, progress=not args.no_progress, **_executor(args)
+                planned,
+                config,
+                episodes,
+                seed,
+                args.jobs,
+                backend,
+                progress=not args.no_progress,
+                num_envs=args.num_envs,
+                **_executor(args),
             )
     except ValueError as error:  # EvaluationError: a bad entry, policy or saved file
         raise CliError(str(error)) from None
@@ -208,18 +234,45 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_sim_to_sim(args: argparse.Namespace) -> int:
-    """The cross-simulator table: policies evaluated on both backends, paired by seed."""
+    """The cross-simulator table: policies evaluated on two backends, paired by seed."""
     from highway_lc.config import backend_keys
-    from highway_lc.experiments.crosssim import check_same_scenario, merge_results, sim_to_sim_markdown, sim_to_sim_rows
+    from highway_lc.experiments.crosssim import (
+        BACKENDS,
+        backend_key,
+        check_same_scenario,
+        merge_results,
+        results_backend,
+        sim_to_sim_markdown,
+        sim_to_sim_rows,
+    )
 
+    named = [
+        (backend, getattr(args, backend_key(backend))) for backend in BACKENDS if getattr(args, backend_key(backend))
+    ]
+    if args.first or args.second:
+        if named or not (args.first and args.second):
+            raise CliError("give --first FILE ... and --second FILE ... (or two of --highway-env, --sumo, --batched)")
+        sources = [(None, args.first), (None, args.second)]
+    elif len(named) != 2:
+        raise CliError(
+            "give the result files of two backends: two of --highway-env, --sumo, --batched (or --first and --second)"
+        )
+    else:
+        sources = named
     out = check_output_dir(args.out, ("sim_to_sim.md", "sim_to_sim.json"), command_inputs(args)) if args.out else None
     try:
-        highway_config, highway = merge_results(args.highway_env, "highway-env")
-        sumo_config, sumo = merge_results(args.sumo, "sumo")
-        check_same_scenario(highway_config, sumo_config, backend_keys("sumo"))
+        backends = [backend or results_backend(paths) for backend, paths in sources]
+        (first_config, first), (second_config, second) = (
+            merge_results(paths, backend) for backend, (_, paths) in zip(backends, sources)
+        )
+        if backends[0] == backends[1]:
+            raise ValueError(f"both runs are {backends[0]} runs: sim-to-sim compares two backends")
+        check_same_scenario(
+            first_config, second_config, set(backend_keys(backends[0])) | set(backend_keys(backends[1]))
+        )
     except ValueError as error:
         raise CliError(str(error)) from None
-    rows = sim_to_sim_rows(highway, sumo)
+    rows = sim_to_sim_rows(first, second, (backends[0], backends[1]))
     if not rows:
         raise CliError(
             "no policy was evaluated on common seeds on both backends (labels must match, e.g. pretrained+shield)"
@@ -227,7 +280,7 @@ def cmd_sim_to_sim(args: argparse.Namespace) -> int:
     markdown = sim_to_sim_markdown(rows)
     print(markdown)
     if out is not None:
-        data = {"highway_env": args.highway_env, "sumo": args.sumo, "rows": rows}
+        data = {**{backend_key(b): paths for b, (_, paths) in zip(backends, sources)}, "rows": rows}
         write_outputs({out / "sim_to_sim.md": markdown + "\n", out / "sim_to_sim.json": json_text(data)}, data)
     return 0
 
@@ -357,13 +410,21 @@ def build_parser() -> argparse.ArgumentParser:
                 help="worker processes (default 1; 0: one per core); results do not depend on it",
             )
 
-    def backend_option(p: argparse.ArgumentParser) -> None:
+    def backend_option(p: argparse.ArgumentParser, num_envs: bool = True) -> None:
         p.add_argument(
             "--backend",
             choices=tuple(BACKEND_IDS),
             default="highway-env",
-            help='simulation backend (default highway-env; sumo needs: pip install "highway-lc[sumo]")',
+            help='simulation backend (default highway-env; sumo needs: pip install "highway-lc[sumo]"; '
+            "batched: many envs in one compiled batch)",
         )
+        if num_envs:
+            p.add_argument(
+                "--num-envs",
+                type=int,
+                help="--backend batched: envs of the batch that runs the episodes (default min(episodes, 64)); "
+                "results do not depend on it",
+            )
 
     def executor_options(p: argparse.ArgumentParser) -> None:
         p.add_argument(
@@ -422,17 +483,20 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.set_defaults(func=cmd_sweep_baseline)
 
     crosssim = sub.add_parser(
-        "sim-to-sim", help="the cross-simulator table: the same policies and seeds on both backends"
+        "sim-to-sim", help="the cross-simulator table: the same policies and seeds on two backends"
+    )
+    for backend, label in (("highway-env", "highway-env"), ("sumo", "SUMO (--backend sumo)"), ("batched", "batched")):
+        crosssim.add_argument(
+            f"--{backend}",
+            nargs="+",
+            metavar="FILE",
+            help=f"compare results.json / evaluate --json files of the {label} backend",
+        )
+    crosssim.add_argument(
+        "--first", nargs="+", metavar="FILE", help="result files of one backend (any; read from the files)"
     )
     crosssim.add_argument(
-        "--highway-env",
-        nargs="+",
-        required=True,
-        metavar="FILE",
-        help="compare results.json / evaluate --json files of the highway-env backend",
-    )
-    crosssim.add_argument(
-        "--sumo", nargs="+", required=True, metavar="FILE", help="the same of the SUMO backend (--backend sumo)"
+        "--second", nargs="+", metavar="FILE", help="result files of another backend: the gaps are second minus first"
     )
     crosssim.add_argument("--out", help="directory for sim_to_sim.md and sim_to_sim.json")
     crosssim.set_defaults(func=cmd_sim_to_sim)
@@ -446,7 +510,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-seconds", type=float, help="stop after this much simulated time (default: whole episode)"
     )
     common(render, episodes=False)
-    backend_option(render)
+    backend_option(render, num_envs=False)
     render.set_defaults(func=cmd_render)
 
     train = sub.add_parser(

@@ -381,15 +381,20 @@ def validate_overrides(overrides: Any, backend: str = "highway-env") -> dict:
     """Check config overrides as the backend's env would at ``gym.make``, without building one.
 
     :param overrides: the overrides (e.g. a ``--config`` file's mapping)
-    :param backend: ``highway-env`` or ``sumo``
+    :param backend: ``highway-env``, ``sumo`` or ``batched``
     :return: the overrides with numpy scalars as Python numbers
     :raises ValueError: unknown backend, not a mapping, or naming the first unknown key or invalid value
     """
     if not isinstance(overrides, dict):
         raise ValueError(f"config must be a dict, got {type(overrides).__name__}")
-    extra_keys = backend_keys(backend)
+    from highway_lc.envs.registration import env_class_for
+
+    env_class = env_class_for(backend)
+    extra_keys = dict(env_class.EXTRA_CONFIG_KEYS)
     overrides = plain_config(overrides)
-    validate_config({**default_config(extra_keys), **overrides}, extra_keys)
+    merged = {**default_config(extra_keys), **overrides}
+    validate_config(merged, extra_keys)
+    env_class.check_backend_config(merged)  # e.g. the batched backend's unsupported keys
     return overrides
 
 

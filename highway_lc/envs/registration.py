@@ -32,13 +32,14 @@ DEFAULT_ENTRY_POINT = "highway_lc.envs.env:ExitLaneChangeEnv"
 BACKEND_IDS: dict[str, str] = {
     "highway-env": "highway_lc:exit-lane-change-v0",
     "sumo": "highway_lc:exit-lane-change-sumo-v0",
+    "batched": "highway_lc:exit-lane-change-batched-v0",
 }
 
 
 def env_id_for(backend: str) -> str:
     """The registered id of a backend's scenario.
 
-    :param backend: ``highway-env`` or ``sumo``
+    :param backend: ``highway-env``, ``sumo`` or ``batched``
     :raises ValueError: unknown backend
     """
     if backend not in BACKEND_IDS:
@@ -51,7 +52,7 @@ def env_class_for(backend: str) -> type[ExitLaneChangeEnv]:
 
     Its ``EXTRA_CONFIG_KEYS`` are the backend's own config keys (see :func:`highway_lc.config.validate_overrides`).
 
-    :param backend: ``highway-env`` or ``sumo``
+    :param backend: ``highway-env``, ``sumo`` or ``batched``
     :raises ValueError: unknown backend
     """
     env_id = env_id_for(backend).split(":", 1)[1]

@@ -79,6 +79,7 @@ def run_comparison(
     progress: bool = False,
     executor: str = "process",
     address: str | None = None,
+    num_envs: int | None = None,
 ) -> tuple[dict, bool]:
     """``{label: metrics}``: every planned policy on the same episodes (:func:`evaluate_policy`'s arguments).
 
@@ -100,6 +101,7 @@ def run_comparison(
                 backend=backend,
                 executor=executor,
                 address=address,
+                num_envs=num_envs,
             )
         except EvaluationInterrupted as stop:
             results[label] = stop.metrics

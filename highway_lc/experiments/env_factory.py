@@ -21,15 +21,19 @@ def make_env(
 ) -> gym.Env:
     """``gym.make(env_id_for(backend), config=config)``, then :class:`~highway_lc.SafetyShield`, then ``Monitor``.
 
-    :param backend: ``highway-env`` or ``sumo``
+    :param backend: ``highway-env``, ``sumo`` or ``batched`` (one env of the batch, as a ``gym.Env``)
     :param config: env config overrides (validated by the env: a bad key or value raises ``ValueError``)
-    :param shield: wrap in :class:`highway_lc.SafetyShield`
+    :param shield: wrap in :class:`highway_lc.SafetyShield` (batched: the batch's own shield)
     :param shield_penalty: the shield's penalty R_p
-    :param render_mode: gymnasium's render mode (``rgb_array`` for GIFs)
+    :param render_mode: gymnasium's render mode (``rgb_array`` for GIFs; the batched env does not render, see
+        :mod:`highway_lc.experiments.rendering`)
     :param monitor: wrap in SB3's ``Monitor`` (episode return and length, ``is_success``, ``crashed``)
     :raises ValueError: unknown backend or bad config; ``ImportError``: the SUMO extra is not installed
     """
-    env = gym.make(env_id_for(backend), config=dict(config or {}), render_mode=render_mode)
+    # The batched shield is part of the compiled batch (SafetyShield needs highway-env's road).
+    batch_shield = {"shield": shield, "shield_penalty": shield_penalty} if backend == "batched" else {}
+    env = gym.make(env_id_for(backend), config=dict(config or {}), render_mode=render_mode, **batch_shield)
+    shield = shield and not batch_shield
     if shield:
         from highway_lc.policies.shield import SafetyShield
 

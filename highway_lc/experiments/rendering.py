@@ -204,14 +204,21 @@ def record_episode(
     :param shield: wrap the env in the safety shield
     :param max_seconds: stop after this much simulated time (default: the whole episode)
     :param hold_seconds: repeat the last frame this long, so the outcome can be read
-    :param backend: simulation backend, ``highway-env`` or ``sumo`` (SUMO's state drawn on the mirror road)
+    :param backend: simulation backend, ``highway-env``, ``sumo`` or ``batched`` (SUMO's or the batch's state drawn
+        on a mirror road: :mod:`highway_lc.backends.sumo.env`, :mod:`highway_lc.backends.batched.mirror`)
     :return: the frames and a summary (``steps``, ``time``, ``success``, ``collision``, ``interventions``, ``fps``)
     """
     from highway_lc.experiments.env_factory import make_env
     from highway_lc.experiments.evaluation import act
 
     config = {**(env_config or {}), "offscreen_rendering": True}
-    env = make_env(backend, config, shield, render_mode="rgb_array")
+    env: Any
+    if backend == "batched":  # drawn on a highway-env road that mirrors the batch
+        from highway_lc.backends.batched.mirror import BatchedMirror
+
+        env = BatchedMirror(config, shield)
+    else:
+        env = make_env(backend, config, shield, render_mode="rgb_array")
     try:
         recorder = EpisodeRecorder(env)
         obs, info = env.reset(seed=seed)

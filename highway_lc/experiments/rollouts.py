@@ -35,13 +35,22 @@ class EvaluationInterrupted(KeyboardInterrupt):
         self.metrics: dict | None = None  # set by evaluate_policy: the summary of ``results``
 
 
+#: Envs of one batched evaluation by default (fewer when there are fewer episodes), and at most.
+BATCHED_NUM_ENVS = 64
+MAX_BATCHED_ENVS = 4096
+
+
+def _mask_kwargs(policy: Any, shielded) -> dict:
+    """``action_masks`` for a maskable model behind a shield (``shielded``: the env or batch, or None)."""
+    masks = getattr(shielded, "action_masks", None)
+    if masks is not None and type(policy).__name__ == "MaskablePPO":
+        return {"action_masks": masks()}
+    return {}
+
+
 def act(policy: Any, obs: np.ndarray, env) -> int:
     """The policy's deterministic action; a maskable model behind a shield gets the shield's mask."""
-    kwargs = {}
-    masks = getattr(env, "action_masks", None)
-    if masks is not None and type(policy).__name__ == "MaskablePPO":
-        kwargs["action_masks"] = masks()
-    action, _ = policy.predict(obs, deterministic=True, **kwargs)
+    action, _ = policy.predict(obs, deterministic=True, **_mask_kwargs(policy, env))
     return int(np.asarray(action).reshape(-1)[0])
 
 
@@ -121,6 +130,77 @@ def _run_episodes(
     finally:
         env.close()
     return results
+
+
+class _EpisodeSums:
+    """What :func:`run_episode` adds up over an episode, for one env of a batch."""
+
+    def __init__(self) -> None:
+        self.total, self.decisions, self.interventions = 0.0, 0, 0
+        self.rewards = dict.fromkeys(REWARD_COMPONENTS, 0.0)
+
+    def add(self, reward: float, info: dict) -> None:
+        self.total += float(reward)
+        self.decisions += 1
+        self.interventions += int(bool(info.get("shield", {}).get("intervened", False)))
+        for key in REWARD_COMPONENTS:
+            self.rewards[key] += float(info["rewards"][key])
+
+
+def _run_batched(policy: Any, sim, seeds: list[int], shield: bool, on_episode=None) -> list[EpisodeResult]:
+    """The episodes of ``seeds`` in one :class:`~highway_lc.backends.batched.batch.BatchSimulator` (``sim``).
+
+    Every env starts the next unassigned seed when its episode ends, and every episode is reset with its
+    own seed, so the results do not depend on the number of envs. The policy acts on the batch of observations.
+
+    :param shield: ``sim`` was built with the shield (a maskable model gets its masks)
+    :raises EvaluationInterrupted: on Ctrl-C, with the episodes that finished
+    """
+    from highway_lc.backends.batched.simulation import E_TIME
+
+    n = sim.num_envs
+    shielded = sim if shield else None
+    results: list[EpisodeResult] = []
+    running = list(seeds[:n])  # the seed of each env's episode (None: idle)
+    sums = [_EpisodeSums() for _ in range(n)]
+    upcoming = iter(seeds[n:])
+    try:
+        sim.reset_envs(range(n), running)
+        active = np.ones(n, dtype=np.bool_)
+        while active.any():
+            actions, _ = policy.predict(sim.observations(), deterministic=True, **_mask_kwargs(policy, shielded))
+            actions = np.where(active, np.asarray(actions, dtype=np.int64).reshape(n), 0)
+            sim.step(actions, active)
+            rewards, done = sim.reward(), sim.terminated() | sim.truncated()
+            for e in np.flatnonzero(active):
+                info = sim.info(int(e), int(actions[e]))
+                sums[e].add(rewards[e], info)
+                if not done[e]:
+                    continue
+                results.append(
+                    EpisodeResult(
+                        seed=int(running[e]),
+                        episode_return=sums[e].total,
+                        success=bool(info["is_success"]),
+                        collision=bool(info["crashed"]),
+                        episode_time=float(sim.episode[e, E_TIME]),
+                        decisions=sums[e].decisions,
+                        interventions=sums[e].interventions,
+                        rewards=sums[e].rewards,
+                        aborts=int(info["completed_aborts"]),
+                    )
+                )
+                if on_episode is not None:
+                    on_episode()
+                sums[e] = _EpisodeSums()
+                running[e] = next(upcoming, None)
+                if running[e] is None:
+                    active[e] = False
+                else:
+                    sim.reset_envs([int(e)], [running[e]])
+    except KeyboardInterrupt:
+        raise EvaluationInterrupted(sorted(results, key=lambda r: r.seed)) from None
+    return sorted(results, key=lambda r: r.seed)
 
 
 def _worker_init() -> None:
@@ -222,6 +302,7 @@ def evaluate_policy(
     backend: str = "highway-env",
     executor: str = "process",
     address: str | None = None,
+    num_envs: int | None = None,
 ) -> dict:
     """Evaluate ``policy`` on ``episodes`` episodes seeded ``seed``, ``seed + 1``, ...
 
@@ -239,6 +320,8 @@ def evaluate_policy(
     :param executor: ``process`` (``jobs`` worker processes here) or ``ray`` (Ray tasks over the cluster's
         CPUs, ``jobs`` unused; :mod:`highway_lc.integrations.ray_executor`): the same per-episode results
     :param address: the Ray cluster of ``executor="ray"`` (default: the running Ray, else a new local one)
+    :param num_envs: ``batched`` only: envs of the one batch that runs every episode (default
+        ``min(episodes, 64)``); the results do not depend on it. The batched backend takes ``jobs=1`` only.
     :return: :func:`summarize`'s metrics, plus ``seed`` and ``shield``
     :raises ValueError: ``episodes`` not in [1, MAX_EPISODES], ``jobs`` not in [0, MAX_JOBS], a seed < 0, an
         invalid config; :class:`EvaluationError` for a bad policy
@@ -249,6 +332,7 @@ def evaluate_policy(
 
     if executor not in EXECUTORS:
         raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+    num_envs = check_batched_options(backend, num_envs, jobs, executor, episodes)
     if isinstance(policy, (str, Path)):
         policy = resolve_policy(str(policy), env_config=env_config)
     from tqdm import tqdm
@@ -256,9 +340,17 @@ def evaluate_policy(
     seeds = [int(seed) + i for i in range(int(episodes))]
     jobs = min(int(jobs) or (os.cpu_count() or 1), len(seeds))
     head = {"seed": int(seed), "shield": bool(shield), "backend": backend}
+    batch = None
+    if backend == "batched":  # built before the progress bar: what it refuses is one clean error
+        from highway_lc.backends.batched.batch import BatchSimulator
+
+        batch = BatchSimulator(num_envs, env_config, shield=shield, shield_penalty=shield_penalty)
+        head["num_envs"] = num_envs
     with tqdm(total=len(seeds), desc=description, unit="ep", disable=not progress, leave=False) as bar:
         try:
-            if executor == "ray":
+            if batch is not None:
+                results = _run_batched(policy, batch, seeds, shield, on_episode=lambda: bar.update(1))
+            elif executor == "ray":
                 results = run_episodes_ray(
                     policy, env_config, seeds, shield, shield_penalty, bar, backend=backend, address=address
                 )
@@ -285,3 +377,25 @@ def check_evaluation_size(episodes: int, seed: int, jobs: int = 1) -> None:
         raise ValueError(f"seed must be in [0, 2**63 - episodes], got {seed}")
     if not 0 <= int(jobs) <= MAX_JOBS:
         raise ValueError(f"jobs must be in [0, {MAX_JOBS}] (0: one per core), got {jobs}")
+
+
+def check_batched_options(backend: str, num_envs: int | None, jobs: int, executor: str, episodes: int) -> int:
+    """``num_envs`` of an evaluation (0 unless batched), checked with ``jobs`` and ``executor``.
+
+    :raises ValueError: ``num_envs`` without the batched backend or not in [1, 4096]; the batched backend with
+        ``jobs`` other than 1 or with Ray (its envs run in one process, over Numba's threads)
+    """
+    if backend != "batched":
+        if num_envs is not None:
+            raise ValueError(f"num_envs is an option of the batched backend only (backend {backend!r})")
+        return 0
+    why = "its envs run in one process, over Numba's threads; set num_envs instead"
+    if executor != "process":
+        raise ValueError(f"executor {executor!r} does not run the batched backend ({why})")
+    if int(jobs) != 1:
+        raise ValueError(f"jobs must be 1 with the batched backend ({why}), got {jobs}")
+    if num_envs is None:
+        return min(int(episodes), BATCHED_NUM_ENVS)
+    if isinstance(num_envs, bool) or not 1 <= int(num_envs) <= MAX_BATCHED_ENVS:
+        raise ValueError(f"num_envs must be in [1, {MAX_BATCHED_ENVS}], got {num_envs}")
+    return min(int(num_envs), int(episodes))

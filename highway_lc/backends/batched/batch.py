@@ -25,6 +25,8 @@ UNSUPPORTED = {
     "show_trajectories": "the batched backend records no vehicle history",
     "neighbour_vehicles_connected_lanes": "the kernels implement the connected-lane neighbour search only",
 }
+#: ``shield=True`` until the batched shield lands: refused with this message (never silently ignored).
+SHIELD_MESSAGE = "the batched backend has no safety shield yet (shield=True is not supported)"
 #: Vehicle slots per env beyond the initial scene (arrivals; the batch grows when they fill up).
 SPARE_SLOTS = 48
 
@@ -38,10 +40,18 @@ def batched_config(config: dict | None) -> dict:
         raise ValueError(f"config must be a dict, got {type(config).__name__}")
     merged = {**config_schema.default_config(), **(config or {})}
     config_schema.validate_config(merged)
-    for key, reason in UNSUPPORTED.items():
-        if merged[key] != config_schema.ALL_KEYS[key].default:
-            raise ValueError(f"config key {key!r} = {merged[key]!r} is not supported by the batched backend: {reason}")
+    check_supported(merged)
     return merged
+
+
+def check_supported(config: dict) -> None:
+    """Refuse the keys of a full config whose values the kernels do not implement.
+
+    :raises ValueError: naming the key and why
+    """
+    for key, reason in UNSUPPORTED.items():
+        if config[key] != config_schema.ALL_KEYS[key].default:
+            raise ValueError(f"config key {key!r} = {config[key]!r} is not supported by the batched backend: {reason}")
 
 
 class BatchSimulator:
@@ -51,11 +61,22 @@ class BatchSimulator:
     :param config: config overrides (same schema as the other backends)
     :param parallel: spread the envs over Numba's threads (``NUMBA_NUM_THREADS``, default one per core);
         default: from 16 envs on (the parallel kernel compiles once, in about a minute)
+    :param shield: the batched safety shield (not there yet: refused with :data:`SHIELD_MESSAGE`)
+    :param shield_penalty: its penalty R_p
     """
 
     PARALLEL_FROM = 16
 
-    def __init__(self, num_envs: int, config: dict | None = None, parallel: bool | None = None) -> None:
+    def __init__(
+        self,
+        num_envs: int,
+        config: dict | None = None,
+        parallel: bool | None = None,
+        shield: bool = False,
+        shield_penalty: float = -1.0,
+    ) -> None:
+        if shield:
+            raise ValueError(SHIELD_MESSAGE)
         if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         self.num_envs = int(num_envs)

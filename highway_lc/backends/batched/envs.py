@@ -22,11 +22,11 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from highway_lc.backends.batched.batch import BatchSimulator
+from highway_lc.backends.batched.batch import SHIELD_MESSAGE, BatchSimulator, check_supported
 from highway_lc.envs.action import ACTIONS_COUNT, split_action
 from highway_lc.envs.observation import CLIP, OBSERVATION_SIZE
 
-SHIELD_MESSAGE = "the batched backend has no safety shield yet (shield=True is not supported)"
+__all__ = ["SHIELD_MESSAGE", "BatchedExitLaneChangeEnv", "BatchedVectorEnv"]
 
 
 def _observation_space() -> spaces.Box:
@@ -63,7 +63,8 @@ class BatchedVectorEnv(VectorEnv):
 
     :param num_envs: number of envs
     :param config: config overrides (the schema of :mod:`highway_lc.config`)
-    :param shield: not supported yet (refused)
+    :param shield: the batched safety shield (passed to :class:`BatchSimulator`)
+    :param shield_penalty: its penalty R_p
     :param render_mode: not supported (None)
     """
 
@@ -75,17 +76,16 @@ class BatchedVectorEnv(VectorEnv):
         config: dict | None = None,
         shield: bool = False,
         render_mode: str | None = None,
+        shield_penalty: float = -1.0,
         **kwargs: Any,
     ) -> None:
-        if shield:
-            raise ValueError(SHIELD_MESSAGE)
         if render_mode is not None:
             raise ValueError(f"the batched backend does not render (render_mode={render_mode!r})")
         if kwargs.pop("max_episode_steps", None) is not None:
             raise ValueError("max_episode_steps is not supported: the episode length is config key 'duration'")
         if kwargs:
             raise ValueError(f"unknown argument(s) of the batched env: {', '.join(map(repr, kwargs))}")
-        self.sim = BatchSimulator(num_envs, config)
+        self.sim = BatchSimulator(num_envs, config, shield=shield, shield_penalty=shield_penalty)
         self.num_envs = self.sim.num_envs
         self.render_mode = None
         self.single_observation_space = _observation_space()
@@ -139,18 +139,34 @@ class BatchedExitLaneChangeEnv(gym.Env):
     """One env of the batched backend as a ``gym.Env`` (same observations, rewards, info as the others).
 
     :param config: config overrides
-    :param shield: not supported yet (refused)
-    :param render_mode: not supported (None)
+    :param shield: the batched safety shield (passed to :class:`BatchSimulator`)
+    :param render_mode: not supported (None; ``highway-lc render`` mirrors the batch into highway-env's road)
+    :param shield_penalty: its penalty R_p
     """
 
     metadata = {"render_modes": []}
+    #: The backend adds no config keys to the schema (see :func:`highway_lc.config.backend_keys`).
+    EXTRA_CONFIG_KEYS: dict = {}
 
-    def __init__(self, config: dict | None = None, shield: bool = False, render_mode: str | None = None) -> None:
-        if shield:
-            raise ValueError(SHIELD_MESSAGE)
+    @classmethod
+    def check_simulator(cls) -> None:
+        """Nothing to check: Numba is a dependency of the package."""
+
+    @classmethod
+    def check_backend_config(cls, config: dict) -> None:
+        """Refuse, by name, a key of a full config the kernels cannot honour (:data:`batch.UNSUPPORTED`)."""
+        check_supported(config)
+
+    def __init__(
+        self,
+        config: dict | None = None,
+        shield: bool = False,
+        render_mode: str | None = None,
+        shield_penalty: float = -1.0,
+    ) -> None:
         if render_mode is not None:
             raise ValueError(f"the batched backend does not render (render_mode={render_mode!r})")
-        self.sim = BatchSimulator(1, config)
+        self.sim = BatchSimulator(1, config, shield=shield, shield_penalty=shield_penalty)
         self.observation_space = _observation_space()
         self.action_space = spaces.Discrete(ACTIONS_COUNT)
         self._started = False

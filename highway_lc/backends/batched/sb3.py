@@ -20,10 +20,19 @@ class BatchedSB3VecEnv(VecEnv):
     :param num_envs: number of envs
     :param config: config overrides
     :param seed: seed of the first reset (env i gets ``seed + i``); None: unseeded
+    :param shield: the batched safety shield (passed to :class:`BatchSimulator`)
+    :param shield_penalty: its penalty R_p
     """
 
-    def __init__(self, num_envs: int, config: dict | None = None, seed: int | None = None) -> None:
-        self.sim = BatchSimulator(num_envs, config)
+    def __init__(
+        self,
+        num_envs: int,
+        config: dict | None = None,
+        seed: int | None = None,
+        shield: bool = False,
+        shield_penalty: float = -1.0,
+    ) -> None:
+        self.sim = BatchSimulator(num_envs, config, shield=shield, shield_penalty=shield_penalty)
         self.render_mode = None
         super().__init__(self.sim.num_envs, _observation_space(), spaces.Discrete(ACTIONS_COUNT))
         self._first_seed = seed

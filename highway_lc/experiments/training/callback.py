@@ -61,6 +61,11 @@ def _callback_class():
             self._last_checkpoint = state.num_timesteps
             self._episodes_at_rollout = len(state.episodes)
             self._snapshot: tuple | None = None  # the model at the last rollout boundary (see rewind_to_boundary)
+            # perf_counter marks of the rollout in progress: collection start and end, and the time the
+            # boundary's evaluation and checkpoint took (where the wall time goes: sim or learner).
+            self._collect_start: float | None = None
+            self._collect_end: float | None = None
+            self._boundary_s = 0.0
 
         # --- helpers
         def wall_time(self) -> float:
@@ -74,6 +79,10 @@ def _callback_class():
             if self.state.rollouts and self.state.rollouts[-1]["timesteps"] == self.num_timesteps:
                 return
             row = {"timesteps": int(self.num_timesteps), "wall_time": round(self.wall_time(), 2)}
+            if self._collect_start is not None and self._collect_end is not None:
+                row["collect_s"] = round(self._collect_end - self._collect_start, 4)
+                row["update_s"] = round(time.perf_counter() - self._collect_end, 4)
+                row["boundary_s"] = round(self._boundary_s, 4)
             for key, value in values.items():
                 if key.startswith("train/"):
                     row[key[6:]] = float(value)
@@ -174,7 +183,13 @@ def _callback_class():
             # Called after each PPO update (and before the first rollout): the boundary where nothing is pending.
             self._record_update()
             self.take_snapshot()
+            start = time.perf_counter()
             self.boundary()
+            self._collect_start = time.perf_counter()
+            self._boundary_s = self._collect_start - start
+
+        def _on_rollout_end(self) -> None:
+            self._collect_end = time.perf_counter()
 
         def boundary(self) -> None:
             if self.num_timesteps == 0:

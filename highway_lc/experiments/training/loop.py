@@ -62,11 +62,26 @@ def make_vec_env(cfg: TrainConfig, segment: int = 0):
     """``n_envs`` training envs (SubprocVecEnv, or DummyVecEnv for one), seeded per :func:`training_seed`.
 
     SUMO envs always run in worker processes: libsumo runs one simulation per process, and the
-    periodic evaluation opens its own in the learner's process.
+    periodic evaluation opens its own in the learner's process. The batched backend's envs are one
+    :class:`~highway_lc.backends.batched.sb3.BatchedSB3VecEnv` in this process, behind SB3's ``VecMonitor``.
+
+    :raises TrainConfigError: the batched backend refuses the shield (until it has one) or a config key
     """
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
     n_envs = cfg.resolved_n_envs
+    if cfg.backend == "batched":
+        # One compiled batch in the learner's process (its envs spread over Numba's threads), not n_envs workers.
+        from highway_lc.backends.batched.batch import SHIELD_MESSAGE
+        from highway_lc.backends.batched.sb3 import BatchedSB3VecEnv
+
+        try:
+            batch = BatchedSB3VecEnv(n_envs, cfg.env, shield=cfg.shield, shield_penalty=cfg.shield_penalty)
+        except ValueError as error:  # the batched shield, or a key the kernels cannot honour
+            hint = " (train with --no-shield / shield: false)" if str(error) == SHIELD_MESSAGE else ""
+            raise TrainConfigError(f"--backend batched: {error}{hint}") from None
+        batch.seed(training_seed(cfg.seed, segment))  # env i gets the seed + i, as SubprocVecEnv's worker i
+        return VecMonitor(batch, info_keywords=("is_success", "crashed"))
     factory = partial(make_env, cfg.backend, cfg.env, cfg.shield, cfg.shield_penalty, monitor=True)
     vec_env = DummyVecEnv([factory]) if n_envs == 1 and cfg.backend != "sumo" else SubprocVecEnv([factory] * n_envs)
     vec_env.seed(training_seed(cfg.seed, segment))  # VecEnv.seed gives worker i the seed + i
@@ -139,7 +154,8 @@ def resolve_run_config(
         saved = config_from_dict(state.config)
         cfg = saved
         for i, data in enumerate(overrides):
-            cfg = config_from_dict(data, cfg, source=f"override {i}")
+            cfg = config_from_dict(data, cfg, source=f"override {i}", validate=False)
+        cfg = validate_train_config(cfg)  # the result, not each step (see config_from_dict)
         changed = [k for k in _FIELDS if getattr(cfg, k) != getattr(saved, k)]
         fixed = [k for k in changed if k in RESUME_FIXED]
         if fixed:
@@ -160,7 +176,7 @@ def resolve_run_config(
             )
     cfg = TrainConfig()
     for i, data in enumerate(overrides):
-        cfg = config_from_dict(data, cfg, source=f"override {i}")
+        cfg = config_from_dict(data, cfg, source=f"override {i}", validate=False)
     return validate_train_config(cfg), []
 
 
@@ -198,10 +214,9 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, overwrite
     else:
         state = TrainingState(config=cfg.to_dict())
     state.config = cfg.to_dict()
-    _write_atomic(out / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False).encode())
-
     set_random_seed(training_seed(cfg.seed, state.segment))
-    vec_env = make_vec_env(cfg, state.segment)
+    vec_env = make_vec_env(cfg, state.segment)  # first: envs that cannot be built leave no config.yaml behind
+    _write_atomic(out / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False).encode())
     kwargs = _ppo_kwargs(cfg, out)
     try:
         algorithm = algorithm_class(cfg.algo)
@@ -311,6 +326,15 @@ def _close(vec_env) -> None:
         pass
 
 
+def _time_split(rollouts: list[dict]) -> dict:
+    """Where the wall time of the PPO updates went, summed over the rollout rows that timed it (see the callback)."""
+    timed = [r for r in rollouts if "collect_s" in r]
+    return {
+        "rollouts_timed": len(timed),
+        **{key: round(sum(r[key] for r in timed), 2) for key in ("collect_s", "update_s", "boundary_s")},
+    }
+
+
 def write_outputs(state: TrainingState, out_dir: Path, cfg: TrainConfig, interrupted: bool = False) -> dict:
     """``metrics.json`` and the plots, from the training state."""
     final = state.evaluations[-1] if state.evaluations else None
@@ -323,6 +347,8 @@ def write_outputs(state: TrainingState, out_dir: Path, cfg: TrainConfig, interru
         "finished": state.finished and not interrupted,
         "episodes": len(state.episodes),
         "n_envs": cfg.resolved_n_envs,
+        "backend": cfg.backend,
+        "time_split_s": _time_split(state.rollouts),
         "shield": cfg.shield,
         "final_evaluation": final,
         "best_evaluation": state.best,

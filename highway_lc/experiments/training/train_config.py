@@ -23,6 +23,8 @@ from highway_lc.experiments.seeds import (  # noqa: F401  (re-exported: the seed
     SEGMENT_STRIDE,
 )
 
+#: Default ``n_envs`` of the batched backend: one batch in one process, its envs over Numba's threads.
+BATCHED_N_ENVS = 64
 #: Most samples of one rollout (n_steps * n_envs): its buffers are allocated up front (~0.2 KB a sample).
 MAX_ROLLOUT_SAMPLES = 2**22
 
@@ -44,13 +46,11 @@ class TrainConfig:
 
     # --- run
     total_timesteps: int = 500_000
-    n_envs: int | None = None  # None: os.cpu_count()
+    n_envs: int | None = None  # None: os.cpu_count(); batched backend: BATCHED_N_ENVS
     seed: int = 0
     device: str = "cpu"
     torch_threads: int = 1  # the workers use the other cores; a 64x64 MLP does not need more
-    backend: str = (
-        "highway-env"  # or "sumo" (the highway-lc[sumo] extra): where the training and evaluation episodes run
-    )
+    backend: str = "highway-env"  # sumo (the highway-lc[sumo] extra) or batched: where the episodes run
     algo: str = (
         "ppo"  # or "maskable-ppo": the shield's masks remove catastrophic actions (highway_lc.experiments.algorithms)
     )
@@ -92,7 +92,10 @@ class TrainConfig:
 
     @property
     def resolved_n_envs(self) -> int:
-        return self.n_envs if self.n_envs is not None else max(os.cpu_count() or 1, 1)
+        """``n_envs``; None: one env process per core, or :data:`BATCHED_N_ENVS` envs of one batch on ``batched``."""
+        if self.n_envs is not None:
+            return self.n_envs
+        return BATCHED_N_ENVS if self.backend == "batched" else max(os.cpu_count() or 1, 1)
 
 
 _FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
@@ -231,7 +234,9 @@ def validate_train_config(cfg: TrainConfig) -> TrainConfig:
     return cfg
 
 
-def config_from_dict(data: dict, base: TrainConfig | None = None, source: str = "config") -> TrainConfig:
+def config_from_dict(
+    data: dict, base: TrainConfig | None = None, source: str = "config", validate: bool = True
+) -> TrainConfig:
     """A validated :class:`TrainConfig`: ``base`` (default: the defaults) updated with ``data``.
 
     ``env`` overrides are merged key by key into the base's.
@@ -239,6 +244,8 @@ def config_from_dict(data: dict, base: TrainConfig | None = None, source: str = 
     :param data: a mapping of training config keys (e.g. a parsed YAML file)
     :param base: the configuration to update
     :param source: where ``data`` comes from, for error messages
+    :param validate: check the values (False: only the key names, for a chain of overrides whose result
+        is checked once: ``--set n_steps=8 --backend batched`` is valid with the batched backend's 64 envs)
     :raises TrainConfigError: naming an unknown key or a bad value
     """
     if not isinstance(data, dict):
@@ -253,7 +260,8 @@ def config_from_dict(data: dict, base: TrainConfig | None = None, source: str = 
             values["env"] = {**values["env"], **value}
         else:
             values[name] = copy.deepcopy(value)
-    return validate_train_config(TrainConfig(**values))
+    cfg = TrainConfig(**values)
+    return validate_train_config(cfg) if validate else cfg
 
 
 def load_config_file(path: str | Path) -> dict:
