@@ -5,3 +5,15 @@ arrays and parameters), :mod:`.traffic` (IDM / MOBIL traffic, kinematics, collis
 removal), :mod:`.ego` (the lane-changing ego), :mod:`.simulation` (one decision: steps, observation,
 reward), :mod:`.batch` (the Python driver).
 """
+
+import os
+
+import numba
+
+# Numba's default OpenMP threading layer keeps its worker threads spinning against the OpenMP runtime
+# torch bundles: in one process with the parallel kernel, each PPO update took about 25x the CPU time
+# (15.5 CPU-s instead of 0.6 for 320 minibatches, measured). Numba's own workqueue layer does not
+# spin and runs the envs' prange as fast (4,000 against 3,200 decisions per CPU-s at 64 envs, measured).
+# A user's NUMBA_THREADING_LAYER still decides.
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = "workqueue"
