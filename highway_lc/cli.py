@@ -521,13 +521,15 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument(
         "--seed", type=int, help="run seed 0..999 (training env seeds: seed*10000 + segment*100 + worker)"
     )
-    train.add_argument("--n-envs", type=int, help="parallel envs (default: os.cpu_count())")
+    train.add_argument(
+        "--n-envs", type=int, help="parallel envs (default: os.cpu_count(); --backend batched: 64 envs of one batch)"
+    )
     train.add_argument("--out", default="runs/safe_ppo", help="run directory (default runs/safe_ppo)")
     train.add_argument("--no-shield", action="store_true", help="train without the safety shield (ablation)")
     train.add_argument(
         "--backend",
         choices=tuple(BACKEND_IDS),
-        help="simulation backend of training and its evaluations (default highway-env)",
+        help="simulation backend of training and its evaluations (default highway-env; batched: one compiled batch)",
     )
     train.add_argument(
         "--algo",

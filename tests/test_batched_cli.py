@@ -221,3 +221,15 @@ def test_mirrored_vehicles_are_the_batchs():
         assert mirror.unwrapped.vehicle.mode == info["lane_change_mode"]
     assert mirror.unwrapped.time == pytest.approx(2.5)
     mirror.close()
+
+
+def test_training_benchmark_times_collection_and_updates():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import bench_training
+
+    result = bench_training.measure(["n_envs=2", "n_steps=16", "batch_size=16"], rollouts=1)
+    assert result["env_steps"] == 32 and result["settings"]["batch_size"] == 16
+    assert result["collect_cpu_s"] > 0 and result["update_cpu_s"] > 0 and result["steps_per_s"] > 0

@@ -6,11 +6,11 @@
 
 # --- run
 total_timesteps: 500000     # not given in the paper (our choice)
-n_envs: null                # null: os.cpu_count(), one env process per core
+n_envs: null                # null: os.cpu_count(), one env process per core (backend batched: 64 envs in one batch)
 seed: 0                     # 0..999; training env seeds: seed*10000 + segment*100 + worker (< 10,000,000)
 device: cpu
 torch_threads: 1            # torch threads of the learner (the env workers use the other cores); 0: torch's default
-backend: highway-env        # or sumo (pip install "highway-lc[sumo]"): SUMO's traffic, one SUMO per env worker
+backend: highway-env        # or sumo (pip install "highway-lc[sumo]"): SUMO's traffic, one SUMO per env worker; or batched: compiled envs in one process
 algo: ppo                   # or maskable-ppo (sb3-contrib): the shield's action masks remove catastrophic actions instead of replacing them
 
 # --- policy: MlpPolicy. The paper gives no network; OpenAI Baselines' default MLP (whose PPO argument
