@@ -14,19 +14,12 @@ import pytest
 import yaml
 from test_cli import error_line  # (the tests directory is on sys.path)
 
-from highway_lc.backends.batched.batch import SHIELD_MESSAGE, BatchSimulator
 from highway_lc.cli import main
 from highway_lc.experiments.rollouts import EvaluationInterrupted, evaluate_policy
 from highway_lc.policies.baselines import GapBaseline, TTCBaseline
 
 #: Default density, 10 s episodes: dense traffic, short runs.
 SHORT = {"duration": 10.0}
-#: The batched shield is there once the batch serves its masks (the shield's contract).
-HAS_SHIELD = hasattr(BatchSimulator, "action_masks")
-needs_no_shield = pytest.mark.skipif(
-    HAS_SHIELD, reason="the batched shield has landed: flip these to the shielded paths (issue 13)"
-)
-needs_shield = pytest.mark.skipif(not HAS_SHIELD, reason="no batched shield yet (issue 13)")
 
 
 @pytest.fixture
@@ -118,20 +111,23 @@ def test_bad_batched_options_are_one_line_errors(argv, message, tmp_path, monkey
     assert message in error_line(capsys)
 
 
-@needs_no_shield
-def test_shield_is_refused_clearly_until_the_batched_shield_lands(tmp_path, capsys):
-    argv = ["evaluate", "--policy", "ttc", "--shield", "--backend", "batched", "--episodes", "1"]
-    assert main(argv) == 2
-    assert SHIELD_MESSAGE in error_line(capsys)
-    assert main(["train", "--backend", "batched", "--timesteps", "64", "--out", str(tmp_path / "run")]) == 2
-    assert "--no-shield" in error_line(capsys) and not (tmp_path / "run" / "config.yaml").exists()
-
-
-@needs_shield
-def test_evaluate_with_the_batched_shield(capsys):
-    argv = ["evaluate", "--policy", "change", "--shield", "--backend", "batched", "--episodes", "3"]
-    assert main(argv) == 0
+def test_evaluate_with_the_batched_shield_agrees_with_safety_shield(tmp_path, capsys):
+    out = tmp_path / "change.json"
+    argv = ["evaluate", "--policy", "change", "--shield", "--backend", "batched", "--episodes", "3", "--json", str(out)]
+    assert main(argv) == 0  # the default scenario, as a user types it
     assert "shield" in capsys.readouterr().out
+    data = json.loads(out.read_text())
+    assert data["shield"] is True and data["shield_interventions"] == sum(
+        e["interventions"] for e in data["per_episode"]
+    )
+    # "Change at once" behind the shield, 10 s of default traffic: the batched shield replaces the same decisions.
+    batched = evaluate_policy("change", SHORT, episodes=4, seed=20_000_000, shield=True, backend="batched")
+    reference = evaluate_policy("change", SHORT, episodes=4, seed=20_000_000, shield=True)
+    assert reference["shield_interventions"] > 0
+    for b, h in zip(batched["per_episode"], reference["per_episode"]):
+        for key in ("success", "collision", "decisions", "interventions", "aborts"):
+            assert b[key] == h[key], (key, b["seed"])
+        assert b["episode_return"] == pytest.approx(h["episode_return"], abs=1e-6)
 
 
 # ------------------------------------------------------------------------------- compare, sim-to-sim
@@ -181,19 +177,23 @@ def test_train_batched_evaluates_checkpoints_and_resumes(tmp_path):
     assert metrics["seeds"]["training_first_reset"] == [0, 100]
 
 
-@needs_shield
-def test_train_default_path_with_the_batched_shield(tmp_path):
-    assert _train(tmp_path / "run", "--timesteps", "512") == 0
+def test_train_default_path_trains_behind_the_batched_shield(tmp_path):
+    out = tmp_path / "run"
+    assert _train(out, "--timesteps", "512", "--set", "eval_episodes=2", "--set", "env.duration=20") == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["shield"] is True and metrics["final_evaluation"]["shield"] is True
+    assert 0 < metrics["final_evaluation"]["decisions"] <= 80  # 2 episodes of at most 20 s at 2 Hz
 
 
 # ------------------------------------------------------------------------------------------- render
 def test_render_default_path_draws_the_batch_like_the_highway_env_backend(tmp_path, capsys):
     gifs = {backend: tmp_path / f"{backend}.gif" for backend in ("highway-env", "batched")}
     for backend, gif in gifs.items():
-        argv = ["render", "--policy", "ttc", "--seed", "3", "--out", str(gif), "--max-seconds", "2"]
+        argv = ["render", "--policy", "change", "--shield", "--seed", "3", "--out", str(gif), "--max-seconds", "2"]
         assert main([*argv, "--backend", backend]) == 0
     summaries = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
-    assert summaries[0] == {**summaries[1], "out": summaries[0]["out"]}
+    assert summaries[0] == {**summaries[1], "out": summaries[0]["out"]}  # interventions included
+    assert summaries[1]["interventions"] > 0  # "change at once": the banner shows the shield's replacements
     frames = {
         backend: [np.asarray(f)[..., :3].astype(int) for f in imageio.mimread(gif)] for backend, gif in gifs.items()
     }

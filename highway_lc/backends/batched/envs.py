@@ -8,6 +8,9 @@
 - :class:`BatchedExitLaneChangeEnv`: one env as a ``gym.Env`` (``gym.make``), no autoreset.
 - :class:`~highway_lc.backends.batched.sb3.BatchedSB3VecEnv`: an SB3 ``VecEnv`` over the same batch.
 
+``shield=True`` puts the batched safety shield (:mod:`.shield`, ``SafetyShield``'s semantics) in front of
+every env: ``info["shield"]``, the penalty in the reward, and ``action_masks()`` for ``MaskablePPO``.
+
 Seeding: ``reset(seed=s)`` gives env ``i`` the seed ``s + i`` (a list gives one seed per env), and a seed
 gives the same scene as on the highway-env backend.
 """
@@ -22,11 +25,9 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from highway_lc.backends.batched.batch import SHIELD_MESSAGE, BatchSimulator, check_supported
+from highway_lc.backends.batched.batch import BatchSimulator, check_supported
 from highway_lc.envs.action import ACTIONS_COUNT, split_action
 from highway_lc.envs.observation import CLIP, OBSERVATION_SIZE
-
-__all__ = ["SHIELD_MESSAGE", "BatchedExitLaneChangeEnv", "BatchedVectorEnv"]
 
 
 def _observation_space() -> spaces.Box:
@@ -63,8 +64,8 @@ class BatchedVectorEnv(VectorEnv):
 
     :param num_envs: number of envs
     :param config: config overrides (the schema of :mod:`highway_lc.config`)
-    :param shield: the batched safety shield (passed to :class:`BatchSimulator`)
-    :param shield_penalty: its penalty R_p
+    :param shield: put the batched safety shield in front of every env
+    :param shield_penalty: its R_p (<= 0)
     :param render_mode: not supported (None)
     """
 
@@ -134,14 +135,24 @@ class BatchedVectorEnv(VectorEnv):
                 infos = self._add_info(infos, sim.info(e, int(actions[e])), e)
         return obs, rewards, terminated, truncated, infos
 
+    def action_masks(self) -> np.ndarray:
+        """The shield's safe actions of every env, shape (num_envs, 6) (needs ``shield=True``)."""
+        return _masks(self.sim)
+
+
+def _masks(sim: BatchSimulator) -> np.ndarray:
+    if not sim.shield:
+        raise RuntimeError("action_masks() needs the shield: make the env with shield=True")
+    return sim.action_masks()
+
 
 class BatchedExitLaneChangeEnv(gym.Env):
     """One env of the batched backend as a ``gym.Env`` (same observations, rewards, info as the others).
 
     :param config: config overrides
-    :param shield: the batched safety shield (passed to :class:`BatchSimulator`)
+    :param shield: put the batched safety shield in front of the env
     :param render_mode: not supported (None; ``highway-lc render`` mirrors the batch into highway-env's road)
-    :param shield_penalty: its penalty R_p
+    :param shield_penalty: the shield's R_p (<= 0)
     """
 
     metadata = {"render_modes": []}
@@ -196,3 +207,12 @@ class BatchedExitLaneChangeEnv(gym.Env):
             bool(sim.truncated()[0]),
             sim.info(0, int(action)),
         )
+
+    def action_masks(self) -> np.ndarray:
+        """The shield's safe actions, shape (6,) (needs ``shield=True``).
+
+        :raises RuntimeError: before the first ``reset()``
+        """
+        if not self._started:
+            raise RuntimeError("action_masks() needs a scene: call reset() first")
+        return _masks(self.sim)[0]

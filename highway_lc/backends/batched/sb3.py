@@ -9,7 +9,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from highway_lc.backends.batched.batch import BatchSimulator
-from highway_lc.backends.batched.envs import _batch_actions, _observation_space, _seeds
+from highway_lc.backends.batched.envs import _batch_actions, _masks, _observation_space, _seeds
 from highway_lc.envs.action import ACTIONS_COUNT
 
 
@@ -20,8 +20,9 @@ class BatchedSB3VecEnv(VecEnv):
     :param num_envs: number of envs
     :param config: config overrides
     :param seed: seed of the first reset (env i gets ``seed + i``); None: unseeded
-    :param shield: the batched safety shield (passed to :class:`BatchSimulator`)
-    :param shield_penalty: its penalty R_p
+    :param shield: put the batched safety shield in front of every env (``env_method("action_masks")``
+        gives its masks, as ``MaskablePPO`` asks a ``VecEnv`` for them)
+    :param shield_penalty: its R_p (<= 0)
     """
 
     def __init__(
@@ -70,12 +71,19 @@ class BatchedSB3VecEnv(VecEnv):
         pass
 
     def get_attr(self, attr_name: str, indices=None) -> list:
+        if attr_name == "action_masks":  # each env's masks method (MaskablePPO checks has_attr first)
+            if not self.sim.shield:
+                raise AttributeError("the batched vec env has action masks only with shield=True")
+            return [lambda e=e: _masks(self.sim)[e] for e in self._get_indices(indices)]
         return [getattr(self, attr_name) for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
         raise AttributeError(f"the batched vec env's envs have no settable attribute {attr_name!r}")
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
+        if method_name == "action_masks" and not method_args and not method_kwargs:
+            masks = _masks(self.sim)
+            return [masks[e] for e in self._get_indices(indices)]
         raise AttributeError(f"the batched vec env's envs have no method {method_name!r}")
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list:

@@ -65,21 +65,19 @@ def make_vec_env(cfg: TrainConfig, segment: int = 0):
     periodic evaluation opens its own in the learner's process. The batched backend's envs are one
     :class:`~highway_lc.backends.batched.sb3.BatchedSB3VecEnv` in this process, behind SB3's ``VecMonitor``.
 
-    :raises TrainConfigError: the batched backend refuses the shield (until it has one) or a config key
+    :raises TrainConfigError: the batched backend refuses a config key
     """
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
     n_envs = cfg.resolved_n_envs
     if cfg.backend == "batched":
         # One compiled batch in the learner's process (its envs spread over Numba's threads), not n_envs workers.
-        from highway_lc.backends.batched.batch import SHIELD_MESSAGE
         from highway_lc.backends.batched.sb3 import BatchedSB3VecEnv
 
         try:
             batch = BatchedSB3VecEnv(n_envs, cfg.env, shield=cfg.shield, shield_penalty=cfg.shield_penalty)
-        except ValueError as error:  # the batched shield, or a key the kernels cannot honour
-            hint = " (train with --no-shield / shield: false)" if str(error) == SHIELD_MESSAGE else ""
-            raise TrainConfigError(f"--backend batched: {error}{hint}") from None
+        except ValueError as error:  # a key the kernels cannot honour
+            raise TrainConfigError(f"--backend batched: {error}") from None
         batch.seed(training_seed(cfg.seed, segment))  # env i gets the seed + i, as SubprocVecEnv's worker i
         return VecMonitor(batch, info_keywords=("is_success", "crashed"))
     factory = partial(make_env, cfg.backend, cfg.env, cfg.shield, cfg.shield_penalty, monitor=True)
