@@ -25,7 +25,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from highway_lc.backends.batched.batch import BatchSimulator
+from highway_lc.backends.batched.batch import BatchSimulator, check_supported
 from highway_lc.envs.action import ACTIONS_COUNT, split_action
 from highway_lc.envs.observation import CLIP, OBSERVATION_SIZE
 
@@ -151,11 +151,22 @@ class BatchedExitLaneChangeEnv(gym.Env):
 
     :param config: config overrides
     :param shield: put the batched safety shield in front of the env
-    :param render_mode: not supported (None)
+    :param render_mode: not supported (None; ``highway-lc render`` mirrors the batch into highway-env's road)
     :param shield_penalty: the shield's R_p (<= 0)
     """
 
     metadata = {"render_modes": []}
+    #: The backend adds no config keys to the schema (see :func:`highway_lc.config.backend_keys`).
+    EXTRA_CONFIG_KEYS: dict = {}
+
+    @classmethod
+    def check_simulator(cls) -> None:
+        """Nothing to check: Numba is a dependency of the package."""
+
+    @classmethod
+    def check_backend_config(cls, config: dict) -> None:
+        """Refuse, by name, a key of a full config the kernels cannot honour (:data:`batch.UNSUPPORTED`)."""
+        check_supported(config)
 
     def __init__(
         self,
