@@ -486,6 +486,11 @@ def build_parser() -> argparse.ArgumentParser:
     from highway_lc.integrations.ray_tune import add_tune_command
 
     add_tune_command(sub)
+    from highway_lc.experiments.campaign import add_experiment_command
+    from highway_lc.experiments.paired import add_paired_command
+
+    add_paired_command(sub)
+    add_experiment_command(sub)
     return parser
 
 

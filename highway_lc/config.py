@@ -405,8 +405,12 @@ def resolve_config_path(path) -> Path:
     :param path: a config file path as the user gave it
     """
     file = Path(path)
-    if not file.is_file() and file.parent == Path("configs") and (CONFIGS_DIR / file.name).is_file():
-        return CONFIGS_DIR / file.name
+    # Also one folder down (configs/levels/NAME.yaml, configs/experiments/NAME.yaml).
+    parts = file.parts
+    if not file.is_file() and parts[:1] == ("configs",) and len(parts) in (2, 3) and ".." not in parts:
+        shipped = CONFIGS_DIR.joinpath(*parts[1:])
+        if shipped.is_file():
+            return shipped
     return file
 
 

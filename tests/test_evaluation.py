@@ -153,7 +153,9 @@ def test_tables(tmp_path):
         "keep": evaluate_policy("keep", QUICK, episodes=1, seed=0),
     }
     markdown = table_markdown(metrics)
-    assert markdown.splitlines()[0].startswith("| policy | average return | collision rate (%)")
+    assert markdown.splitlines()[0].startswith(
+        "| policy | average return | average return to the change (paper's episode) | collision rate (%)"
+    )
     assert "| gap |" in markdown and "| keep |" in markdown
     write_table_csv(metrics, tmp_path / "t.csv")
     rows = list(csv.DictReader(open(tmp_path / "t.csv")))

@@ -41,6 +41,7 @@ def format_summary(name: str, metrics: dict) -> str:
         ("success rate", f"{100 * metrics['success_rate']:.1f}%  [95% CI {100 * s_lo:.1f}, {100 * s_hi:.1f}]"),
         ("collision rate", f"{100 * metrics['collision_rate']:.1f}%  [95% CI {100 * c_lo:.1f}, {100 * c_hi:.1f}]"),
         ("average return", f"{metrics['average_return']:.2f}  (std {metrics['return_std']:.2f})"),
+        ("  to the change (paper's episode)", _format_optional(metrics.get("average_return_to_change"))),
         (
             "  comfort / efficiency / safety",
             f"{comps['comfort']:.2f} / {comps['efficiency']:.2f} / {comps['safety']:.2f}",
@@ -56,6 +57,10 @@ def format_summary(name: str, metrics: dict) -> str:
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 
 
+def _format_optional(value: float | None) -> str:
+    return "-" if value is None else f"{value:.2f}"
+
+
 def _pct_ci(rate: float, ci: list[float]) -> str:
     return f"{100 * rate:.2f} [{100 * ci[0]:.1f}, {100 * ci[1]:.1f}]"
 
@@ -67,6 +72,7 @@ def table_rows(results: dict[str, dict]) -> list[dict]:
             "policy": label,
             "episodes": m["episodes"],
             "average_return": round(m["average_return"], 2),
+            "average_return_to_change": _round(m.get("average_return_to_change"), 2),
             "collision_rate_pct": round(100 * m["collision_rate"], 2),
             "collision_ci95_low_pct": round(100 * m["collision_rate_ci95"][0], 2),
             "collision_ci95_high_pct": round(100 * m["collision_rate_ci95"][1], 2),
@@ -79,15 +85,22 @@ def table_rows(results: dict[str, dict]) -> list[dict]:
     ]
 
 
+def _round(value: float | None, digits: int) -> float | None:
+    return None if value is None else round(value, digits)
+
+
 def table_markdown(results: dict[str, dict]) -> str:
-    """The paper's Table II as Markdown: average return, collision rate (%), success rate (%) with CIs."""
+    """The paper's Table II as Markdown: average return (full episodes, and to the completed change as the
+    paper's episodes end), collision rate (%), success rate (%) with CIs."""
     lines = [
-        "| policy | average return | collision rate (%) [95% CI] | success rate (%) [95% CI] | episodes |",
-        "|---|---:|---:|---:|---:|",
+        "| policy | average return | average return to the change (paper's episode) | collision rate (%) [95% CI] | success rate (%) [95% CI] | episodes |",
+        "|---|---:|---:|---:|---:|---:|",
     ]
     for label, m in results.items():
+        to_change = m.get("average_return_to_change")
         lines.append(
-            f"| {label} | {m['average_return']:.2f} | {_pct_ci(m['collision_rate'], m['collision_rate_ci95'])} "
+            f"| {label} | {m['average_return']:.2f} | {'-' if to_change is None else f'{to_change:.2f}'} "
+            f"| {_pct_ci(m['collision_rate'], m['collision_rate_ci95'])} "
             f"| {_pct_ci(m['success_rate'], m['success_rate_ci95'])} | {m['episodes']} |"
         )
     return "\n".join(lines)

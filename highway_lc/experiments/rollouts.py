@@ -49,12 +49,15 @@ def run_episode(env, policy: Any, seed: int) -> EpisodeResult:
     """Run one episode of ``policy`` in ``env`` (reset with ``seed``)."""
     obs, info = env.reset(seed=seed)
     total, decisions, interventions = 0.0, 0, 0
+    to_change = None  # the return when the change completed (the paper's episode end)
     sums = dict.fromkeys(REWARD_COMPONENTS, 0.0)
     done = False
     while not done:
         obs, reward, terminated, truncated, info = env.step(act(policy, obs, env))
         done = terminated or truncated
         total += float(reward)
+        if to_change is None and info["is_success"]:
+            to_change = total
         decisions += 1
         interventions += int(bool(info.get("shield", {}).get("intervened", False)))
         for key in REWARD_COMPONENTS:
@@ -69,6 +72,7 @@ def run_episode(env, policy: Any, seed: int) -> EpisodeResult:
         interventions=interventions,
         rewards=sums,
         aborts=int(info.get("completed_aborts", 0)),
+        return_to_change=total if to_change is None else to_change,
     )
 
 

@@ -6,6 +6,8 @@
   [0, 999] and ``n_envs`` <= 100;
 - periodic evaluation during training, ``[EVAL_SEED, FINAL_EVAL_SEED)``: episode ``k`` uses env seed
   ``eval_seed + k``, the same seeds at every evaluation (default ``eval_seed``: :data:`EVAL_SEED`);
+  from :data:`VALIDATION_SEED` on, the validation episodes that choose a model among training runs
+  (``highway-lc experiment``), never the final evaluations' seeds;
 - final evaluations (the README's Table II, ``highway-lc evaluate``'s default), ``[FINAL_EVAL_SEED, TUNING_SEED)``:
   never used by training, periodic evaluation or tuning;
 - tuning (baseline threshold sweeps, the reference points, statistical tests), ``TUNING_SEED`` and up.
@@ -15,6 +17,8 @@ from __future__ import annotations
 
 #: Training env seeds are below this; periodic evaluation seeds start here.
 EVAL_SEED = 10_000_000
+#: Validation (choosing the shipped model among training runs) from here, within the periodic-evaluation range.
+VALIDATION_SEED = 15_000_000
 #: Seeds from here on are reserved for final evaluations (the README's numbers).
 FINAL_EVAL_SEED = 20_000_000
 #: Seeds from here on are for tuning (threshold sweeps, reference points): never the final evaluations' seeds.

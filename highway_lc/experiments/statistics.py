@@ -25,6 +25,10 @@ class EpisodeResult:
     interventions: int
     rewards: dict[str, float] = field(default_factory=dict)  # components summed over the episode
     aborts: int = 0  # lane changes the ego reversed back to its lane
+    # The paper's episode: its code ends an episode when the lane change completes, so its returns sum the
+    # rewards up to and including that step (the full return when the change never completes). None: not
+    # recorded (evaluations saved before this field).
+    return_to_change: float | None = None
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
@@ -51,6 +55,7 @@ def summarize(results: list[EpisodeResult]) -> dict:
     decisions = sum(r.decisions for r in results)
     interventions = sum(r.interventions for r in results)
     returns = np.array([r.episode_return for r in results], dtype=float)
+    to_change = [r.return_to_change for r in results if r.return_to_change is not None]
     return {
         "episodes": n,
         "success_rate": successes / n if n else 0.0,
@@ -59,6 +64,8 @@ def summarize(results: list[EpisodeResult]) -> dict:
         "collision_rate_ci95": list(wilson_interval(collisions, n)),
         "average_return": float(returns.mean()) if n else 0.0,
         "return_std": float(returns.std()) if n else 0.0,
+        # None unless every episode recorded it (a mean over a subset would not be the same episodes').
+        "average_return_to_change": float(np.mean(to_change)) if n and len(to_change) == n else None,
         "mean_episode_time": float(np.mean([r.episode_time for r in results])) if n else 0.0,
         "decisions": decisions,
         "shield_interventions": interventions,

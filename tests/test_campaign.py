@@ -1,0 +1,276 @@
+"""The experiment runner (highway_lc.experiments.campaign, ``highway-lc experiment``): its spec checks,
+the skip / resume / overwrite logic of every step, and a whole run with a fake ``highway-lc`` that writes
+what each command would (the real commands are tested by their own tests; a real tiny run is slow)."""
+
+from __future__ import annotations
+
+import json
+import zlib
+from pathlib import Path
+
+import pytest
+
+from highway_lc.cli import load_env_config, main
+from highway_lc.config import resolve_config_path, validate_overrides
+from highway_lc.experiments import campaign
+from highway_lc.experiments.campaign import Experiment, ExperimentError, load_spec, train_action
+from highway_lc.experiments.statistics import EpisodeResult, summarize
+from highway_lc.policies.loading import policy_label
+
+LEVELS = ("default", "hard", "two_changes")
+
+
+def _option(argv: list[str], name: str, default=None):
+    return argv[argv.index(name) + 1] if name in argv else default
+
+
+class FakeHighwayLc:
+    """Stands in for ``python -m highway_lc.cli``: writes each command's outputs, records the commands."""
+
+    def __init__(self, fail_on: str | None = None):
+        self.calls: list[list[str]] = []
+        self.fail_on = fail_on
+
+    def __call__(self, argv: list[str], cwd: Path, log: Path) -> int:
+        self.calls.append(argv)
+        if self.fail_on and self.fail_on in " ".join(argv):
+            return 1
+        command = argv[0]
+        if command == "sweep-baseline":
+            thresholds = [float(t) for t in argv[argv.index("--thresholds") + 1 : argv.index("--config")]]
+            results = {t: self._metrics(f"{argv[1]}{t}", 30000000, 4) for t in thresholds}
+            data = {
+                "policy": argv[1],
+                "episodes": int(_option(argv, "--episodes")),
+                "seed": int(_option(argv, "--seed")),
+            }
+            data.update(thresholds=results, best_threshold=thresholds[-1])
+            self._write(cwd / _option(argv, "--json"), data)
+        elif command == "train":
+            out = cwd / _option(argv, "--out")
+            out.mkdir(parents=True, exist_ok=True)
+            seed, steps = int(_option(argv, "--seed")), int(_option(argv, "--timesteps"))
+            (out / "final_model.zip").write_bytes(f"model of seed {seed} {argv.count('--resume')}".encode())
+            (out / "checkpoint.json").write_text("{}")
+            rollouts = [
+                {"timesteps": t, "loss": 1.0 / (t + 1) + seed, "episode_return_mean": -t / 100}
+                for t in (0, steps // 2, steps)
+            ]
+            evaluations = [{"timesteps": t, "success_rate": 0.5 + seed / 10, "collision_rate": 0.1} for t in (0, steps)]
+            self._write(
+                out / "metrics.json",
+                {"finished": True, "timesteps": steps, "rollouts": rollouts, "evaluations": evaluations},
+            )
+        elif command == "evaluate":
+            policy, shield = _option(argv, "--policy"), "--shield" in argv
+            threshold = _option(argv, "--threshold")
+            threshold = float(threshold) if threshold is not None else None
+            config = validate_overrides(load_env_config(_option(argv, "--config")))
+            episodes, seed = int(_option(argv, "--episodes")), int(_option(argv, "--seed"))
+            tag = (cwd / policy).read_bytes().decode() if (cwd / policy).is_file() else policy
+            metrics = self._metrics(f"{tag}{threshold}{shield}", seed, episodes)
+            label = policy_label(policy, threshold, shield)
+            data = {"policy": label, "config": config, "seed": seed, "backend": _option(argv, "--backend"), **metrics}
+            self._write(cwd / _option(argv, "--json"), data)
+        else:
+            raise AssertionError(f"unexpected command {argv}")
+        return 0
+
+    @staticmethod
+    def _metrics(tag: str, seed: int, episodes: int) -> dict:
+        results = []
+        for s in range(seed, seed + episodes):
+            h = zlib.crc32(f"{tag} {s}".encode())
+            success = h % 5 != 0
+            results.append(
+                EpisodeResult(
+                    seed=s,
+                    episode_return=-float(h % 97),
+                    success=success,
+                    collision=not success,
+                    episode_time=30.0,
+                    decisions=60,
+                    interventions=h % 3,
+                    rewards={"comfort": -1.0, "efficiency": -float(h % 97) + 2.0, "safety": -1.0},
+                    return_to_change=-float(h % 50),
+                )
+            )
+        return summarize(results)
+
+    @staticmethod
+    def _write(path: Path, data: dict) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(data))
+
+    def commands(self, name: str) -> list[list[str]]:
+        return [c for c in self.calls if c[0] == name]
+
+
+SPEC = """
+levels: {hard: configs/levels/hard.yaml}
+groups:
+  shield: {shield: true, seeds: [0, 1]}
+  no_shield: {shield: false, seeds: [0]}
+timesteps: 256
+n_envs: 2
+shield_penalty: -2.5
+train_set: [env.terminate_on_success=true]
+tuning: {episodes: 4, seed: 30000000, ttc: [2, 3], gap: [5]}
+validation: {backend: highway-env, episodes: 3, seed: 15000000}
+test: {backend: highway-env, episodes: 6, seed: 20000000}
+reference: [{backend: highway-env, episodes: 8, seed: 20000000}]
+bootstrap_reps: 200
+"""
+
+
+@pytest.fixture
+def spec_file(tmp_path) -> Path:
+    path = tmp_path / "spec.yaml"
+    path.write_text(SPEC)
+    return path
+
+
+def test_levels_resolve_from_any_directory_and_are_valid_configs(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for level in LEVELS:
+        path = resolve_config_path(f"configs/levels/{level}.yaml")
+        assert path.is_file(), level
+        validate_overrides(load_env_config(str(path)))
+    hard = load_env_config("configs/levels/hard.yaml")
+    assert (hard["distance_to_exit"], hard["traffic_density"], hard["onramp_position"]) == (300.0, 35.0, 100.0)
+    assert load_env_config("configs/levels/two_changes.yaml") == load_env_config("configs/two_lane_changes.yaml")
+    assert not resolve_config_path("configs/../configs/levels/hard.yaml").is_file()  # no escape from the folder
+
+
+def test_shipped_specs_load(monkeypatch):
+    small = load_spec("configs/experiments/small.yaml")
+    assert small.train_backend == "highway-env" and set(small.levels) == {"default", "hard"}
+    # The paper spec trains on the batched backend; until `--backend batched` exists it is refused clearly.
+    from highway_lc.envs import registration
+
+    if "batched" not in registration.BACKEND_IDS:
+        with pytest.raises(ExperimentError, match="train_backend 'batched' is not a backend of this version"):
+            load_spec("configs/experiments/paper.yaml")
+        monkeypatch.setitem(registration.BACKEND_IDS, "batched", "highway_lc:exit-lane-change-batched-v0")
+    paper = load_spec("configs/experiments/paper.yaml")
+    assert set(paper.levels) == set(LEVELS)
+    assert [len(g["seeds"]) for g in paper.groups.values()] == [5, 3]
+    assert paper.timesteps >= 2_000_000 and paper.test.episodes >= 1000
+    assert {r.backend: r.episodes for r in paper.reference} == {"highway-env": 1000, "sumo": 300}
+    assert paper.shield_penalty == -1.0  # R_p is a parameter of the spec
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ("colour: red", "unknown key 'colour'"),
+        ("levels: {hard: configs/levels/nope.yaml}", "config file not found: configs/levels/nope.yaml"),
+        ("groups: {shield: {shield: true, seeds: []}}", "seeds must be a non-empty list"),
+        ("groups: {shield: {shield: true, seeds: [1000]}}", "seed must be an integer in [0, 999]"),
+        ("shield_penalty: 3", "shield_penalty (R_p) must be a number in [-1e6, 0]"),
+        ("shipped_group: best", "shipped_group 'best' is not one of the groups"),
+        ("test: {backend: carla, episodes: 5, seed: 0}", "test.backend 'carla' is not a backend"),
+        ("validation: {backend: highway-env, episodes: 10, seed: 19999995}", "validation seeds reach"),
+        ("tuning: {episodes: 4, seed: 0, ttc: [], gap: [5]}", "tuning.ttc must be a non-empty list"),
+    ],
+)
+def test_bad_specs_are_named(tmp_path, change, message):
+    path = tmp_path / "spec.yaml"
+    path.write_text(SPEC + change + "\n")
+    with pytest.raises(ExperimentError) as error:
+        load_spec(path)
+    assert message in str(error.value)
+
+
+def test_train_action(tmp_path):
+    run = tmp_path / "run"
+    assert train_action(run, 100) == "fresh"
+    run.mkdir()
+    (run / "config.yaml").write_text("seed: 0\n")  # killed before its first checkpoint
+    assert train_action(run, 100) == "overwrite"
+    (run / "checkpoint.json").write_text("{}")
+    assert train_action(run, 100) == "resume"  # interrupted
+    (run / "metrics.json").write_text(json.dumps({"finished": True, "timesteps": 100}))
+    (run / "final_model.zip").write_bytes(b"zip")
+    assert train_action(run, 100) == "skip"
+    assert train_action(run, 200) == "resume"  # finished, but the spec now asks for more timesteps
+    (run / "metrics.json").write_text(json.dumps({"finished": False, "timesteps": 50}))
+    assert train_action(run, 100) == "resume"
+
+
+def test_whole_run_then_every_step_is_skipped_and_an_interrupted_run_resumes(tmp_path, spec_file):
+    spec, out = load_spec(spec_file), tmp_path / "out"
+    fake = FakeHighwayLc()
+    summary = Experiment(spec, out, fake).run()
+    # tuning 2, training 3, validation 3, test 3, reference 4
+    assert [c[0] for c in fake.calls].count("sweep-baseline") == 2 and len(fake.commands("train")) == 3
+    assert len(fake.commands("evaluate")) == 3 + 3 + 4
+    train = fake.commands("train")[0]
+    assert "--set" in train and "shield_penalty=-2.5" in train and "env.distance_to_exit=300.0" in train
+    assert "env.terminate_on_success=true" in train and "--no-shield" in fake.commands("train")[2]
+    # The tuned rules (the fake's best: the last threshold) and the chosen model reach the reference runs.
+    reference = [c for c in fake.commands("evaluate") if "reference/highway-env/ttc.json" in c]
+    assert _option(reference[0], "--threshold") == "3"
+    chosen = json.loads((out / "hard" / "chosen.json").read_text())
+    assert chosen["group"] == "shield" and chosen["seed"] in (0, 1) and set(chosen["validation"]) == {"0", "1"}
+    best = max(
+        chosen["validation"].values(), key=lambda v: (v["success_rate"] - v["collision_rate"], v["average_return"])
+    )
+    assert chosen["validation"][str(chosen["seed"])] == best
+    assert (out / "hard" / "safe_ppo.zip").read_bytes() == (out / "hard" / chosen["model"]).read_bytes()
+    text = summary.read_text()
+    for piece in ("Table II on highway-env", "safe_ppo.zip+shield", "ttc(3)", "gap(5)", "Paired by seed", "IQM"):
+        assert piece in text, piece
+    for name in ("table2_highway-env.md", "table2_highway-env.csv", "paired_highway-env.json", "across_seeds.json",
+                 "curves/rewards.png", "curves/training.png", "curves/curves.json"):  # fmt: skip
+        assert (out / "hard" / name).is_file(), name
+    paired = json.loads((out / "hard" / "paired_highway-env.json").read_text())["rows"]
+    assert [(r["policy"], r["against"]) for r in paired] == [
+        ("safe_ppo.zip+shield", "ttc(3)"), ("safe_ppo.zip+shield", "gap(5)"), ("safe_ppo.zip", "ttc(3)"), ("safe_ppo.zip", "gap(5)")
+    ]  # fmt: skip
+    assert (out / "commands.sh").read_text().count("highway-lc ") == len(fake.calls)
+
+    # Rerun: everything is complete, nothing runs.
+    again = FakeHighwayLc()
+    Experiment(spec, out, again).run()
+    assert again.calls == []
+
+    # An interrupted run (checkpoint, no finished metrics) resumes; the evaluations of its model rerun.
+    run = out / "hard" / "runs" / "shield_seed1"
+    (run / "metrics.json").write_text(json.dumps({"finished": False, "timesteps": 128}))
+    third = FakeHighwayLc()
+    Experiment(spec, out, third).run()
+    assert len(third.commands("train")) == 1 and "--resume" in third.commands("train")[0]
+    evaluated = {_option(c, "--json") for c in third.commands("evaluate")}
+    assert {"validation/shield_seed1.json", "test/shield_seed1.json"} <= evaluated
+    assert "test/shield_seed0.json" not in evaluated
+
+
+def test_a_changed_spec_reruns_what_it_changes(tmp_path, spec_file):
+    out = tmp_path / "out"
+    Experiment(load_spec(spec_file), out, FakeHighwayLc()).run()
+    spec_file.write_text(
+        SPEC.replace("test: {backend: highway-env, episodes: 6", "test: {backend: highway-env, episodes: 7")
+    )
+    fake = FakeHighwayLc()
+    Experiment(load_spec(spec_file), out, fake).run()
+    assert {_option(c, "--json").split("/")[0] for c in fake.commands("evaluate")} == {"test"}
+    assert fake.commands("train") == [] and fake.commands("sweep-baseline") == []
+
+
+def test_a_failed_step_names_its_log(tmp_path, spec_file):
+    with pytest.raises(ExperimentError, match=r"\[hard\] train no_shield seed 0 failed \(exit code 1\): see .*logs"):
+        Experiment(load_spec(spec_file), tmp_path / "out", FakeHighwayLc(fail_on="--no-shield")).run()
+
+
+def test_experiment_command_default_path(tmp_path, spec_file, monkeypatch, capsys):
+    fake = FakeHighwayLc()
+    monkeypatch.setattr(campaign, "subprocess_executor", fake)
+    monkeypatch.chdir(tmp_path)
+    assert main(["experiment", "--spec", str(spec_file)]) == 0  # default --out: results/experiment_SPECNAME
+    assert (tmp_path / "results" / "experiment_spec" / "summary.md").is_file()
+    assert "# Experiment summary" in capsys.readouterr().out
+    assert main(["experiment", "--spec", str(spec_file), "--levels", "easy"]) == 2
+    assert "unknown level 'easy'" in capsys.readouterr().err
+    assert main(["experiment", "--spec", str(tmp_path / "none.yaml")]) == 2
+    assert "experiment spec file not found" in capsys.readouterr().err
