@@ -206,7 +206,7 @@ def test_whole_run_then_every_step_is_skipped_and_an_interrupted_run_resumes(tmp
     assert [c[0] for c in fake.calls].count("sweep-baseline") == 2 and len(fake.commands("train")) == 3
     assert len(fake.commands("evaluate")) == 3 + 3 + 4
     train = fake.commands("train")[0]
-    assert "--set" in train and "shield_penalty=-2.5" in train and "env.distance_to_exit=300.0" in train
+    assert "--set" in train and "shield_penalty=-2.5" in train and "env={\"distance_to_exit\": 300.0, \"traffic_density\": 35.0, \"onramp_position\": 100.0}" in train
     assert "env.terminate_on_success=true" in train and "--no-shield" in fake.commands("train")[2]
     # The tuned rules (the fake's best: the last threshold) and the chosen model reach the reference runs.
     reference = [c for c in fake.commands("evaluate") if "reference/highway-env/ttc.json" in c]
@@ -263,6 +263,20 @@ def test_a_failed_step_names_its_log(tmp_path, spec_file):
         Experiment(load_spec(spec_file), tmp_path / "out", FakeHighwayLc(fail_on="--no-shield")).run()
 
 
+def test_a_missing_simulator_is_named_before_anything_runs(tmp_path, spec_file, monkeypatch):
+    from highway_lc.envs.registration import env_class_for
+
+    def missing():
+        raise ImportError('the SUMO backend needs SUMO: pip install "highway-lc[sumo]"')
+
+    monkeypatch.setattr(env_class_for("sumo"), "check_simulator", staticmethod(missing))
+    spec_file.write_text(SPEC + "reference: [{backend: sumo, episodes: 3, seed: 20000000}]\n")
+    fake = FakeHighwayLc()
+    with pytest.raises(ExperimentError, match="uses the sumo backend, which cannot run here: the SUMO backend needs"):
+        Experiment(load_spec(spec_file), tmp_path / "out", fake).run()
+    assert fake.calls == []
+
+
 def test_experiment_command_default_path(tmp_path, spec_file, monkeypatch, capsys):
     fake = FakeHighwayLc()
     monkeypatch.setattr(campaign, "subprocess_executor", fake)
@@ -274,3 +288,33 @@ def test_experiment_command_default_path(tmp_path, spec_file, monkeypatch, capsy
     assert "unknown level 'easy'" in capsys.readouterr().err
     assert main(["experiment", "--spec", str(tmp_path / "none.yaml")]) == 2
     assert "experiment spec file not found" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_real_tiny_experiment_runs_and_resumes(tmp_path):
+    """The real commands end to end (minutes): 128 timesteps per run, 2 episodes per evaluation."""
+    spec_file = tmp_path / "tiny.yaml"
+    spec_file.write_text(
+        """
+levels: {hard: configs/levels/hard.yaml}
+groups:
+  shield: {shield: true, seeds: [0]}
+  no_shield: {shield: false, seeds: [0]}
+timesteps: 128
+n_envs: 1
+train_set: [n_steps=64, eval_freq=0, checkpoint_freq=64, tensorboard=false, env.terminate_on_success=true]
+tuning: {episodes: 2, seed: 30000000, ttc: [2], gap: [5]}
+validation: {backend: highway-env, episodes: 2, seed: 15000000}
+test: {backend: highway-env, episodes: 2, seed: 20000000}
+reference: [{backend: highway-env, episodes: 2, seed: 20000000}]
+bootstrap_reps: 200
+"""
+    )
+    out = tmp_path / "out"
+    summary = Experiment(load_spec(spec_file), out).run()
+    assert "Table II on highway-env" in summary.read_text()
+    test = json.loads((out / "hard" / "test" / "shield_seed0.json").read_text())
+    assert test["episodes"] == 2 and test["average_return_to_change"] is not None
+    again = Experiment(load_spec(spec_file), out)
+    again.run()
+    assert {row["action"] for row in again.log} == {"skip"}

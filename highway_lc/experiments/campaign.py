@@ -404,7 +404,10 @@ class Experiment:
     def train(self, level: str) -> None:
         """Every group's runs: ``highway-lc train`` (skipped, resumed or started afresh, see :func:`train_action`)."""
         spec = self.spec
-        env_sets = [f"env.{k}={json.dumps(v)}" for k, v in _flat_env(self.level_configs[level]).items()]
+        # The level's env keys in one override: validated together (one at a time, 300 m to the exit
+        # with the default on-ramp at 250 m would be refused before the ramp's own key arrives).
+        level_env = _flat_env(self.level_configs[level])
+        env_sets = [f"env={json.dumps(level_env)}"] if level_env else []
         for group, runs in self.run_dirs(level).items():
             for seed, run_dir in runs.items():
                 action = train_action(run_dir, spec.timesteps)
@@ -549,11 +552,28 @@ class Experiment:
         return "\n".join(section)
 
     # --- all of it
+    def check_simulators(self) -> None:
+        """Every backend the spec uses can run here (e.g. SUMO installed), before hours of training.
+
+        :raises ExperimentError: naming the backend and how to install it
+        """
+        from highway_lc.envs.registration import env_class_for
+
+        spec = self.spec
+        for backend in sorted(
+            {spec.train_backend, spec.validation.backend, spec.test.backend, *(r.backend for r in spec.reference)}
+        ):
+            try:
+                env_class_for(backend).check_simulator()
+            except (ImportError, ValueError) as error:
+                raise ExperimentError(f"the spec uses the {backend} backend, which cannot run here: {error}") from None
+
     def run(self, levels: list[str] | None = None) -> Path:
         """Every stage of every level (or of ``levels``), then ``OUT/summary.md``; returns its path."""
         unknown = [name for name in levels or [] if name not in self.spec.levels]
         if unknown:
             raise ExperimentError(f"unknown level {unknown[0]!r} (the spec's: {', '.join(self.spec.levels)})")
+        self.check_simulators()
         self.out.mkdir(parents=True, exist_ok=True)
         sections = []
         for level in levels or list(self.spec.levels):
