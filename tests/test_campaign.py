@@ -206,7 +206,11 @@ def test_whole_run_then_every_step_is_skipped_and_an_interrupted_run_resumes(tmp
     assert [c[0] for c in fake.calls].count("sweep-baseline") == 2 and len(fake.commands("train")) == 3
     assert len(fake.commands("evaluate")) == 3 + 3 + 4
     train = fake.commands("train")[0]
-    assert "--set" in train and "shield_penalty=-2.5" in train and "env={\"distance_to_exit\": 300.0, \"traffic_density\": 35.0, \"onramp_position\": 100.0}" in train
+    assert (
+        "--set" in train
+        and "shield_penalty=-2.5" in train
+        and 'env={"distance_to_exit": 300.0, "traffic_density": 35.0, "onramp_position": 100.0}' in train
+    )
     assert "env.terminate_on_success=true" in train and "--no-shield" in fake.commands("train")[2]
     # The tuned rules (the fake's best: the last threshold) and the chosen model reach the reference runs.
     reference = [c for c in fake.commands("evaluate") if "reference/highway-env/ttc.json" in c]
