@@ -344,8 +344,8 @@ def test_single_env_passes_gymnasium_check_env_and_matches_the_highway_env_backe
         assert reward == pytest.approx(expected_reward, abs=1e-6)
     with pytest.raises(ValueError, match="action must be an integer in 0..5"):
         env.step(6)
-    with pytest.raises(ValueError, match="shield"):
-        gym.make("highway_lc:exit-lane-change-batched-v0", shield=True)
+    with pytest.raises(ValueError, match="shield penalty must be <= 0"):
+        gym.make("highway_lc:exit-lane-change-batched-v0", shield=True, shield_penalty=1.0)
     with pytest.raises(ValueError, match="reset options"):
         env.reset(options={"config": {"traffic_density": 5}})
 
@@ -404,6 +404,7 @@ def test_benchmark_prints_both_backends_side_by_side(monkeypatch, capsys):
     bench.main(["--densities", "10", "--num-envs", "2", "--steps", "2", "--seeds", "1"])
     out = capsys.readouterr().out
     assert "| highway-env | 10 | 1 |" in out and "| batched | 10 | 2 |" in out and "compiling" in out
+    assert "| highway-env + shield | 10 | 1 |" in out and "| batched + shield | 10 | 2 |" in out  # side by side
 
 
 @pytest.mark.slow
@@ -411,3 +412,4 @@ def test_benchmark_default_path(capsys):
     _bench_module().main([])
     out = capsys.readouterr().out
     assert out.count("| batched |") == 12 and out.count("| highway-env |") == 3
+    assert out.count("| batched + shield |") == 12 and out.count("| highway-env + shield |") == 3
