@@ -1,7 +1,7 @@
 """The whole multi-seed experiment of issue 17 as one resumable command, ``highway-lc experiment``.
 
 A YAML spec (``highway_lc/configs/experiments/``: ``paper.yaml`` for the paper-scale run, ``small.yaml``
-for minutes) names the levels (scenario configs), the training groups (with / without the shield, their
+for tiny budgets) names the levels (scenario configs), the training groups (with / without the shield, their
 seeds), the budget and the evaluations. For each level, in ``OUT/LEVEL/``:
 
 1. ``tuning/``: ``sweep-baseline ttc`` and ``gap`` on the tuning seeds; the best thresholds are the tuned rules;
@@ -613,7 +613,7 @@ def add_experiment_command(sub) -> None:
     experiment.add_argument(
         "--spec",
         required=True,
-        help="experiment YAML: configs/experiments/small.yaml (minutes) or configs/experiments/paper.yaml",
+        help="experiment YAML: configs/experiments/small.yaml (tiny budgets) or configs/experiments/paper.yaml",
     )
     experiment.add_argument("--out", help="output directory (default results/experiment_SPECNAME)")
     experiment.add_argument("--levels", nargs="+", metavar="LEVEL", help="only these levels of the spec")

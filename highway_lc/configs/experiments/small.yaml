@@ -1,4 +1,5 @@
-# Issue 17's experiment in minutes on the highway-env backend (the same stages as paper.yaml, tiny budgets):
+# Issue 17's experiment with tiny budgets on the highway-env backend (the same stages as paper.yaml; measured
+# here: 50-80 minutes a level on a 2-core machine shared at load 8-12, the episodes dominate):
 # Usage: highway-lc experiment --spec configs/experiments/small.yaml --out results/experiment_small
 # 2,048 timesteps per run teach PPO nothing much: this checks the pipeline end to end and shows the
 # levels' difficulty (the rules' rates per level), not what training at scale reaches.
