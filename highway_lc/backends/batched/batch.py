@@ -41,10 +41,18 @@ def batched_config(config: dict | None) -> dict:
         raise ValueError(f"config must be a dict, got {type(config).__name__}")
     merged = {**config_schema.default_config(), **(config or {})}
     config_schema.validate_config(merged)
-    for key, reason in UNSUPPORTED.items():
-        if merged[key] != config_schema.ALL_KEYS[key].default:
-            raise ValueError(f"config key {key!r} = {merged[key]!r} is not supported by the batched backend: {reason}")
+    check_supported(merged)
     return merged
+
+
+def check_supported(config: dict) -> None:
+    """Refuse the keys of a full config whose values the kernels do not implement.
+
+    :raises ValueError: naming the key and why
+    """
+    for key, reason in UNSUPPORTED.items():
+        if config[key] != config_schema.ALL_KEYS[key].default:
+            raise ValueError(f"config key {key!r} = {config[key]!r} is not supported by the batched backend: {reason}")
 
 
 def _check_actions(actions, num_envs: int) -> np.ndarray:
