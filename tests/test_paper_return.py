@@ -53,3 +53,16 @@ def test_summary_and_table_two_show_it_only_when_every_episode_has_it():
     assert "to the change (paper's episode)  -5.00" in format_summary("ttc(2)", {**metrics, "seed": 0})
     saved_before = {k: v for k, v in metrics.items() if k != "average_return_to_change"}  # a file written before
     assert "| x | -15.00 | - |" in table_markdown({"x": saved_before})
+
+
+def test_the_batched_rollout_sums_the_same_way():
+    from highway_lc.experiments.rollouts import _EpisodeSums
+
+    sums = _EpisodeSums()
+    rewards = {"comfort": 0.0, "efficiency": -1.0, "safety": 0.0}
+    for reward, success in ((-1.0, False), (-2.0, True), (-4.0, True)):
+        sums.add(reward, {"is_success": success, "rewards": rewards})
+    assert (sums.total, sums.return_to_change) == (-7.0, -3.0)
+    never = _EpisodeSums()
+    never.add(-5.0, {"is_success": False, "rewards": rewards})
+    assert never.return_to_change == -5.0

@@ -372,7 +372,9 @@ class Experiment:
             "--backend",
             evaluation.backend,
         ]
-        argv += ["--jobs", str(self.spec.jobs), "--no-progress", "--json", json_file]
+        # The batched backend runs its envs in one process (evaluate refuses --jobs other than 1 there).
+        argv += ["--jobs", str(self.spec.jobs)] if evaluation.backend != "batched" else []
+        argv += ["--no-progress", "--json", json_file]
         done = evaluation_complete(path, evaluation, label, self.level_configs[level], *inputs)
         self._step(level, name, argv, done)
         return path

@@ -142,9 +142,17 @@ class _EpisodeSums:
     def __init__(self) -> None:
         self.total, self.decisions, self.interventions = 0.0, 0, 0
         self.rewards = dict.fromkeys(REWARD_COMPONENTS, 0.0)
+        self.to_change: float | None = None  # the return when the change completed (the paper's episode end)
+
+    @property
+    def return_to_change(self) -> float:
+        """:attr:`EpisodeResult.return_to_change`: the full return when the change never completed."""
+        return self.total if self.to_change is None else self.to_change
 
     def add(self, reward: float, info: dict) -> None:
         self.total += float(reward)
+        if self.to_change is None and info["is_success"]:
+            self.to_change = self.total
         self.decisions += 1
         self.interventions += int(bool(info.get("shield", {}).get("intervened", False)))
         for key in REWARD_COMPONENTS:
@@ -192,6 +200,7 @@ def _run_batched(policy: Any, sim, seeds: list[int], shield: bool, on_episode=No
                         interventions=sums[e].interventions,
                         rewards=sums[e].rewards,
                         aborts=int(info["completed_aborts"]),
+                        return_to_change=sums[e].return_to_change,
                     )
                 )
                 if on_episode is not None:
