@@ -58,12 +58,15 @@ def run_episode(env, policy: Any, seed: int) -> EpisodeResult:
     """Run one episode of ``policy`` in ``env`` (reset with ``seed``)."""
     obs, info = env.reset(seed=seed)
     total, decisions, interventions = 0.0, 0, 0
+    to_change = None  # the return when the change completed (the paper's episode end)
     sums = dict.fromkeys(REWARD_COMPONENTS, 0.0)
     done = False
     while not done:
         obs, reward, terminated, truncated, info = env.step(act(policy, obs, env))
         done = terminated or truncated
         total += float(reward)
+        if to_change is None and info["is_success"]:
+            to_change = total
         decisions += 1
         interventions += int(bool(info.get("shield", {}).get("intervened", False)))
         for key in REWARD_COMPONENTS:
@@ -78,6 +81,7 @@ def run_episode(env, policy: Any, seed: int) -> EpisodeResult:
         interventions=interventions,
         rewards=sums,
         aborts=int(info.get("completed_aborts", 0)),
+        return_to_change=total if to_change is None else to_change,
     )
 
 
@@ -138,9 +142,17 @@ class _EpisodeSums:
     def __init__(self) -> None:
         self.total, self.decisions, self.interventions = 0.0, 0, 0
         self.rewards = dict.fromkeys(REWARD_COMPONENTS, 0.0)
+        self.to_change: float | None = None  # the return when the change completed (the paper's episode end)
+
+    @property
+    def return_to_change(self) -> float:
+        """:attr:`EpisodeResult.return_to_change`: the full return when the change never completed."""
+        return self.total if self.to_change is None else self.to_change
 
     def add(self, reward: float, info: dict) -> None:
         self.total += float(reward)
+        if self.to_change is None and info["is_success"]:
+            self.to_change = self.total
         self.decisions += 1
         self.interventions += int(bool(info.get("shield", {}).get("intervened", False)))
         for key in REWARD_COMPONENTS:
@@ -188,6 +200,7 @@ def _run_batched(policy: Any, sim, seeds: list[int], shield: bool, on_episode=No
                         interventions=sums[e].interventions,
                         rewards=sums[e].rewards,
                         aborts=int(info["completed_aborts"]),
+                        return_to_change=sums[e].return_to_change,
                     )
                 )
                 if on_episode is not None:
