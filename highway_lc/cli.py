@@ -580,6 +580,9 @@ def configure_logging(level: int = logging.INFO) -> None:
     """What a user of the command sees of the library's logging: ``level`` and up on stderr (idempotent)."""
     package = logging.getLogger("highway_lc")
     package.setLevel(level)
+    # The command owns how the package's messages look: a handler that a library puts on the root logger
+    # (absl's, once rliable has logged) must not print each of them a second time.
+    package.propagate = False
     if _HANDLER not in package.handlers:
         package.addHandler(_HANDLER)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 import imageio.v2 as imageio
 import numpy as np
@@ -315,3 +316,21 @@ def test_cli_logging_shows_info_and_up_on_stderr_once(capsys):
     logging.getLogger("highway_lc.some.module").debug("hidden")
     captured = capsys.readouterr()
     assert captured.out == "" and captured.err == "highway-lc: a note\n"
+
+
+def test_messages_printed_once_when_a_library_adds_a_root_handler(tmp_path, capsys):
+    """absl (imported by rliable) puts a handler on the root logger: the command's lines must not double."""
+    import logging
+
+    root_handler = logging.StreamHandler(sys.stderr)
+    logging.getLogger().addHandler(root_handler)
+    try:
+        source = tmp_path / "keep.json"
+        assert main(["evaluate", "--policy", "keep", "--episodes", "1", "--no-progress", "--json", str(source)]) == 0
+        capsys.readouterr()
+        assert main(["compare", "--from-json", str(source), "--out", str(tmp_path / "cmp")]) == 0
+        err = capsys.readouterr().err
+    finally:
+        logging.getLogger().removeHandler(root_handler)
+    wrote = [line for line in err.splitlines() if "table2.md" in line]
+    assert wrote == [f"highway-lc: wrote {tmp_path / 'cmp' / 'table2.md'}"]
