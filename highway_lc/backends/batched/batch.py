@@ -241,9 +241,17 @@ class BatchSimulator:
                 rng.bit_generator.state = before  # redo the draws in a bigger batch
                 self._grow()
             s.ego_slot[e] = s.order[e, s.count[e] - 1]
-            self._stale[e] = True
-            self.scratch[4][e] = 0  # a new scene: no previous x order
-            self.episode[e] = 0.0
+            self._new_scene(e)
+        self._observe(envs)
+
+    def _new_scene(self, e: int) -> None:
+        """Env ``e`` holds a new scene: its shield scores are stale, no previous x order, a new episode."""
+        self._stale[e] = True
+        self.scratch[4][e] = 0
+        self.episode[e] = 0.0
+
+    def _observe(self, envs) -> None:
+        """Observations (raw and normalised) of the envs ``envs`` into ``obs_si`` / ``obs``."""
         simulation.observe_all(
             self.cfg,
             self.ids,
@@ -279,25 +287,14 @@ class BatchSimulator:
         while len(env.road.vehicles) + 1 + 4 > self.state.capacity:
             self._grow()
         self.state.load_env(e, env, self.table)
-        self._stale[e] = True
-        self.scratch[4][e] = 0
+        self._new_scene(e)
         rng = np.random.default_rng()
         rng.bit_generator.state = env.np_random.bit_generator.state
         self.rngs[e] = rng
         self._seeded[e] = True
-        self.episode[e] = 0.0
         self.episode[e, simulation.E_TIME] = env.time
         self.episode[e, simulation.E_REACHED] = float(env._reached_target)
-        simulation.observe_all(
-            self.cfg,
-            self.ids,
-            self.state.vehicles(),
-            self.state.ego(),
-            self.scales,
-            np.array([e], dtype=np.int64),
-            self.obs_si,
-            self.obs,
-        )
+        self._observe([e])
 
     def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> None:
         """One decision of every active env (results in ``obs``, ``rewards``, ``terminated()`` ...).
