@@ -310,20 +310,54 @@ def cmd_sweep_baseline(args: argparse.Namespace) -> int:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    """Render one episode off-screen to an annotated GIF."""
-    from highway_lc.experiments.rendering import record_episode, save_gif
+    """Render one episode off-screen to an annotated GIF; with ``--find``, the first seed from ``--seed`` on
+    whose episode is of that kind (searched on the batched backend, then checked on the one rendered)."""
+    from highway_lc.experiments.evaluation import check_evaluation_size
+    from highway_lc.experiments.rendering import FIND_EPISODES, find_episode, record_episode, save_gif
 
     if not args.out.lower().endswith(".gif"):
         raise CliError(f"--out must be a .gif file, got {args.out}")
     if args.max_seconds is not None and not (math.isfinite(args.max_seconds) and args.max_seconds > 0):
         raise CliError(f"--max-seconds must be a finite number > 0, got {args.max_seconds}")
-    _episodes(args)  # the seed
+    if args.find is None and args.find_limit is not None:
+        raise CliError("--find-limit needs --find KIND")
+    limit = 1000 if args.find_limit is None else args.find_limit
+    try:
+        check_evaluation_size(limit if args.find else 1, args.seed)
+    except ValueError as error:
+        raise CliError("--" + str(error).replace("episodes", "find-limit", 1)) from None
     out = check_output_file(args.out, "--out file", command_inputs(args))
     config = _validated_config(args.config, args.backend)
     policy = _resolve(args.policy, args.threshold, config)
-    frames, summary = record_episode(policy, config, args.seed, args.shield, args.max_seconds, backend=args.backend)
+
+    def record(seed: int):
+        return record_episode(policy, config, seed, args.shield, args.max_seconds, backend=args.backend)
+
+    seed, rendered = args.seed, None
+    if args.find:
+
+        def accept(candidate: int) -> bool:
+            nonlocal rendered
+            rendered = record(candidate)
+            if FIND_EPISODES[args.find](rendered[1]):
+                return True
+            logger.info(
+                f"seed {candidate}: {args.find} on the search's backend, not in the {args.backend} episode rendered"
+            )
+            return False
+
+        try:
+            found = find_episode(policy, args.find, config, args.seed, args.shield, limit, accept=accept)
+        except ValueError as error:  # what the batched backend refuses (a config it does not run)
+            raise CliError(f"--find searches on the batched backend: {error}") from None
+        if found is None:
+            raise CliError(
+                f"no episode with {args.find} in seeds {args.seed}..{args.seed + limit - 1} (raise --find-limit)"
+            )
+        seed = found[0]
+    frames, summary = rendered if rendered is not None else record(seed)
     save_gif(frames, out, summary["fps"])
-    print(json.dumps({"out": str(out), **summary}))
+    print(json.dumps({"out": str(out), "seed": seed, **summary}))
     return 0
 
 
@@ -509,6 +543,13 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument(
         "--max-seconds", type=float, help="stop after this much simulated time (default: whole episode)"
     )
+    render.add_argument(
+        "--find",
+        choices=("policy-abort", "shield-abort", "collision"),
+        help="render the first episode from --seed on of this kind (policy-abort: the policy itself started an "
+        "abort); searched on the batched backend, checked on --backend",
+    )
+    render.add_argument("--find-limit", type=int, help="with --find: seeds searched at most (default 1000)")
     common(render, episodes=False)
     backend_option(render, num_envs=False)
     render.set_defaults(func=cmd_render)

@@ -8,6 +8,7 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 import gymnasium as gym
 import pytest
+import yaml
 
 import highway_lc  # noqa: F401
 
@@ -36,3 +37,11 @@ def light_env():
     env = gym.make("highway_lc:exit-lane-change-light-v0")
     yield env
     env.close()
+
+
+@pytest.fixture
+def short_config(tmp_path):
+    """A ``--config`` file of 10 s episodes of the default traffic (dense, short runs)."""
+    path = tmp_path / "short.yaml"
+    path.write_text(yaml.safe_dump({"env": {"duration": 10.0}}))
+    return str(path)

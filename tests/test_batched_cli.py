@@ -11,7 +11,6 @@ import json
 import imageio.v2 as imageio
 import numpy as np
 import pytest
-import yaml
 from test_cli import error_line  # (the tests directory is on sys.path)
 
 from highway_lc.cli import main
@@ -20,13 +19,6 @@ from highway_lc.policies.baselines import GapBaseline, TTCBaseline
 
 #: Default density, 10 s episodes: dense traffic, short runs.
 SHORT = {"duration": 10.0}
-
-
-@pytest.fixture
-def short_config(tmp_path):
-    path = tmp_path / "short.yaml"
-    path.write_text(yaml.safe_dump({"env": SHORT}))
-    return str(path)
 
 
 # ------------------------------------------------------------------------------------------ evaluate

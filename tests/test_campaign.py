@@ -223,9 +223,18 @@ def test_whole_run_then_every_step_is_skipped_and_an_interrupted_run_resumes(tmp
     assert chosen["validation"][str(chosen["seed"])] == best
     assert (out / "hard" / "safe_ppo.zip").read_bytes() == (out / "hard" / chosen["model"]).read_bytes()
     text = summary.read_text()
-    for piece in ("Table II on highway-env", "safe_ppo.zip+shield", "ttc(3)", "gap(5)", "Paired by seed", "IQM"):
+    for piece in (
+        "Table II on highway-env",
+        "safe_ppo.zip+shield",
+        "ttc(3)",
+        "gap(5)",
+        "Paired by seed",
+        "IQM",
+        "Actions and aborts",
+    ):
         assert piece in text, piece
-    for name in ("table2_highway-env.md", "table2_highway-env.csv", "paired_highway-env.json", "across_seeds.json",
+    for name in ("table2_highway-env.md", "table2_highway-env.csv", "actions_highway-env.md", "actions_highway-env.csv",
+                 "paired_highway-env.json", "across_seeds.json",
                  "curves/rewards.png", "curves/training.png", "curves/curves.json"):  # fmt: skip
         assert (out / "hard" / name).is_file(), name
     paired = json.loads((out / "hard" / "paired_highway-env.json").read_text())["rows"]

@@ -56,13 +56,15 @@ def test_summary_and_table_two_show_it_only_when_every_episode_has_it():
 
 
 def test_the_batched_rollout_sums_the_same_way():
-    from highway_lc.experiments.rollouts import _EpisodeSums
+    """One accumulator for every backend's rollout: the return to the change is the sum up to the first success."""
+    from highway_lc.experiments.statistics import EpisodeAccumulator
 
-    sums = _EpisodeSums()
     rewards = {"comfort": 0.0, "efficiency": -1.0, "safety": 0.0}
+    start = {"lane_change_mode": "idle", "completed_changes": 0, "completed_aborts": 0, "distance_to_exit": 800.0}
+    sums = EpisodeAccumulator(start, 0.5)
     for reward, success in ((-1.0, False), (-2.0, True), (-4.0, True)):
-        sums.add(reward, {"is_success": success, "rewards": rewards})
+        sums.add(0, reward, {**start, "is_success": success, "rewards": rewards})
     assert (sums.total, sums.return_to_change) == (-7.0, -3.0)
-    never = _EpisodeSums()
-    never.add(-5.0, {"is_success": False, "rewards": rewards})
+    never = EpisodeAccumulator(start, 0.5)
+    never.add(0, -5.0, {**start, "is_success": False, "rewards": rewards})
     assert never.return_to_change == -5.0

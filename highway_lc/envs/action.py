@@ -25,9 +25,13 @@ from highway_lc.vehicle.ego import ABORT, CHANGE, FOLLOW_CURRENT, FOLLOW_TARGET,
 LATERAL_NAMES = ("keep", "change", "abort")  # indexed by KEEP, CHANGE, ABORT (the ego's lateral commands)
 LONGITUDINAL_NAMES = ("follow current-lane leader", "follow target-lane leader")  # FOLLOW_CURRENT, FOLLOW_TARGET
 ACTIONS_COUNT = len(LATERAL_NAMES) * len(LONGITUDINAL_NAMES)  # 6
+#: Short names of the 6 actions, indexed by action (keys of the action statistics, CSV columns):
+#: ``keep_current``, ``keep_target``, ``change_current``, ..., ``abort_target`` (the leader followed).
+ACTION_NAMES = tuple(f"{lateral}_{leader}" for lateral in LATERAL_NAMES for leader in ("current", "target"))
 __all__ = [
     "ABORT",
     "ACTIONS_COUNT",
+    "ACTION_NAMES",
     "CHANGE",
     "FOLLOW_CURRENT",
     "FOLLOW_TARGET",

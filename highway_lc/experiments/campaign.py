@@ -12,8 +12,8 @@ seeds), the budget and the evaluations. For each level, in ``OUT/LEVEL/``:
    (success minus collision rate, then return), not the best test score;
 5. ``reference/BACKEND/``: the chosen model with and without the shield at test and the tuned rules, on
    the same test seeds of each reference backend;
-6. the reports: ``table2_BACKEND.md`` (Table II), ``paired_BACKEND.md`` (Safe PPO minus each tuned rule,
-   paired by seed), ``across_seeds.md`` (IQM over the runs' test scores) and ``curves/`` (Figs. 5, 6 over seeds);
+6. the reports: ``table2_BACKEND.md`` (Table II), ``actions_BACKEND.md`` (the actions taken and the aborts
+   started by the policy and by the shield), ``paired_BACKEND.md`` (Safe PPO minus each tuned rule, paired by seed), ``across_seeds.md`` (IQM over the runs' test scores) and ``curves/`` (Figs. 5, 6 over seeds);
 
 and ``OUT/summary.md`` with every level's tables. Every step is a ``highway-lc`` command run in a
 subprocess, in ``OUT/LEVEL`` (so labels are short relative paths), logged to ``OUT/LEVEL/logs/`` and
@@ -485,6 +485,7 @@ class Experiment:
     def report(self, level: str, runs: dict, chosen: dict, thresholds: dict, files: dict) -> str:
         """The level's tables and curves (files in ``OUT/LEVEL``); returns its Markdown section."""
         from highway_lc.experiments import across_seeds, comparison, paired
+        from highway_lc.experiments.reports import action_markdown
         from highway_lc.outputs import json_text, write_outputs
 
         directory = self.out / level
@@ -523,6 +524,10 @@ class Experiment:
                 "Paired by seed (policy minus the tuned rule):",
                 "",
                 paired_md,
+                "",
+                f"Actions and aborts (`actions_{backend}.md`: {comparison.ACTIONS_NOTE})",
+                "",
+                action_markdown(results),
                 "",
             ]
         tests = {group: [runs["test"][group][s] for s in sorted(runs["test"][group])] for group in runs["test"]}

@@ -13,10 +13,13 @@ from pathlib import Path
 from highway_lc.experiments.evaluation import (
     EvaluationError,
     EvaluationInterrupted,
+    action_markdown,
+    action_rows,
     evaluate_policy,
     policy_label,
     read_evaluation_json,
     resolve_policy,
+    rows_csv,
     table_csv,
     table_markdown,
 )
@@ -24,9 +27,16 @@ from highway_lc.experiments.evaluation import (
 logger = logging.getLogger(__name__)
 
 #: The files ``compare`` writes in its output directory.
-COMPARE_FILES = ("table2.md", "table2.csv", "results.json")
+COMPARE_FILES = ("table2.md", "table2.csv", "actions.md", "actions.csv", "results.json")
 #: What saved evaluations must share to sit in one table: the same episodes of the same scenario.
 SAME_EPISODES = ("config", "seed", "episodes", "backend")
+#: What the action table's columns are.
+ACTIONS_NOTE = (
+    "The policy's choices (% of decisions, by action: lateral command and the leader followed), the decisions "
+    "the shield replaced (%), the episodes with an abort started by the policy / by the shield (%), the aborts "
+    "and lane changes (resumes included) started per episode, and the mean time [s] and distance to the exit [m] "
+    "of the first change started; `-`: not recorded (an evaluation saved before the action statistics)."
+)
 
 
 def parse_policy_entry(entry: str) -> tuple[str, float | None, bool]:
@@ -146,16 +156,18 @@ def saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int, str]:
 def table_two(
     results: dict, out_dir: Path, episodes: int, seed: int, backend: str, interrupted: bool = False
 ) -> tuple[str, dict[Path, str]]:
-    """The paper's Table II as Markdown, and the texts of ``table2.md`` (saying which episodes) and ``table2.csv``.
+    """The paper's Table II as Markdown, and the texts of ``table2.md`` (saying which episodes) and ``table2.csv``,
+    and of the action table next to it (``actions.md``, ``actions.csv``: :func:`~highway_lc.experiments.reports.action_rows`).
 
     :return: the Markdown table and ``{path in out_dir: text}`` (written by the caller)
     """
     markdown = table_markdown(results)
     note = " (interrupted: the last policy has fewer episodes)" if interrupted else ""
+    episodes_text = f"Evaluation on {episodes} episodes, seeds {seed}..{seed + episodes - 1}, backend {backend}"
     files = {
-        out_dir
-        / "table2.md": f"Evaluation on {episodes} episodes, seeds {seed}..{seed + episodes - 1}, backend {backend}; "
-        f"95% Wilson confidence intervals{note}.\n\n" + markdown + "\n",
+        out_dir / "table2.md": f"{episodes_text}; 95% Wilson confidence intervals{note}.\n\n" + markdown + "\n",
         out_dir / "table2.csv": table_csv(results),
+        out_dir / "actions.md": f"{episodes_text}{note}. {ACTIONS_NOTE}\n\n" + action_markdown(results) + "\n",
+        out_dir / "actions.csv": rows_csv(action_rows(results)),
     }
     return markdown, files

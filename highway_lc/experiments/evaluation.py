@@ -21,8 +21,11 @@ from __future__ import annotations
 
 from highway_lc.experiments.reports import (  # noqa: F401
     _pct_ci,
+    action_markdown,
+    action_rows,
     format_summary,
     read_evaluation_json,
+    rows_csv,
     table_csv,
     table_markdown,
     table_rows,
@@ -45,7 +48,9 @@ from highway_lc.experiments.rollouts import (  # noqa: F401
 )
 from highway_lc.experiments.statistics import (  # noqa: F401
     REWARD_COMPONENTS,
+    EpisodeAccumulator,
     EpisodeResult,
+    action_statistics,
     summarize,
     wilson_interval,
 )

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from highway_lc.envs.action import LATERAL_NAMES, split_action
+from highway_lc.experiments.statistics import EpisodeAccumulator
 
 #: Colours (RGB) of the ego and of its neighbours C0..C3.
 EGO_COLOUR = (50, 200, 0)
@@ -47,6 +48,16 @@ BANNER_BACKGROUND = (30, 30, 30)
 TEXT_COLOUR = (235, 235, 235)
 ALERT_COLOUR = (255, 70, 70)
 SHORT_LONGITUDINAL = ("follow C0", "follow C1")
+#: The manoeuvre counts of :class:`~highway_lc.experiments.statistics.EpisodeResult` that ``render`` prints with its summary.
+RENDER_SUMMARY_STARTS = ("policy_changes", "shield_changes", "policy_aborts", "shield_aborts")
+#: What ``render --find`` looks for in an episode: a test of its ``per_episode`` row (or ``render``'s summary).
+FIND_EPISODES = {
+    "policy-abort": lambda r: r["policy_aborts"] > 0,  # the policy's own abort command started a return
+    "shield-abort": lambda r: r["shield_aborts"] > 0,
+    "collision": lambda r: r["collision"],
+}
+#: Episodes searched per batch by :func:`find_episode` (one batched evaluation each).
+FIND_CHUNK = 64
 
 
 def short_action(action: int) -> str:
@@ -206,7 +217,8 @@ def record_episode(
     :param hold_seconds: repeat the last frame this long, so the outcome can be read
     :param backend: simulation backend, ``highway-env``, ``sumo`` or ``batched`` (SUMO's or the batch's state drawn
         on a mirror road: :mod:`highway_lc.backends.sumo.env`, :mod:`highway_lc.backends.batched.mirror`)
-    :return: the frames and a summary (``steps``, ``time``, ``success``, ``collision``, ``interventions``, ``fps``)
+    :return: the frames and a summary (``steps``, ``time``, ``success``, ``collision``, ``interventions``, ``fps``,
+        and the changes and aborts started by the policy and by the shield, as in the evaluations' ``per_episode``)
     """
     from highway_lc.experiments.env_factory import make_env
     from highway_lc.experiments.evaluation import act
@@ -224,28 +236,29 @@ def record_episode(
         obs, info = env.reset(seed=seed)
         recorder.capture()
         base: Any = env.unwrapped  # the scenario env (time, config), not gymnasium's Env interface
-        steps = interventions = 0
+        sums = EpisodeAccumulator(info, 1.0 / base.config["policy_frequency"])
         done = False
         while not done and (max_seconds is None or base.time < max_seconds - 1e-9):
             proposed = act(policy, obs, env)
             recorder.proposed = proposed
             obs, reward, terminated, truncated, info = env.step(proposed)
-            interventions += int(bool(info.get("shield", {}).get("intervened", False)))
-            steps += 1
+            sums.add(proposed, reward, info)
             done = terminated or truncated
             if done:
                 recorder.outcome = outcome_text(info, terminated)
             recorder.capture()
         fps = int(base.config["simulation_frequency"])
         recorder.frames.extend([recorder.frames[-1]] * int(round(hold_seconds * fps)))
+        episode = sums.result(seed, info, base.time)
         summary = {
-            "steps": steps,
+            "steps": episode.decisions,
             "time": float(base.time),
             "frames": len(recorder.frames),
             "fps": fps,
-            "success": bool(info.get("is_success", False)),
-            "collision": bool(info.get("crashed", False)),
-            "interventions": interventions,
+            "success": episode.success,
+            "collision": episode.collision,
+            "interventions": episode.interventions,
+            **{key: getattr(episode, key) for key in RENDER_SUMMARY_STARTS},
         }
         return recorder.frames, summary
     finally:
@@ -264,3 +277,41 @@ def save_gif(frames: list[np.ndarray], path: str | Path, fps: int) -> None:
     if not frames:
         raise ValueError("no frames to write")
     imageio.mimsave(str(path), frames, duration=1000.0 / fps, loop=0)  # pillow plugin: duration in ms
+
+
+def find_episode(
+    policy: Any,
+    kind: str,
+    env_config: dict | None = None,
+    seed: int = 0,
+    shield: bool = False,
+    limit: int = 1000,
+    backend: str = "batched",
+    accept=None,
+):
+    """The first seed of ``seed``, ``seed + 1``, ... (at most ``limit`` of them) whose episode is of ``kind``.
+
+    The search runs whole episodes, :data:`FIND_CHUNK` seeds at a time, on ``backend`` (the batched one by
+    default: many times faster than highway-env's, with the same episodes on every seed checked).
+
+    :param policy: anything with SB3's ``predict`` (on a batch of observations for the batched backend)
+    :param kind: a key of :data:`FIND_EPISODES`, e.g. ``policy-abort``: the policy itself started an abort
+    :param limit: seeds searched at most
+    :param accept: called with each candidate's seed; a candidate is taken when it returns True (e.g. the
+        episode rendered on another backend is of ``kind`` too). Default: every candidate
+    :return: the seed and its ``per_episode`` row (on the search's backend), or None when no seed matched
+    :raises ValueError: an unknown ``kind``, ``limit`` < 1
+    """
+    from highway_lc.experiments.rollouts import check_evaluation_size, evaluate_policy
+
+    if kind not in FIND_EPISODES:
+        raise ValueError(f"unknown episode kind {kind!r}: one of {', '.join(FIND_EPISODES)}")
+    check_evaluation_size(limit, seed)
+    wanted = FIND_EPISODES[kind]
+    for start in range(seed, seed + limit, FIND_CHUNK):
+        count = min(FIND_CHUNK, seed + limit - start)
+        metrics = evaluate_policy(policy, env_config, count, start, shield, backend=backend)
+        for row in metrics["per_episode"]:
+            if wanted(row) and (accept is None or accept(row["seed"])):
+                return row["seed"], row
+    return None

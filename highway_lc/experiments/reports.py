@@ -51,10 +51,32 @@ def format_summary(name: str, metrics: dict) -> str:
             "shield interventions",
             f"{100 * metrics['shield_intervention_rate']:.2f}% of {metrics['decisions']} decisions",
         ),
-        ("episodes with an abort", str(metrics.get("episodes_with_abort", 0))),
+        ("episodes with a completed abort", str(metrics.get("episodes_with_abort", 0))),
+        *_action_summary(metrics.get("action_statistics")),
     ]
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+def _action_summary(stats: dict | None) -> list[tuple[str, str]]:
+    """The summary's rows of :func:`~highway_lc.experiments.statistics.action_statistics` (none if not recorded)."""
+    if stats is None:
+        return []
+    shares = ", ".join(f"{name} {100 * v:.1f}%" for name, v in stats["action_shares"].items() if v > 0)
+    return [
+        ("policy's actions", shares),
+        (
+            "aborts started (policy / shield)",
+            f"{stats['mean_policy_aborts']:.2f} / {stats['mean_shield_aborts']:.2f} per episode; in "
+            f"{100 * stats['policy_abort_episode_rate']:.1f}% / {100 * stats['shield_abort_episode_rate']:.1f}% of episodes",
+        ),
+        (
+            "first change started",
+            f"{_format_optional(stats['mean_first_change_time'])} s, "
+            f"{_format_optional(stats['mean_first_change_distance'])} m before the exit (mean of "
+            f"{stats['episodes_with_change']} episodes)",
+        ),
+    ]
 
 
 def _format_optional(value: float | None) -> str:
@@ -108,18 +130,63 @@ def table_markdown(results: dict[str, dict]) -> str:
 
 def table_csv(results: dict[str, dict]) -> str:
     """:func:`table_rows` as CSV text."""
-    import csv
-    import io
-
-    rows = table_rows(results)
-    text = io.StringIO(newline="")
-    writer = csv.DictWriter(text, fieldnames=list(rows[0]) if rows else ["policy"])
-    writer.writeheader()
-    writer.writerows(rows)
-    return text.getvalue()
+    return rows_csv(table_rows(results))
 
 
 def write_table_csv(results: dict[str, dict], path: str | Path) -> None:
     """Write :func:`table_rows` as CSV."""
     with open(path, "w", newline="") as file:
         file.write(table_csv(results))
+
+
+def action_rows(results: dict[str, dict]) -> list[dict]:
+    """Rows of the action table (``compare``'s ``actions.md`` / ``actions.csv``) from ``{label: metrics}``:
+    the policy's action shares (% of decisions), the shield's replacements (% of decisions), the episodes with an
+    abort started by the policy / the shield (%), aborts and changes started per episode, the first change.
+    Evaluations saved before the action statistics give empty cells (None)."""
+    from highway_lc.envs.action import ACTION_NAMES
+
+    rows = []
+    for label, m in results.items():
+        stats = m.get("action_statistics") or {}
+        shares = stats.get("action_shares", {})
+        row: dict = {"policy": label, "episodes": m["episodes"]}
+        row.update({f"{name}_pct": _round(_pct(shares.get(name)), 2) for name in ACTION_NAMES})
+        replaced = sum(stats["shield_replacement_shares"].values()) if stats else None
+        row["shield_replaced_pct"] = _round(_pct(replaced), 2)
+        for who in ("policy", "shield"):
+            row[f"{who}_abort_episodes_pct"] = _round(_pct(stats.get(f"{who}_abort_episode_rate")), 2)
+        for key in ("mean_policy_aborts", "mean_shield_aborts", "mean_policy_changes", "mean_shield_changes"):
+            row[key] = _round(stats.get(key), 3)
+        row["first_change_time_s"] = _round(stats.get("mean_first_change_time"), 2)
+        row["first_change_distance_m"] = _round(stats.get("mean_first_change_distance"), 1)
+        rows.append(row)
+    return rows
+
+
+def _pct(value: float | None) -> float | None:
+    return None if value is None else 100 * value
+
+
+def action_markdown(results: dict[str, dict]) -> str:
+    """:func:`action_rows` as a Markdown table (``-``: not recorded)."""
+    rows = action_rows(results)
+    if not rows:
+        return ""
+    columns = list(rows[0])
+    lines = ["| " + " | ".join(columns) + " |", "|---|" + "---:|" * (len(columns) - 1)]
+    for row in rows:
+        lines.append("| " + " | ".join("-" if row[c] is None else str(row[c]) for c in columns) + " |")
+    return "\n".join(lines)
+
+
+def rows_csv(rows: list[dict]) -> str:
+    """Rows of one table as CSV text (empty cells for None)."""
+    import csv
+    import io
+
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=list(rows[0]) if rows else ["policy"])
+    writer.writeheader()
+    writer.writerows(rows)
+    return text.getvalue()

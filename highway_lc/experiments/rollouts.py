@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from highway_lc.experiments.env_factory import make_env
-from highway_lc.experiments.statistics import REWARD_COMPONENTS, EpisodeResult, summarize
+from highway_lc.experiments.statistics import EpisodeAccumulator, EpisodeResult, summarize
 from highway_lc.policies.loading import _is_sb3_model, load_model, resolve_policy
 
 #: Most episodes of one evaluation (their per-episode results are kept in memory and in the JSON).
@@ -57,32 +57,15 @@ def act(policy: Any, obs: np.ndarray, env) -> int:
 def run_episode(env, policy: Any, seed: int) -> EpisodeResult:
     """Run one episode of ``policy`` in ``env`` (reset with ``seed``)."""
     obs, info = env.reset(seed=seed)
-    total, decisions, interventions = 0.0, 0, 0
-    to_change = None  # the return when the change completed (the paper's episode end)
-    sums = dict.fromkeys(REWARD_COMPONENTS, 0.0)
+    base = env.unwrapped
+    sums = EpisodeAccumulator(info, 1.0 / base.config["policy_frequency"])
     done = False
     while not done:
-        obs, reward, terminated, truncated, info = env.step(act(policy, obs, env))
+        action = act(policy, obs, env)
+        obs, reward, terminated, truncated, info = env.step(action)
         done = terminated or truncated
-        total += float(reward)
-        if to_change is None and info["is_success"]:
-            to_change = total
-        decisions += 1
-        interventions += int(bool(info.get("shield", {}).get("intervened", False)))
-        for key in REWARD_COMPONENTS:
-            sums[key] += float(info["rewards"][key])
-    return EpisodeResult(
-        seed=int(seed),
-        episode_return=total,
-        success=bool(info["is_success"]),
-        collision=bool(info["crashed"]),
-        episode_time=float(env.unwrapped.time),
-        decisions=decisions,
-        interventions=interventions,
-        rewards=sums,
-        aborts=int(info.get("completed_aborts", 0)),
-        return_to_change=total if to_change is None else to_change,
-    )
+        sums.add(action, reward, info)
+    return sums.result(seed, info, base.time)
 
 
 def run_constant_action(env, action: int, seed: int) -> dict:
@@ -136,29 +119,6 @@ def _run_episodes(
     return results
 
 
-class _EpisodeSums:
-    """What :func:`run_episode` adds up over an episode, for one env of a batch."""
-
-    def __init__(self) -> None:
-        self.total, self.decisions, self.interventions = 0.0, 0, 0
-        self.rewards = dict.fromkeys(REWARD_COMPONENTS, 0.0)
-        self.to_change: float | None = None  # the return when the change completed (the paper's episode end)
-
-    @property
-    def return_to_change(self) -> float:
-        """:attr:`EpisodeResult.return_to_change`: the full return when the change never completed."""
-        return self.total if self.to_change is None else self.to_change
-
-    def add(self, reward: float, info: dict) -> None:
-        self.total += float(reward)
-        if self.to_change is None and info["is_success"]:
-            self.to_change = self.total
-        self.decisions += 1
-        self.interventions += int(bool(info.get("shield", {}).get("intervened", False)))
-        for key in REWARD_COMPONENTS:
-            self.rewards[key] += float(info["rewards"][key])
-
-
 def _run_batched(policy: Any, sim, seeds: list[int], shield: bool, on_episode=None) -> list[EpisodeResult]:
     """The episodes of ``seeds`` in one :class:`~highway_lc.backends.batched.batch.BatchSimulator` (``sim``).
 
@@ -174,10 +134,11 @@ def _run_batched(policy: Any, sim, seeds: list[int], shield: bool, on_episode=No
     shielded = sim if shield else None
     results: list[EpisodeResult] = []
     running = list(seeds[:n])  # the seed of each env's episode (None: idle)
-    sums = [_EpisodeSums() for _ in range(n)]
+    period = 1.0 / sim.config["policy_frequency"]
     upcoming = iter(seeds[n:])
     try:
         sim.reset_envs(range(n), running)
+        sums = [EpisodeAccumulator(sim.info(e), period) for e in range(n)]
         active = np.ones(n, dtype=np.bool_)
         while active.any():
             actions, _ = policy.predict(sim.observations(), deterministic=True, **_mask_kwargs(policy, shielded))
@@ -186,31 +147,18 @@ def _run_batched(policy: Any, sim, seeds: list[int], shield: bool, on_episode=No
             rewards, done = sim.reward(), sim.terminated() | sim.truncated()
             for e in np.flatnonzero(active):
                 info = sim.info(int(e), int(actions[e]))
-                sums[e].add(rewards[e], info)
+                sums[e].add(int(actions[e]), rewards[e], info)
                 if not done[e]:
                     continue
-                results.append(
-                    EpisodeResult(
-                        seed=int(running[e]),
-                        episode_return=sums[e].total,
-                        success=bool(info["is_success"]),
-                        collision=bool(info["crashed"]),
-                        episode_time=float(sim.episode[e, E_TIME]),
-                        decisions=sums[e].decisions,
-                        interventions=sums[e].interventions,
-                        rewards=sums[e].rewards,
-                        aborts=int(info["completed_aborts"]),
-                        return_to_change=sums[e].return_to_change,
-                    )
-                )
+                results.append(sums[e].result(running[e], info, sim.episode[e, E_TIME]))
                 if on_episode is not None:
                     on_episode()
-                sums[e] = _EpisodeSums()
                 running[e] = next(upcoming, None)
                 if running[e] is None:
                     active[e] = False
                 else:
                     sim.reset_envs([int(e)], [running[e]])
+                    sums[e] = EpisodeAccumulator(sim.info(int(e)), period)
     except KeyboardInterrupt:
         raise EvaluationInterrupted(sorted(results, key=lambda r: r.seed)) from None
     return sorted(results, key=lambda r: r.seed)
