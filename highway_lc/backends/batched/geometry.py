@@ -278,7 +278,8 @@ def closest_lane(kind, p, boxes, x: float, y: float, heading: float) -> int:
             d = _lane_distance_with_heading(kind, p, k, x, y, heading, best)
             if d < best:
                 best, best_k = d, k
-    if best_k >= 0 and best < min_half_width_margin(p):
+    # The margin is > 1 m for any lane width: a distance <= 1 m (almost always) needs no loop over the lanes.
+    if best_k >= 0 and (best <= 1.0 or best < min_half_width_margin(p)):
         return best_k  # (almost always)
     best, best_k = np.inf, 0
     for k in range(kind.shape[0]):

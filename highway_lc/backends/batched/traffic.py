@@ -188,18 +188,20 @@ def _searched_s(road, scratch, e: int, k: int, i: int):
 
 
 @kernel
-def neighbours(road, veh, scratch, n: int, e: int, q: int, k: int):
-    """``road.neighbour_vehicles(vehicle q, lane k)``: (front slot, rear slot), -1 for none."""
+def front_neighbour(road, veh, scratch, n: int, e: int, q: int, k: int) -> int:
+    """The front vehicle of ``road.neighbour_vehicles(vehicle q, lane k)``, -1 for none.
+
+    The front and the rear are independent searches: IDM needs only the front, so it scans only ahead.
+    """
     kind, p = road[0], road[1]
     x, y, serial = veh[0], veh[1], veh[16]
     xorder, xpos = scratch[0], scratch[1]
     xq = x[e, q]
     s, _ = local_coordinates(kind, p, k, xq, y[e, q])
     if s != s:
-        return -1, -1
-    pq = xpos[e, q]
+        return -1
     front, front_s = -1, 0.0
-    a = pq
+    a = xpos[e, q]
     while a > 0 and x[e, xorder[e, a - 1]] >= xq - SCAN_SLACK:
         a -= 1
     while a < n:
@@ -212,8 +214,21 @@ def neighbours(road, veh, scratch, n: int, e: int, q: int, k: int):
         found, sv = _searched_s(road, scratch, e, k, i)
         if found and s <= sv and (front < 0 or sv < front_s or (sv == front_s and serial[e, i] > serial[e, front])):
             front, front_s = i, sv
+    return front
+
+
+@kernel
+def rear_neighbour(road, veh, scratch, n: int, e: int, q: int, k: int) -> int:
+    """The rear vehicle of ``road.neighbour_vehicles(vehicle q, lane k)``, -1 for none."""
+    kind, p = road[0], road[1]
+    x, y, serial = veh[0], veh[1], veh[16]
+    xorder, xpos = scratch[0], scratch[1]
+    xq = x[e, q]
+    s, _ = local_coordinates(kind, p, k, xq, y[e, q])
+    if s != s:
+        return -1
     rear, rear_s = -1, 0.0
-    a = pq
+    a = xpos[e, q]
     while a < n - 1 and x[e, xorder[e, a + 1]] <= xq + SCAN_SLACK:
         a += 1
     while a >= 0:
@@ -226,7 +241,13 @@ def neighbours(road, veh, scratch, n: int, e: int, q: int, k: int):
         found, sv = _searched_s(road, scratch, e, k, i)
         if found and sv < s and (rear < 0 or sv > rear_s or (sv == rear_s and serial[e, i] < serial[e, rear])):
             rear, rear_s = i, sv
-    return front, rear
+    return rear
+
+
+@kernel
+def neighbours(road, veh, scratch, n: int, e: int, q: int, k: int):
+    """``road.neighbour_vehicles(vehicle q, lane k)``: (front slot, rear slot), -1 for none."""
+    return front_neighbour(road, veh, scratch, n, e, q, k), rear_neighbour(road, veh, scratch, n, e, q, k)
 
 
 # --------------------------------------------------------------------------- IDM / MOBIL
@@ -312,20 +333,25 @@ def _is_safe_change(cfg, road, veh, scratch, n, e: int, i: int, k: int) -> bool:
 
 
 @kernel
-def _mobil(cfg, road, veh, scratch, n, e: int, i: int, k: int) -> bool:
-    """``IDMVehicle.mobil`` without a route (politeness 0, as highway-env's default)."""
-    lane = veh[13]
-    new_front, new_rear = neighbours(road, veh, scratch, n, e, i, k)
+def _mobil(cfg, road, veh, scratch, n, e: int, i: int, k: int, current: float) -> bool:
+    """``IDMVehicle.mobil`` without a route (politeness 0, as highway-env's default).
+
+    :param current: i's IDM acceleration behind its current lane's front vehicle (the old lane's term)
+    """
+    new_rear = rear_neighbour(road, veh, scratch, n, e, i, k)
     if idm(cfg, road, veh, e, new_rear, i) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
         return False
-    old_front, old_rear = neighbours(road, veh, scratch, n, e, i, lane[e, i])
-    gain = idm(cfg, road, veh, e, i, new_front) - idm(cfg, road, veh, e, i, old_front)
+    new_front = front_neighbour(road, veh, scratch, n, e, i, k)  # (only needed once the new follower is safe)
+    gain = idm(cfg, road, veh, e, i, new_front) - current
     return not gain < LANE_CHANGE_MIN_ACC_GAIN  # as the stock test: a NaN gain passes
 
 
 @kernel
-def change_lane_policy(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
-    """``TrafficVehicle.change_lane_policy`` (the repeated safety test, then highway-env's abort of a contested change)."""
+def change_lane_policy(cfg, road, ids, veh, scratch, n, e: int, i: int, current: float) -> None:
+    """``TrafficVehicle.change_lane_policy`` (the repeated safety test, then highway-env's abort of a contested change).
+
+    :param current: i's IDM acceleration behind its current lane's front vehicle (MOBIL's old-lane term)
+    """
     segment, lane_id, segment_first, segment_count = road[2], road[3], road[4], road[5]
     speed, timer, lane, target_lane, kind = veh[3], veh[5], veh[13], veh[14], veh[15]
     order, count = veh[21], veh[22]
@@ -362,7 +388,7 @@ def change_lane_policy(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
         if preferred >= 0 and _is_safe_change(cfg, road, veh, scratch, n, e, i, k):
             target_lane[e, i] = k
             return
-        if preferred < 0 and _mobil(cfg, road, veh, scratch, n, e, i, k):
+        if preferred < 0 and _mobil(cfg, road, veh, scratch, n, e, i, k, current):
             target_lane[e, i] = k
             return
 
@@ -403,12 +429,14 @@ def traffic_act(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
         target_lane[e, i] = next_lane(
             kind, p, segment, lane_id, segment_first, segment_count, successors, k, x[e, i], y[e, i]
         )
-    change_lane_policy(cfg, road, ids, veh, scratch, n, e, i)
+    # The current lane's front and IDM term, once: MOBIL's old-lane term (per side) and the IDM below are
+    # this value (while vehicles act nothing they read moves, and the current lane is fixed until they step).
+    current = idm(cfg, road, veh, e, i, front_neighbour(road, veh, scratch, n, e, i, lane[e, i]))
+    change_lane_policy(cfg, road, ids, veh, scratch, n, e, i, current)
     steering[e, i] = steering_control(road, veh, e, i, target_lane[e, i], cfg[C_MAX_HEADING])
-    front, _ = neighbours(road, veh, scratch, n, e, i, lane[e, i])
-    a = idm(cfg, road, veh, e, i, front)
+    a = current
     if lane[e, i] != target_lane[e, i]:
-        front, _ = neighbours(road, veh, scratch, n, e, i, target_lane[e, i])
+        front = front_neighbour(road, veh, scratch, n, e, i, target_lane[e, i])
         a = min(a, idm(cfg, road, veh, e, i, front))
     acceleration[e, i] = clip(a, -cfg[C_BRAKE], cfg[C_BRAKE])
 
