@@ -15,7 +15,7 @@ import pytest
 from highway_lc.backends.batched import ego as batched_ego
 from highway_lc.backends.batched.batch import BatchSimulator
 from highway_lc.backends.batched.fidelity import compare_episode, shielded_actions
-from highway_lc.backends.batched.traffic import idm
+from highway_lc.backends.batched.traffic import idm, prepare_scene
 from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.vehicle import lateral
 from tests.conftest import EMPTY_ROAD
@@ -39,13 +39,14 @@ def test_traffic_idm_rounds_as_the_object_model():
     sim.load_scene(0, env)
     vehicles = env.road.vehicles
     slot = {id(v): int(sim.state.order[0, n]) for n, v in enumerate(vehicles)}
+    prepare_scene(sim.road, sim.state.vehicles(), 0, sim.scratch)  # the IDM's inputs while the vehicles act
     compared = 0
     for follower, _ in pairs:
         front, _ = env.road.neighbour_vehicles(follower, follower.lane_index)
         if id(follower) not in slot or front is None or front is env.vehicle or id(front) not in slot:
             continue
         expected = follower.acceleration(ego_vehicle=follower, front_vehicle=front)
-        got = idm(sim.cfg, sim.road, sim.state.vehicles(), 0, slot[id(follower)], slot[id(front)])
+        got = idm(sim.cfg, sim.road, sim.state.vehicles(), sim.scratch, 0, slot[id(follower)], slot[id(front)])
         assert got == expected, (follower.speed, front.speed, got - expected)
         compared += 1
     assert compared >= 30

@@ -154,7 +154,8 @@ class BatchSimulator:
         shape = (self.num_envs, self.state.capacity)
         lanes = len(self.table.indexes)
         # x-sorted items and their positions in that order; each item's lanes with its coordinate on them;
-        # the sorted count; a flag per slot; collision hits (pair, flags, translation); polygon corners.
+        # the sorted count; a flag per slot; collision hits (pair, flags, translation); polygon corners;
+        # each item's heading cosine and sine while the vehicles act.
         self.scratch = (
             np.zeros(shape, dtype=np.int64),
             np.zeros(shape, dtype=np.int64),
@@ -164,6 +165,8 @@ class BatchSimulator:
             np.zeros(shape, dtype=np.bool_),
             np.zeros((self.num_envs, 64, 4)),
             np.zeros((self.num_envs, 2, 5, 2)),
+            np.zeros(shape),
+            np.zeros(shape),
         )
         # The shield's traffic buffer, selected slots and per-action keys (see :mod:`.shield`).
         self.shield_buffers = (

@@ -149,19 +149,22 @@ def sort_by_x(veh, e: int, scratch) -> int:
 
 @kernel
 def prepare_scene(road, veh, e: int, scratch) -> int:
-    """Before the vehicles act (positions are fixed until they step): sort by x, and find every item's
-    lanes (``on_lane(margin=1)``) with its longitudinal coordinate on each, for the neighbour queries.
+    """Before the vehicles act (positions, headings and speeds are fixed until they step): sort by x,
+    and find every item's lanes (``on_lane(margin=1)``) with its longitudinal coordinate on each, for
+    the neighbour queries; every item's heading cosine and sine, for the IDM's projected velocities
+    (each IDM call would otherwise take six trigonometric functions, the same values again and again).
 
     :return: the number of items
     """
     kind, p, boxes = road[0], road[1], road[12]
-    x, y = veh[0], veh[1]
-    on_lane_s, on_lane_mask = scratch[2], scratch[3]
+    x, y, heading = veh[0], veh[1], veh[2]
+    on_lane_s, on_lane_mask, cos_h, sin_h = scratch[2], scratch[3], scratch[8], scratch[9]
     n = sort_by_x(veh, e, scratch)
     xorder = scratch[0]
     for a in range(n):
         i = xorder[e, a]
         px, py = x[e, i], y[e, i]
+        cos_h[e, i], sin_h[e, i] = math.cos(heading[e, i]), math.sin(heading[e, i])
         for k in range(kind.shape[0]):
             inside = False
             if boxes[k, 0] <= px <= boxes[k, 1] and boxes[k, 2] <= py <= boxes[k, 3]:
@@ -263,19 +266,29 @@ def lane_distance_to(road, veh, e: int, i: int, j: int) -> float:
 
 
 @kernel
-def desired_gap(cfg, veh, e: int, i: int, j: int) -> float:
-    """``IDMVehicle.desired_gap(i, j)`` (projected relative velocity)."""
-    heading, speed = veh[2], veh[3]
+def acting_velocity(veh, scratch, e: int, i: int):
+    """:func:`velocity` while the vehicles act, from the heading's cosine and sine of ``prepare_scene``."""
+    speed, kind, lateral_speed = veh[3], veh[15], veh[12]
+    if kind[e, i] == EGO:
+        return speed[e, i], lateral_speed[e, i]
+    return speed[e, i] * scratch[8][e, i], speed[e, i] * scratch[9][e, i]
+
+
+@kernel
+def desired_gap(cfg, veh, scratch, e: int, i: int, j: int) -> float:
+    """``IDMVehicle.desired_gap(i, j)`` (projected relative velocity), while the vehicles act."""
+    speed = veh[3]
     ab = cfg[C_ACC] * cfg[C_BRAKE]
-    ex, ey = velocity(veh, e, i)
-    fx, fy = velocity(veh, e, j)
-    dv = (ex - fx) * math.cos(heading[e, i]) + (ey - fy) * math.sin(heading[e, i])
+    ex, ey = acting_velocity(veh, scratch, e, i)
+    fx, fy = acting_velocity(veh, scratch, e, j)
+    dv = (ex - fx) * scratch[8][e, i] + (ey - fy) * scratch[9][e, i]
     return DISTANCE_WANTED + speed[e, i] * TIME_WANTED + speed[e, i] * dv / (2 * math.sqrt(ab))
 
 
 @kernel
-def idm(cfg, road, veh, e: int, i: int, j: int) -> float:
-    """``IDMVehicle.acceleration(ego_vehicle=i, front_vehicle=j)`` of the traffic's IDM (-1: none)."""
+def idm(cfg, road, veh, scratch, e: int, i: int, j: int) -> float:
+    """``IDMVehicle.acceleration(ego_vehicle=i, front_vehicle=j)`` of the traffic's IDM (-1: none), while
+    the vehicles act (after ``prepare_scene``)."""
     speed, target_speed, kind = veh[3], veh[4], veh[15]
     if i < 0 or kind[e, i] == OBSTACLE:
         return 0.0
@@ -284,7 +297,7 @@ def idm(cfg, road, veh, e: int, i: int, j: int) -> float:
     acceleration = a * (1 - (max(speed[e, i], 0.0) / abs(not_zero(target))) ** DELTA)
     if j >= 0:
         d = lane_distance_to(road, veh, e, i, j)
-        ratio = desired_gap(cfg, veh, e, i, j) / not_zero(d)
+        ratio = desired_gap(cfg, veh, scratch, e, i, j) / not_zero(d)
         acceleration -= a * (ratio * ratio)  # a * power(ratio, 2), as the object model rounds it
     return acceleration
 
@@ -325,9 +338,9 @@ def _allowed(ids, seg: int, lid: int, side: int, preferred: int) -> bool:
 def _is_safe_change(cfg, road, veh, scratch, n, e: int, i: int, k: int) -> bool:
     """``TrafficVehicle._is_safe_change``: MOBIL's safety criterion for the new follower and for i."""
     front, rear = neighbours(road, veh, scratch, n, e, i, k)
-    if rear >= 0 and idm(cfg, road, veh, e, rear, i) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
+    if rear >= 0 and idm(cfg, road, veh, scratch, e, rear, i) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
         return False
-    if front >= 0 and idm(cfg, road, veh, e, i, front) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
+    if front >= 0 and idm(cfg, road, veh, scratch, e, i, front) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
         return False
     return True
 
@@ -339,10 +352,10 @@ def _mobil(cfg, road, veh, scratch, n, e: int, i: int, k: int, current: float) -
     :param current: i's IDM acceleration behind its current lane's front vehicle (the old lane's term)
     """
     new_rear = rear_neighbour(road, veh, scratch, n, e, i, k)
-    if idm(cfg, road, veh, e, new_rear, i) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
+    if idm(cfg, road, veh, scratch, e, new_rear, i) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
         return False
     new_front = front_neighbour(road, veh, scratch, n, e, i, k)  # (only needed once the new follower is safe)
-    gain = idm(cfg, road, veh, e, i, new_front) - current
+    gain = idm(cfg, road, veh, scratch, e, i, new_front) - current
     return not gain < LANE_CHANGE_MIN_ACC_GAIN  # as the stock test: a NaN gain passes
 
 
@@ -370,7 +383,7 @@ def change_lane_policy(cfg, road, ids, veh, scratch, n, e: int, i: int, current:
                 if kind[e, v] != TRAFFIC and kind[e, v] != EGO:
                     continue
                 d = lane_distance_to(road, veh, e, i, v)
-                if 0 < d < desired_gap(cfg, veh, e, i, v):
+                if 0 < d < desired_gap(cfg, veh, scratch, e, i, v):
                     target_lane[e, i] = lane[e, i]
                     break
         return
@@ -431,13 +444,13 @@ def traffic_act(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
         )
     # The current lane's front and IDM term, once: MOBIL's old-lane term (per side) and the IDM below are
     # this value (while vehicles act nothing they read moves, and the current lane is fixed until they step).
-    current = idm(cfg, road, veh, e, i, front_neighbour(road, veh, scratch, n, e, i, lane[e, i]))
+    current = idm(cfg, road, veh, scratch, e, i, front_neighbour(road, veh, scratch, n, e, i, lane[e, i]))
     change_lane_policy(cfg, road, ids, veh, scratch, n, e, i, current)
     steering[e, i] = steering_control(road, veh, e, i, target_lane[e, i], cfg[C_MAX_HEADING])
     a = current
     if lane[e, i] != target_lane[e, i]:
         front = front_neighbour(road, veh, scratch, n, e, i, target_lane[e, i])
-        a = min(a, idm(cfg, road, veh, e, i, front))
+        a = min(a, idm(cfg, road, veh, scratch, e, i, front))
     acceleration[e, i] = clip(a, -cfg[C_BRAKE], cfg[C_BRAKE])
 
 
