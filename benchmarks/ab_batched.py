@@ -1,0 +1,109 @@
+"""The batched backend's step, this source tree against another one, side by side: alternating processes.
+
+For a change to the kernels measured on a shared machine: each repetition runs the same workload
+(``--num-envs`` envs at ``--density``, random actions from a fixed seed, no shield, ended episodes
+reset untimed with the next seed) once in a process importing the baseline's ``highway_lc`` and once
+in one importing this tree's, in alternating order, so background load falls on both alike. Prints
+the CPU microseconds per decision of each, and the median of the per-repetition ratios; each process
+also hashes its final state, and the run says whether both simulated the same thing::
+
+    git archive main highway_lc | tar -x -C /tmp/base          # the baseline's package, anywhere
+    NUMBA_NUM_THREADS=1 python benchmarks/ab_batched.py --baseline /tmp/base --repeats 5
+
+``NUMBA_NUM_THREADS`` and ``--parallel`` pass to both (default: one thread, the serial kernel:
+decisions per CPU-second single-threaded are what the 2-core throughput depends on).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+CHILD = """
+import hashlib, json, time
+import numpy as np
+import highway_lc
+from highway_lc.backends.batched.batch import BatchSimulator
+sim = BatchSimulator({num_envs}, {{"traffic_density": {density}}}, parallel={parallel})
+sim.reset_envs(range({num_envs}), range({num_envs}))
+sim.step(np.zeros({num_envs}, dtype=np.int64))  # compile or load the cache
+rng = np.random.default_rng(0)
+wall = cpu = 0.0
+seed = 10_000
+for _ in range({decisions}):
+    actions = rng.integers(0, 6, {num_envs})
+    w0, c0 = time.perf_counter(), time.process_time()
+    sim.step(actions)
+    wall += time.perf_counter() - w0
+    cpu += time.process_time() - c0
+    done = np.flatnonzero(sim.terminated() | sim.truncated())
+    if len(done):
+        sim.reset_envs(done, range(seed, seed + len(done)))
+        seed += len(done)
+s = sim.state
+digest = hashlib.sha256()
+for a in (s.x, s.y, s.heading, s.speed, s.lane, s.count, sim.obs, sim.rewards):
+    digest.update(np.ascontiguousarray(a).tobytes())
+print(json.dumps({{"wall_s": wall, "cpu_s": cpu, "state": digest.hexdigest(), "package": highway_lc.__file__}}))
+"""
+
+
+def run_once(tree: Path, density: float, num_envs: int, decisions: int, parallel: bool) -> dict:
+    """One timed run of the workload in a new process importing ``tree``'s ``highway_lc``."""
+    code = CHILD.format(density=density, num_envs=num_envs, decisions=decisions, parallel=parallel)
+    env = {**os.environ, "PYTHONPATH": str(tree) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    run = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True, cwd=tree)
+    result = json.loads(run.stdout.strip().splitlines()[-1])
+    if not Path(result["package"]).resolve().is_relative_to(tree.resolve()):
+        raise RuntimeError(f"the run for {tree} imported highway_lc from {result['package']}")
+    return result
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--baseline", required=True, help="a directory holding the baseline's highway_lc package")
+    parser.add_argument("--density", type=float, default=25.0)
+    parser.add_argument("--num-envs", type=int, default=64)
+    parser.add_argument("--decisions", type=int, default=20, help="timed decisions per run")
+    parser.add_argument("--repeats", type=int, default=5, help="pairs of runs")
+    parser.add_argument("--parallel", action="store_true", help="the parallel kernel (envs over Numba's threads)")
+    parser.add_argument("--json", default=None, help="also write the runs to this JSON file")
+    args = parser.parse_args(argv)
+    baseline, ours = Path(args.baseline), Path(__file__).resolve().parents[1]
+    if not (baseline / "highway_lc" / "__init__.py").is_file():
+        parser.error(f"--baseline {baseline} holds no highway_lc package")
+    if args.repeats < 1 or args.decisions < 1 or args.num_envs < 1:
+        parser.error("--repeats, --decisions and --num-envs must be >= 1")
+    per = 1e6 / (args.decisions * args.num_envs)
+    runs: dict[str, list[dict]] = {"baseline": [], "this tree": []}
+    for r in range(args.repeats):
+        pair = [("baseline", baseline), ("this tree", ours)]
+        for name, tree in pair if r % 2 == 0 else pair[::-1]:  # alternate who goes first
+            runs[name].append(run_once(tree, args.density, args.num_envs, args.decisions, args.parallel))
+    ratios = [b["cpu_s"] / t["cpu_s"] for b, t in zip(runs["baseline"], runs["this tree"])]
+    same = len({run["state"] for rs in runs.values() for run in rs}) == 1
+    print(f"density {args.density:g}, {args.num_envs} envs, {args.decisions} decisions x {args.repeats} pairs, "
+          f"parallel={args.parallel}, NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'default')}")
+    print("| tree | CPU us / decision (median) | decisions / CPU-s | wall us / decision (median) |")
+    print("|---|---:|---:|---:|")
+    for name, rs in runs.items():
+        cpu = statistics.median(run["cpu_s"] for run in rs) * per
+        wall = statistics.median(run["wall_s"] for run in rs) * per
+        print(f"| {name} | {cpu:.1f} | {1e6 / cpu:,.0f} | {wall:.1f} |")
+    print(f"speedup (baseline CPU / this tree's, median of {len(ratios)} pairs): {statistics.median(ratios):.3f} "
+          f"(range {min(ratios):.3f}-{max(ratios):.3f})")
+    print("final states: " + ("identical in every run" if same else "DIFFERENT (the trees simulate differently)"))
+    result = {"args": vars(args), "runs": runs, "ratios": ratios, "same_state": same}
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(result, f, indent=2)
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,103 @@
+"""The decision of :func:`.simulation.decide` cut into its phases, each run over every env before the next,
+so a profiler can time them from Python (``benchmarks/profile_batched.py``).
+
+The envs of a batch are independent and every phase below is a contiguous part of one env's
+:func:`.simulation.frame` / :func:`.simulation.end_decision`, in the same order: running phase by phase
+over the envs performs, per env, exactly the operations of :func:`.simulation.decide` in the same order,
+so it ends in the same state (``tests/test_batched_profile.py`` checks it bit for bit, both being this
+machine's own compiled code). Only the order *across* envs differs, which no env can see.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from highway_lc.backends.batched.ego import command, ego_act, ego_step
+from highway_lc.backends.batched.simulation import account, begin_decision, observe, reward_terms
+from highway_lc.backends.batched.state import EGO
+from highway_lc.backends.batched.traffic import (
+    collisions,
+    inflow,
+    prepare_scene,
+    remove_vehicles,
+    traffic_act,
+    traffic_step,
+)
+
+#: The phases of a simulation step, in :func:`.simulation.frame`'s order (``frame_phase``'s ``phase``).
+FRAME_PHASES = (
+    "ego command",  # the ego's plan for the decision's action (first step of a decision only)
+    "sort + lane membership",  # prepare_scene: x order, every item's lanes and coordinates
+    "act: traffic IDM + MOBIL",  # road.act(): traffic_act (neighbour queries, MOBIL, steering, IDM)
+    "act: ego",  # road.act(): the ego's controller
+    "kinematics",  # road.step(): every vehicle's bicycle model and closest lane
+    "collisions",  # road.step()'s pair tests (sorts by x again)
+    "culling",  # traffic.step(): removal
+    "inflows",  # traffic.step(): Poisson arrivals and insertions
+    "accounting",  # the jerk accumulator and the success flag
+)
+#: The phases after a decision's simulation steps (``end_phase``'s ``phase``).
+END_PHASES = ("observation", "reward terms")
+
+
+@njit(cache=True)
+def frame_phase(
+    phase: int, cfg, road, ids, veh, ego_state, traffic, rates, rngs, scratch, episode, actions, active, first: bool
+) -> None:
+    """Phase ``phase`` (index into :data:`FRAME_PHASES`) of one simulation step of every active env.
+
+    :param first: the decision's first simulation step (the ego's command runs there, as in ``frame``)
+    """
+    kind, order, count = veh[15], veh[21], veh[22]
+    dt = cfg[0]
+    for e in range(actions.shape[0]):
+        if not active[e]:
+            continue
+        if phase == 0:
+            if first:
+                begin_decision(episode, e)
+                if actions[e] >= 0:
+                    command(cfg, road, ids, veh, ego_state, e, actions[e] // 2, actions[e] % 2)
+        elif phase == 1:
+            # prepare_scene's item count is read again by the act phase from scratch[4] (sorted_count).
+            prepare_scene(road, veh, e, scratch)
+        elif phase == 2:
+            n = scratch[4][e]
+            for a in range(count[e]):
+                i = order[e, a]
+                if kind[e, i] != EGO:
+                    traffic_act(cfg, road, ids, veh, scratch, n, e, i)
+        elif phase == 3:
+            # The ego acts in list order among the traffic; no traffic_act reads what ego_act writes
+            # (the ego's command fields), and ego_act reads no traffic field traffic_act writes
+            # (steering, acceleration, target lanes, timers): the split order gives the same result.
+            ego_act(cfg, ids, veh, ego_state, e)
+        elif phase == 4:
+            for a in range(count[e]):
+                i = order[e, a]
+                if kind[e, i] == EGO:
+                    ego_step(cfg, road, ids, veh, ego_state, e)
+                else:
+                    traffic_step(road, veh, e, i, dt)
+        elif phase == 5:
+            collisions(veh, scratch, e, dt)
+        elif phase == 6:
+            remove_vehicles(cfg, road, ids, veh, traffic, e, ego_state[0][e])
+        elif phase == 7:
+            inflow(cfg, road, ids, veh, traffic, rates, rngs[e], e, ego_state[0][e])
+        else:
+            account(cfg, ids, veh, ego_state, episode, e)
+
+
+@njit(cache=True)
+def end_phase(phase: int, cfg, weights, ids, veh, ego_state, episode, scales, actions, active, si, normalised, rewards):
+    """Phase ``phase`` (index into :data:`END_PHASES`) of ``end_decision`` for every active env (the
+    observation phase also advances the clock, as ``end_decision`` does first)."""
+    for e in range(actions.shape[0]):
+        if not active[e]:
+            continue
+        if phase == 0:
+            episode[e, 4] += weights[9]  # E_TIME += W_POLICY_DT
+            observe(cfg, ids, veh, ego_state, scales, e, si, normalised)
+        else:
+            reward_terms(weights, ids, veh, ego_state, episode, e, actions[e] // 2, rewards)

@@ -1,0 +1,105 @@
+"""The batched step's profiler (``benchmarks/profile_batched.py``, :mod:`highway_lc.backends.batched.phases`),
+the A/B benchmark (``benchmarks/ab_batched.py``) and the kernels' shortcuts against the plain computation.
+
+Here both sides are this machine's own compiled code on the same inputs, so they are compared bit
+for bit: a phase run that simulated anything differently from ``decide`` would part at once.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from highway_lc.backends.batched.batch import BatchSimulator
+from highway_lc.backends.batched.geometry import _lane_distance_with_heading, closest_lane
+from highway_lc.backends.batched.phases import END_PHASES, FRAME_PHASES
+from highway_lc.backends.batched.traffic import acting_velocity, prepare_scene, velocity
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import ab_batched  # noqa: E402
+import profile_batched  # noqa: E402
+
+
+def _state(sim: BatchSimulator) -> list[np.ndarray]:
+    s = sim.state
+    return [s.x, s.y, s.heading, s.speed, s.lane, s.target_lane, s.timer, s.count, s.order, sim.obs, sim.rewards]
+
+
+@pytest.mark.parametrize("density", [25.0, 35.0])
+def test_phased_decision_is_the_decision(density):
+    """Phase by phase over the envs (the profiler's run) ends in the state ``step`` reaches, bit for bit,
+    over decisions with lane changes, resets and inflows."""
+    phased = profile_batched.new_batch(density, 3, False)
+    stepped = profile_batched.new_batch(density, 3, False)
+    rng = np.random.default_rng(1)
+    seeds = [100, 100]
+    changes = 0
+    for _ in range(12):
+        actions = rng.integers(0, 6, 3)
+        profile_batched.phased_step(phased, actions)
+        stepped.step(actions)
+        for a, b in zip(_state(phased), _state(stepped)):
+            np.testing.assert_array_equal(a, b)
+        changes += int((stepped.state.lane != stepped.state.target_lane).sum())
+        seeds = [profile_batched._reset_ended(phased, seeds[0]), profile_batched._reset_ended(stepped, seeds[1])]
+    assert changes > 0  # traffic changed lanes: MOBIL ran in both
+
+
+def test_profile_prints_every_phase(capsys, tmp_path):
+    result = profile_batched.main(
+        ["--num-envs", "2", "--decisions", "2", "--no-threads", "--json", str(tmp_path / "p.json")]
+    )
+    out = capsys.readouterr().out
+    for name in FRAME_PHASES + END_PHASES:
+        assert f"| {name} |" in out
+    assert "Python around decide" in out and "decisions per CPU-second, one thread" in out
+    assert result["phases_total_us"] == pytest.approx(sum(result["phases_us"].values()))
+    assert result["step_us"] >= result["decide_us"] > 0
+    assert (tmp_path / "p.json").is_file()
+
+
+def test_profile_thread_scaling_runs_each_thread_count():
+    threads = profile_batched.profile_threads(25.0, 2, 1)
+    assert set(threads) == {"1", "2"} and all(r["cpu_us"] > 0 and r["wall_us"] > 0 for r in threads.values())
+
+
+def test_ab_benchmark_against_itself(capsys):
+    """The A/B benchmark with this tree as its own baseline: the same final states, a finite ratio."""
+    tree = str(Path(__file__).resolve().parents[1])
+    result = ab_batched.main(["--baseline", tree, "--repeats", "1", "--decisions", "1", "--num-envs", "2"])
+    assert result["same_state"] and math.isfinite(result["ratios"][0]) and result["ratios"][0] > 0
+    assert "final states: identical in every run" in capsys.readouterr().out
+
+
+def test_ab_benchmark_refuses_a_baseline_without_the_package(tmp_path):
+    with pytest.raises(SystemExit):
+        ab_batched.main(["--baseline", str(tmp_path)])
+
+
+def test_acting_velocity_is_velocity():
+    """The IDM's velocities from prepare_scene's cosines and sines are ``velocity``'s, bit for bit."""
+    sim = profile_batched.new_batch(25.0, 2, False)
+    sim.step(np.array([2, 3]))  # headings off the lane's after a change command
+    veh = sim.state.vehicles()
+    for e in range(2):
+        prepare_scene(sim.road, veh, e, sim.scratch)
+        for i in sim.state.order[e, : sim.state.count[e]]:
+            assert acting_velocity(veh, sim.scratch, e, int(i)) == velocity(veh, e, int(i))
+
+
+def test_closest_lane_is_the_first_minimum_of_all_lanes():
+    """``closest_lane``'s shortcuts (lane boxes, no margin loop below 1 m) give the full scan's first minimum."""
+    sim = BatchSimulator(1, {"traffic_density": 1.0})
+    kind, p, boxes = sim.road[0], sim.road[1], sim.road[12]
+    rng = np.random.default_rng(0)
+    g = sim.geometry
+    for _ in range(3000):
+        x = rng.uniform(g.x_start - 20.0, g.x_end + 20.0)
+        y = rng.uniform(-10.0, (g.lanes_count + 3) * g.lane_width + 20.0)
+        heading = rng.uniform(-0.5, 0.5)
+        distances = [_lane_distance_with_heading(kind, p, k, x, y, heading, np.inf) for k in range(len(kind))]
+        assert closest_lane(kind, p, boxes, x, y, heading) == int(np.argmin(distances))
