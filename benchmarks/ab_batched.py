@@ -24,41 +24,60 @@ import subprocess
 import sys
 from pathlib import Path
 
-CHILD = """
-import hashlib, json, time
-import numpy as np
-import highway_lc
-from highway_lc.backends.batched.batch import BatchSimulator
-sim = BatchSimulator({num_envs}, {{"traffic_density": {density}}}, parallel={parallel})
-sim.reset_envs(range({num_envs}), range({num_envs}))
-sim.step(np.zeros({num_envs}, dtype=np.int64))  # compile or load the cache
-rng = np.random.default_rng(0)
-wall = cpu = 0.0
-seed = 10_000
-for _ in range({decisions}):
-    actions = rng.integers(0, 6, {num_envs})
-    w0, c0 = time.perf_counter(), time.process_time()
-    sim.step(actions)
-    wall += time.perf_counter() - w0
-    cpu += time.process_time() - c0
-    done = np.flatnonzero(sim.terminated() | sim.truncated())
-    if len(done):
-        sim.reset_envs(done, range(seed, seed + len(done)))
-        seed += len(done)
-s = sim.state
-digest = hashlib.sha256()
-for a in (s.x, s.y, s.heading, s.speed, s.lane, s.count, sim.obs, sim.rewards):
-    digest.update(np.ascontiguousarray(a).tobytes())
-print(json.dumps({{"wall_s": wall, "cpu_s": cpu, "state": digest.hexdigest(), "package": highway_lc.__file__}}))
-"""
+
+def timed_run(density: float, num_envs: int, decisions: int, parallel: bool) -> dict:
+    """The workload in this process, with whichever ``highway_lc`` it imports: wall and CPU seconds of the
+    timed ``step`` calls, a hash of the final state and the package's path."""
+    import hashlib
+    import time
+
+    import numpy as np
+
+    import highway_lc
+    from highway_lc.backends.batched.batch import BatchSimulator
+
+    sim = BatchSimulator(num_envs, {"traffic_density": density}, parallel=parallel)
+    sim.reset_envs(range(num_envs), range(num_envs))
+    sim.step(np.zeros(num_envs, dtype=np.int64))  # compile or load the cache (and start the threads)
+    rng = np.random.default_rng(0)
+    wall = cpu = 0.0
+    seed = 10_000
+    for _ in range(decisions):
+        actions = rng.integers(0, 6, num_envs)
+        w0, c0 = time.perf_counter(), time.process_time()
+        sim.step(actions)
+        wall += time.perf_counter() - w0
+        cpu += time.process_time() - c0
+        done = np.flatnonzero(sim.terminated() | sim.truncated())
+        if len(done):
+            sim.reset_envs(done, range(seed, seed + len(done)))
+            seed += len(done)
+    s = sim.state
+    digest = hashlib.sha256()
+    for a in (s.x, s.y, s.heading, s.speed, s.lane, s.count, sim.obs, sim.rewards):
+        digest.update(np.ascontiguousarray(a).tobytes())
+    return {"wall_s": wall, "cpu_s": cpu, "state": digest.hexdigest(), "package": highway_lc.__file__}
+
+
+#: A new process's run: this file's ``timed_run`` with the ``highway_lc`` its ``PYTHONPATH`` gives.
+CHILD = (
+    "import json, sys; sys.path.insert(0, {here!r}); from ab_batched import timed_run; "
+    "print(json.dumps(timed_run({density}, {num_envs}, {decisions}, {parallel})))"
+)
+
+
+def child_run(env: dict, cwd: Path, density: float, num_envs: int, decisions: int, parallel: bool) -> dict:
+    """:func:`timed_run` in a new process with the environment ``env``."""
+    here = str(Path(__file__).resolve().parent)
+    code = CHILD.format(here=here, density=density, num_envs=num_envs, decisions=decisions, parallel=parallel)
+    run = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True, cwd=cwd)
+    return json.loads(run.stdout.strip().splitlines()[-1])
 
 
 def run_once(tree: Path, density: float, num_envs: int, decisions: int, parallel: bool) -> dict:
     """One timed run of the workload in a new process importing ``tree``'s ``highway_lc``."""
-    code = CHILD.format(density=density, num_envs=num_envs, decisions=decisions, parallel=parallel)
     env = {**os.environ, "PYTHONPATH": str(tree) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    run = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True, cwd=tree)
-    result = json.loads(run.stdout.strip().splitlines()[-1])
+    result = child_run(env, tree, density, num_envs, decisions, parallel)
     if not Path(result["package"]).resolve().is_relative_to(tree.resolve()):
         raise RuntimeError(f"the run for {tree} imported highway_lc from {result['package']}")
     return result
@@ -87,16 +106,20 @@ def main(argv: list[str] | None = None) -> dict:
             runs[name].append(run_once(tree, args.density, args.num_envs, args.decisions, args.parallel))
     ratios = [b["cpu_s"] / t["cpu_s"] for b, t in zip(runs["baseline"], runs["this tree"])]
     same = len({run["state"] for rs in runs.values() for run in rs}) == 1
-    print(f"density {args.density:g}, {args.num_envs} envs, {args.decisions} decisions x {args.repeats} pairs, "
-          f"parallel={args.parallel}, NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'default')}")
+    print(
+        f"density {args.density:g}, {args.num_envs} envs, {args.decisions} decisions x {args.repeats} pairs, "
+        f"parallel={args.parallel}, NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'default')}"
+    )
     print("| tree | CPU us / decision (median) | decisions / CPU-s | wall us / decision (median) |")
     print("|---|---:|---:|---:|")
     for name, rs in runs.items():
         cpu = statistics.median(run["cpu_s"] for run in rs) * per
         wall = statistics.median(run["wall_s"] for run in rs) * per
         print(f"| {name} | {cpu:.1f} | {1e6 / cpu:,.0f} | {wall:.1f} |")
-    print(f"speedup (baseline CPU / this tree's, median of {len(ratios)} pairs): {statistics.median(ratios):.3f} "
-          f"(range {min(ratios):.3f}-{max(ratios):.3f})")
+    print(
+        f"speedup (baseline CPU / this tree's, median of {len(ratios)} pairs): {statistics.median(ratios):.3f} "
+        f"(range {min(ratios):.3f}-{max(ratios):.3f})"
+    )
     print("final states: " + ("identical in every run" if same else "DIFFERENT (the trees simulate differently)"))
     result = {"args": vars(args), "runs": runs, "ratios": ratios, "same_state": same}
     if args.json:

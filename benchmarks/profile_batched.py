@@ -27,12 +27,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
-import sys
 import time
 from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
+from ab_batched import child_run  # the A/B benchmark's timed run in a new process
 
 from highway_lc.backends.batched import phases, simulation
 from highway_lc.backends.batched.batch import BatchSimulator
@@ -62,46 +62,21 @@ def phased_step(sim: BatchSimulator, actions: np.ndarray, seconds: np.ndarray | 
         s = sim.state
     sim.last_actions = np.asarray(actions, dtype=np.int64)
     active = np.ones(sim.num_envs, dtype=np.bool_)
-    veh, ego, traffic = s.vehicles(), s.ego(), s.traffic()
+    veh, ego = s.vehicles(), s.ego()
+    frame_args = (sim.cfg, sim.road, sim.ids, veh, ego, s.traffic(), sim.rates, sim.rngs, sim.scratch, sim.episode)
+    frame_args += (sim.last_actions, active)
+    end_args = (sim.cfg, sim.weights, sim.ids, veh, ego, sim.episode, sim.scales, sim.last_actions, active)
+    end_args += (sim.obs_si, sim.obs, sim.rewards)
     clock = time.process_time
     for k in range(sim.frames):
         for p in range(len(phases.FRAME_PHASES)):
             t0 = clock()
-            phases.frame_phase(
-                p,
-                sim.cfg,
-                sim.road,
-                sim.ids,
-                veh,
-                ego,
-                traffic,
-                sim.rates,
-                sim.rngs,
-                sim.scratch,
-                sim.episode,
-                sim.last_actions,
-                active,
-                k == 0,
-            )
+            phases.frame_phase(p, *frame_args, k == 0)
             if seconds is not None:
                 seconds[p] += clock() - t0
     for p in range(len(phases.END_PHASES)):
         t0 = clock()
-        phases.end_phase(
-            p,
-            sim.cfg,
-            sim.weights,
-            sim.ids,
-            veh,
-            ego,
-            sim.episode,
-            sim.scales,
-            sim.last_actions,
-            active,
-            sim.obs_si,
-            sim.obs,
-            sim.rewards,
-        )
+        phases.end_phase(p, *end_args)
         if seconds is not None:
             seconds[len(phases.FRAME_PHASES) + p] += clock() - t0
     sim._stale |= active
@@ -156,38 +131,18 @@ def profile_phases(density: float, num_envs: int, decisions: int, seed: int = 0)
     }
 
 
-THREADS_CHILD = """
-import json, sys, time
-import numpy as np
-sys.path.insert(0, {here!r})
-from profile_batched import new_batch, _reset_ended
-sim = new_batch({density}, {num_envs}, True)
-sim.step(np.zeros({num_envs}, dtype=np.int64))  # compile or load the cache, start the threads
-rng = np.random.default_rng(0)
-wall = cpu = 0.0
-seed = 10_000
-for _ in range({decisions}):
-    actions = rng.integers(0, 6, {num_envs})
-    w0, c0 = time.perf_counter(), time.process_time()
-    sim.step(actions)
-    wall += time.perf_counter() - w0
-    cpu += time.process_time() - c0
-    seed = _reset_ended(sim, seed)
-print(json.dumps({{"wall_s": wall, "cpu_s": cpu}}))
-"""
-
-
 def profile_threads(density: float, num_envs: int, decisions: int, threads=(1, 2)) -> dict:
     """Wall and CPU microseconds per decision of ``step`` over Numba's threads, one new process per thread count."""
-    here = os.path.dirname(os.path.abspath(__file__))
-    code = THREADS_CHILD.format(here=here, density=density, num_envs=num_envs, decisions=decisions)
     out = {}
     for n in threads:
         env = {**os.environ, "NUMBA_NUM_THREADS": str(n)}
-        run = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True)
-        r = json.loads(run.stdout.strip().splitlines()[-1])
+        r = child_run(env, Path.cwd(), density, num_envs, decisions, True)
         per = 1e6 / (decisions * num_envs)
-        out[str(n)] = {"wall_us": r["wall_s"] * per, "cpu_us": r["cpu_s"] * per, "decisions_per_s": 1e6 / (r["wall_s"] * per)}
+        out[str(n)] = {
+            "wall_us": r["wall_s"] * per,
+            "cpu_us": r["cpu_s"] * per,
+            "decisions_per_s": 1e6 / (r["wall_s"] * per),
+        }
     return out
 
 
@@ -212,7 +167,11 @@ def markdown(result: dict) -> str:
         f"decisions per CPU-second, one thread: {1e6 / result['step_us']:,.0f} (`step`)",
     ]
     if result.get("threads"):
-        lines += ["", "| NUMBA_NUM_THREADS | wall us / decision | CPU us / decision | decisions/s |", "|---|---:|---:|---:|"]
+        lines += [
+            "",
+            "| NUMBA_NUM_THREADS | wall us / decision | CPU us / decision | decisions/s |",
+            "|---|---:|---:|---:|",
+        ]
         lines += [
             f"| {n} | {r['wall_us']:.1f} | {r['cpu_us']:.1f} | {r['decisions_per_s']:,.0f} |"
             for n, r in result["threads"].items()

@@ -12,17 +12,8 @@ from __future__ import annotations
 
 from numba import njit
 
-from highway_lc.backends.batched.ego import command, ego_act, ego_step
-from highway_lc.backends.batched.simulation import account, begin_decision, observe, reward_terms
+from highway_lc.backends.batched import ego, simulation, traffic
 from highway_lc.backends.batched.state import EGO
-from highway_lc.backends.batched.traffic import (
-    collisions,
-    inflow,
-    prepare_scene,
-    remove_vehicles,
-    traffic_act,
-    traffic_step,
-)
 
 #: The phases of a simulation step, in :func:`.simulation.frame`'s order (``frame_phase``'s ``phase``).
 FRAME_PHASES = (
@@ -42,7 +33,20 @@ END_PHASES = ("observation", "reward terms")
 
 @njit(cache=True)
 def frame_phase(
-    phase: int, cfg, road, ids, veh, ego_state, traffic, rates, rngs, scratch, episode, actions, active, first: bool
+    phase: int,
+    cfg,
+    road,
+    ids,
+    veh,
+    ego_state,
+    traffic_state,
+    rates,
+    rngs,
+    scratch,
+    episode,
+    actions,
+    active,
+    first: bool,
 ) -> None:
     """Phase ``phase`` (index into :data:`FRAME_PHASES`) of one simulation step of every active env.
 
@@ -55,38 +59,38 @@ def frame_phase(
             continue
         if phase == 0:
             if first:
-                begin_decision(episode, e)
+                simulation.begin_decision(episode, e)
                 if actions[e] >= 0:
-                    command(cfg, road, ids, veh, ego_state, e, actions[e] // 2, actions[e] % 2)
+                    ego.command(cfg, road, ids, veh, ego_state, e, actions[e] // 2, actions[e] % 2)
         elif phase == 1:
             # prepare_scene's item count is read again by the act phase from scratch[4] (sorted_count).
-            prepare_scene(road, veh, e, scratch)
+            traffic.prepare_scene(road, veh, e, scratch)
         elif phase == 2:
             n = scratch[4][e]
             for a in range(count[e]):
                 i = order[e, a]
                 if kind[e, i] != EGO:
-                    traffic_act(cfg, road, ids, veh, scratch, n, e, i)
+                    traffic.traffic_act(cfg, road, ids, veh, scratch, n, e, i)
         elif phase == 3:
             # The ego acts in list order among the traffic; no traffic_act reads what ego_act writes
             # (the ego's command fields), and ego_act reads no traffic field traffic_act writes
             # (steering, acceleration, target lanes, timers): the split order gives the same result.
-            ego_act(cfg, ids, veh, ego_state, e)
+            ego.ego_act(cfg, ids, veh, ego_state, e)
         elif phase == 4:
             for a in range(count[e]):
                 i = order[e, a]
                 if kind[e, i] == EGO:
-                    ego_step(cfg, road, ids, veh, ego_state, e)
+                    ego.ego_step(cfg, road, ids, veh, ego_state, e)
                 else:
-                    traffic_step(road, veh, e, i, dt)
+                    traffic.traffic_step(road, veh, e, i, dt)
         elif phase == 5:
-            collisions(veh, scratch, e, dt)
+            traffic.collisions(veh, scratch, e, dt)
         elif phase == 6:
-            remove_vehicles(cfg, road, ids, veh, traffic, e, ego_state[0][e])
+            traffic.remove_vehicles(cfg, road, ids, veh, traffic_state, e, ego_state[0][e])
         elif phase == 7:
-            inflow(cfg, road, ids, veh, traffic, rates, rngs[e], e, ego_state[0][e])
+            traffic.inflow(cfg, road, ids, veh, traffic_state, rates, rngs[e], e, ego_state[0][e])
         else:
-            account(cfg, ids, veh, ego_state, episode, e)
+            simulation.account(cfg, ids, veh, ego_state, episode, e)
 
 
 @njit(cache=True)
@@ -98,6 +102,6 @@ def end_phase(phase: int, cfg, weights, ids, veh, ego_state, episode, scales, ac
             continue
         if phase == 0:
             episode[e, 4] += weights[9]  # E_TIME += W_POLICY_DT
-            observe(cfg, ids, veh, ego_state, scales, e, si, normalised)
+            simulation.observe(cfg, ids, veh, ego_state, scales, e, si, normalised)
         else:
-            reward_terms(weights, ids, veh, ego_state, episode, e, actions[e] // 2, rewards)
+            simulation.reward_terms(weights, ids, veh, ego_state, episode, e, actions[e] // 2, rewards)

@@ -191,16 +191,22 @@ def _searched_s(road, scratch, e: int, k: int, i: int):
 
 
 @kernel
+def _query_s(road, veh, e: int, q: int, k: int) -> float:
+    """The querying vehicle q's longitudinal coordinate on lane ``k`` (NaN: no neighbours)."""
+    x, y = veh[0], veh[1]
+    return local_coordinates(road[0], road[1], k, x[e, q], y[e, q])[0]
+
+
+@kernel
 def front_neighbour(road, veh, scratch, n: int, e: int, q: int, k: int) -> int:
     """The front vehicle of ``road.neighbour_vehicles(vehicle q, lane k)``, -1 for none.
 
     The front and the rear are independent searches: IDM needs only the front, so it scans only ahead.
     """
-    kind, p = road[0], road[1]
-    x, y, serial = veh[0], veh[1], veh[16]
+    x, serial = veh[0], veh[16]
     xorder, xpos = scratch[0], scratch[1]
     xq = x[e, q]
-    s, _ = local_coordinates(kind, p, k, xq, y[e, q])
+    s = _query_s(road, veh, e, q, k)
     if s != s:
         return -1
     front, front_s = -1, 0.0
@@ -223,11 +229,10 @@ def front_neighbour(road, veh, scratch, n: int, e: int, q: int, k: int) -> int:
 @kernel
 def rear_neighbour(road, veh, scratch, n: int, e: int, q: int, k: int) -> int:
     """The rear vehicle of ``road.neighbour_vehicles(vehicle q, lane k)``, -1 for none."""
-    kind, p = road[0], road[1]
-    x, y, serial = veh[0], veh[1], veh[16]
+    x, serial = veh[0], veh[16]
     xorder, xpos = scratch[0], scratch[1]
     xq = x[e, q]
-    s, _ = local_coordinates(kind, p, k, xq, y[e, q])
+    s = _query_s(road, veh, e, q, k)
     if s != s:
         return -1
     rear, rear_s = -1, 0.0
