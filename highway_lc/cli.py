@@ -103,11 +103,11 @@ def _episodes(args: argparse.Namespace) -> int:
 
 
 def _check_batched(args: argparse.Namespace) -> None:
-    """``--num-envs`` with ``--backend``, ``--jobs`` and ``--executor``, checked before anything runs."""
+    """``--num-envs`` with ``--backend``, ``--jobs`` and ``--executor`` (when the command has it), checked before anything runs."""
     from highway_lc.experiments.rollouts import check_batched_options
 
     try:
-        check_batched_options(args.backend, args.num_envs, args.jobs, args.executor, args.episodes)
+        check_batched_options(args.backend, args.num_envs, args.jobs, getattr(args, "executor", "process"), args.episodes)
     except ValueError as error:
         message = str(error)
         for name, flag in (("num_envs", "--num-envs"), ("jobs ", "--jobs "), ("executor ", "--executor ")):
@@ -290,8 +290,9 @@ def cmd_sweep_baseline(args: argparse.Namespace) -> int:
     from highway_lc.experiments.sweeps import sweep_baseline, sweep_table
 
     episodes = _episodes(args)
+    _check_batched(args)
     json_file = check_output_file(args.json, "--json file", command_inputs(args)) if args.json else None
-    config = _validated_config(args.config)
+    config = _validated_config(args.config, args.backend)
     for threshold in args.thresholds:
         _resolve(args.baseline, threshold, config)  # a bad threshold fails before any episode
     sweep = sweep_baseline(
@@ -303,6 +304,8 @@ def cmd_sweep_baseline(args: argparse.Namespace) -> int:
         args.shield,
         progress=not args.no_progress,
         jobs=args.jobs,
+        backend=args.backend,
+        num_envs=args.num_envs,
     )
     print(sweep_table(sweep))
     _write_json(json_file, {"config": config, **sweep})
@@ -480,6 +483,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--shield", action="store_true", help="wrap the env in the safety shield")
     sweep.add_argument("--json", help="write the sweep to this JSON file")
     common(sweep)
+    backend_option(sweep)
     sweep.set_defaults(func=cmd_sweep_baseline)
 
     crosssim = sub.add_parser(

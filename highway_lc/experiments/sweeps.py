@@ -35,13 +35,17 @@ def sweep_baseline(
     shield: bool = False,
     progress: bool = False,
     jobs: int = 1,
+    backend: str = "highway-env",
+    num_envs: int | None = None,
 ) -> dict:
     """Evaluate a rule-based baseline at each threshold, on the same seeds, and pick the best.
 
     :param name: ``gap`` or ``ttc``
     :param thresholds: thresholds to try (m for gap, s for ttc)
     :param jobs: worker processes of each evaluation (see :func:`evaluate_policy`)
-    :return: ``{"policy", "thresholds": {t: metrics}, "best_threshold", "rule"}``
+    :param backend: simulation backend of every evaluation (``batched``: one batch per threshold)
+    :param num_envs: ``batched`` only: envs of each threshold's batch (default ``min(episodes, 64)``)
+    :return: ``{"policy", "backend", "thresholds": {t: metrics}, "best_threshold", "rule"}``
     """
     if name not in ("gap", "ttc"):
         raise EvaluationError(f"sweep-baseline takes gap or ttc, got {name!r}")
@@ -51,10 +55,20 @@ def sweep_baseline(
     results = {}
     for t, policy in policies.items():
         results[t] = evaluate_policy(
-            policy, env_config, episodes, seed, shield, progress=progress, description=f"{name} {t:g}", jobs=jobs
+            policy,
+            env_config,
+            episodes,
+            seed,
+            shield,
+            progress=progress,
+            description=f"{name} {t:g}",
+            jobs=jobs,
+            backend=backend,
+            num_envs=num_envs,
         )
     return {
         "policy": name,
+        "backend": backend,
         "shield": shield,
         "episodes": episodes,
         "seed": seed,
