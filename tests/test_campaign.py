@@ -43,6 +43,7 @@ class FakeHighwayLc:
                 "policy": argv[1],
                 "episodes": int(_option(argv, "--episodes")),
                 "seed": int(_option(argv, "--seed")),
+                "backend": _option(argv, "--backend"),
             }
             data.update(thresholds=results, best_threshold=thresholds[-1])
             self._write(cwd / _option(argv, "--json"), data)
@@ -172,6 +173,8 @@ def test_shipped_specs_load(monkeypatch):
         ("test: {backend: carla, episodes: 5, seed: 0}", "test.backend 'carla' is not a backend"),
         ("validation: {backend: highway-env, episodes: 10, seed: 19999995}", "validation seeds reach"),
         ("tuning: {episodes: 4, seed: 0, ttc: [], gap: [5]}", "tuning.ttc must be a non-empty list"),
+        ("tuning: {backend: carla, episodes: 4, seed: 0, ttc: [2], gap: [5]}", "tuning.backend 'carla' is not a backend"),
+        ("tuning: {episodes: 4, seed: 0, ttc: [2], gap: [5], jobs: 2}", "tuning must have exactly episodes, seed"),
     ],
 )
 def test_bad_specs_are_named(tmp_path, change, message):
@@ -260,6 +263,19 @@ def test_a_changed_spec_reruns_what_it_changes(tmp_path, spec_file):
     Experiment(load_spec(spec_file), out, fake).run()
     assert {_option(c, "--json").split("/")[0] for c in fake.commands("evaluate")} == {"test"}
     assert fake.commands("train") == [] and fake.commands("sweep-baseline") == []
+
+
+def test_tuning_on_the_batched_backend_and_a_changed_tuning_backend_reruns_it(tmp_path, spec_file):
+    out = tmp_path / "out"
+    Experiment(load_spec(spec_file), out, FakeHighwayLc()).run()  # tuned on highway-env (the default)
+    spec_file.write_text(SPEC.replace("tuning: {episodes: 4", "tuning: {backend: batched, episodes: 4"))
+    fake = FakeHighwayLc()
+    Experiment(load_spec(spec_file), out, fake).run()
+    sweeps = fake.commands("sweep-baseline")
+    assert len(sweeps) == 2 and all(_option(c, "--backend") == "batched" and "--jobs" not in c for c in sweeps)
+    assert json.loads((out / "hard" / "tuning" / "ttc.json").read_text())["backend"] == "batched"
+    assert fake.commands("train") == []  # the tuned thresholds feed the reference runs, not the training
+    assert "4 batched episodes" in (out / "summary.md").read_text()
 
 
 def test_a_failed_step_names_its_log(tmp_path, spec_file):

@@ -76,7 +76,15 @@ class Spec:
     shield_penalty: float = -1.0  # R_p of the shielded groups (a lever: issue 17)
     train_set: list[str] = field(default_factory=list)
     shipped_group: str = "shield"
-    tuning: dict = field(default_factory=lambda: {"episodes": 20, "seed": TUNING_SEED, "ttc": [2.0], "gap": [5.0]})
+    tuning: dict = field(
+        default_factory=lambda: {
+            "backend": "highway-env",
+            "episodes": 20,
+            "seed": TUNING_SEED,
+            "ttc": [2.0],
+            "gap": [5.0],
+        }
+    )
     validation: Evaluation = field(default_factory=lambda: Evaluation("highway-env", 10, VALIDATION_SEED))
     test: Evaluation = field(default_factory=lambda: Evaluation("highway-env", 20, FINAL_EVAL_SEED))
     reference: list[Evaluation] = field(default_factory=lambda: [Evaluation("highway-env", 20, FINAL_EVAL_SEED)])
@@ -189,8 +197,20 @@ def load_spec(path: str | Path) -> Spec:
         raise ExperimentError(f"{path}: shipped_group {spec.shipped_group!r} is not one of the groups")
     if "tuning" in data:
         tuning = data["tuning"]
-        if not isinstance(tuning, dict) or set(tuning) != {"episodes", "seed", *RULES}:
-            raise ExperimentError(f"{path}: tuning must have exactly episodes, seed, ttc and gap (threshold lists)")
+        if not isinstance(tuning, dict) or not {"episodes", "seed", *RULES} <= set(tuning) <= {
+            "backend",
+            "episodes",
+            "seed",
+            *RULES,
+        }:
+            raise ExperimentError(
+                f"{path}: tuning must have exactly episodes, seed, ttc and gap (threshold lists), and optionally backend"
+            )
+        backend = tuning.get("backend", "highway-env")
+        if backend not in BACKEND_IDS:
+            raise ExperimentError(
+                f"{path}: tuning.backend {backend!r} is not a backend of this version (choose {', '.join(BACKEND_IDS)})"
+            )
         for rule in RULES:
             values = tuning[rule]
             if (
@@ -200,6 +220,7 @@ def load_spec(path: str | Path) -> Spec:
             ):
                 raise ExperimentError(f"{path}: tuning.{rule} must be a non-empty list of thresholds > 0")
         spec.tuning = {
+            "backend": backend,
             "episodes": _int(tuning["episodes"], "tuning.episodes", 1, 10**6),
             "seed": _int(tuning["seed"], "tuning.seed", 0, 2**62),
             **{rule: [float(v) for v in tuning[rule]] for rule in RULES},
@@ -274,9 +295,15 @@ def sweep_complete(path: Path, tuning: dict, rule: str, config: Path) -> bool:
         and data.get("policy") == rule
         and data.get("episodes") == tuning["episodes"]
         and data.get("seed") == tuning["seed"]
+        and data.get("backend", "highway-env") == tuning["backend"]  # sweeps saved before --backend: highway-env
         and sorted(float(t) for t in data.get("thresholds", {})) == sorted(tuning[rule])
         and _newer(path, config)
     )
+
+
+def _jobs_option(jobs: int, backend: str) -> list[str]:
+    """``--jobs`` of an evaluation step: none on the batched backend (one process, which refuses --jobs other than 1)."""
+    return ["--jobs", str(jobs)] if backend != "batched" else []
 
 
 def train_action(run_dir: Path, timesteps: int) -> str:
@@ -372,8 +399,7 @@ class Experiment:
             "--backend",
             evaluation.backend,
         ]
-        # The batched backend runs its envs in one process (evaluate refuses --jobs other than 1 there).
-        argv += ["--jobs", str(self.spec.jobs)] if evaluation.backend != "batched" else []
+        argv += _jobs_option(self.spec.jobs, evaluation.backend)
         argv += ["--no-progress", "--json", json_file]
         done = evaluation_complete(path, evaluation, label, self.level_configs[level], *inputs)
         self._step(level, name, argv, done)
@@ -394,7 +420,8 @@ class Experiment:
             path = self.out / level / "tuning" / f"{rule}.json"
             argv = ["sweep-baseline", rule, "--thresholds", *(f"{t:g}" for t in tuning[rule])]
             argv += ["--config", str(self.level_configs[level]), "--episodes", str(tuning["episodes"])]
-            argv += ["--seed", str(tuning["seed"]), "--jobs", str(self.spec.jobs), "--no-progress"]
+            argv += ["--seed", str(tuning["seed"]), "--backend", tuning["backend"], "--no-progress"]
+            argv += _jobs_option(self.spec.jobs, tuning["backend"])
             argv += ["--json", str(path.relative_to(self.out / level))]
             self._step(level, f"tune {rule}", argv, sweep_complete(path, tuning, rule, self.level_configs[level]))
             data = _read_json(path)
@@ -490,7 +517,8 @@ class Experiment:
         directory = self.out / level
         section = [f"## Level {level} (`{self.spec.levels[level]}`)", ""]
         section += [
-            f"Tuned rules (sweep on {self.spec.tuning['episodes']} episodes, seeds {self.spec.tuning['seed']}+): "
+            f"Tuned rules (sweep on {self.spec.tuning['episodes']} {self.spec.tuning['backend']} episodes, "
+            f"seeds {self.spec.tuning['seed']}+): "
             + ", ".join(f"{rule} {t:g}" for rule, t in thresholds.items())
             + f". Shipped model: group {chosen['group']}, training seed {chosen['seed']} (best validation score of "
             + ", ".join(

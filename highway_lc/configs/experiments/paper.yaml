@@ -24,7 +24,8 @@ train_set:                    # --set KEY=VALUE of every run
   - eval_freq=100000
   - checkpoint_freq=100000
 
-tuning: {episodes: 100, seed: 30000000, ttc: [1.5, 2, 3, 4], gap: [5, 10, 15, 20]}   # highway-env, tuning seeds
+tuning:                       # the tuning seeds, on the batched backend (the same outcome as highway-env on every seed)
+  {backend: batched, episodes: 300, seed: 30000000, ttc: [1, 1.5, 2, 3, 4, 5], gap: [5, 10, 15, 20, 25, 30]}
 validation: {backend: batched, episodes: 200, seed: 15000000}   # chooses the shipped model
 test: {backend: batched, episodes: 1000, seed: 20000000}        # every final model (the across-seeds table)
 reference:                                                      # the chosen model and the tuned rules
