@@ -107,7 +107,9 @@ def _check_batched(args: argparse.Namespace) -> None:
     from highway_lc.experiments.rollouts import check_batched_options
 
     try:
-        check_batched_options(args.backend, args.num_envs, args.jobs, getattr(args, "executor", "process"), args.episodes)
+        check_batched_options(
+            args.backend, args.num_envs, args.jobs, getattr(args, "executor", "process"), args.episodes
+        )
     except ValueError as error:
         message = str(error)
         for name, flag in (("num_envs", "--num-envs"), ("jobs ", "--jobs "), ("executor ", "--executor ")):

@@ -36,3 +36,13 @@ def light_env():
     env = gym.make("highway_lc:exit-lane-change-light-v0")
     yield env
     env.close()
+
+
+@pytest.fixture
+def short_config(tmp_path):
+    """A ``--config`` file of the default density with 10 s episodes: dense traffic, short runs."""
+    import yaml
+
+    path = tmp_path / "short.yaml"
+    path.write_text(yaml.safe_dump({"env": {"duration": 10.0}}))
+    return str(path)

@@ -11,22 +11,14 @@ import json
 import imageio.v2 as imageio
 import numpy as np
 import pytest
-import yaml
 from test_cli import error_line  # (the tests directory is on sys.path)
 
 from highway_lc.cli import main
 from highway_lc.experiments.rollouts import EvaluationInterrupted, evaluate_policy
 from highway_lc.policies.baselines import GapBaseline, TTCBaseline
 
-#: Default density, 10 s episodes: dense traffic, short runs.
+#: Default density, 10 s episodes: dense traffic, short runs (conftest's ``short_config`` as a file).
 SHORT = {"duration": 10.0}
-
-
-@pytest.fixture
-def short_config(tmp_path):
-    path = tmp_path / "short.yaml"
-    path.write_text(yaml.safe_dump({"env": SHORT}))
-    return str(path)
 
 
 # ------------------------------------------------------------------------------------------ evaluate

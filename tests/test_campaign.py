@@ -173,7 +173,10 @@ def test_shipped_specs_load(monkeypatch):
         ("test: {backend: carla, episodes: 5, seed: 0}", "test.backend 'carla' is not a backend"),
         ("validation: {backend: highway-env, episodes: 10, seed: 19999995}", "validation seeds reach"),
         ("tuning: {episodes: 4, seed: 0, ttc: [], gap: [5]}", "tuning.ttc must be a non-empty list"),
-        ("tuning: {backend: carla, episodes: 4, seed: 0, ttc: [2], gap: [5]}", "tuning.backend 'carla' is not a backend"),
+        (
+            "tuning: {backend: carla, episodes: 4, seed: 0, ttc: [2], gap: [5]}",
+            "tuning.backend 'carla' is not a backend",
+        ),
         ("tuning: {episodes: 4, seed: 0, ttc: [2], gap: [5], jobs: 2}", "tuning must have exactly episodes, seed"),
     ],
 )

@@ -5,21 +5,10 @@ from __future__ import annotations
 import json
 
 import pytest
-import yaml
 from test_cli import error_line  # (the tests directory is on sys.path)
 
 from highway_lc.cli import load_env_config, main
 from highway_lc.config import resolve_config_path, validate_overrides
-
-#: Default density, 10 s episodes: dense traffic, short runs (as tests/test_batched_cli.py).
-SHORT = {"duration": 10.0}
-
-
-@pytest.fixture
-def short_config(tmp_path):
-    path = tmp_path / "short.yaml"
-    path.write_text(yaml.safe_dump({"env": SHORT}))
-    return str(path)
 
 
 def sweep(argv: list[str], out) -> dict:
@@ -85,3 +74,36 @@ def test_every_level_loads_validates_and_says_why_it_is_hard(level):
     config = load_env_config(str(path))
     for backend in ("highway-env", "batched"):  # tuned on batched, checked on highway-env
         validate_overrides(config, backend)
+
+
+# ------------------------------------------------------------------------------------------ the ladder's table
+def test_ladder_table_reads_the_levels_results(tmp_path, short_config, capsys):
+    """The files scripts/levels.sh writes (here: 3 short batched episodes), summarised with missed exits."""
+    from highway_lc.experiments import levels
+
+    level = tmp_path / "short"
+    run = ["--config", short_config, "--episodes", "3", "--seed", "30000000", "--backend", "batched", "--no-progress"]
+    assert (
+        main(["compare", "--policies", "keep", "change", "change+shield", *run, "--out", str(level / "references")])
+        == 0
+    )
+    sweep(["ttc", "--thresholds", "1", "3", *run[:-1]], level / "ttc.json")
+    sweep(["gap", "--thresholds", "5", "30", *run[:-1]], level / "gap.json")
+    capsys.readouterr()
+    summary = levels.level_summary(level)
+    assert summary["episodes"] == 3 and summary["backend"] == "batched" and set(summary["best"]) == {"ttc", "gap"}
+    assert set(summary["policies"]) == {"keep", "change", "change+shield", "ttc(1)", "ttc(3)", "gap(5)", "gap(30)"}
+    for shares in summary["policies"].values():  # every episode ends one of three ways
+        assert shares["success"] + shares["collision"] + shares["missed_exit"] == pytest.approx(100.0)
+    assert summary["policies"]["keep"]["missed_exit"] == 100.0  # keep never changes: it always misses the exit
+    best_single = max(p["success"] for p in summary["policies"].values())
+    assert best_single <= summary["solved_by_any"] and summary["solved_by_rule"] <= summary["solved_by_any"]
+
+    assert levels.main([str(tmp_path)]) == 0
+    printed = capsys.readouterr().out
+    assert printed.startswith("| level |") and "| short | 3 |" in printed
+    assert (tmp_path / "ladder.md").read_text() == printed
+    assert json.loads((tmp_path / "ladder.json").read_text())["short"]["best"] == summary["best"]
+    (level / "gap.json").unlink()
+    assert levels.main([str(tmp_path)]) == 2
+    assert "evaluation file not found" in capsys.readouterr().err

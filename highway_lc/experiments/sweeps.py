@@ -52,20 +52,11 @@ def sweep_baseline(
     if not thresholds:
         raise EvaluationError("give at least one threshold")
     policies = {float(t): resolve_policy(name, float(t), env_config) for t in thresholds}  # validate all first
-    results = {}
-    for t, policy in policies.items():
-        results[t] = evaluate_policy(
-            policy,
-            env_config,
-            episodes,
-            seed,
-            shield,
-            progress=progress,
-            description=f"{name} {t:g}",
-            jobs=jobs,
-            backend=backend,
-            num_envs=num_envs,
-        )
+    options = {"progress": progress, "jobs": jobs, "backend": backend, "num_envs": num_envs}
+    results = {
+        t: evaluate_policy(policy, env_config, episodes, seed, shield, description=f"{name} {t:g}", **options)
+        for t, policy in policies.items()
+    }
     return {
         "policy": name,
         "backend": backend,
