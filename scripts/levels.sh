@@ -6,13 +6,13 @@
 #   2. a highway-env spot check (the reference backend) of the tuned rules and change+shield on the first
 #      SPOT seeds, against the batched backend on the same seeds (spot/sim_to_sim.md);
 #   3. the table of every level: results/levels/ladder.md (python -m highway_lc.experiments.levels).
-# Usage: bash scripts/levels.sh [EPISODES] [LEVEL ...]   (default 300 episodes; levels: default hard harder two_changes)
+# Usage: bash scripts/levels.sh [EPISODES] [LEVEL ...]   (default 300 episodes; levels: default hard harder two_changes two_changes_short)
 # SPOT=0 skips the spot check; OUT=DIR writes elsewhere; finished steps are skipped (delete a level's directory to rerun it).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EPISODES=${1:-300}
 shift || true
-LEVELS=${*:-default hard harder two_changes}
+LEVELS=${*:-default hard harder two_changes two_changes_short}
 SPOT=${SPOT:-20}
 HLC=${HLC:-.venv/bin/highway-lc}
 PYTHON=${PYTHON:-.venv/bin/python}
