@@ -17,7 +17,7 @@ from highway_lc.cli import main
 from highway_lc.experiments.rollouts import EvaluationInterrupted, evaluate_policy
 from highway_lc.policies.baselines import GapBaseline, TTCBaseline
 
-#: Default density, 10 s episodes: dense traffic, short runs.
+#: Default density, 10 s episodes: dense traffic, short runs (conftest's ``short_config`` as a file).
 SHORT = {"duration": 10.0}
 
 

@@ -35,26 +35,31 @@ def sweep_baseline(
     shield: bool = False,
     progress: bool = False,
     jobs: int = 1,
+    backend: str = "highway-env",
+    num_envs: int | None = None,
 ) -> dict:
     """Evaluate a rule-based baseline at each threshold, on the same seeds, and pick the best.
 
     :param name: ``gap`` or ``ttc``
     :param thresholds: thresholds to try (m for gap, s for ttc)
     :param jobs: worker processes of each evaluation (see :func:`evaluate_policy`)
-    :return: ``{"policy", "thresholds": {t: metrics}, "best_threshold", "rule"}``
+    :param backend: simulation backend of every evaluation (``batched``: one batch per threshold)
+    :param num_envs: ``batched`` only: envs of each threshold's batch (default ``min(episodes, 64)``)
+    :return: ``{"policy", "backend", "thresholds": {t: metrics}, "best_threshold", "rule"}``
     """
     if name not in ("gap", "ttc"):
         raise EvaluationError(f"sweep-baseline takes gap or ttc, got {name!r}")
     if not thresholds:
         raise EvaluationError("give at least one threshold")
     policies = {float(t): resolve_policy(name, float(t), env_config) for t in thresholds}  # validate all first
-    results = {}
-    for t, policy in policies.items():
-        results[t] = evaluate_policy(
-            policy, env_config, episodes, seed, shield, progress=progress, description=f"{name} {t:g}", jobs=jobs
-        )
+    options = {"progress": progress, "jobs": jobs, "backend": backend, "num_envs": num_envs}
+    results = {
+        t: evaluate_policy(policy, env_config, episodes, seed, shield, description=f"{name} {t:g}", **options)
+        for t, policy in policies.items()
+    }
     return {
         "policy": name,
+        "backend": backend,
         "shield": shield,
         "episodes": episodes,
         "seed": seed,
