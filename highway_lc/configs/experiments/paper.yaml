@@ -18,9 +18,16 @@ train_config: configs/ppo_paper.yaml   # the paper's Table I
 train_backend: batched
 timesteps: 2000000
 n_envs: 64                    # envs of the batch (a setting the Table I run does not fix; see issue 17's sweep)
-shield_penalty: -1.0          # R_p, the shield's penalty: a lever (the paper gives no value)
+shield_penalty: -10.0         # R_p, the shield's penalty (the paper gives no value): chosen by the sweep (scripts/issue17_sweep.sh)
 train_set:                    # --set KEY=VALUE of every run
   - env.terminate_on_success=true   # the paper's code ends a training episode when the change completes
+  # Table I's N*T: 8 workers x 512 = 4,096 samples per update; with 64 envs, 64 steps each (Table I's
+  # n_steps 512 with 64 envs gives only 61 updates in 2 M steps), a 256 minibatch (4x fewer, cheaper
+  # gradient steps than 64) and the learning rate scaled with it, 4e-4 (linear scaling from 1e-4 at 64):
+  # the small sweep of issue 17 (README, "Experiment") chose these; the Table I run is a reported row there.
+  - n_steps=64
+  - batch_size=256
+  - learning_rate=4e-4
   - eval_freq=100000
   - checkpoint_freq=100000
 
@@ -29,6 +36,7 @@ tuning:                       # the tuning seeds, on the batched backend (the sa
 validation: {backend: batched, episodes: 200, seed: 15000000}   # chooses the shipped model
 test: {backend: batched, episodes: 1000, seed: 20000000}        # every final model (the across-seeds table)
 reference:                                                      # the chosen model and the tuned rules
+  - {backend: batched, episodes: 1000, seed: 20000000}
   - {backend: highway-env, episodes: 1000, seed: 20000000}
   - {backend: sumo, episodes: 300, seed: 20000000}
 jobs: 2
