@@ -157,8 +157,25 @@ def test_shipped_specs_load(monkeypatch):
     assert set(paper.levels) == set(LEVELS)
     assert [len(g["seeds"]) for g in paper.groups.values()] == [5, 3]
     assert paper.timesteps >= 2_000_000 and paper.test.episodes >= 1000
-    assert {r.backend: r.episodes for r in paper.reference} == {"highway-env": 1000, "sumo": 300}
-    assert paper.shield_penalty == -1.0  # R_p is a parameter of the spec
+    assert {r.backend: r.episodes for r in paper.reference} == {"batched": 1000, "highway-env": 1000, "sumo": 300}
+    assert paper.shield_penalty == -10.0  # R_p is a parameter of the spec (issue 17's sweep chose -10)
+    # The sweep's PPO settings are the spec's --set items, so every run of the experiment trains with them.
+    assert {"n_steps=64", "batch_size=256", "learning_rate=4e-4"} <= set(paper.train_set)
+    # paper_batched.yaml: the same training on the default level, every evaluation on the batched backend.
+    batched = load_spec("configs/experiments/paper_batched.yaml")
+    assert set(batched.levels) == {"default"} and [r.backend for r in batched.reference] == ["batched"]
+    same = (
+        "groups",
+        "train_config",
+        "train_backend",
+        "timesteps",
+        "n_envs",
+        "shield_penalty",
+        "train_set",
+        "validation",
+        "test",
+    )
+    assert all(getattr(batched, key) == getattr(paper, key) for key in same)
 
 
 @pytest.mark.parametrize(

@@ -21,6 +21,8 @@ n_envs: 64                    # envs of the batch (a setting the Table I run doe
 shield_penalty: -10.0         # R_p, the shield's penalty (the paper gives no value): chosen by the sweep (scripts/issue17_sweep.sh)
 train_set:                    # --set KEY=VALUE of every run
   - env.terminate_on_success=true   # the paper's code ends a training episode when the change completes
+  - eval_freq=100000
+  - checkpoint_freq=100000
   # Table I's N*T: 8 workers x 512 = 4,096 samples per update; with 64 envs, 64 steps each (Table I's
   # n_steps 512 with 64 envs gives only 61 updates in 2 M steps), a 256 minibatch (4x fewer, cheaper
   # gradient steps than 64) and the learning rate scaled with it, 4e-4 (linear scaling from 1e-4 at 64):
@@ -28,8 +30,6 @@ train_set:                    # --set KEY=VALUE of every run
   - n_steps=64
   - batch_size=256
   - learning_rate=4e-4
-  - eval_freq=100000
-  - checkpoint_freq=100000
 
 tuning:                       # the tuning seeds, on the batched backend (the same outcome as highway-env on every seed)
   {backend: batched, episodes: 300, seed: 30000000, ttc: [1, 1.5, 2, 3, 4, 5], gap: [5, 10, 15, 20, 25, 30]}
