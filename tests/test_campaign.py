@@ -13,7 +13,7 @@ import pytest
 from highway_lc.cli import load_env_config, main
 from highway_lc.config import resolve_config_path, validate_overrides
 from highway_lc.experiments import campaign
-from highway_lc.experiments.campaign import Experiment, ExperimentError, load_spec, train_action
+from highway_lc.experiments.campaign import _KEYS, Experiment, ExperimentError, load_spec, train_action
 from highway_lc.experiments.statistics import EpisodeResult, summarize
 from highway_lc.policies.loading import policy_label
 
@@ -164,17 +164,7 @@ def test_shipped_specs_load(monkeypatch):
     # paper_batched.yaml: the same training on the default level, every evaluation on the batched backend.
     batched = load_spec("configs/experiments/paper_batched.yaml")
     assert set(batched.levels) == {"default"} and [r.backend for r in batched.reference] == ["batched"]
-    same = (
-        "groups",
-        "train_config",
-        "train_backend",
-        "timesteps",
-        "n_envs",
-        "shield_penalty",
-        "train_set",
-        "validation",
-        "test",
-    )
+    same = sorted(_KEYS - {"levels", "reference", "jobs"})  # every other key of the spec
     assert all(getattr(batched, key) == getattr(paper, key) for key in same)
 
 
