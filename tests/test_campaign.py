@@ -215,9 +215,14 @@ def test_whole_run_then_every_step_is_skipped_and_an_interrupted_run_resumes(tmp
     spec, out = load_spec(spec_file), tmp_path / "out"
     fake = FakeHighwayLc()
     summary = Experiment(spec, out, fake).run()
-    # tuning 2, training 3, validation 3, test 3, reference 4
+    # tuning 2, training 3, validation 3, test 3 (+ 2 shielded models without the shield at test), reference 4
     assert [c[0] for c in fake.calls].count("sweep-baseline") == 2 and len(fake.commands("train")) == 3
-    assert len(fake.commands("evaluate")) == 3 + 3 + 4
+    assert len(fake.commands("evaluate")) == 3 + 3 + 2 + 4
+    unshielded = [
+        c for c in fake.commands("evaluate") if _option(c, "--json") == "test/shield_seed1_noshield_at_test.json"
+    ]
+    assert len(unshielded) == 1 and "--shield" not in unshielded[0]
+    assert "shield_no_shield_at_test" in json.loads((out / "hard" / "across_seeds.json").read_text())["success_rate"]
     train = fake.commands("train")[0]
     assert (
         "--set" in train
@@ -268,7 +273,11 @@ def test_whole_run_then_every_step_is_skipped_and_an_interrupted_run_resumes(tmp
     Experiment(spec, out, third).run()
     assert len(third.commands("train")) == 1 and "--resume" in third.commands("train")[0]
     evaluated = {_option(c, "--json") for c in third.commands("evaluate")}
-    assert {"validation/shield_seed1.json", "test/shield_seed1.json"} <= evaluated
+    assert {
+        "validation/shield_seed1.json",
+        "test/shield_seed1.json",
+        "test/shield_seed1_noshield_at_test.json",
+    } <= evaluated
     assert "test/shield_seed0.json" not in evaluated
 
 

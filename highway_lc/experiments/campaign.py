@@ -7,7 +7,8 @@ seeds), the budget and the evaluations. For each level, in ``OUT/LEVEL/``:
 1. ``tuning/``: ``sweep-baseline ttc`` and ``gap`` on the tuning seeds; the best thresholds are the tuned rules;
 2. ``runs/GROUP_seedS/``: ``highway-lc train`` per group and seed (skipped when finished, ``--resume``
    when interrupted, ``--overwrite`` when killed before its first checkpoint);
-3. ``validation/`` and ``test/``: ``evaluate`` of every final model on the validation seeds and the test seeds;
+3. ``validation/`` and ``test/``: ``evaluate`` of every final model on the validation seeds and the test seeds
+   (a shielded group's models on the test seeds also without the shield at test);
 4. ``chosen.json`` and ``safe_ppo.zip``: the shipped group's run with the best validation score
    (success minus collision rate, then return), not the best test score;
 5. ``reference/BACKEND/``: the chosen model with and without the shield at test and the tuned rules, on
@@ -457,7 +458,11 @@ class Experiment:
                 self._step(level, f"train {group} seed {seed}", argv, action == "skip", action)
 
     def evaluate_runs(self, level: str) -> dict[str, dict[str, dict[int, dict]]]:
-        """Validation and test evaluations of every final model: ``{"validation"|"test": {group: {seed: metrics}}}``."""
+        """Validation and test evaluations of every final model: ``{"validation"|"test": {group: {seed: metrics}}}``.
+
+        The test evaluations of a shielded group are also run without the shield at test, as the group
+        ``GROUP_no_shield_at_test``: the across-seeds table then shows what the policies do by themselves.
+        """
         out: dict = {"validation": {}, "test": {}}
         for group, runs in self.run_dirs(level).items():
             shield = self.spec.groups[group]["shield"]
@@ -471,6 +476,15 @@ class Experiment:
                         f"{kind}/{group}_seed{seed}.json", inputs=(model,),
                     )  # fmt: skip
                     out[kind][group][seed] = _read_json(path)
+            if shield:  # the same final models without the shield at test: what each policy learned by itself
+                out["test"][f"{group}_no_shield_at_test"] = {}
+                for seed, run_dir in runs.items():
+                    model = run_dir / "final_model.zip"
+                    path = self._evaluate(
+                        level, f"test {group} seed {seed} no shield at test", str(model.relative_to(self.out / level)),
+                        False, self.spec.test, f"test/{group}_seed{seed}_noshield_at_test.json", inputs=(model,),
+                    )  # fmt: skip
+                    out["test"][f"{group}_no_shield_at_test"][seed] = _read_json(path)
         return out
 
     def choose(self, level: str, validation: dict[str, dict[int, dict]]) -> dict:
