@@ -197,6 +197,18 @@ SCENARIO_KEYS: dict[str, Key] = {
         10.0, Number, "m", "d_s: near-collision penalty applies closer than this", low=0.0, high=100.0
     ),
     "near_collision_weight": Key(1.0, Number, "-", "weight of the near-collision penalty F", low=0.0, high=MAX_WEIGHT),
+    # Not in the paper (its 800 m leave time for the change; missing the exit costs only the lane term
+    # until the road ends): a level with a short weaving section needs the task's failure to cost more
+    # than a risky change, or a learner can skip the exit (configs/levels/harder.yaml says why).
+    "missed_exit_reward": Key(
+        0.0,
+        Number,
+        "-",
+        "added to the efficiency term when the ego passes the exit point without having reached the target lane"
+        " (0: the paper's reward)",
+        low=-MAX_WEIGHT,
+        high=0.0,
+    ),
 }
 
 # highway-env's own keys that our env understands (rendering and simulation rates).

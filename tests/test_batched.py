@@ -413,3 +413,19 @@ def test_benchmark_default_path(capsys):
     out = capsys.readouterr().out
     assert out.count("| batched |") == 12 and out.count("| highway-env |") == 3
     assert out.count("| batched + shield |") == 12 and out.count("| highway-env + shield |") == 3
+
+
+def test_missed_exit_reward_on_the_decision_the_ego_passes_the_exit():
+    config = {**EMPTY_ROAD, "distance_to_exit": 200.0, "onramp_position": 20.0, "missed_exit_reward": -50.0}
+    env = ExitLaneChangeEnv(config=dict(config))
+    env.reset(seed=0)
+    env.clear_traffic()
+    sim = BatchSimulator(1, config)
+    sim.load_scene(0, env)
+    terminated, paid = False, []
+    while not terminated:  # keep the lane all the way: the exit is missed
+        obs, reward, terminated, _, info = env.step(0)
+        sim.step(np.zeros(1, dtype=np.int64))
+        assert_same(env, sim, 0, obs, reward, terminated, info)
+        paid.append(info["rewards"]["missed_exit"])
+    assert paid[-1] == -50.0 and not any(paid[:-1]) and not info["is_success"]

@@ -82,3 +82,22 @@ def test_step_reward_is_the_sum_of_the_three_parts(light_env):
         assert reward == pytest.approx(r["comfort"] + r["efficiency"] + r["safety"])
         if terminated:
             break
+
+
+def test_missed_exit_reward_is_paid_once_the_ego_passes_the_exit_without_the_change():
+    env = make_empty_env(missed_exit_reward=-50.0)
+    assert reward_components(env, 0, JerkAccumulator())["missed_exit"] == 0.0  # before the exit point
+    env.vehicle.position[0] = env.geometry.x_exit + 0.5
+    r = reward_components(env, 0, JerkAccumulator())
+    assert r["missed_exit"] == -50.0
+    assert r["efficiency"] == pytest.approx(
+        -50.0
+        + make_empty_env().config["time_weight"] * r["time"]
+        + env.config["lane_weight"] * r["lane"]
+        + env.config["speed_weight"] * r["speed"]
+    )
+    env._reached_target = True  # the change was completed before the exit: a success, nothing to pay
+    assert reward_components(env, 0, JerkAccumulator())["missed_exit"] == 0.0
+    paper = make_empty_env()  # the paper's reward (default 0) has no such term
+    paper.vehicle.position[0] = paper.geometry.x_exit + 0.5
+    assert reward_components(paper, 0, JerkAccumulator())["missed_exit"] == 0.0

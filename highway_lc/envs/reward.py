@@ -4,6 +4,8 @@
   simulation steps of the decision.
 - Efficiency: ``w_t * R_time + w_l * R_lane + w_s * R_speed`` with ``R_time = -dt`` (the decision
   period), ``R_lane = -|y - y_target|`` and ``R_speed = -|v - V_desired|``.
+  Not in the paper: ``missed_exit_reward`` (default 0) is added to it on the decision the ego passes the
+  exit point without having reached the target lane (the task failed; see the config key).
 - Safety: ``R_collision + R_p``: ``collision_reward`` (-100) on a collision, otherwise the near-collision
   penalty of the paper's Table III, ``F(Ce, Ci) = -1 / (|x_e - x_i| + 0.1)`` for the vehicles chosen by
   the lateral command, when one is closer than ``d_s`` (weighted by ``near_collision_weight``).
@@ -53,6 +55,12 @@ def near_collision_penalty(ego, lateral: int, distance_threshold: float) -> floa
     return min(terms) if terms else 0.0
 
 
+def missed_exit(env) -> bool:
+    """The ego has passed the exit point without having reached the target lane, and did not collide."""
+    ego = env.vehicle
+    return bool(not ego.crashed and not env._reached_target and ego.position[0] >= env.geometry.x_exit)
+
+
 @dataclass
 class JerkAccumulator:
     """Sums squared jerks over the simulation steps of one decision."""
@@ -86,7 +94,8 @@ def reward_components(env, lateral: int, jerks: JerkAccumulator, shield_penalty:
     r_time = -1.0 / cfg["policy_frequency"]
     r_lane = -abs(ego.position[1] - g.lane_center(g.target_lane))
     r_speed = -abs(ego.speed - cfg["ego_desired_speed"])
-    efficiency = cfg["time_weight"] * r_time + cfg["lane_weight"] * r_lane + cfg["speed_weight"] * r_speed
+    r_missed = cfg["missed_exit_reward"] if missed_exit(env) else 0.0
+    efficiency = cfg["time_weight"] * r_time + cfg["lane_weight"] * r_lane + cfg["speed_weight"] * r_speed + r_missed
     if ego.crashed:
         r_collision, r_near = cfg["collision_reward"], 0.0
     else:
@@ -104,5 +113,6 @@ def reward_components(env, lateral: int, jerks: JerkAccumulator, shield_penalty:
         "speed": r_speed,
         "near_collision": r_near,
         "collision": cfg["collision_reward"] if ego.crashed else 0.0,
+        "missed_exit": r_missed,
         "shield_penalty": shield_penalty,
     }

@@ -28,6 +28,9 @@ UNSUPPORTED = {
     "show_trajectories": "the batched backend records no vehicle history",
     "neighbour_vehicles_connected_lanes": "the kernels implement the connected-lane neighbour search only",
 }
+#: Columns of the reward terms that ``step`` writes after the kernel (see ``simulation.REWARD_KEYS``).
+_MISSED_EXIT = simulation.REWARD_KEYS.index("missed_exit")
+_SHIELD_PENALTY = simulation.REWARD_KEYS.index("shield_penalty")
 #: Vehicle slots per env beyond the initial scene (arrivals; the batch grows when they fill up).
 SPARE_SLOTS = 48
 
@@ -338,11 +341,16 @@ class BatchSimulator:
             self.obs,
             self.rewards,
         )
+        if self.config["missed_exit_reward"]:
+            # On the efficiency term and as its own term, as reward.reward_components has it.
+            missed = active & self.missed_exit()
+            self.rewards[missed, 1] += self.config["missed_exit_reward"]
+            self.rewards[missed, _MISSED_EXIT] = self.config["missed_exit_reward"]
         if self.shield:
             # R_p on the reward's safety term and as its own term (SafetyShield's info["rewards"]).
             penalty = np.where(self.last_actions != self.proposed_actions, self.shield_penalty, 0.0)
             self.rewards[active, 2] += penalty[active]
-            self.rewards[active, len(simulation.REWARD_KEYS) - 1] = penalty[active]
+            self.rewards[active, _SHIELD_PENALTY] = penalty[active]
         self._stale |= active
 
     # --- the shield
@@ -400,6 +408,12 @@ class BatchSimulator:
 
     def success(self) -> np.ndarray:
         return (self.episode[:, simulation.E_REACHED] > 0) & ~self.crashed()
+
+    def missed_exit(self) -> np.ndarray:
+        """``reward.missed_exit`` of every env: past the exit point, the target lane never reached, no collision."""
+        s = self.state
+        x = s.x[np.arange(self.num_envs), s.ego_slot]
+        return (x >= self.geometry.x_exit) & (self.episode[:, simulation.E_REACHED] == 0) & ~self.crashed()
 
     def terminated(self) -> np.ndarray:
         s = self.state

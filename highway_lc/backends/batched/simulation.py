@@ -41,6 +41,7 @@ REWARD_KEYS = (
     "speed",
     "near_collision",
     "collision",
+    "missed_exit",  # written 0 by the kernel; BatchSimulator.step adds missed_exit_reward after it
     "shield_penalty",
 )
 # Indices of the reward weights vector.

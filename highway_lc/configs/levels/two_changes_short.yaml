@@ -12,3 +12,7 @@ env:
   distance_to_exit: 300.0
   traffic_density: 35.0
   onramp_position: 100.0
+  # Not in the paper's reward: missing the exit costs as much as half a collision. Without it, passing
+  # the exit in the wrong lane costs only the lane term for a few seconds, less than a risky change:
+  # PPO with the paper's reward learned to skip the exit here (60% success; README, "Difficulty ladder").
+  missed_exit_reward: -50.0
