@@ -17,7 +17,7 @@ from highway_lc.experiments.campaign import _KEYS, Experiment, ExperimentError, 
 from highway_lc.experiments.statistics import EpisodeResult, summarize
 from highway_lc.policies.loading import policy_label
 
-LEVELS = ("default", "hard", "two_changes")
+LEVELS = ("default", "harder", "two_changes_short")  # paper.yaml's levels
 
 
 def _option(argv: list[str], name: str, default=None):

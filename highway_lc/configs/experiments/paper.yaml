@@ -5,10 +5,10 @@
 # (rerun the same command to continue after an interruption: finished steps are skipped).
 # Needs the batched backend's `--backend batched` for train and evaluate (issue 13).
 
-levels:
+levels:                       # the paper's scenario and the two levels of the ladder where the tuned rules fail
   default: configs/levels/default.yaml
-  hard: configs/levels/hard.yaml
-  two_changes: configs/levels/two_changes.yaml
+  harder: configs/levels/harder.yaml
+  two_changes_short: configs/levels/two_changes_short.yaml
 groups:
   shield: {shield: true, seeds: [0, 1, 2, 3, 4]}
   no_shield: {shield: false, seeds: [0, 1, 2]}
