@@ -14,5 +14,6 @@ env:
   onramp_position: 20.0
   # Not in the paper's reward: missing the exit costs as much as half a collision. Without it, passing
   # the exit in the wrong lane costs only the lane term for a few seconds, less than a risky change:
-  # PPO with the paper's reward learned to skip the exit here (60% success; README, "Difficulty ladder").
+  # trained on the paper's reward, PPO learned to skip the exit here (77-83% success behind the shield on
+  # the test seeds, below the tuned TTC rule's 92%; configs/levels/harder_paper_reward.yaml, README).
   missed_exit_reward: -50.0

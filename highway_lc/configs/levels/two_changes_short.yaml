@@ -14,5 +14,5 @@ env:
   onramp_position: 100.0
   # Not in the paper's reward: missing the exit costs as much as half a collision. Without it, passing
   # the exit in the wrong lane costs only the lane term for a few seconds, less than a risky change:
-  # PPO with the paper's reward learned to skip the exit here (60% success; README, "Difficulty ladder").
+  # on level harder, PPO trained on the paper's reward learned to skip the exit (README; not trained here).
   missed_exit_reward: -50.0
