@@ -9,4 +9,4 @@ bash scripts/setup.sh
 . .venv/bin/activate
 EPISODES=${EPISODES:-20}
 highway-lc compare --policies pretrained+shield ttc:2 gap:5 --episodes "$EPISODES" --jobs 0 --seed 20000000 --out results/main
-highway-lc render --policy pretrained --shield --seed 20000022 --max-seconds 12 --out results/main/safe_ppo.gif  # the shield aborts its first change
+highway-lc render --policy pretrained --shield --seed 20000022 --max-seconds 12 --out results/main/safe_ppo.gif  # the GIF of the README (made with the 30k model, results/history_30k: its shield aborts the first change)
