@@ -17,6 +17,7 @@ decisions per CPU-second single-threaded are what the 2-core throughput depends 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import statistics
@@ -24,39 +25,23 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+from batched_runs import new_batch, timed_decisions, write_json  # (the workload; imports highway_lc)
+
+import highway_lc
+
 
 def timed_run(density: float, num_envs: int, decisions: int, parallel: bool) -> dict:
     """The workload in this process, with whichever ``highway_lc`` it imports: wall and CPU seconds of the
     timed ``step`` calls, a hash of the final state and the package's path."""
-    import hashlib
-    import time
-
-    import numpy as np
-
-    import highway_lc
-    from highway_lc.backends.batched.batch import BatchSimulator
-
-    sim = BatchSimulator(num_envs, {"traffic_density": density}, parallel=parallel)
-    sim.reset_envs(range(num_envs), range(num_envs))
+    sim = new_batch(density, num_envs, parallel)
     sim.step(np.zeros(num_envs, dtype=np.int64))  # compile or load the cache (and start the threads)
-    rng = np.random.default_rng(0)
-    wall = cpu = 0.0
-    seed = 10_000
-    for _ in range(decisions):
-        actions = rng.integers(0, 6, num_envs)
-        w0, c0 = time.perf_counter(), time.process_time()
-        sim.step(actions)
-        wall += time.perf_counter() - w0
-        cpu += time.process_time() - c0
-        done = np.flatnonzero(sim.terminated() | sim.truncated())
-        if len(done):
-            sim.reset_envs(done, range(seed, seed + len(done)))
-            seed += len(done)
+    run = timed_decisions(sim, decisions)
     s = sim.state
     digest = hashlib.sha256()
     for a in (s.x, s.y, s.heading, s.speed, s.lane, s.count, sim.obs, sim.rewards):
         digest.update(np.ascontiguousarray(a).tobytes())
-    return {"wall_s": wall, "cpu_s": cpu, "state": digest.hexdigest(), "package": highway_lc.__file__}
+    return {"wall_s": run.wall_s, "cpu_s": run.cpu_s, "state": digest.hexdigest(), "package": highway_lc.__file__}
 
 
 #: A new process's run: this file's ``timed_run`` with the ``highway_lc`` its ``PYTHONPATH`` gives.
@@ -121,11 +106,7 @@ def main(argv: list[str] | None = None) -> dict:
         f"(range {min(ratios):.3f}-{max(ratios):.3f})"
     )
     print("final states: " + ("identical in every run" if same else "DIFFERENT (the trees simulate differently)"))
-    result = {"args": vars(args), "runs": runs, "ratios": ratios, "same_state": same}
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(result, f, indent=2)
-    return result
+    return write_json({"args": vars(args), "runs": runs, "ratios": ratios, "same_state": same}, args.json)
 
 
 if __name__ == "__main__":

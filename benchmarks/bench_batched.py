@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
+from batched_runs import timed_decisions  # the batched benchmarks' workload
 from bench_simulation import Totals, _run, markdown_table, report  # the FastRoad benchmark's timing loop and table
 
 import highway_lc  # noqa: F401  (registers the envs)
@@ -110,34 +111,19 @@ def measure_batched(density: float, num_envs: int, steps: int, shield: bool = Fa
     """The batched backend: ``steps`` decisions of ``num_envs`` envs with random actions (shielded if ``shield``)."""
     sim = BatchSimulator(num_envs, {"traffic_density": density}, shield=shield)
     t0 = time.perf_counter()
-    sim.reset_envs(range(num_envs), range(num_envs))
-    reset_s, resets = time.perf_counter() - t0, num_envs
-    rng = np.random.default_rng(0)
-    next_seed = 10_000
-    wall = cpu = 0.0
-    vehicles = []
-    for _ in range(steps):
-        actions = rng.integers(0, 6, num_envs)
-        w0, c0 = time.perf_counter(), time.process_time()
-        sim.step(actions)
-        wall += time.perf_counter() - w0
-        cpu += time.process_time() - c0
-        vehicles.append(sim.state.count.mean())
-        done = np.flatnonzero(sim.terminated() | sim.truncated())
-        if len(done):
-            t0 = time.perf_counter()
-            sim.reset_envs(done, range(next_seed, next_seed + len(done)))
-            reset_s, resets, next_seed = reset_s + time.perf_counter() - t0, resets + len(done), next_seed + len(done)
+    sim.reset_envs(range(num_envs), range(num_envs))  # (new_batch's reset, timed for the reset column)
+    first_reset_s = time.perf_counter() - t0
+    run = timed_decisions(sim, steps)
     decisions = steps * num_envs
     return Result(
         _label("batched", shield),
         density,
         num_envs,
-        float(np.mean(vehicles)),
-        decisions / wall,
-        decisions / cpu,
-        decisions * sim.frames / wall,
-        reset_s / resets * 1e3,
+        float(np.mean(run.vehicles)),
+        decisions / run.wall_s,
+        decisions / run.cpu_s,
+        decisions * sim.frames / run.wall_s,
+        (first_reset_s + run.reset_s) / (num_envs + run.resets) * 1e3,
         batch_bytes(sim) / 1e6,
     )
 

@@ -25,7 +25,6 @@ depends on what else runs.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 from contextlib import contextmanager
@@ -33,24 +32,10 @@ from pathlib import Path
 
 import numpy as np
 from ab_batched import child_run  # the A/B benchmark's timed run in a new process
+from batched_runs import FIRST_RESET_SEED, new_batch, reset_ended, write_json
 
 from highway_lc.backends.batched import phases, simulation
 from highway_lc.backends.batched.batch import BatchSimulator
-
-
-def _reset_ended(sim: BatchSimulator, next_seed: int) -> int:
-    """Reset (with the next seeds) the envs whose episode ended; return the next unused seed."""
-    done = np.flatnonzero(sim.terminated() | sim.truncated())
-    if len(done):
-        sim.reset_envs(done, range(next_seed, next_seed + len(done)))
-    return next_seed + len(done)
-
-
-def new_batch(density: float, num_envs: int, parallel: bool) -> BatchSimulator:
-    """A batch at ``density`` reset with seeds 0..num_envs-1."""
-    sim = BatchSimulator(num_envs, {"traffic_density": density}, parallel=parallel)
-    sim.reset_envs(range(num_envs), range(num_envs))
-    return sim
 
 
 def phased_step(sim: BatchSimulator, actions: np.ndarray, seconds: np.ndarray | None = None) -> None:
@@ -110,7 +95,7 @@ def profile_phases(density: float, num_envs: int, decisions: int, seed: int = 0)
     phased, stepped = new_batch(density, num_envs, False), new_batch(density, num_envs, False)
     rng = np.random.default_rng(seed)
     decide_cpu, step_cpu, vehicles = [0.0], 0.0, []
-    seeds = [10_000, 10_000]
+    seeds = [FIRST_RESET_SEED, FIRST_RESET_SEED]
     for _ in range(decisions):
         actions = rng.integers(0, 6, num_envs)
         phased_step(phased, actions, seconds)
@@ -119,7 +104,7 @@ def profile_phases(density: float, num_envs: int, decisions: int, seed: int = 0)
             stepped.step(actions)
             step_cpu += time.process_time() - t0
         vehicles.append(float(stepped.state.count.mean()))
-        seeds = [_reset_ended(phased, seeds[0]), _reset_ended(stepped, seeds[1])]
+        seeds = [reset_ended(phased, seeds[0]), reset_ended(stepped, seeds[1])]
     per = 1e6 / (decisions * num_envs)
     return {
         "phases_us": dict(zip(names, (seconds * per).tolist())),
@@ -199,10 +184,7 @@ def main(argv: list[str] | None = None) -> dict:
     result["load_average"] = os.getloadavg()[0]
     print(markdown(result))
     print(f"\nload average {result['load_average']:.1f} on {os.cpu_count()} cores")
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(result, f, indent=2)
-    return result
+    return write_json(result, args.json)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ from highway_lc.backends.batched.traffic import acting_velocity, prepare_scene, 
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import ab_batched  # noqa: E402
+import batched_runs  # noqa: E402
 import profile_batched  # noqa: E402
 
 
@@ -45,7 +46,7 @@ def test_phased_decision_is_the_decision(density):
         for a, b in zip(_state(phased), _state(stepped)):
             np.testing.assert_array_equal(a, b)
         changes += int((stepped.state.lane != stepped.state.target_lane).sum())
-        seeds = [profile_batched._reset_ended(phased, seeds[0]), profile_batched._reset_ended(stepped, seeds[1])]
+        seeds = [profile_batched.reset_ended(phased, seeds[0]), profile_batched.reset_ended(stepped, seeds[1])]
     assert changes > 0  # traffic changed lanes: MOBIL ran in both
 
 
@@ -103,3 +104,13 @@ def test_closest_lane_is_the_first_minimum_of_all_lanes():
         heading = rng.uniform(-0.5, 0.5)
         distances = [_lane_distance_with_heading(kind, p, k, x, y, heading, np.inf) for k in range(len(kind))]
         assert closest_lane(kind, p, boxes, x, y, heading) == int(np.argmin(distances))
+
+
+def test_timed_decisions_resets_ended_episodes():
+    """The benchmarks' shared workload times every decision and resets ended episodes with fresh seeds."""
+    sim = batched_runs.new_batch(25.0, 2, False)
+    run = batched_runs.timed_decisions(sim, 3)
+    assert run.cpu_s > 0 and run.wall_s > 0 and len(run.vehicles) == 3
+    sim.state.crashed[0, sim.state.ego_slot[0]] = True  # ends env 0's episode at the next decision
+    run = batched_runs.timed_decisions(sim, 1)
+    assert run.resets >= 1 and not sim.terminated()[0]

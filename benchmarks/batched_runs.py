@@ -1,0 +1,92 @@
+"""The batched benchmarks' shared workload: a batch reset with seeds 0..N-1, random actions from a fixed
+seed, only the ``step`` calls timed, and every ended episode reset (untimed) with the next seed.
+
+``bench_batched`` (throughput), ``ab_batched`` (this tree against another) and ``profile_batched``
+(CPU per phase) all run it, so their figures are of the same workload.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from highway_lc.backends.batched.batch import BatchSimulator
+
+#: The seed of the first episode reset after the initial ones (envs start with seeds 0..N-1).
+FIRST_RESET_SEED = 10_000
+
+
+def new_batch(density: float, num_envs: int, parallel: bool | None = None, shield: bool = False) -> BatchSimulator:
+    """A batch at ``density`` veh/km/lane reset with seeds 0..num_envs-1.
+
+    :param density: traffic density [veh/km/lane]
+    :param num_envs: envs in the batch
+    :param parallel: the parallel kernel (None: ``BatchSimulator``'s default for ``num_envs``)
+    :param shield: the batched safety shield
+    """
+    sim = BatchSimulator(num_envs, {"traffic_density": density}, parallel=parallel, shield=shield)
+    sim.reset_envs(range(num_envs), range(num_envs))
+    return sim
+
+
+def reset_ended(sim: BatchSimulator, next_seed: int) -> int:
+    """Reset (with the next seeds) the envs whose episode ended; return the next unused seed."""
+    done = np.flatnonzero(sim.terminated() | sim.truncated())
+    if len(done):
+        sim.reset_envs(done, range(next_seed, next_seed + len(done)))
+    return next_seed + len(done)
+
+
+@dataclass
+class TimedRun:
+    """What :func:`timed_decisions` measured.
+
+    :param wall_s: wall-clock seconds of the ``step`` calls
+    :param cpu_s: CPU seconds (``time.process_time``) of the ``step`` calls
+    :param reset_s: wall-clock seconds of the resets of ended episodes (untimed in the rates)
+    :param resets: episodes reset
+    :param vehicles: mean vehicles per env after each decision
+    """
+
+    wall_s: float = 0.0
+    cpu_s: float = 0.0
+    reset_s: float = 0.0
+    resets: int = 0
+    vehicles: list[float] = field(default_factory=list)
+
+
+def timed_decisions(sim: BatchSimulator, decisions: int, seed: int = 0) -> TimedRun:
+    """``decisions`` decisions of every env of ``sim`` with random actions (drawn from ``seed``).
+
+    :param sim: the batch (reset)
+    :param decisions: decisions to time
+    :param seed: the seed of the actions' generator
+    :return: the times of the steps and of the resets
+    """
+    rng = np.random.default_rng(seed)
+    run, next_seed = TimedRun(), FIRST_RESET_SEED
+    for _ in range(decisions):
+        actions = rng.integers(0, 6, sim.num_envs)
+        w0, c0 = time.perf_counter(), time.process_time()
+        sim.step(actions)
+        run.wall_s += time.perf_counter() - w0
+        run.cpu_s += time.process_time() - c0
+        run.vehicles.append(float(sim.state.count.mean()))
+        t0 = time.perf_counter()
+        seed_after = reset_ended(sim, next_seed)
+        if seed_after > next_seed:
+            run.reset_s += time.perf_counter() - t0
+            run.resets += seed_after - next_seed
+        next_seed = seed_after
+    return run
+
+
+def write_json(result: dict, path: str | None) -> dict:
+    """Write ``result`` to the JSON file ``path`` if one is given; return ``result`` (a ``main``'s value)."""
+    if path:
+        with open(path, "w") as f:
+            json.dump(result, f, indent=2)
+    return result
