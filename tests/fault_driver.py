@@ -3,7 +3,8 @@
 ``python tests/fault_driver.py FAULT K ARGS...`` where FAULT is
 
 - ``kill-write``: SIGKILL at the K-th fsync of a file, after cutting the file to half its size
-  (a kill in the middle of writing a checkpoint, a model, metrics or a plot); ``kill-write=NAME``:
+  (a kill in the middle of writing a checkpoint, a model, metrics or a plot; for a file written in
+  place, the episode log, to half of what was added since its last fsync); ``kill-write=NAME``:
   the K-th fsync of a file whose name contains NAME. Says which file on stderr first;
 - ``kill-step``: SIGKILL at the K-th step of the training envs (a kill in the middle of a rollout);
 - ``sigterm-step``: SIGTERM to itself at the K-th step of the training envs (what ``timeout`` sends);
@@ -31,15 +32,21 @@ def main(fault: str, k: int, argv: list[str]) -> int:
         real_fsync = os.fsync
         name = fault.partition("=")[2]
 
+        synced: dict[str, int] = {}  # the size of each file written in place at its last fsync
+
         def fsync(fd: int) -> None:
             path = os.readlink(f"/proc/self/fd/{fd}")
             if stat.S_ISREG(os.fstat(fd).st_mode) and name in os.path.basename(path):
                 count[0] += 1
                 if count[0] == k:
-                    os.ftruncate(fd, os.fstat(fd).st_size // 2)
+                    size = os.fstat(fd).st_size
+                    kept = synced.get(path, 0)  # a kill cannot undo what an earlier fsync made durable
+                    os.ftruncate(fd, kept + (size - kept) // 2)
                     print(f"fault: SIGKILL while writing {path}", file=sys.stderr, flush=True)
                     os.kill(os.getpid(), signal.SIGKILL)
             real_fsync(fd)
+            if stat.S_ISREG(os.fstat(fd).st_mode) and not os.path.basename(path).startswith("."):
+                synced[path] = os.fstat(fd).st_size  # not the temporary files of atomic writes (renamed away)
 
         os.fsync = fsync
     elif fault in ("kill-step", "sigterm-step"):

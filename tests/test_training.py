@@ -216,8 +216,7 @@ def test_run_writes_every_output(finished_run):
     # Per-rollout history with SB3's loss, and per-episode reward components summed from info["rewards"].
     assert [r["timesteps"] for r in first["rollouts"]] == [64, 128, 192, 256]
     assert all(np.isfinite(r["loss"]) for r in first["rollouts"])
-    state = json.loads((out / "checkpoint.json").read_text())
-    episode = state["episodes"][0]
+    episode = json.loads((out / "episodes.jsonl").read_text().splitlines()[0])
     assert episode["return"] == pytest.approx(episode["comfort"] + episode["efficiency"] + episode["safety"], abs=1e-3)
 
 

@@ -67,8 +67,10 @@ def assert_run_consistent(out: Path, total: int, evaluated: bool = True, rollout
     metrics = json.loads((out / "metrics.json").read_text())
     assert state["num_timesteps"] == metrics["timesteps"] == total and state["finished"] and metrics["finished"]
     assert [r["timesteps"] for r in state["rollouts"]] == list(range(rollout, total + 1, rollout))
-    assert metrics["rollouts"] == state["rollouts"] and metrics["episodes"] == len(state["episodes"])
-    steps = [e["timesteps"] for e in state["episodes"]]
+    episodes = training.load_checkpoint(out)[0].episodes  # the rows of episodes.jsonl that the state counts
+    assert metrics["rollouts"] == state["rollouts"] and metrics["episodes"] == state["episodes"] == len(episodes)
+    assert len((out / training.EPISODES_FILE).read_text().splitlines()) == len(episodes)  # no row left over
+    steps = [e["timesteps"] for e in episodes]
     assert steps == sorted(steps) and all(0 < t <= total for t in steps)
     previous = 0
     for row in state["rollouts"]:  # each finished episode in exactly one rollout row
@@ -139,6 +141,15 @@ def _edit_state(out: Path, edit) -> None:
     path.write_text(json.dumps(edit(data)))
 
 
+def _keep_episodes_up_to(out: Path, steps: int) -> None:
+    """Cut the episode log after the rows of the checkpoint at ``steps`` (rows the newer ones count are lost)."""
+    path = out / training.EPISODES_FILE
+    lines = path.read_text().splitlines(keepends=True)
+    kept = [line for line in lines if json.loads(line)["timesteps"] <= steps]
+    assert 0 < len(kept) < len(lines)  # an episode ends in every 60 steps of the tiny scenario
+    path.write_text("".join(kept))
+
+
 DAMAGE = {
     "empty": (lambda out: (out / "checkpoint.json").write_text(""), "checkpoint.json is empty", 128),
     "truncated": (
@@ -173,6 +184,12 @@ DAMAGE = {
         "model_000000128.zip is not a complete zip archive",
         64,
     ),
+    "episode rows lost": (lambda out: _keep_episodes_up_to(out, 64), "complete episode rows, fewer than counted", 64),
+    "episode log deleted": (
+        lambda out: (out / "episodes.jsonl").unlink(),
+        "episodes.jsonl: No such file or directory",
+        None,
+    ),
 }
 
 
@@ -190,6 +207,8 @@ def test_damaged_run_dir_on_resume(two_checkpoints, tmp_path, capsys, damage):
     assert main(["train", "--resume", "--out", str(out)]) == 2  # no intact checkpoint left
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and words in err and ".zip.zip" not in err, err
+    if fallback_steps is None:  # every checkpoint counts episodes of the lost log
+        return
     for path in copies.iterdir():
         path.rename(out / "checkpoints" / path.name)
     assert main(["train", "--resume", "--out", str(out)]) == 0
@@ -199,6 +218,99 @@ def test_damaged_run_dir_on_resume(two_checkpoints, tmp_path, capsys, damage):
     )
     assert json.loads((out / "checkpoint.json").read_text())["num_timesteps"] == 128
     assert_run_consistent(out, 128, evaluated=False)
+
+
+# ------------------------------------------------------------------------------ the episode log
+def _history(out: Path) -> tuple[list[dict], list[dict]]:
+    """A run's episodes (as its checkpoint counts them) and its update rows without their timings."""
+    timing = ("wall_time", "collect_s", "update_s", "boundary_s")
+    state = json.loads((out / "checkpoint.json").read_text())
+    rollouts = [{k: v for k, v in row.items() if k not in timing} for row in state["rollouts"]]
+    return training.load_checkpoint(out)[0].episodes, rollouts
+
+
+def test_checkpoint_counts_the_episodes_of_an_append_only_log(two_checkpoints):
+    """checkpoint.json holds a count, not the episodes: it stays small however many episodes a run has."""
+    out = two_checkpoints
+    state = json.loads((out / "checkpoint.json").read_text())
+    episodes, _ = _history(out)
+    lines = (out / "episodes.jsonl").read_text().splitlines()
+    assert state["episodes"] == len(episodes) == len(lines) > 1 and episodes == [json.loads(line) for line in lines]
+    assert isinstance(state["episodes"], int)  # a count: no episode row inside
+    copy = json.loads((out / "checkpoints" / "model_000000064.json").read_text())
+    assert copy["episodes"] == sum(e["timesteps"] <= 64 for e in episodes)  # a prefix of the same log
+
+
+def test_interrupted_then_resumed_run_keeps_the_uninterrupted_history(tmp_path, monkeypatch):
+    """A run interrupted mid-rollout and resumed has, up to its checkpoint, exactly the episodes and updates
+    of the same run uninterrupted (floats round-trip the log exactly); after it, every episode once.
+    (The resumed segment has its own env seeds by design, so the curves part there.)"""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    config = {**TINY, "total_timesteps": 192, "checkpoint_freq": 64, "eval_freq": 0}
+    whole = tmp_path / "whole"
+    training.train(training.resolve_run_config(whole, False, [config])[0], whole)
+    real, calls = DummyVecEnv.step_wait, [0]
+
+    def interrupting(self):
+        calls[0] += 1
+        if calls[0] == 150:  # inside the third rollout: the checkpoint is the one at 128
+            raise KeyboardInterrupt
+        return real(self)
+
+    monkeypatch.setattr(DummyVecEnv, "step_wait", interrupting)
+    out = tmp_path / "run"
+    with pytest.raises(training.TrainingInterrupted):
+        training.train(training.resolve_run_config(out, False, [config])[0], out)
+    monkeypatch.undo()
+    before = _history(out)
+    whole_episodes, whole_rollouts = _history(whole)
+    assert before[0] == [e for e in whole_episodes if e["timesteps"] <= 128] and before[1] == whole_rollouts[:2]
+    training.train(training.resolve_run_config(out, True, [])[0], out, resume=True)
+    episodes, rollouts = _history(out)
+    assert episodes[: len(before[0])] == before[0] and rollouts[:2] == before[1]
+    assert_run_consistent(out, 192, evaluated=False)
+
+
+def _as_written_before_the_log(out: Path) -> list[dict]:
+    """Rewrite a run as runs were saved before episodes.jsonl: every state JSON holds its episode rows."""
+    log = out / training.EPISODES_FILE
+    rows = [json.loads(line) for line in log.read_text().splitlines()]
+    for path in [out / "checkpoint.json", *(out / "checkpoints").glob("model_*.json")]:
+        data = json.loads(path.read_text())
+        data["episodes"] = rows[: data["episodes"]]
+        path.write_text(json.dumps(data, indent=1) + "\n")
+    log.unlink()
+    return rows
+
+
+def test_a_run_saved_before_the_episode_log_resumes(two_checkpoints, tmp_path, capsys):
+    """The old layout (episodes inside checkpoint.json) resumes: its rows move into the log, in order."""
+    out = tmp_path / "run"
+    shutil.copytree(two_checkpoints, out)
+    old = _as_written_before_the_log(out)
+    assert isinstance(json.loads((out / "checkpoint.json").read_text())["episodes"], list)
+    assert main(["train", "--resume", "--out", str(out), "--timesteps", "192"]) == 0
+    assert isinstance(json.loads((out / "checkpoint.json").read_text())["episodes"], int)
+    assert _history(out)[0][: len(old)] == old
+    assert_run_consistent(out, 192, evaluated=False)
+    # ... and so does one whose checkpoint.json is damaged, from an old-layout copy.
+    out = tmp_path / "fallback"
+    shutil.copytree(two_checkpoints, out)
+    old = _as_written_before_the_log(out)
+    (out / "checkpoint.json").write_text("")
+    assert main(["train", "--resume", "--out", str(out)]) == 0
+    assert "falling back to the checkpoint" in capsys.readouterr().err
+    assert _history(out)[0] == old
+    assert_run_consistent(out, 128, evaluated=False)
+
+
+def test_kill_while_appending_to_the_episode_log_then_resume(tmp_path):
+    """kill -9 half-way through appending the second checkpoint's episodes: the rows of the first stay, the
+    half-written ones are cut on resume, and the finished run counts every episode once."""
+    out, runs = _fault_run(tmp_path, [("kill-write=episodes.jsonl", 2)])
+    assert f"SIGKILL while writing {out}/episodes.jsonl" in runs[0].stderr
+    assert_run_consistent(out, FAULT_RUN["total_timesteps"])
 
 
 # ------------------------------------------------------------------------------ interrupts
@@ -244,7 +356,9 @@ def test_interrupt_rewinds_to_the_last_complete_update(tmp_path, monkeypatch, wh
     assert interrupt.value.signum == (signal.SIGTERM if where == "sigterm" else signal.SIGINT)
     state = json.loads((out / "checkpoint.json").read_text())
     assert state["num_timesteps"] == 64 and state["model"] == "checkpoints/model_000000064.zip"
-    assert [r["timesteps"] for r in state["rollouts"]] == [64] and all(e["timesteps"] <= 64 for e in state["episodes"])
+    episodes = training.load_checkpoint(out)[0].episodes
+    assert [r["timesteps"] for r in state["rollouts"]] == [64] and all(e["timesteps"] <= 64 for e in episodes)
+    assert state["episodes"] == len(episodes) == state["rollouts"][0]["episodes"]
     if where == "update":
         from stable_baselines3 import PPO
 

@@ -5,6 +5,7 @@ One run lives in one output directory::
     out/
       config.yaml              the resolved training configuration
       checkpoint.json          the training state (steps, histories, best evaluation) -> latest checkpoint
+      episodes.jsonl           one row per training episode, appended at each checkpoint (the state counts them)
       checkpoints/model_<steps>.zip, and model_<steps>.json (that checkpoint's state; the last 3 are kept)
       best_model.zip           best periodic evaluation (success rate, then lower collision rate)
       final_model.zip          the model at the end of training
@@ -40,6 +41,7 @@ from highway_lc.experiments.training.loop import (
 from highway_lc.experiments.training.plots import plot_training
 from highway_lc.experiments.training.run_files import (
     CHECKPOINT_DIR,
+    EPISODES_FILE,
     RUN_OUTPUTS,
     STATE_COPIES_KEPT,
     STATE_FILE,
@@ -48,6 +50,7 @@ from highway_lc.experiments.training.run_files import (
     clear_run_outputs,
     existing_outputs,
     load_checkpoint,
+    read_episode_log,
     save_model_atomic,
     write_json_atomic,
 )
@@ -70,6 +73,7 @@ from highway_lc.experiments.training.train_config import (
 
 __all__ = [
     "CHECKPOINT_DIR",
+    "EPISODES_FILE",
     "EVAL_SEED",
     "FINAL_EVAL_SEED",
     "LinearAnneal",
@@ -95,6 +99,7 @@ __all__ = [
     "make_vec_env",
     "parse_override",
     "plot_training",
+    "read_episode_log",
     "resolve_run_config",
     "save_model_atomic",
     "train",

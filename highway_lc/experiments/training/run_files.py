@@ -1,5 +1,6 @@
 """A run's files: atomic writes, the resumable training state (``checkpoint.json`` and its copies) with
-its checks, and the outputs an earlier run left in a directory."""
+its checks, the append-only episode log (``episodes.jsonl``), and the outputs an earlier run left in a
+directory."""
 
 from __future__ import annotations
 
@@ -18,11 +19,15 @@ import numpy as np
 from highway_lc.experiments.training.train_config import TrainConfigError, config_from_dict
 
 STATE_FILE = "checkpoint.json"
+#: One JSON line per finished training episode, appended at each checkpoint; ``checkpoint.json`` keeps only
+#: their count (the file's first ``count`` lines belong to it: later ones, of a killed run, are cut on resume).
+EPISODES_FILE = "episodes.jsonl"
 CHECKPOINT_DIR = "checkpoints"
 #: Everything a run writes into its directory (``--overwrite`` removes these, and nothing else).
 RUN_OUTPUTS = (
     "config.yaml",
     STATE_FILE,
+    EPISODES_FILE,
     CHECKPOINT_DIR,
     "best_model.zip",
     "final_model.zip",
@@ -44,8 +49,11 @@ def _write_atomic(path: Path, data: bytes) -> None:
         file.flush()
         os.fsync(file.fileno())
     os.replace(tmp, path)
-    # The rename itself is durable only once the directory entry is on disk.
-    directory = os.open(path.parent, os.O_RDONLY)
+    _fsync_directory(path.parent)  # the rename itself is durable only once the directory entry is on disk
+
+
+def _fsync_directory(path: Path) -> None:
+    directory = os.open(path, os.O_RDONLY)
     try:
         os.fsync(directory)
     finally:
@@ -88,11 +96,15 @@ class TrainingState:
     segment: int = 0
     wall_time: float = 0.0  # seconds of training, summed over segments
     model: str | None = None  # the latest checkpoint zip, relative to the out dir
-    episodes: list = field(default_factory=list)  # one row per finished training episode
+    # One row per finished training episode; saved to EPISODES_FILE (checkpoint.json holds their count).
+    episodes: list = field(default_factory=list)
     rollouts: list = field(default_factory=list)  # one row per PPO update
     evaluations: list = field(default_factory=list)  # one row per periodic evaluation
     best: dict | None = None  # the best evaluation row
     finished: bool = False
+    # How many rows of ``episodes`` are in the episode log, and their bytes there (not saved in the JSON).
+    episodes_logged: int = field(default=0, repr=False, compare=False)
+    episodes_log_bytes: int = field(default=0, repr=False, compare=False)
 
     @classmethod
     def read(cls, path: Path, out_dir: Path) -> TrainingState:
@@ -128,6 +140,12 @@ class TrainingState:
                 raise TrainConfigError(
                     f"{path}: key {name!r} must be {expected}, got {type(value).__name__} {value!r:.60}"
                 )
+        logged, log_bytes = 0, 0
+        if not isinstance(data["episodes"], list):  # a count of logged rows; a list: a run saved before the log
+            logged = data["episodes"]
+            if logged < 0:
+                raise TrainConfigError(f"{path}: key 'episodes' must be a count >= 0, got {logged}")
+            data["episodes"], log_bytes = read_episode_log(out_dir / EPISODES_FILE, logged, path)
         for name in ("episodes", "rollouts", "evaluations"):
             if not all(isinstance(row, dict) and isinstance(row.get("timesteps"), int) for row in data[name]):
                 raise TrainConfigError(f"{path}: key {name!r} must be a list of rows with integer 'timesteps'")
@@ -141,16 +159,42 @@ class TrainingState:
         problem = _zip_problem(model)
         if problem:
             raise TrainConfigError(f"{path}: its model {model} is {problem}")
-        return cls(**{k: data[k] for k in _STATE_SCHEMA})
+        return cls(**{k: data[k] for k in _STATE_SCHEMA}, episodes_logged=logged, episodes_log_bytes=log_bytes)
 
     def save(self, out_dir: Path) -> None:
-        """``checkpoint.json``, and its copy next to the model zip (the fallback if one gets damaged)."""
-        data = dataclasses.asdict(self)
+        """The new episodes into the episode log, then ``checkpoint.json`` and its copy next to the model zip
+        (the fallback if one gets damaged), which count them."""
+        self._log_episodes(out_dir / EPISODES_FILE)
+        data = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name in _STATE_SCHEMA}
+        data["episodes"] = len(self.episodes)
         copy_path = (out_dir / self.model).with_suffix(".json")
         write_json_atomic(copy_path, data)
         write_json_atomic(out_dir / STATE_FILE, data)
         for old in sorted((out_dir / CHECKPOINT_DIR).glob("model_*.json"))[:-STATE_COPIES_KEPT]:
             old.unlink(missing_ok=True)
+
+    def _log_episodes(self, path: Path) -> None:
+        """Append the episodes not yet in the log, durably, before any state counts them.
+
+        Written in place: rows past the logged ones (of a run killed after appending, before its state
+        was saved, or resumed from an earlier checkpoint) are cut first, and a kill mid-append leaves only
+        rows that no state counts. A history rewound past logged rows (never at a rollout boundary) or a
+        log shorter than its logged rows is rewritten whole.
+        """
+        created = not path.exists()
+        with open(path, "ab" if created else "r+b") as file:
+            if self.episodes_logged > len(self.episodes) or file.seek(0, os.SEEK_END) < self.episodes_log_bytes:
+                self.episodes_logged = self.episodes_log_bytes = 0
+            data = b"".join(_episode_line(row) for row in self.episodes[self.episodes_logged :])
+            file.truncate(self.episodes_log_bytes)
+            file.seek(self.episodes_log_bytes)
+            file.write(data)
+            file.flush()
+            os.fsync(file.fileno())
+        if created:
+            _fsync_directory(path.parent)
+        self.episodes_logged = len(self.episodes)
+        self.episodes_log_bytes += len(data)
 
 
 #: The keys of ``checkpoint.json``: accepted types, and what the error says they must be.
@@ -160,12 +204,49 @@ _STATE_SCHEMA: dict[str, tuple[tuple, str]] = {
     "segment": ((int,), "a count >= 0"),
     "wall_time": ((int, float), "a number of seconds"),
     "model": ((str,), "the path of a checkpoint zip"),
-    "episodes": ((list,), "a list"),
+    "episodes": ((int, list), f"the count of rows in {EPISODES_FILE}"),
     "rollouts": ((list,), "a list"),
     "evaluations": ((list,), "a list"),
     "best": ((dict, type(None)), "an evaluation row or null"),
     "finished": ((bool,), "true or false"),
 }
+
+
+def _episode_line(row: dict) -> bytes:
+    return (json.dumps(row, default=_json_default, separators=(",", ":")) + "\n").encode()
+
+
+def read_episode_log(path: Path, count: int, state_path: Path | None = None) -> tuple[list[dict], int]:
+    """The first ``count`` rows of an episode log, and their size in bytes (later rows are ignored).
+
+    :param path: the run's ``episodes.jsonl``
+    :param count: the rows the checkpoint counts
+    :param state_path: the state file that counts them (named in the error)
+    :raises TrainConfigError: the log is missing, or holds fewer than ``count`` complete rows
+    """
+    counted = f" ({state_path} counts {count})" if state_path else ""
+    rows: list[dict] = []
+    size = 0
+    try:
+        with open(path, "rb") as file:
+            for line in file:
+                if len(rows) == count:
+                    break
+                if not line.endswith(b"\n"):
+                    break  # the half-written last row of a killed append
+                try:
+                    row = json.loads(line)
+                except (json.JSONDecodeError, UnicodeDecodeError):
+                    raise TrainConfigError(f"{path}: row {len(rows) + 1} is not valid JSON{counted}") from None
+                rows.append(row)
+                size += len(line)
+    except OSError as error:
+        if count == 0:
+            return [], 0
+        raise TrainConfigError(f"cannot read {path}: {error.strerror or error}{counted}") from None
+    if len(rows) < count:
+        raise TrainConfigError(f"{path} holds {len(rows)} complete episode rows, fewer than counted{counted}")
+    return rows, size
 
 
 def _zip_problem(path: Path) -> str | None:
