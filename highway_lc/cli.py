@@ -154,6 +154,55 @@ def _validated_config(path: str | None, backend: str = "highway-env") -> dict:
         raise CliError(str(error)) from None
 
 
+def _shield_penalty(args: argparse.Namespace, shielded: bool, models: list[str] = ()) -> float:
+    """R_p of the shield at test: ``--shield-penalty``, else the ``--config`` file's ``shield_penalty`` (a
+    training config such as a run's ``config.yaml``), else ``train``'s default.
+
+    :param args: the command's arguments
+    :param shielded: whether any of its policies runs behind the shield
+    :param models: the model files evaluated: a warning names a value their run's ``config.yaml`` trained
+        with that differs from the one used
+    :raises CliError: a bad value, or ``--shield-penalty`` without the shield
+    """
+    from highway_lc.config import read_yaml_mapping
+    from highway_lc.experiments.rollouts import check_shield_penalty
+    from highway_lc.experiments.training.train_config import TrainConfig
+
+    value, source = args.shield_penalty, "--shield-penalty"
+    if value is not None and not shielded:
+        raise CliError("--shield-penalty sets the penalty of the shield: give --shield (compare: NAME+shield)")
+    if value is None and args.config:
+        data = read_yaml_mapping(args.config)  # already read (and checked) by load_env_config
+        if isinstance(data.get("env"), dict) and "shield_penalty" in data:
+            value, source = data["shield_penalty"], f"{args.config}: key 'shield_penalty'"
+    if value is None:
+        value, source = TrainConfig.shield_penalty, "train's default"
+    try:
+        value = check_shield_penalty(value, source)
+    except ValueError as error:
+        raise CliError(str(error)) from None
+    for model in models if shielded else ():
+        trained = _trained_shield_penalty(Path(model).parent / "config.yaml")
+        if trained is not None and trained != value:
+            logger.warning(
+                f"{model} was trained with shield_penalty={trained:g} ({Path(model).parent / 'config.yaml'}); "
+                f"the shield at test uses {value:g} ({source}): give --shield-penalty or --config to change it"
+            )
+    return value
+
+
+def _trained_shield_penalty(path: Path) -> float | None:
+    """The ``shield_penalty`` of a run's ``config.yaml`` (``None``: not a readable run config with one)."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return None
+    value = data.get("shield_penalty") if isinstance(data, dict) else None
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
+
+
 def _write_json(file: Path | None, data: dict) -> None:
     if file is not None:
         write_outputs({file: json_text(data)}, data)
@@ -167,6 +216,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     _check_batched(args)
     json_file = check_output_file(args.json, "--json file", command_inputs(args)) if args.json else None
     config = _validated_config(args.config, args.backend)
+    shield_penalty = _shield_penalty(args, args.shield, [args.policy])
     policy = _resolve(args.policy, args.threshold, config)
     label = policy_label(args.policy, getattr(policy, "threshold", None), args.shield)
     executor = _executor(args)
@@ -178,6 +228,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             episodes,
             args.seed,
             args.shield,
+            shield_penalty,
             progress=not args.no_progress,
             description=label,
             jobs=args.jobs,
@@ -214,6 +265,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
             config = _validated_config(args.config, backend)
             shield_for = {name for item in (args.shield_for or []) for name in item.split(",") if name}
             planned = comparison.plan_comparison(args.policies, config, shield_for)
+            entries = [comparison.parse_policy_entry(entry) for entry in args.policies]
+            shielded = [name for name, _, shield in entries if shield or name in shield_for]
+            shield_penalty = _shield_penalty(args, bool(shielded), shielded)
             results, interrupted = comparison.run_comparison(
                 planned,
                 config,
@@ -221,6 +275,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
                 seed,
                 args.jobs,
                 backend,
+                shield_penalty=shield_penalty,
                 progress=not args.no_progress,
                 num_envs=args.num_envs,
                 **_executor(args),
@@ -295,6 +350,7 @@ def cmd_sweep_baseline(args: argparse.Namespace) -> int:
     _check_batched(args)
     json_file = check_output_file(args.json, "--json file", command_inputs(args)) if args.json else None
     config = _validated_config(args.config, args.backend)
+    shield_penalty = _shield_penalty(args, args.shield)
     for threshold in args.thresholds:
         _resolve(args.baseline, threshold, config)  # a bad threshold fails before any episode
     sweep = sweep_baseline(
@@ -304,6 +360,7 @@ def cmd_sweep_baseline(args: argparse.Namespace) -> int:
         episodes,
         args.seed,
         args.shield,
+        shield_penalty=shield_penalty,
         progress=not args.no_progress,
         jobs=args.jobs,
         backend=args.backend,
@@ -465,6 +522,15 @@ def build_parser() -> argparse.ArgumentParser:
                 "results do not depend on it",
             )
 
+    def shield_penalty_option(p: argparse.ArgumentParser) -> None:
+        p.add_argument(
+            "--shield-penalty",
+            type=float,
+            metavar="R_P",
+            help="the shield's penalty R_p in [-1e6, 0], added to the return at each intervention (default: the "
+            "--config file's shield_penalty, e.g. a run's config.yaml, else train's default -1)",
+        )
+
     def executor_options(p: argparse.ArgumentParser) -> None:
         p.add_argument(
             "--executor",
@@ -480,6 +546,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate = sub.add_parser("evaluate", help="evaluate a policy: success / collision rates with 95%% CIs")
     evaluate.add_argument("--policy", required=True, help=policy_help)
     evaluate.add_argument("--shield", action="store_true", help="wrap the env in the safety shield")
+    shield_penalty_option(evaluate)
     evaluate.add_argument("--threshold", type=float, help="threshold of gap [m] / ttc [s] (defaults 10 m / 3 s)")
     evaluate.add_argument("--json", help="write the metrics (and per-episode results) to this JSON file")
     common(evaluate)
@@ -507,6 +574,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAMES",
         help="comma-separated names to run with the shield (same as NAME+shield)",
     )
+    shield_penalty_option(compare)
     compare.add_argument("--out", required=True, help="directory for table2.md, table2.csv and results.json")
     common(compare)
     backend_option(compare)
@@ -517,6 +585,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("baseline", choices=("gap", "ttc"))
     sweep.add_argument("--thresholds", type=float, nargs="+", required=True, help="thresholds (gap: m, ttc: s)")
     sweep.add_argument("--shield", action="store_true", help="wrap the env in the safety shield")
+    shield_penalty_option(sweep)
     sweep.add_argument("--json", help="write the sweep to this JSON file")
     common(sweep)
     backend_option(sweep)

@@ -334,3 +334,107 @@ def test_messages_printed_once_when_a_library_adds_a_root_handler(tmp_path, caps
         logging.getLogger().removeHandler(root_handler)
     wrote = [line for line in err.splitlines() if "table2.md" in line]
     assert wrote == [f"highway-lc: wrote {tmp_path / 'cmp' / 'table2.md'}"]
+
+
+# ------------------------------------------------------------------------------ the shield's penalty at test
+def _evaluate_json(tmp_path, name: str, *argv: str) -> dict:
+    out = tmp_path / f"{name}.json"
+    assert (
+        main(["evaluate", "--episodes", "2", "--seed", str(SHIELDED_SEED), "--no-progress", "--json", str(out), *argv])
+        == 0
+    )
+    return json.loads(out.read_text())
+
+
+#: Episodes of ``change`` behind the shield on the quick scenario where the shield intervenes.
+SHIELDED_SEED = 3
+
+
+def test_evaluate_shield_penalty_enters_the_returns_and_the_json(tmp_path, quick_config, capsys):
+    """R_p comes from --shield-penalty, else the --config file's shield_penalty, else train's default (-1)."""
+    base = ["--policy", "change", "--shield", "--config", quick_config]
+    default = _evaluate_json(tmp_path, "default", *base)
+    asked = _evaluate_json(tmp_path, "asked", *base, "--shield-penalty", "-10")
+    assert default["shield_penalty"] == -1.0 and asked["shield_penalty"] == -10.0
+    assert "(penalty R_p = -10 each)" in capsys.readouterr().out
+    interventions = [e["interventions"] for e in default["per_episode"]]
+    assert sum(interventions) > 0 and interventions == [e["interventions"] for e in asked["per_episode"]]
+    for a, b in zip(default["per_episode"], asked["per_episode"]):  # the same actions; each one costs 9 more
+        assert b["episode_return"] - a["episode_return"] == pytest.approx(-9.0 * a["interventions"], abs=1e-6)
+        assert b["rewards"]["safety"] - a["rewards"]["safety"] == pytest.approx(-9.0 * a["interventions"], abs=1e-6)
+    # A training config (env keys under env:, as a run's config.yaml) gives its shield_penalty; the flag wins.
+    run_config = tmp_path / "run_config.yaml"
+    run_config.write_text(yaml.safe_dump({"shield_penalty": -10.0, "n_steps": 64, "env": QUICK}))
+    from_config = _evaluate_json(tmp_path, "from_config", "--policy", "change", "--shield", "--config", str(run_config))
+    assert from_config["shield_penalty"] == -10.0 and from_config["average_return"] == asked["average_return"]
+    flag = _evaluate_json(
+        tmp_path, "flag", "--policy", "change", "--shield", "--config", str(run_config), "--shield-penalty", "-1"
+    )
+    assert flag["shield_penalty"] == -1.0 and flag["average_return"] == default["average_return"]
+
+
+def test_evaluate_warns_when_the_model_was_trained_with_another_shield_penalty(tmp_path, quick_config, capsys):
+    from highway_lc.policies.loading import PRETRAINED_MODEL
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "final_model.zip").write_bytes(PRETRAINED_MODEL.read_bytes())
+    (run / "config.yaml").write_text(yaml.safe_dump({"shield_penalty": -10.0, "env": {}}))
+    model = str(run / "final_model.zip")
+    argv = ["evaluate", "--policy", model, "--config", quick_config, "--episodes", "1", "--no-progress", "--shield"]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert (
+        f"{model} was trained with shield_penalty=-10" in err and "the shield at test uses -1 (train's default)" in err
+    )
+    assert main([*argv, "--shield-penalty", "-10"]) == 0
+    assert "was trained with" not in capsys.readouterr().err
+
+
+def test_compare_and_sweep_record_the_shield_penalty(tmp_path, quick_config):
+    common = ["--config", quick_config, "--episodes", "1", "--seed", str(SHIELDED_SEED), "--no-progress"]
+    out = tmp_path / "table"
+    assert (
+        main(["compare", "--policies", "change+shield", "keep", "--shield-penalty", "-3", "--out", str(out), *common])
+        == 0
+    )
+    results = json.loads((out / "results.json").read_text())["results"]
+    assert results["change+shield"]["shield_penalty"] == -3.0 and results["keep"]["shield_penalty"] is None
+    sweep = tmp_path / "sweep.json"
+    argv = ["sweep-baseline", "ttc", "--thresholds", "3", "--shield", "--shield-penalty", "-3", "--json", str(sweep)]
+    assert main([*argv, *common]) == 0
+    data = json.loads(sweep.read_text())
+    assert data["shield_penalty"] == -3.0 and data["thresholds"]["3.0"]["shield_penalty"] == -3.0
+
+
+@pytest.mark.parametrize(
+    "argv, config, message",
+    [
+        (["--shield", "--shield-penalty", "1"], None, "--shield-penalty = 1.0 is out of range; allowed: [-1e+06, 0]"),
+        (["--shield", "--shield-penalty", "nan"], None, "--shield-penalty = nan is not a finite number"),
+        (["--shield", "--shield-penalty=-2e6"], None, "--shield-penalty = -2000000.0 is out of range"),
+        (["--shield-penalty", "-5"], None, "--shield-penalty sets the penalty of the shield: give --shield"),
+        (["--shield"], {"shield_penalty": "high", "env": {}}, "key 'shield_penalty' must be of type int/float"),
+        (["--shield"], {"shield_penalty": 5, "env": {}}, "key 'shield_penalty' = 5 is out of range"),
+    ],
+)
+def test_bad_shield_penalty_is_one_line(argv, config, message, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    if config is not None:
+        (tmp_path / "train.yaml").write_text(yaml.safe_dump(config))
+        argv = [*argv, "--config", "train.yaml"]
+    assert main(["evaluate", "--policy", "change", "--episodes", "1", *argv]) == 2
+    line = error_line(capsys)
+    assert line.startswith("highway-lc: error:") and message in line, line
+
+
+def test_compare_refuses_a_shield_penalty_without_a_shielded_policy(tmp_path, capsys):
+    assert main(["compare", "--policies", "keep", "gap", "--shield-penalty", "-5", "--out", str(tmp_path / "t")]) == 2
+    assert "give --shield (compare: NAME+shield)" in error_line(capsys)
+
+
+def test_evaluate_policy_refuses_a_bad_shield_penalty():
+    from highway_lc.experiments.evaluation import evaluate_policy
+
+    with pytest.raises(ValueError, match="shield_penalty = 0.5 is out of range"):
+        evaluate_policy("keep", QUICK, episodes=1, shield=True, shield_penalty=0.5)

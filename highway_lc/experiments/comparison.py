@@ -90,6 +90,7 @@ def run_comparison(
     executor: str = "process",
     address: str | None = None,
     num_envs: int | None = None,
+    shield_penalty: float = -1.0,
 ) -> tuple[dict, bool]:
     """``{label: metrics}``: every planned policy on the same episodes (:func:`evaluate_policy`'s arguments).
 
@@ -105,6 +106,7 @@ def run_comparison(
                 episodes,
                 seed,
                 shield,
+                shield_penalty,
                 progress=progress,
                 description=label,
                 jobs=jobs,

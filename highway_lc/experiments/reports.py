@@ -49,7 +49,12 @@ def format_summary(name: str, metrics: dict) -> str:
         ("mean episode time", f"{metrics['mean_episode_time']:.1f} s"),
         (
             "shield interventions",
-            f"{100 * metrics['shield_intervention_rate']:.2f}% of {metrics['decisions']} decisions",
+            f"{100 * metrics['shield_intervention_rate']:.2f}% of {metrics['decisions']} decisions"
+            + (
+                f" (penalty R_p = {metrics['shield_penalty']:g} each)"
+                if metrics.get("shield_penalty") is not None
+                else ""
+            ),
         ),
         ("episodes with a completed abort", str(metrics.get("episodes_with_abort", 0))),
         *_action_summary(metrics.get("action_statistics")),

@@ -283,12 +283,13 @@ def evaluate_policy(
     :param address: the Ray cluster of ``executor="ray"`` (default: the running Ray, else a new local one)
     :param num_envs: ``batched`` only: envs of the one batch that runs every episode (default
         ``min(episodes, 64)``); the results do not depend on it. The batched backend takes ``jobs=1`` only.
-    :return: :func:`summarize`'s metrics, plus ``seed`` and ``shield``
+    :return: :func:`summarize`'s metrics, plus ``seed``, ``shield`` and ``shield_penalty`` (``None`` unshielded)
     :raises ValueError: ``episodes`` not in [1, MAX_EPISODES], ``jobs`` not in [0, MAX_JOBS], a seed < 0, an
-        invalid config; :class:`EvaluationError` for a bad policy
+        invalid config, a ``shield_penalty`` outside [-1e6, 0]; :class:`EvaluationError` for a bad policy
     :raises EvaluationInterrupted: on Ctrl-C, with the finished episodes and their summary (``metrics``)
     """
     check_evaluation_size(episodes, seed, jobs)
+    check_shield_penalty(shield_penalty)
     from highway_lc.integrations.ray_executor import EXECUTORS, run_episodes_ray
 
     if executor not in EXECUTORS:
@@ -300,7 +301,12 @@ def evaluate_policy(
 
     seeds = [int(seed) + i for i in range(int(episodes))]
     jobs = min(int(jobs) or (os.cpu_count() or 1), len(seeds))
-    head = {"seed": int(seed), "shield": bool(shield), "backend": backend}
+    head = {
+        "seed": int(seed),
+        "shield": bool(shield),
+        "shield_penalty": float(shield_penalty) if shield else None,  # R_p: in the returns only when shielded
+        "backend": backend,
+    }
     batch = None
     if backend == "batched":  # built before the progress bar: what it refuses is one clean error
         from highway_lc.backends.batched.batch import BatchSimulator
@@ -325,6 +331,23 @@ def evaluate_policy(
             stop.metrics = {**head, "interrupted": True, "episodes_planned": len(seeds), **summarize(stop.results)}
             raise
     return {**head, **summarize(results)}
+
+
+def check_shield_penalty(value: Any, name: str = "shield_penalty") -> float:
+    """The shield's penalty R_p, checked as ``train`` checks its ``shield_penalty`` key.
+
+    :param value: R_p (a number in [-1e6, 0])
+    :param name: what the message calls it (a config key, a command-line option)
+    :raises ValueError: naming ``name`` and the allowed range
+    """
+    from highway_lc import config as env_schema
+    from highway_lc.experiments.training.train_config import TRAIN_KEYS
+
+    try:
+        env_schema.check_value("shield_penalty", TRAIN_KEYS["shield_penalty"], value)
+    except ValueError as error:
+        raise ValueError(str(error).replace("config key 'shield_penalty'", name, 1)) from None
+    return float(value)
 
 
 def check_evaluation_size(episodes: int, seed: int, jobs: int = 1) -> None:

@@ -37,6 +37,7 @@ def sweep_baseline(
     jobs: int = 1,
     backend: str = "highway-env",
     num_envs: int | None = None,
+    shield_penalty: float = -1.0,
 ) -> dict:
     """Evaluate a rule-based baseline at each threshold, on the same seeds, and pick the best.
 
@@ -45,6 +46,7 @@ def sweep_baseline(
     :param jobs: worker processes of each evaluation (see :func:`evaluate_policy`)
     :param backend: simulation backend of every evaluation (``batched``: one batch per threshold)
     :param num_envs: ``batched`` only: envs of each threshold's batch (default ``min(episodes, 64)``)
+    :param shield_penalty: the shield's penalty R_p (with ``shield``)
     :return: ``{"policy", "backend", "thresholds": {t: metrics}, "best_threshold", "rule"}``
     """
     if name not in ("gap", "ttc"):
@@ -52,7 +54,13 @@ def sweep_baseline(
     if not thresholds:
         raise EvaluationError("give at least one threshold")
     policies = {float(t): resolve_policy(name, float(t), env_config) for t in thresholds}  # validate all first
-    options = {"progress": progress, "jobs": jobs, "backend": backend, "num_envs": num_envs}
+    options = {
+        "progress": progress,
+        "jobs": jobs,
+        "backend": backend,
+        "num_envs": num_envs,
+        "shield_penalty": shield_penalty,
+    }
     results = {
         t: evaluate_policy(policy, env_config, episodes, seed, shield, description=f"{name} {t:g}", **options)
         for t, policy in policies.items()
@@ -61,6 +69,7 @@ def sweep_baseline(
         "policy": name,
         "backend": backend,
         "shield": shield,
+        "shield_penalty": float(shield_penalty) if shield else None,
         "episodes": episodes,
         "seed": seed,
         "thresholds": results,
