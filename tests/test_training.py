@@ -139,6 +139,17 @@ def test_sumo_backend_takes_its_own_env_keys():
     assert "backend" in training.RESUME_FIXED  # a run does not switch simulators half-way
 
 
+def test_a_total_that_is_not_a_whole_number_of_rollouts_is_announced(tmp_path, caplog):
+    """`train --backend batched --timesteps 4096` collects one whole 64 x 512 rollout: it says so before training."""
+    cfg, _ = resolve_run_config(tmp_path / "run", False, [{"backend": "batched", "total_timesteps": 4096}])
+    assert cfg.final_timesteps == 32768
+    assert "total_timesteps 4096 is not a multiple of a rollout (n_steps * n_envs = 512 * 64)" in caplog.text
+    assert "the run ends at 32768 timesteps" in caplog.text
+    caplog.clear()
+    cfg, _ = resolve_run_config(tmp_path / "run", False, [{"n_envs": 2, "n_steps": 64, "total_timesteps": 256}])
+    assert cfg.final_timesteps == 256 and "not a multiple" not in caplog.text
+
+
 def test_seed_ranges_are_disjoint():
     # The largest training seed stays below the evaluation seeds, which stay below the reserved range.
     assert training_seed(999, 99, 99) < EVAL_SEED < FINAL_EVAL_SEED

@@ -130,6 +130,20 @@ def _policy_kwargs(cfg: TrainConfig) -> dict:
 def resolve_run_config(
     out_dir: str | Path, resume: bool, overrides: list[dict], overwrite: bool = False
 ) -> tuple[TrainConfig, list[str]]:
+    """:func:`_resolve_run_config`, with a warning when the run would end past ``total_timesteps``."""
+    cfg, changed = _resolve_run_config(out_dir, resume, overrides, overwrite)
+    if cfg.final_timesteps != cfg.total_timesteps:
+        logger.warning(
+            f"total_timesteps {cfg.total_timesteps} is not a multiple of a rollout (n_steps * n_envs = "
+            f"{cfg.n_steps} * {cfg.resolved_n_envs}): PPO collects whole rollouts, so the run ends at "
+            f"{cfg.final_timesteps} timesteps"
+        )
+    return cfg, changed
+
+
+def _resolve_run_config(
+    out_dir: str | Path, resume: bool, overrides: list[dict], overwrite: bool = False
+) -> tuple[TrainConfig, list[str]]:
     """The configuration of a run: defaults (fresh) or the saved one (resume), updated by ``overrides``.
 
     :param out_dir: the run's directory

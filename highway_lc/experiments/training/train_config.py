@@ -97,6 +97,13 @@ class TrainConfig:
             return self.n_envs
         return BATCHED_N_ENVS if self.backend == "batched" else max(os.cpu_count() or 1, 1)
 
+    @property
+    def final_timesteps(self) -> int:
+        """Where the run ends: PPO collects whole rollouts of ``n_steps * n_envs`` samples, so
+        ``total_timesteps`` rounded up to a multiple of one."""
+        rollout = self.n_steps * self.resolved_n_envs
+        return -(-self.total_timesteps // rollout) * rollout
+
 
 _FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
 #: Keys that may not change on ``--resume`` (they define the experiment, not how long or how often).
