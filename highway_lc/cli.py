@@ -182,6 +182,8 @@ def _shield_penalty(args: argparse.Namespace, shielded: bool, models: list[str] 
     except ValueError as error:
         raise CliError(str(error)) from None
     for model in models if shielded else ():
+        if not Path(model).is_file():  # a rule or the shipped model: no training run next to it
+            continue
         trained = _trained_shield_penalty(Path(model).parent / "config.yaml")
         if trained is not None and trained != value:
             logger.warning(

@@ -373,7 +373,9 @@ def test_evaluate_shield_penalty_enters_the_returns_and_the_json(tmp_path, quick
     assert flag["shield_penalty"] == -1.0 and flag["average_return"] == default["average_return"]
 
 
-def test_evaluate_warns_when_the_model_was_trained_with_another_shield_penalty(tmp_path, quick_config, capsys):
+def test_evaluate_warns_when_the_model_was_trained_with_another_shield_penalty(
+    tmp_path, quick_config, capsys, monkeypatch
+):
     from highway_lc.policies.loading import PRETRAINED_MODEL
 
     run = tmp_path / "run"
@@ -388,6 +390,10 @@ def test_evaluate_warns_when_the_model_was_trained_with_another_shield_penalty(t
         f"{model} was trained with shield_penalty=-10" in err and "the shield at test uses -1 (train's default)" in err
     )
     assert main([*argv, "--shield-penalty", "-10"]) == 0
+    assert "was trained with" not in capsys.readouterr().err
+    # A policy name is no model file: a config.yaml in the working directory is not its training run.
+    monkeypatch.chdir(run)
+    assert main(["evaluate", "--policy", "change", *argv[3:]]) == 0
     assert "was trained with" not in capsys.readouterr().err
 
 
