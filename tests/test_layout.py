@@ -3,6 +3,7 @@
 import importlib
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -62,15 +63,24 @@ def test_registered_entry_points_and_shipped_model_exist():
     assert PRETRAINED_MODEL.is_file()
 
 
-def test_shipped_model_loads_without_the_old_class_paths():
-    # The shipped zip pickles highway_lc.training.LinearAnneal: loading must not need that path (nor warn).
+@pytest.mark.parametrize(
+    "model, timesteps",
+    [
+        ("PRETRAINED_MODEL", 2_002_944),  # the shipped model (issue 17's paper-scale run)
+        # the first shipped model, which pickles highway_lc.training.LinearAnneal (the path before the layout)
+        (f"Path({str(Path(__file__).parent.parent / 'results/history_30k/safe_ppo_30k.zip')!r})", 30_720),
+    ],
+)
+def test_shipped_models_load_without_the_old_class_paths(model, timesteps):
+    # Loading must not need the old module paths (nor warn).
     code = (
         "import sys\n"
+        "from pathlib import Path\n"
         "from highway_lc._moved import _MovedModuleFinder\n"
         "sys.meta_path[:] = [f for f in sys.meta_path if not isinstance(f, _MovedModuleFinder)]\n"
         "from highway_lc.experiments.evaluation import PRETRAINED_MODEL, load_model\n"
-        "model = load_model(PRETRAINED_MODEL)\n"
-        "assert model.num_timesteps == 30720, model.num_timesteps\n"
+        f"model = load_model({model})\n"
+        f"assert model.num_timesteps == {timesteps}, model.num_timesteps\n"
         "assert not [name for name in sys.modules if name.startswith('highway_lc.training')]\n"
     )
     subprocess.run([sys.executable, "-W", "error::DeprecationWarning", "-c", code], check=True)

@@ -18,6 +18,7 @@ from test_training import TINY, write_config  # noqa: E402  (the tests directory
 
 from highway_lc.cli import main  # noqa: E402
 from highway_lc.experiments.training import FINAL_EVAL_SEED, resolve_run_config  # noqa: E402
+from highway_lc.experiments.training.run_files import EPISODES_FILE, read_episode_log  # noqa: E402
 
 #: The tiny scenario with dense traffic: masks that exclude actions are frequent.
 DENSE = {
@@ -76,7 +77,8 @@ def test_maskable_run_has_the_outputs_of_a_ppo_run_and_resumes(maskable_run):
     for row in second["rollouts"][len(first["rollouts"]) :]:
         assert row["learning_rate"] == pytest.approx(1e-4 * (1 - row["timesteps"] / 192))
     # Masked actions are never sampled: the shield never replaced one, in training nor in evaluation.
-    episodes = json.loads((out / "checkpoint.json").read_text())["episodes"]
+    count = json.loads((out / "checkpoint.json").read_text())["episodes"]  # the episodes live in episodes.jsonl
+    episodes, _ = read_episode_log(out / EPISODES_FILE, count)
     assert episodes and sum(e["interventions"] for e in episodes) == 0
     assert all(e["shield_interventions"] == 0 for e in second["evaluations"])
 
