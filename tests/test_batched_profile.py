@@ -15,19 +15,9 @@ import numpy as np
 import pytest
 
 from highway_lc.backends.batched.batch import BatchSimulator
-from highway_lc.backends.batched.geometry import _lane_distance_with_heading, closest_lane, local_coordinates
+from highway_lc.backends.batched.geometry import _lane_distance_with_heading, closest_lane
 from highway_lc.backends.batched.phases import END_PHASES, FRAME_PHASES
-from highway_lc.backends.batched.state import TRAFFIC
-from highway_lc.backends.batched.traffic import (
-    NOT_SEARCHED,
-    acting_s,
-    acting_velocity,
-    change_lane_policy,
-    front_neighbour,
-    idm,
-    prepare_scene,
-    velocity,
-)
+from highway_lc.backends.batched.traffic import acting_velocity, prepare_scene, velocity
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import ab_batched  # noqa: E402
@@ -114,60 +104,6 @@ def test_closest_lane_is_the_first_minimum_of_all_lanes():
         heading = rng.uniform(-0.5, 0.5)
         distances = [_lane_distance_with_heading(kind, p, k, x, y, heading, np.inf) for k in range(len(kind))]
         assert closest_lane(kind, p, boxes, x, y, heading) == int(np.argmin(distances))
-
-
-def test_acting_s_is_local_coordinates():
-    """The lane coordinates the vehicles' act reads from prepare_scene are ``local_coordinates``', bit for bit,
-    on the lanes an item is on and on the others."""
-    sim = profile_batched.new_batch(25.0, 2, False)
-    sim.step(np.array([2, 3]))
-    veh, kind, p = sim.state.vehicles(), sim.road[0], sim.road[1]
-    cached = 0
-    for e in range(2):
-        prepare_scene(sim.road, veh, e, sim.scratch)
-        for i in [0, *sim.state.order[e, : sim.state.count[e]]]:
-            for k in range(len(kind)):
-                expected = local_coordinates(kind, p, k, sim.state.x[e, i], sim.state.y[e, i])[0]
-                assert acting_s(sim.road, veh, sim.scratch, e, int(i), k) == expected
-                cached += int(sim.scratch[3][e, i, k])
-    assert cached > 50  # most items are on a lane: the cached branch ran
-
-
-def test_lane_change_policy_returns_the_target_lanes_front():
-    """The front (and its IDM acceleration) the lane-change policy hands to the IDM is the one the IDM would
-    search on the target lane; every vehicle's timer is due, so MOBIL and the safety test run for all."""
-    sim = profile_batched.new_batch(25.0, 3, False)
-    rng = np.random.default_rng(3)
-    veh, s = sim.state.vehicles(), sim.state
-    handed = 0
-    for _ in range(6):
-        sim.step(rng.integers(0, 6, 3))
-        timer, target = s.timer.copy(), s.target_lane.copy()
-        s.timer[:] = 10.0
-        for e in range(3):
-            n = prepare_scene(sim.road, veh, e, sim.scratch)
-            for i in s.order[e, : s.count[e]]:
-                i = int(i)
-                if s.kind[e, i] != TRAFFIC or s.crashed[e, i]:
-                    continue
-                current = idm(
-                    sim.cfg,
-                    sim.road,
-                    veh,
-                    sim.scratch,
-                    e,
-                    i,
-                    front_neighbour(sim.road, veh, sim.scratch, n, e, i, s.lane[e, i]),
-                )
-                front, front_a = change_lane_policy(sim.cfg, sim.road, sim.ids, veh, sim.scratch, n, e, i, current)
-                if front == NOT_SEARCHED or s.lane[e, i] == s.target_lane[e, i]:
-                    continue
-                assert front == front_neighbour(sim.road, veh, sim.scratch, n, e, i, s.target_lane[e, i])
-                if not math.isnan(front_a):
-                    assert front_a == idm(sim.cfg, sim.road, veh, sim.scratch, e, i, front)
-                handed += 1
-        s.timer[:], s.target_lane[:] = timer, target
-    assert handed > 5
 
 
 def test_timed_decisions_resets_ended_episodes():

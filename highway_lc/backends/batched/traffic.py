@@ -191,12 +191,10 @@ def _searched_s(road, scratch, e: int, k: int, i: int):
 
 
 @kernel
-def acting_s(road, veh, scratch, e: int, i: int, k: int) -> float:
-    """``lane_k.local_coordinates(position of i)[0]`` while the vehicles act: ``prepare_scene``'s value when
-    i is on lane ``k`` (the same function of the same position, so the same float), else computed."""
-    if scratch[3][e, i, k]:
-        return scratch[2][e, i, k]
-    return local_coordinates(road[0], road[1], k, veh[0][e, i], veh[1][e, i])[0]
+def _query_s(road, veh, e: int, q: int, k: int) -> float:
+    """The querying vehicle q's longitudinal coordinate on lane ``k`` (NaN: no neighbours)."""
+    x, y = veh[0], veh[1]
+    return local_coordinates(road[0], road[1], k, x[e, q], y[e, q])[0]
 
 
 @kernel
@@ -208,7 +206,7 @@ def front_neighbour(road, veh, scratch, n: int, e: int, q: int, k: int) -> int:
     x, serial = veh[0], veh[16]
     xorder, xpos = scratch[0], scratch[1]
     xq = x[e, q]
-    s = acting_s(road, veh, scratch, e, q, k)  # (NaN: no neighbours)
+    s = _query_s(road, veh, e, q, k)
     if s != s:
         return -1
     front, front_s = -1, 0.0
@@ -234,7 +232,7 @@ def rear_neighbour(road, veh, scratch, n: int, e: int, q: int, k: int) -> int:
     x, serial = veh[0], veh[16]
     xorder, xpos = scratch[0], scratch[1]
     xq = x[e, q]
-    s = acting_s(road, veh, scratch, e, q, k)  # (NaN: no neighbours)
+    s = _query_s(road, veh, e, q, k)
     if s != s:
         return -1
     rear, rear_s = -1, 0.0
@@ -264,10 +262,12 @@ def neighbours(road, veh, scratch, n: int, e: int, q: int, k: int):
 
 
 @kernel
-def lane_distance_to(road, veh, scratch, e: int, i: int, j: int) -> float:
-    """``vehicle_i.lane_distance_to(vehicle_j)`` along i's lane, while the vehicles act."""
-    k = veh[13][e, i]
-    return acting_s(road, veh, scratch, e, j, k) - acting_s(road, veh, scratch, e, i, k)
+def lane_distance_to(road, veh, e: int, i: int, j: int) -> float:
+    """``vehicle_i.lane_distance_to(vehicle_j)`` along i's lane."""
+    kind, p = road[0], road[1]
+    x, y, lane = veh[0], veh[1], veh[13]
+    k = lane[e, i]
+    return local_coordinates(kind, p, k, x[e, j], y[e, j])[0] - local_coordinates(kind, p, k, x[e, i], y[e, i])[0]
 
 
 @kernel
@@ -301,7 +301,7 @@ def idm(cfg, road, veh, scratch, e: int, i: int, j: int) -> float:
     target = clip(target_speed[e, i], 0.0, cfg[C_SPEED_LIMIT])
     acceleration = a * (1 - (max(speed[e, i], 0.0) / abs(not_zero(target))) ** DELTA)
     if j >= 0:
-        d = lane_distance_to(road, veh, scratch, e, i, j)
+        d = lane_distance_to(road, veh, e, i, j)
         ratio = desired_gap(cfg, veh, scratch, e, i, j) / not_zero(d)
         acceleration -= a * (ratio * ratio)  # a * power(ratio, 2), as the object model rounds it
     return acceleration
@@ -339,77 +339,61 @@ def _allowed(ids, seg: int, lid: int, side: int, preferred: int) -> bool:
     return True
 
 
-#: ``change_lane_policy``'s target-lane front when it did not search it (the IDM then does).
-NOT_SEARCHED = -2
-
-
 @kernel
-def _is_safe_change(cfg, road, veh, scratch, n, e: int, i: int, k: int):
-    """``TrafficVehicle._is_safe_change``: MOBIL's safety criterion for the new follower and for i.
-
-    :return: (safe, i's front on lane ``k``, i's IDM acceleration behind it or NaN if not computed)
-    """
+def _is_safe_change(cfg, road, veh, scratch, n, e: int, i: int, k: int) -> bool:
+    """``TrafficVehicle._is_safe_change``: MOBIL's safety criterion for the new follower and for i."""
     front, rear = neighbours(road, veh, scratch, n, e, i, k)
     if rear >= 0 and idm(cfg, road, veh, scratch, e, rear, i) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
-        return False, front, np.nan
-    if front < 0:
-        return True, front, np.nan
-    a = idm(cfg, road, veh, scratch, e, i, front)
-    return not a < -LANE_CHANGE_MAX_BRAKING_IMPOSED, front, a
+        return False
+    if front >= 0 and idm(cfg, road, veh, scratch, e, i, front) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
+        return False
+    return True
 
 
 @kernel
-def _mobil(cfg, road, veh, scratch, n, e: int, i: int, k: int, current: float):
+def _mobil(cfg, road, veh, scratch, n, e: int, i: int, k: int, current: float) -> bool:
     """``IDMVehicle.mobil`` without a route (politeness 0, as highway-env's default).
 
     :param current: i's IDM acceleration behind its current lane's front vehicle (the old lane's term)
-    :return: (change, i's front on lane ``k`` or NOT_SEARCHED, i's IDM acceleration behind it)
     """
     new_rear = rear_neighbour(road, veh, scratch, n, e, i, k)
     if idm(cfg, road, veh, scratch, e, new_rear, i) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
-        return False, NOT_SEARCHED, np.nan
+        return False
     new_front = front_neighbour(road, veh, scratch, n, e, i, k)  # (only needed once the new follower is safe)
-    a = idm(cfg, road, veh, scratch, e, i, new_front)
-    gain = a - current
-    return not gain < LANE_CHANGE_MIN_ACC_GAIN, new_front, a  # as the stock test: a NaN gain passes
+    gain = idm(cfg, road, veh, scratch, e, i, new_front) - current
+    return not gain < LANE_CHANGE_MIN_ACC_GAIN  # as the stock test: a NaN gain passes
 
 
 @kernel
-def change_lane_policy(cfg, road, ids, veh, scratch, n, e: int, i: int, current: float):
+def change_lane_policy(cfg, road, ids, veh, scratch, n, e: int, i: int, current: float) -> None:
     """``TrafficVehicle.change_lane_policy`` (the repeated safety test, then highway-env's abort of a contested change).
 
-    The safety test and MOBIL search i's front on the lane they test; when that lane is i's target lane
-    afterwards the IDM needs the same front again (nothing it depends on moves while vehicles act), so
-    it is returned rather than searched twice.
-
     :param current: i's IDM acceleration behind its current lane's front vehicle (MOBIL's old-lane term)
-    :return: (i's front on its target lane, or NOT_SEARCHED; i's IDM acceleration behind it, or NaN if
-        not computed)
     """
     segment, lane_id, segment_first, segment_count = road[2], road[3], road[4], road[5]
     speed, timer, lane, target_lane, kind = veh[3], veh[5], veh[13], veh[14], veh[15]
     order, count = veh[21], veh[22]
     if lane[e, i] != target_lane[e, i]:
-        if segment[lane[e, i]] != segment[target_lane[e, i]]:
-            return NOT_SEARCHED, np.nan
         # Ongoing change: MOBIL's safety test repeated every step, the change abandoned while it fails.
-        safe, front, front_a = _is_safe_change(cfg, road, veh, scratch, n, e, i, target_lane[e, i])
-        if not safe:
+        if segment[lane[e, i]] == segment[target_lane[e, i]] and not _is_safe_change(
+            cfg, road, veh, scratch, n, e, i, target_lane[e, i]
+        ):
             target_lane[e, i] = lane[e, i]
-            return NOT_SEARCHED, np.nan
-        for a in range(count[e]):
-            v = order[e, a]
-            if v == i or lane[e, v] == target_lane[e, i] or target_lane[e, v] != target_lane[e, i]:
-                continue
-            if kind[e, v] != TRAFFIC and kind[e, v] != EGO:
-                continue
-            d = lane_distance_to(road, veh, scratch, e, i, v)
-            if 0 < d < desired_gap(cfg, veh, scratch, e, i, v):
-                target_lane[e, i] = lane[e, i]
-                return NOT_SEARCHED, np.nan
-        return front, front_a
+            return
+        if segment[lane[e, i]] == segment[target_lane[e, i]]:
+            for a in range(count[e]):
+                v = order[e, a]
+                if v == i or lane[e, v] == target_lane[e, i] or target_lane[e, v] != target_lane[e, i]:
+                    continue
+                if kind[e, v] != TRAFFIC and kind[e, v] != EGO:
+                    continue
+                d = lane_distance_to(road, veh, e, i, v)
+                if 0 < d < desired_gap(cfg, veh, scratch, e, i, v):
+                    target_lane[e, i] = lane[e, i]
+                    break
+        return
     if not LANE_CHANGE_DELAY < timer[e, i]:
-        return NOT_SEARCHED, np.nan
+        return
     timer[e, i] = 0.0
     preferred = preferred_lane(road, ids, veh, e, i)
     seg, lid = segment[lane[e, i]], lane_id[lane[e, i]]
@@ -419,14 +403,12 @@ def change_lane_policy(cfg, road, ids, veh, scratch, n, e: int, i: int, current:
         if speed[e, i] < cfg[C_DISCRETIONARY] and preferred < 0:
             continue
         k = segment_first[seg] + side
-        if preferred >= 0:
-            safe, front, front_a = _is_safe_change(cfg, road, veh, scratch, n, e, i, k)
-        else:
-            safe, front, front_a = _mobil(cfg, road, veh, scratch, n, e, i, k, current)
-        if safe:
+        if preferred >= 0 and _is_safe_change(cfg, road, veh, scratch, n, e, i, k):
             target_lane[e, i] = k
-            return front, front_a
-    return NOT_SEARCHED, np.nan
+            return
+        if preferred < 0 and _mobil(cfg, road, veh, scratch, n, e, i, k, current):
+            target_lane[e, i] = k
+            return
 
 
 @kernel
@@ -468,15 +450,12 @@ def traffic_act(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
     # The current lane's front and IDM term, once: MOBIL's old-lane term (per side) and the IDM below are
     # this value (while vehicles act nothing they read moves, and the current lane is fixed until they step).
     current = idm(cfg, road, veh, scratch, e, i, front_neighbour(road, veh, scratch, n, e, i, lane[e, i]))
-    front, front_a = change_lane_policy(cfg, road, ids, veh, scratch, n, e, i, current)
+    change_lane_policy(cfg, road, ids, veh, scratch, n, e, i, current)
     steering[e, i] = steering_control(road, veh, e, i, target_lane[e, i], cfg[C_MAX_HEADING])
     a = current
     if lane[e, i] != target_lane[e, i]:
-        if front == NOT_SEARCHED:
-            front = front_neighbour(road, veh, scratch, n, e, i, target_lane[e, i])
-        if front_a != front_a:  # not computed (or NaN, which computing again gives again)
-            front_a = idm(cfg, road, veh, scratch, e, i, front)
-        a = min(a, front_a)
+        front = front_neighbour(road, veh, scratch, n, e, i, target_lane[e, i])
+        a = min(a, idm(cfg, road, veh, scratch, e, i, front))
     acceleration[e, i] = clip(a, -cfg[C_BRAKE], cfg[C_BRAKE])
 
 
