@@ -466,25 +466,20 @@ class Experiment:
         out: dict = {"validation": {}, "test": {}}
         for group, runs in self.run_dirs(level).items():
             shield = self.spec.groups[group]["shield"]
-            for kind in ("validation", "test"):
-                out[kind][group] = {}
+            # (kind, key in out[kind], shield at test, file suffix, step name suffix)
+            passes = [("validation", group, shield, "", ""), ("test", group, shield, "", "")]
+            if shield:  # the same final models without the shield at test: what each policy learned by itself
+                passes.append(("test", f"{group}_no_shield_at_test", False, "_noshield_at_test", " no shield at test"))
+            for kind, key, at_test, suffix, step_suffix in passes:
+                out[kind][key] = {}
                 for seed, run_dir in runs.items():
                     model = run_dir / "final_model.zip"
                     rel = str(model.relative_to(self.out / level))
                     path = self._evaluate(
-                        level, f"{kind} {group} seed {seed}", rel, shield, getattr(self.spec, kind),
-                        f"{kind}/{group}_seed{seed}.json", inputs=(model,),
+                        level, f"{kind} {group} seed {seed}{step_suffix}", rel, at_test, getattr(self.spec, kind),
+                        f"{kind}/{group}_seed{seed}{suffix}.json", inputs=(model,),
                     )  # fmt: skip
-                    out[kind][group][seed] = _read_json(path)
-            if shield:  # the same final models without the shield at test: what each policy learned by itself
-                out["test"][f"{group}_no_shield_at_test"] = {}
-                for seed, run_dir in runs.items():
-                    model = run_dir / "final_model.zip"
-                    path = self._evaluate(
-                        level, f"test {group} seed {seed} no shield at test", str(model.relative_to(self.out / level)),
-                        False, self.spec.test, f"test/{group}_seed{seed}_noshield_at_test.json", inputs=(model,),
-                    )  # fmt: skip
-                    out["test"][f"{group}_no_shield_at_test"][seed] = _read_json(path)
+                    out[kind][key][seed] = _read_json(path)
         return out
 
     def choose(self, level: str, validation: dict[str, dict[int, dict]]) -> dict:
