@@ -409,16 +409,17 @@ class BatchSimulator:
     def success(self) -> np.ndarray:
         return (self.episode[:, simulation.E_REACHED] > 0) & ~self.crashed()
 
+    def past_exit(self) -> np.ndarray:
+        """The ego has reached the exit point (its x), per env."""
+        s = self.state
+        return s.x[np.arange(self.num_envs), s.ego_slot] >= self.geometry.x_exit
+
     def missed_exit(self) -> np.ndarray:
         """``reward.missed_exit`` of every env: past the exit point, the target lane never reached, no collision."""
-        s = self.state
-        x = s.x[np.arange(self.num_envs), s.ego_slot]
-        return (x >= self.geometry.x_exit) & (self.episode[:, simulation.E_REACHED] == 0) & ~self.crashed()
+        return self.past_exit() & (self.episode[:, simulation.E_REACHED] == 0) & ~self.crashed()
 
     def terminated(self) -> np.ndarray:
-        s = self.state
-        x = s.x[np.arange(self.num_envs), s.ego_slot]
-        done = self.crashed() | (x >= self.geometry.x_exit)
+        done = self.crashed() | self.past_exit()
         if self.config["terminate_on_success"]:
             done |= self.success()
         return done
