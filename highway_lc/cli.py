@@ -195,13 +195,13 @@ def _shield_penalty(args: argparse.Namespace, shielded: bool, models: list[str] 
 
 def _trained_shield_penalty(path: Path) -> float | None:
     """The ``shield_penalty`` of a run's ``config.yaml`` (``None``: not a readable run config with one)."""
-    import yaml
+    from highway_lc.config import read_yaml_mapping
 
     try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        data = read_yaml_mapping(path, "run config")
+    except ValueError:  # missing, unreadable, not YAML or not a mapping
         return None
-    value = data.get("shield_penalty") if isinstance(data, dict) else None
+    value = data.get("shield_penalty")
     return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
 
 
