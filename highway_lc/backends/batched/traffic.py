@@ -438,7 +438,8 @@ def traffic_act(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
         road[5],
         road[6],
     )
-    x, y, steering, acceleration, lane, target_lane, crashed = veh[0], veh[1], veh[6], veh[7], veh[13], veh[14], veh[19]
+    x, y, timer, steering, acceleration = veh[0], veh[1], veh[5], veh[6], veh[7]
+    lane, target_lane, crashed = veh[13], veh[14], veh[19]
     if crashed[e, i]:
         return
     k = target_lane[e, i]
@@ -450,7 +451,10 @@ def traffic_act(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
     # The current lane's front and IDM term, once: MOBIL's old-lane term (per side) and the IDM below are
     # this value (while vehicles act nothing they read moves, and the current lane is fixed until they step).
     current = idm(cfg, road, veh, scratch, e, i, front_neighbour(road, veh, scratch, n, e, i, lane[e, i]))
-    change_lane_policy(cfg, road, ids, veh, scratch, n, e, i, current)
+    # change_lane_policy's own first tests, here: about 7 vehicles in 8 return at them in a step, and the
+    # call itself, with the state's tuples for arguments, costs more than they do.
+    if lane[e, i] != target_lane[e, i] or LANE_CHANGE_DELAY < timer[e, i]:
+        change_lane_policy(cfg, road, ids, veh, scratch, n, e, i, current)
     steering[e, i] = steering_control(road, veh, e, i, target_lane[e, i], cfg[C_MAX_HEADING])
     a = current
     if lane[e, i] != target_lane[e, i]:
