@@ -197,7 +197,10 @@ def lane_table(network: RoadNetwork) -> LaneTable:
 @kernel
 def wrap_to_pi(x: float) -> float:
     """highway-env's ``utils.wrap_to_pi``."""
-    return ((x + math.pi) % (2 * math.pi)) - math.pi
+    t = x + math.pi
+    if 0.0 <= t < 2 * math.pi:
+        return t - math.pi  # t % (2 pi) is t itself here, and the modulo is a call to the C library's fmod
+    return (t % (2 * math.pi)) - math.pi
 
 
 @kernel
