@@ -426,7 +426,9 @@ def steering_control(road, veh, e: int, i: int, k: int, max_heading_command: flo
     return clip(math.atan(2 * math.tan(slip)), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
 
 
-@kernel
+# Inlined into its caller's loop over the vehicles: a call passes the state's tuples of arrays field by
+# field (a few hundred words), which costs about as much as a vehicle's IDM.
+@njit(cache=True, _nrt=False, inline="always")
 def traffic_act(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
     """``IDMVehicle.act`` of a traffic vehicle: follow the road, MOBIL, steering, IDM."""
     kind, p, segment, lane_id, segment_first, segment_count, successors = (
