@@ -364,7 +364,7 @@ def _mobil(cfg, road, veh, scratch, n, e: int, i: int, k: int, current: float) -
     return not gain < LANE_CHANGE_MIN_ACC_GAIN  # as the stock test: a NaN gain passes
 
 
-@kernel
+@njit(cache=True, _nrt=False, inline="always")  # (see traffic_act)
 def change_lane_policy(cfg, road, ids, veh, scratch, n, e: int, i: int, current: float) -> None:
     """``TrafficVehicle.change_lane_policy`` (the repeated safety test, then highway-env's abort of a contested change).
 
