@@ -15,7 +15,15 @@ import numpy as np
 import pytest
 
 from highway_lc.backends.batched.batch import BatchSimulator
-from highway_lc.backends.batched.geometry import _lane_distance_with_heading, closest_lane
+from highway_lc.backends.batched.geometry import (
+    P_LENGTH,
+    P_WIDTH,
+    _lane_distance_with_heading,
+    closest_lane,
+    local_coordinates,
+    on_lane,
+    position,
+)
 from highway_lc.backends.batched.phases import END_PHASES, FRAME_PHASES
 from highway_lc.backends.batched.traffic import acting_velocity, prepare_scene, velocity
 
@@ -92,18 +100,58 @@ def test_acting_velocity_is_velocity():
             assert acting_velocity(veh, sim.scratch, e, int(i)) == velocity(veh, e, int(i))
 
 
+def _lane_end_points(sim: BatchSimulator, rng: np.random.Generator, per_lane: int) -> list[tuple[float, float]]:
+    """Points around every lane's ends and edges (the ramps' included): where the boxes part lanes."""
+    kind, p = sim.road[0], sim.road[1]
+    points = []
+    for k in range(len(kind)):
+        for _ in range(per_lane):
+            end = rng.choice([0.0, p[k, P_LENGTH]])
+            s = end + rng.uniform(-7.0, 7.0)
+            r = rng.uniform(-1.0, 1.0) * (p[k, P_WIDTH] / 2 + 2.0)
+            points.append(tuple(float(c) for c in position(kind, p, k, s, r)))
+    return points
+
+
 def test_closest_lane_is_the_first_minimum_of_all_lanes():
-    """``closest_lane``'s shortcuts (lane boxes, no margin loop below 1 m) give the full scan's first minimum."""
+    """``closest_lane``'s shortcuts (lane boxes, no margin loop below 1 m) give the full scan's first minimum: on
+    random points of the road and around it, around every lane's ends (the ramps' included), far off the road."""
     sim = BatchSimulator(1, {"traffic_density": 1.0})
     kind, p, boxes = sim.road[0], sim.road[1], sim.road[12]
     rng = np.random.default_rng(0)
     g = sim.geometry
-    for _ in range(3000):
-        x = rng.uniform(g.x_start - 20.0, g.x_end + 20.0)
-        y = rng.uniform(-10.0, (g.lanes_count + 3) * g.lane_width + 20.0)
+    points = [
+        (rng.uniform(g.x_start - 20.0, g.x_end + 20.0), rng.uniform(-10.0, (g.lanes_count + 3) * g.lane_width + 20.0))
+        for _ in range(3000)
+    ]
+    points += _lane_end_points(sim, rng, 100)
+    points += [(-1e6, 0.0), (1e6, 4.0)]
+    for x, y in points:
         heading = rng.uniform(-0.5, 0.5)
         distances = [_lane_distance_with_heading(kind, p, k, x, y, heading, np.inf) for k in range(len(kind))]
-        assert closest_lane(kind, p, boxes, x, y, heading) == int(np.argmin(distances))
+        assert closest_lane(kind, p, boxes, x, y, heading) == int(np.argmin(distances)), (x, y)
+    # a NaN position: no box holds it and the full scan finds no minimum, lane 0
+    assert closest_lane(kind, p, boxes, math.nan, 0.0, 0.0) == 0
+
+
+def test_prepare_scene_lanes_are_every_lane_on_lane():
+    """``prepare_scene``'s lanes of each item (its box shortcut) are those of ``on_lane(margin=1)`` over all lanes."""
+    sim = profile_batched.new_batch(35.0, 2, False)
+    sim.step(np.array([2, 3]))
+    veh, kind, p = sim.state.vehicles(), sim.road[0], sim.road[1]
+    tested = 0
+    for e in range(2):
+        n = prepare_scene(sim.road, veh, e, sim.scratch)
+        for a in range(n):
+            i = sim.scratch[0][e, a]
+            for k in range(len(kind)):
+                s, r = local_coordinates(kind, p, k, sim.state.x[e, i], sim.state.y[e, i])
+                inside = on_lane(p, k, s, r, 1.0)
+                assert sim.scratch[3][e, i, k] == inside
+                if inside:
+                    assert sim.scratch[2][e, i, k] == s
+                    tested += 1
+    assert tested > 100
 
 
 def test_timed_decisions_resets_ended_episodes():

@@ -13,6 +13,7 @@ from __future__ import annotations
 from numba import njit
 
 from highway_lc.backends.batched import ego, simulation, traffic
+from highway_lc.backends.batched.geometry import kernel
 from highway_lc.backends.batched.state import EGO
 
 #: The phases of a simulation step, in :func:`.simulation.frame`'s order (``frame_phase``'s ``phase``).
@@ -29,6 +30,23 @@ FRAME_PHASES = (
 )
 #: The phases after a decision's simulation steps (``end_phase``'s ``phase``).
 END_PHASES = ("observation", "reward terms")
+
+
+@kernel
+def act_traffic(cfg, road, ids, veh, scratch, e: int) -> None:
+    """The act phase's traffic in env ``e``: ``traffic_act`` of every traffic vehicle, in list order.
+
+    A kernel of its own, without Numba's runtime: ``traffic_act`` is inlined where it is called, and
+    inlined into :func:`frame_phase` (which keeps the runtime for the generators) every array it takes
+    from the state's tuples would be reference-counted (2.5x slower).
+    """
+    kind, order, count = veh[15], veh[21], veh[22]
+    # prepare_scene's item count is read again here from scratch[4] (sorted_count).
+    n = scratch[4][e]
+    for a in range(count[e]):
+        i = order[e, a]
+        if kind[e, i] != EGO:
+            traffic.traffic_act(cfg, road, ids, veh, scratch, n, e, i)
 
 
 @njit(cache=True)
@@ -63,14 +81,9 @@ def frame_phase(
                 if actions[e] >= 0:
                     ego.command(cfg, road, ids, veh, ego_state, e, actions[e] // 2, actions[e] % 2)
         elif phase == 1:
-            # prepare_scene's item count is read again by the act phase from scratch[4] (sorted_count).
             traffic.prepare_scene(road, veh, e, scratch)
         elif phase == 2:
-            n = scratch[4][e]
-            for a in range(count[e]):
-                i = order[e, a]
-                if kind[e, i] != EGO:
-                    traffic.traffic_act(cfg, road, ids, veh, scratch, n, e, i)
+            act_traffic(cfg, road, ids, veh, scratch, e)
         elif phase == 3:
             # The ego acts in list order among the traffic; no traffic_act reads what ego_act writes
             # (the ego's command fields), and ego_act reads no traffic field traffic_act writes
