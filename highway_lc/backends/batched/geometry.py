@@ -257,7 +257,7 @@ def lane_distance(kind, p, k: int, x: float, y: float) -> float:
     return abs(r) + max(s - p[k, P_LENGTH], 0.0) + max(0.0 - s, 0.0)
 
 
-@kernel
+@njit(cache=True, _nrt=False, inline="always")  # (its calls from closest_lane, per lane, cost more than its body)
 def _lane_distance_with_heading(kind, p, k: int, x: float, y: float, heading: float, best: float) -> float:
     """``lane.distance_with_heading(position, heading)``, or +inf once it cannot be below ``best``."""
     s, r = local_coordinates(kind, p, k, x, y)
