@@ -50,6 +50,10 @@ MAX_SUCCESSORS = 4
 #: atomic increments on every array taken from a tuple cost more than the kernels' arithmetic. So the
 #: kernels allocate nothing: every buffer is preallocated by the Python driver.
 kernel = njit(cache=True, _nrt=False)
+#: :data:`kernel`, inlined by Numba into every caller (which must be a :data:`kernel` too, or each array its
+#: body takes from a tuple is reference-counted): for the per-vehicle functions LLVM leaves as calls, each of
+#: which passes its tuples of arrays field by field (a few hundred words for the state's).
+inlined_kernel = njit(cache=True, _nrt=False, inline="always")
 
 
 def kernel_calling(func: Callable, **callees) -> Callable:
@@ -257,7 +261,7 @@ def lane_distance(kind, p, k: int, x: float, y: float) -> float:
     return abs(r) + max(s - p[k, P_LENGTH], 0.0) + max(0.0 - s, 0.0)
 
 
-@njit(cache=True, _nrt=False, inline="always")  # (its calls from closest_lane, per lane, cost more than its body)
+@inlined_kernel  # (called per candidate lane of every closest_lane)
 def _lane_distance_with_heading(kind, p, k: int, x: float, y: float, heading: float, best: float) -> float:
     """``lane.distance_with_heading(position, heading)``, or +inf once it cannot be below ``best``."""
     s, r = local_coordinates(kind, p, k, x, y)

@@ -36,9 +36,9 @@ END_PHASES = ("observation", "reward terms")
 def act_traffic(cfg, road, ids, veh, scratch, e: int) -> None:
     """The act phase's traffic in env ``e``: ``traffic_act`` of every traffic vehicle, in list order.
 
-    A kernel of its own, without Numba's runtime: ``traffic_act`` is inlined where it is called, and
-    inlined into :func:`frame_phase` (which keeps the runtime for the generators) every array it takes
-    from the state's tuples would be reference-counted (2.5x slower).
+    A kernel of its own, without Numba's runtime: ``traffic_act`` is inlined where it is called
+    (``geometry.inlined_kernel``), and inlined into :func:`frame_phase` (which keeps the runtime for the
+    generators) every array it takes from the state's tuples would be reference-counted (6x slower).
     """
     kind, order, count = veh[15], veh[21], veh[22]
     # prepare_scene's item count is read again here from scratch[4] (sorted_count).

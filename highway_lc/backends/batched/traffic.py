@@ -24,6 +24,7 @@ from highway_lc.backends.batched.geometry import (
     P_WIDTH,
     closest_lane,
     heading_at,
+    inlined_kernel,
     kernel,
     local_coordinates,
     main_lane,
@@ -364,7 +365,7 @@ def _mobil(cfg, road, veh, scratch, n, e: int, i: int, k: int, current: float) -
     return not gain < LANE_CHANGE_MIN_ACC_GAIN  # as the stock test: a NaN gain passes
 
 
-@njit(cache=True, _nrt=False, inline="always")  # (see traffic_act)
+@inlined_kernel
 def change_lane_policy(cfg, road, ids, veh, scratch, n, e: int, i: int, current: float) -> None:
     """``TrafficVehicle.change_lane_policy`` (the repeated safety test, then highway-env's abort of a contested change).
 
@@ -426,9 +427,7 @@ def steering_control(road, veh, e: int, i: int, k: int, max_heading_command: flo
     return clip(math.atan(2 * math.tan(slip)), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
 
 
-# Inlined into its caller's loop over the vehicles: a call passes the state's tuples of arrays field by
-# field (a few hundred words), which costs about as much as a vehicle's IDM.
-@njit(cache=True, _nrt=False, inline="always")
+@inlined_kernel  # (into its callers' loops over the vehicles)
 def traffic_act(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
     """``IDMVehicle.act`` of a traffic vehicle: follow the road, MOBIL, steering, IDM."""
     kind, p, segment, lane_id, segment_first, segment_count, successors = (
