@@ -488,7 +488,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--config", help="YAML file of env config overrides")
     run.set_defaults(func=cmd_run)
 
-    policy_help = "keep, change, gap, ttc, pretrained (the shipped model) or a PATH.zip of an SB3 PPO model"
+    policy_help = "keep, change, masked-change (change whenever the shield allows; needs --shield), gap, ttc, pretrained (the shipped model) or a PATH.zip of an SB3 PPO model"
 
     def common(p: argparse.ArgumentParser, episodes: bool = True) -> None:
         p.add_argument("--config", help="YAML file of env config overrides")

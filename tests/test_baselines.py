@@ -11,6 +11,7 @@ from highway_lc.policies.baselines import (
     ChangePolicy,
     GapBaseline,
     KeepPolicy,
+    MaskedChangePolicy,
     TTCBaseline,
     make_policy,
     observation_scales,
@@ -107,3 +108,51 @@ def test_gap_baseline_in_a_hand_built_scene():
         assert lateral(policy.predict(env.observation_type.observe())[0]) == 1
     finally:
         env.close()
+
+
+def masks(*allowed: int) -> np.ndarray:
+    row = np.zeros(6, dtype=bool)
+    row[list(allowed)] = True
+    return row
+
+
+@pytest.mark.parametrize(
+    "allowed, expected",
+    [
+        ((0, 1, 2, 3, 4, 5), 2),  # change, following the current-lane leader, whenever allowed
+        ((0, 1, 3, 4, 5), 0),  # change masked: keep
+        ((1, 3, 4, 5), 4),  # keep masked too: abort
+        ((1, 3, 5), 1),  # nothing with the current-lane leader: keep behind the target-lane one
+        ((3, 5), 3),
+        ((5,), 5),
+    ],
+)
+def test_masked_change_takes_the_first_allowed_action(allowed, expected):
+    action, _ = MaskedChangePolicy().predict(observation(), action_masks=masks(*allowed))
+    assert int(action) == expected
+
+
+def test_masked_change_batches_and_refuses_bad_masks():
+    policy = make_policy("masked-change")
+    batch = np.stack([observation()] * 2)
+    actions, _ = policy.predict(batch, action_masks=np.stack([masks(0, 2), masks(0)]))
+    assert actions.tolist() == [2, 0]
+    with pytest.raises(ValueError, match="needs the shield's action masks"):
+        policy.predict(observation())
+    with pytest.raises(ValueError, match="shape"):
+        policy.predict(batch, action_masks=masks(0))
+    with pytest.raises(ValueError, match="allow no action"):
+        policy.predict(observation(), action_masks=np.zeros(6, dtype=bool))
+
+
+def test_masked_change_needs_the_shield_and_is_never_replaced():
+    """Behind the shield it gets the masks, so the shield never replaces its action; without it, a clear error."""
+    from highway_lc.experiments.evaluation import EvaluationError, evaluate_policy
+
+    config = {"traffic_density": 35.0, "distance_to_exit": 300.0, "onramp_position": 100.0}
+    with pytest.raises(EvaluationError, match="needs the shield"):
+        evaluate_policy("masked-change", config, episodes=1, seed=3, backend="batched")
+    metrics = evaluate_policy("masked-change", config, episodes=4, seed=3, shield=True, backend="batched")
+    assert metrics["episodes"] == 4 and metrics["decisions"] > 0
+    assert metrics["shield_interventions"] == 0
+    assert metrics["collision_rate"] == 0.0

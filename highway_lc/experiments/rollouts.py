@@ -13,7 +13,7 @@ import numpy as np
 
 from highway_lc.experiments.env_factory import make_env
 from highway_lc.experiments.statistics import EpisodeAccumulator, EpisodeResult, summarize
-from highway_lc.policies.loading import _is_sb3_model, load_model, resolve_policy
+from highway_lc.policies.loading import EvaluationError, _is_sb3_model, load_model, resolve_policy
 
 #: Most episodes of one evaluation (their per-episode results are kept in memory and in the JSON).
 MAX_EPISODES = 1_000_000
@@ -41,9 +41,10 @@ MAX_BATCHED_ENVS = 4096
 
 
 def _mask_kwargs(policy: Any, shielded) -> dict:
-    """``action_masks`` for a maskable model behind a shield (``shielded``: the env or batch, or None)."""
+    """``action_masks`` for a maskable model (or a rule that uses masks, ``uses_action_masks``) behind a
+    shield (``shielded``: the env or batch, or None)."""
     masks = getattr(shielded, "action_masks", None)
-    if masks is not None and type(policy).__name__ == "MaskablePPO":
+    if masks is not None and (type(policy).__name__ == "MaskablePPO" or getattr(policy, "uses_action_masks", False)):
         return {"action_masks": masks()}
     return {}
 
@@ -297,6 +298,10 @@ def evaluate_policy(
     num_envs = check_batched_options(backend, num_envs, jobs, executor, episodes)
     if isinstance(policy, (str, Path)):
         policy = resolve_policy(str(policy), env_config=env_config)
+    if getattr(policy, "uses_action_masks", False) and not shield:
+        raise EvaluationError(
+            f"{getattr(policy, 'name', 'this policy')} needs the shield's action masks: evaluate it with --shield"
+        )
     from tqdm import tqdm
 
     seeds = [int(seed) + i for i in range(int(episodes))]

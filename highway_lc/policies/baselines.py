@@ -29,7 +29,7 @@ import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
 
 from highway_lc import config as config_schema
-from highway_lc.envs.action import ABORT, CHANGE, FOLLOW_CURRENT, FOLLOW_TARGET, KEEP, encode
+from highway_lc.envs.action import ABORT, ACTIONS_COUNT, CHANGE, FOLLOW_CURRENT, FOLLOW_TARGET, KEEP, encode
 from highway_lc.envs.observation import FEATURE_NAMES, OBSERVATION_SIZE, LaneChangeObservation
 
 #: Vehicle length used to turn centre-to-centre distances into bumper-to-bumper gaps [m].
@@ -116,6 +116,54 @@ class ChangePolicy(Policy):
 
     def decide(self, observations: np.ndarray) -> np.ndarray:
         return np.full(len(observations), encode(CHANGE, FOLLOW_CURRENT), dtype=np.int64)
+
+
+class MaskedChangePolicy(Policy):
+    """Change whenever the safety shield allows it: the first action the shield's masks allow of change,
+    keep, abort (following the current-lane leader), then keep, change, abort following the target-lane one.
+
+    A rule built on the shield's 3 s prediction instead of a gap or TTC threshold, and the bar for a policy
+    trained with the shield's masks (``--algo maskable-ppo``): such a policy only chooses among the actions
+    the masks allow, so it has learned something only where it beats this rule. It needs the masks: run it
+    behind the shield (``--shield``), which passes them as ``action_masks`` as it does to ``MaskablePPO``.
+
+    >>> import numpy as np
+    >>> policy = MaskedChangePolicy()
+    >>> int(policy.predict(np.zeros(21), action_masks=np.array([1, 1, 0, 1, 1, 1], dtype=bool))[0])  # change masked
+    0
+    """
+
+    name = "masked-change"
+    #: rollouts pass the shield's masks to a policy with this attribute (as to a ``MaskablePPO`` model)
+    uses_action_masks = True
+    PREFERENCE = tuple(
+        encode(lateral, longitudinal)
+        for longitudinal, laterals in ((FOLLOW_CURRENT, (CHANGE, KEEP, ABORT)), (FOLLOW_TARGET, (KEEP, CHANGE, ABORT)))
+        for lateral in laterals
+    )
+
+    def decide(self, observations: np.ndarray) -> np.ndarray:
+        raise ValueError("masked-change needs the shield's action masks: run it behind the shield (--shield)")
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True, action_masks=None):
+        """:meth:`Policy.predict` with the shield's masks.
+
+        :param action_masks: the allowed actions, shape (6,) or (n, 6), at least one per row (the shield's
+            ``action_masks()``: the least catastrophic action when every action is)
+        :raises ValueError: without masks, or masks of the wrong shape or with a row allowing nothing
+        """
+        batch, single = _as_batch(observation)
+        if action_masks is None:
+            self.decide(batch)
+        masks = np.asarray(action_masks, dtype=bool)
+        shapes = [(len(batch), ACTIONS_COUNT)] + ([(ACTIONS_COUNT,)] if single else [])
+        if masks.shape not in shapes:
+            raise ValueError(f"action_masks must have shape {shapes[-1]}, got {masks.shape}")
+        masks = masks.reshape(len(batch), ACTIONS_COUNT)
+        if not masks.any(axis=1).all():
+            raise ValueError("action_masks allow no action in some row")
+        ranked = masks[:, list(self.PREFERENCE)]
+        return _finish(np.asarray(self.PREFERENCE)[ranked.argmax(axis=1)], single, state)
 
 
 class RuleBaseline(Policy):
@@ -206,13 +254,14 @@ class TTCBaseline(RuleBaseline):
 POLICIES: dict[str, Callable[..., Policy]] = {
     "keep": lambda threshold=None, env_config=None: KeepPolicy(),
     "change": lambda threshold=None, env_config=None: ChangePolicy(),
+    "masked-change": lambda threshold=None, env_config=None: MaskedChangePolicy(),
     "gap": lambda threshold=None, env_config=None: GapBaseline(threshold, env_config),
     "ttc": lambda threshold=None, env_config=None: TTCBaseline(threshold, env_config),
 }
 
 
 def make_policy(name: str, threshold: float | None = None, env_config: dict | None = None) -> Policy:
-    """A policy by name: ``keep``, ``change``, ``gap`` or ``ttc``.
+    """A policy by name: ``keep``, ``change``, ``masked-change`` (needs the shield), ``gap`` or ``ttc``.
 
     :param name: policy name
     :param threshold: threshold of ``gap`` [m] / ``ttc`` [s] (default: the class default; ignored by others)
