@@ -166,6 +166,13 @@ def test_shipped_specs_load(monkeypatch):
     assert set(batched.levels) == {"default"} and [r.backend for r in batched.reference] == ["batched"]
     same = sorted(_KEYS - {"levels", "reference", "jobs"})  # every other key of the spec
     assert all(getattr(batched, key) == getattr(paper, key) for key in same)
+    # harder_maskable.yaml: paper_batched.yaml's training on level harder with MaskablePPO, shielded runs only.
+    masked = load_spec("configs/experiments/harder_maskable.yaml")
+    assert set(masked.levels) == {"harder"} and list(masked.groups) == ["shield"]
+    assert masked.groups["shield"]["shield"] and len(masked.groups["shield"]["seeds"]) == 5
+    assert masked.train_set == ["algo=maskable-ppo", *batched.train_set]
+    same = sorted(_KEYS - {"levels", "groups", "train_set"})
+    assert all(getattr(masked, key) == getattr(batched, key) for key in same)
 
 
 @pytest.mark.parametrize(
