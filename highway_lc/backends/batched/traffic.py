@@ -375,23 +375,22 @@ def change_lane_policy(cfg, road, ids, veh, scratch, n, e: int, i: int, current:
     speed, timer, lane, target_lane, kind = veh[3], veh[5], veh[13], veh[14], veh[15]
     order, count = veh[21], veh[22]
     if lane[e, i] != target_lane[e, i]:
+        if segment[lane[e, i]] != segment[target_lane[e, i]]:
+            return  # following the road onto the next segment, not a lane change
         # Ongoing change: MOBIL's safety test repeated every step, the change abandoned while it fails.
-        if segment[lane[e, i]] == segment[target_lane[e, i]] and not _is_safe_change(
-            cfg, road, veh, scratch, n, e, i, target_lane[e, i]
-        ):
+        if not _is_safe_change(cfg, road, veh, scratch, n, e, i, target_lane[e, i]):
             target_lane[e, i] = lane[e, i]
             return
-        if segment[lane[e, i]] == segment[target_lane[e, i]]:
-            for a in range(count[e]):
-                v = order[e, a]
-                if v == i or lane[e, v] == target_lane[e, i] or target_lane[e, v] != target_lane[e, i]:
-                    continue
-                if kind[e, v] != TRAFFIC and kind[e, v] != EGO:
-                    continue
-                d = lane_distance_to(road, veh, e, i, v)
-                if 0 < d < desired_gap(cfg, veh, scratch, e, i, v):
-                    target_lane[e, i] = lane[e, i]
-                    break
+        for a in range(count[e]):
+            v = order[e, a]
+            if v == i or lane[e, v] == target_lane[e, i] or target_lane[e, v] != target_lane[e, i]:
+                continue
+            if kind[e, v] != TRAFFIC and kind[e, v] != EGO:
+                continue
+            d = lane_distance_to(road, veh, e, i, v)
+            if 0 < d < desired_gap(cfg, veh, scratch, e, i, v):
+                target_lane[e, i] = lane[e, i]
+                return
         return
     if not LANE_CHANGE_DELAY < timer[e, i]:
         return
@@ -439,7 +438,7 @@ def traffic_act(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
         road[5],
         road[6],
     )
-    x, y, timer, steering, acceleration = veh[0], veh[1], veh[5], veh[6], veh[7]
+    x, y, steering, acceleration = veh[0], veh[1], veh[6], veh[7]
     lane, target_lane, crashed = veh[13], veh[14], veh[19]
     if crashed[e, i]:
         return
@@ -452,10 +451,7 @@ def traffic_act(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
     # The current lane's front and IDM term, once: MOBIL's old-lane term (per side) and the IDM below are
     # this value (while vehicles act nothing they read moves, and the current lane is fixed until they step).
     current = idm(cfg, road, veh, scratch, e, i, front_neighbour(road, veh, scratch, n, e, i, lane[e, i]))
-    # change_lane_policy's own first tests, here: about 7 vehicles in 8 return at them in a step, and the
-    # call itself, with the state's tuples for arguments, costs more than they do.
-    if lane[e, i] != target_lane[e, i] or LANE_CHANGE_DELAY < timer[e, i]:
-        change_lane_policy(cfg, road, ids, veh, scratch, n, e, i, current)
+    change_lane_policy(cfg, road, ids, veh, scratch, n, e, i, current)  # (inlined: no call to pay for)
     steering[e, i] = steering_control(road, veh, e, i, target_lane[e, i], cfg[C_MAX_HEADING])
     a = current
     if lane[e, i] != target_lane[e, i]:
