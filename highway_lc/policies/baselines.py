@@ -142,8 +142,10 @@ class MaskedChangePolicy(Policy):
         for lateral in laterals
     )
 
+    NEEDS_MASKS = "masked-change needs the shield's action masks: run it behind the shield (--shield)"
+
     def decide(self, observations: np.ndarray) -> np.ndarray:
-        raise ValueError("masked-change needs the shield's action masks: run it behind the shield (--shield)")
+        raise ValueError(self.NEEDS_MASKS)  # (observations alone are not enough)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True, action_masks=None):
         """:meth:`Policy.predict` with the shield's masks.
@@ -154,7 +156,7 @@ class MaskedChangePolicy(Policy):
         """
         batch, single = _as_batch(observation)
         if action_masks is None:
-            self.decide(batch)
+            raise ValueError(self.NEEDS_MASKS)
         masks = np.asarray(action_masks, dtype=bool)
         shapes = [(len(batch), ACTIONS_COUNT)] + ([(ACTIONS_COUNT,)] if single else [])
         if masks.shape not in shapes:
