@@ -1,5 +1,5 @@
 # The SUMO reference of the default level (300 test seeds), the campaign's reference commands with --jobs 1, run
-# one per process in results/issue17/default (TTC and gap took 36-37 min each beside other jobs; the model's two were still
+# one per process in results/issue17/default (TTC and gap took 36-37 min each beside other jobs; the model's two
 # finished at the end of session 8 (44-47 min each)):
 (cd default && highway-lc evaluate --policy ttc --config configs/levels/default.yaml --threshold 3 --episodes 300 --seed 20000000 --backend sumo --jobs 1 --no-progress --json reference/sumo/ttc.json)
 (cd default && highway-lc evaluate --policy gap --config configs/levels/default.yaml --threshold 10 --episodes 300 --seed 20000000 --backend sumo --jobs 1 --no-progress --json reference/sumo/gap.json)
