@@ -454,6 +454,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         "shield": False if args.no_shield else None,
         "backend": args.backend,
         "algo": args.algo,
+        "init_model": args.init_model,
         "progress_bar": False if args.no_progress else None,
     }
     try:
@@ -653,6 +654,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--algo",
         choices=tuple(ALGORITHMS),
         help="ppo (default: the shield replaces catastrophic actions) or maskable-ppo (sb3-contrib: the shield's masks remove them)",
+    )
+    train.add_argument(
+        "--init-model",
+        metavar="PATH.zip",
+        help="start a new run from a saved model's networks (a curriculum, e.g. another shield penalty); fresh optimizer",
     )
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
     train.add_argument(

@@ -304,6 +304,50 @@ def test_interrupt_saves_a_checkpoint_and_resume_continues(tmp_path, monkeypatch
     assert calls == [0, 128, 128, 192]
 
 
+def test_a_run_can_start_from_another_runs_networks(finished_run, tmp_path):
+    """``--init-model``: the new run's first evaluation (of the untrained... here: the loaded networks) is
+    the earlier run's last one, on the same seeds; the file's digest is recorded; a resume keeps it."""
+    import hashlib
+
+    source, _, earlier = finished_run
+    model = source / "final_model.zip"
+    config = write_config(tmp_path, {**TINY, "total_timesteps": 64})
+    out = tmp_path / "curriculum"
+    assert main(["train", "--config", str(config), "--out", str(out), "--init-model", str(model)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    start, last = metrics["evaluations"][0], earlier["evaluations"][-1]
+    assert start["timesteps"] == 0 and last["timesteps"] == 384
+    for key in ("success_rate", "collision_rate", "average_return", "decisions", "shield_interventions"):
+        assert start[key] == pytest.approx(last[key]), key
+    digest = hashlib.sha256(model.read_bytes()).hexdigest()
+    assert metrics["init_model"] == {"path": str(model), "sha256": digest}
+    assert json.loads((out / "init_model.json").read_text())["sha256"] == digest
+    assert metrics["config"]["init_model"] == str(model)
+    # A resume continues from its checkpoint: it may not swap the model it started from.
+    assert main(["train", "--out", str(out), "--resume", "--init-model", str(tmp_path / "other.zip")]) == 2
+    assert main(["train", "--out", str(out), "--resume", "--timesteps", "128"]) == 0
+    assert json.loads((out / "metrics.json").read_text())["init_model"]["sha256"] == digest
+
+
+def test_a_bad_init_model_is_a_one_line_error(finished_run, tmp_path, capsys):
+    model = finished_run[0] / "final_model.zip"
+    config = write_config(tmp_path, {**TINY, "total_timesteps": 64})
+    text = tmp_path / "notes.zip"
+    text.write_text("not a model")
+    for path, extra, words in (
+        (tmp_path / "missing.zip", [], "No such file"),
+        (text, [], "is not a saved SB3 model"),
+        (model, ["--set", "net_arch=[32]"], "do not fit this run's net_arch"),
+    ):
+        out = tmp_path / f"run_{len(words)}"
+        assert main(["train", "--config", str(config), "--out", str(out), "--init-model", str(path), *extra]) == 2
+        err = capsys.readouterr().err
+        assert "init_model" in err and words in err and len(err.strip().splitlines()) == 1, err
+        assert not (out / "checkpoint.json").exists()
+    assert main(["train", "--config", str(config), "--out", str(tmp_path / "empty"), "--set", "init_model=' '"]) == 2
+    assert "'init_model' must be the path" in capsys.readouterr().err
+
+
 def test_two_envs_without_shield(tmp_path):
     """The ablation on SubprocVecEnv workers: no shield in training nor in evaluation."""
     config = write_config(tmp_path, {**TINY, "n_envs": 2, "total_timesteps": 128, "eval_freq": 0, "tensorboard": True})

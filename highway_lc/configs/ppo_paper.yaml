@@ -17,6 +17,7 @@ algo: ppo                   # or maskable-ppo (sb3-contrib): the shield's action
 # names the paper's Table I uses): separate policy and value networks, 2 hidden layers of 64, tanh.
 net_arch: {pi: [64, 64], vf: [64, 64]}
 activation: tanh
+init_model: null            # a saved model (.zip) whose networks start the run (a curriculum); optimizer and schedules afresh
 
 # --- PPO (Table I). "timesteps per actorbatch 512" is Baselines' pposgd_simple per-actor horizon T:
 # n_steps is per env, so one update uses n_steps * n_envs samples (the paper's N*T; 1024 with 2 envs).

@@ -20,6 +20,7 @@ from highway_lc.experiments.seeds import training_seed
 from highway_lc.experiments.training.callback import REWARD_COMPONENTS, _callback_class
 from highway_lc.experiments.training.plots import plot_training
 from highway_lc.experiments.training.run_files import (
+    INIT_MODEL_FILE,
     STATE_FILE,
     TrainingState,
     _remove_stale_temp_files,
@@ -124,6 +125,47 @@ def _policy_kwargs(cfg: TrainConfig) -> dict:
         "net_arch": dict(cfg.net_arch),
         "activation_fn": {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[cfg.activation],
     }
+
+
+def load_init_parameters(model, path: str | Path) -> dict:
+    """Start ``model`` from the policy and value networks of the saved model at ``path`` (``init_model``).
+
+    Only the networks' weights are taken: the optimizer's moments and the schedules start afresh, as for
+    any new run. PPO and MaskablePPO models share one network layout, so either can start the other.
+
+    :param model: the freshly built PPO / MaskablePPO model of this run
+    :param path: an SB3 model zip with the same observation and action spaces, ``net_arch`` and ``activation``
+    :return: ``{"path": ..., "sha256": ...}`` of the file, for the run's records
+    :raises TrainConfigError: the file is missing, not an SB3 model, or its networks do not fit this run's
+    """
+    import hashlib
+
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    file = Path(path)
+    try:
+        raw = file.read_bytes()
+    except OSError as error:
+        raise TrainConfigError(f"init_model {path}: {error.strerror or error}") from None
+    try:
+        data, params, _ = load_from_zip_file(io.BytesIO(raw), device="cpu")
+    except Exception as error:  # a truncated zip, not a zip, a zip without SB3's entries
+        raise TrainConfigError(f"init_model {path} is not a saved SB3 model: {type(error).__name__}: {error}") from None
+    if not params or "policy" not in params:
+        raise TrainConfigError(f"init_model {path} holds no policy parameters (not a saved SB3 model)")
+    for space in ("observation_space", "action_space"):
+        saved, ours = (data or {}).get(space), getattr(model, space)
+        if saved is not None and saved != ours:
+            raise TrainConfigError(f"init_model {path}: its {space} {saved} differs from this run's {ours}")
+    try:
+        model.policy.load_state_dict(params["policy"])
+    except RuntimeError as error:  # missing / unexpected keys or other layer sizes
+        first = str(error).strip().splitlines()
+        raise TrainConfigError(
+            f"init_model {path}: its networks do not fit this run's net_arch / activation "
+            f"({first[1].strip() if len(first) > 1 else first[0]})"
+        ) from None
+    return {"path": str(path), "sha256": hashlib.sha256(raw).hexdigest()}
 
 
 # ------------------------------------------------------------------------------------------ train
@@ -249,6 +291,14 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, overwrite
         logger.info(f"resuming {out} at {model.num_timesteps} timesteps (segment {state.segment})")
     else:
         model = algorithm("MlpPolicy", vec_env, policy_kwargs=_policy_kwargs(cfg), device=cfg.device, **kwargs)
+        if cfg.init_model:
+            try:
+                source = load_init_parameters(model, cfg.init_model)
+            except TrainConfigError:
+                _close(vec_env)
+                raise
+            write_json_atomic(out / INIT_MODEL_FILE, source)
+            logger.info(f"starting from the networks of {cfg.init_model} (sha256 {source['sha256'][:12]})")
     # Episodes finished after the checkpoint (before an interrupt that could not save) are dropped.
     state.episodes = [e for e in state.episodes if e["timesteps"] <= model.num_timesteps]
     state.rollouts = [r for r in state.rollouts if r["timesteps"] <= model.num_timesteps]
@@ -347,6 +397,14 @@ def _time_split(rollouts: list[dict]) -> dict:
     }
 
 
+def _read_init_model(out_dir: Path) -> dict | None:
+    """The path and digest of the model the run started from (:data:`INIT_MODEL_FILE`), if any."""
+    import json
+
+    path = out_dir / INIT_MODEL_FILE
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
 def write_outputs(state: TrainingState, out_dir: Path, cfg: TrainConfig, interrupted: bool = False) -> dict:
     """``metrics.json`` and the plots, from the training state."""
     final = state.evaluations[-1] if state.evaluations else None
@@ -371,6 +429,7 @@ def write_outputs(state: TrainingState, out_dir: Path, cfg: TrainConfig, interru
             "reserved_final_evaluation_from": FINAL_EVAL_SEED,
         },
         "config": cfg.to_dict(),
+        "init_model": _read_init_model(out_dir),
         "rollouts": state.rollouts,
         "evaluations": state.evaluations,
     }

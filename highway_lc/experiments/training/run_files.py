@@ -23,9 +23,12 @@ STATE_FILE = "checkpoint.json"
 #: their count (the file's first ``count`` lines belong to it: later ones, of a killed run, are cut on resume).
 EPISODES_FILE = "episodes.jsonl"
 CHECKPOINT_DIR = "checkpoints"
+#: Where a run started from ``init_model`` records that model's path and digest (written once, at the start).
+INIT_MODEL_FILE = "init_model.json"
 #: Everything a run writes into its directory (``--overwrite`` removes these, and nothing else).
 RUN_OUTPUTS = (
     "config.yaml",
+    INIT_MODEL_FILE,
     STATE_FILE,
     EPISODES_FILE,
     CHECKPOINT_DIR,

@@ -57,6 +57,9 @@ class TrainConfig:
     # --- policy (the paper does not give its network: Baselines' default MLP, 2 x 64 tanh, separate pi/vf)
     net_arch: dict = field(default_factory=lambda: {"pi": [64, 64], "vf": [64, 64]})
     activation: str = "tanh"
+    # A saved model (.zip) whose policy and value networks start a fresh run (a curriculum: continue a model
+    # under another shield penalty, algorithm or level); the optimizer and the schedules start afresh.
+    init_model: str | None = None
     # --- PPO (Table I)
     n_steps: int = 512
     batch_size: int = 64
@@ -113,6 +116,7 @@ RESUME_FIXED = (
     "algo",
     "net_arch",
     "activation",
+    "init_model",
     "shield",
     "shield_penalty",
     "env",
@@ -134,6 +138,7 @@ _TRAIN_RULES: list[tuple[str, type | tuple, dict[str, Any]]] = [
     ("algo", str, dict(choices=tuple(ALGORITHMS))),
     ("net_arch", (dict, list, tuple), {}),
     ("activation", str, dict(choices=("tanh", "relu"))),
+    ("init_model", str, dict(nullable=True)),  # the file is checked when the run starts (see loop.py)
     ("n_steps", int, dict(low=2, high=MAX_ROLLOUT_SAMPLES)),
     ("batch_size", int, dict(low=2, high=MAX_ROLLOUT_SAMPLES)),
     ("n_epochs", int, dict(low=1, high=1000)),
@@ -219,6 +224,8 @@ def validate_train_config(cfg: TrainConfig) -> TrainConfig:
         raise TrainConfigError(
             f"training config key 'algo' = {cfg.algo!r} takes its action masks from the shield; it cannot run with shield: false"
         )
+    if cfg.init_model is not None and not cfg.init_model.strip():
+        raise TrainConfigError("training config key 'init_model' must be the path of a saved model (.zip) or null")
     if cfg.learning_rate <= 0:
         raise TrainConfigError("training config key 'learning_rate' must be > 0")
     if cfg.eval_seed + cfg.eval_episodes > FINAL_EVAL_SEED:
