@@ -192,6 +192,20 @@ def test_shipped_specs_load(monkeypatch):
             "tuning.backend 'carla' is not a backend",
         ),
         ("tuning: {episodes: 4, seed: 0, ttc: [2], gap: [5], jobs: 2}", "tuning must have exactly episodes, seed"),
+        ("groups: {shield: {shield: true, seeds: [0], lr: 1}}", "optionally init_from, shield_penalty and train_set"),
+        (
+            "groups: {stage: {shield: true, seeds: [0], init_from: shield}, shield: {shield: true, seeds: [0]}}",
+            "init_from 'shield' must name a group listed before it (none)",
+        ),
+        (
+            "groups: {shield: {shield: true, seeds: [0]}, stage: {shield: true, seeds: [0, 1], init_from: shield}}",
+            "group stage: init_from shield has no run of seed 1",
+        ),
+        (
+            "groups: {shield: {shield: true, seeds: [0]}, stage: {shield: true, seeds: [0], shield_penalty: 1}}",
+            "group stage: shield_penalty (R_p) must be a number",
+        ),
+        ("groups: {shield: {shield: true, seeds: [0], train_set: [n_steps]}}", "train_set must be a list of KEY=VALUE"),
     ],
 )
 def test_bad_specs_are_named(tmp_path, change, message):
@@ -286,6 +300,27 @@ def test_whole_run_then_every_step_is_skipped_and_an_interrupted_run_resumes(tmp
         "test/shield_seed1_noshield_at_test.json",
     } <= evaluated
     assert "test/shield_seed0.json" not in evaluated
+
+
+def test_a_curriculum_group_starts_each_seed_from_the_earlier_groups_model(tmp_path, spec_file):
+    spec_file.write_text(
+        SPEC.replace(
+            "  no_shield: {shield: false, seeds: [0]}",
+            "  stage: {shield: true, seeds: [1], init_from: shield, shield_penalty: -30, train_set: [algo=ppo]}",
+        )
+    )
+    spec, fake = load_spec(spec_file), FakeHighwayLc()
+    summary = Experiment(spec, tmp_path / "out", fake).run()
+    trains = fake.commands("train")
+    assert [_option(c, "--out") for c in trains] == ["runs/shield_seed0", "runs/shield_seed1", "runs/stage_seed1"]
+    stage = trains[2]
+    assert _option(stage, "--init-model") == "runs/shield_seed1/final_model.zip" and _option(stage, "--seed") == "1"
+    sets = [stage[i + 1] for i, a in enumerate(stage) if a == "--set"]
+    assert sets[:3] == ["shield_penalty=-30.0", "env.terminate_on_success=true", "algo=ppo"]  # the group's items last
+    assert all("--init-model" not in c and "shield_penalty=-2.5" in c for c in trains[:2])
+    assert "stage (shield on, seeds [1], each seed started from group shield's model of that seed, R_p = -30" in (
+        summary.read_text()
+    )
 
 
 def test_a_changed_spec_reruns_what_it_changes(tmp_path, spec_file):

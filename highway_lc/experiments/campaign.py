@@ -69,7 +69,7 @@ class Spec:
     """An experiment (:func:`load_spec` checks every key; defaults are the small version's)."""
 
     levels: dict[str, str]
-    groups: dict[str, dict]  # {name: {"shield": bool, "seeds": [int]}}
+    groups: dict[str, dict]  # {name: {"shield": bool, "seeds": [int], optionally init_from, shield_penalty, train_set}}
     train_config: str = "configs/ppo_paper.yaml"
     train_backend: str = "highway-env"
     timesteps: int = 2048
@@ -134,6 +134,58 @@ def _evaluation(data: Any, what: str) -> Evaluation:
     )
 
 
+#: Keys of a training group: ``shield`` and ``seeds`` always; the rest make it a curriculum stage.
+GROUP_KEYS = {"shield", "seeds", "init_from", "shield_penalty", "train_set"}
+
+
+def _group(name: Any, group: Any, earlier: dict[str, dict], path: str | Path) -> dict:
+    """One training group of a spec, checked: ``{shield, seeds}`` and optionally ``init_from`` (an earlier
+    group: run seed S starts from that group's seed-S final model), its own ``shield_penalty`` and
+    ``train_set`` items (after the spec's)."""
+    if not isinstance(name, str) or not name.isidentifier():
+        raise ExperimentError(f"{path}: group name {name!r} must be a word (letters, digits, _)")
+    if (
+        not isinstance(group, dict)
+        or not {"shield", "seeds"} <= set(group) <= GROUP_KEYS
+        or not isinstance(group["shield"], bool)
+    ):
+        raise ExperimentError(
+            f"{path}: group {name} must be {{shield: true|false, seeds: [...]}} with optionally "
+            f"init_from, shield_penalty and train_set, got {group!r}"
+        )
+    seeds = group["seeds"]
+    if not isinstance(seeds, list) or not seeds or len(set(seeds)) != len(seeds):
+        raise ExperimentError(f"{path}: group {name}: seeds must be a non-empty list of distinct run seeds")
+    checked = {"shield": group["shield"], "seeds": [_int(s, f"group {name} seed", 0, 999) for s in seeds]}
+    if "init_from" in group:
+        source = group["init_from"]
+        if source not in earlier:
+            raise ExperimentError(
+                f"{path}: group {name}: init_from {source!r} must name a group listed before it ({', '.join(earlier) or 'none'})"
+            )
+        missing = sorted(set(checked["seeds"]) - set(earlier[source]["seeds"]))
+        if missing:
+            raise ExperimentError(f"{path}: group {name}: init_from {source} has no run of seed {missing[0]}")
+        checked["init_from"] = source
+    if "shield_penalty" in group:
+        checked["shield_penalty"] = _shield_penalty(group["shield_penalty"], f"{path}: group {name}: shield_penalty")
+    if "train_set" in group:
+        checked["train_set"] = _train_set(group["train_set"], f"{path}: group {name}: train_set")
+    return checked
+
+
+def _shield_penalty(value: Any, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not -1e6 <= value <= 0:
+        raise ExperimentError(f"{what} (R_p) must be a number in [-1e6, 0], got {value!r}")
+    return float(value)
+
+
+def _train_set(value: Any, what: str) -> list[str]:
+    if not isinstance(value, list) or not all(isinstance(s, str) and "=" in s for s in value):
+        raise ExperimentError(f"{what} must be a list of KEY=VALUE strings")
+    return list(value)
+
+
 def load_spec(path: str | Path) -> Spec:
     """The experiment spec in a YAML file (``configs/experiments/NAME.yaml`` names a shipped one).
 
@@ -160,14 +212,7 @@ def load_spec(path: str | Path) -> Spec:
             raise ExperimentError(f"{path}: level {name}: config file not found: {config}")
         spec.levels[name] = str(config)
     for name, group in data["groups"].items():
-        if not isinstance(name, str) or not name.isidentifier():
-            raise ExperimentError(f"{path}: group name {name!r} must be a word (letters, digits, _)")
-        if not isinstance(group, dict) or set(group) != {"shield", "seeds"} or not isinstance(group["shield"], bool):
-            raise ExperimentError(f"{path}: group {name} must be {{shield: true|false, seeds: [...]}}, got {group!r}")
-        seeds = group["seeds"]
-        if not isinstance(seeds, list) or not seeds or len(set(seeds)) != len(seeds):
-            raise ExperimentError(f"{path}: group {name}: seeds must be a non-empty list of distinct run seeds")
-        spec.groups[name] = {"shield": group["shield"], "seeds": [_int(s, f"group {name} seed", 0, 999) for s in seeds]}
+        spec.groups[name] = _group(name, group, spec.groups, path)
     if "train_config" in data:
         if not resolve_config_path(data["train_config"]).is_file():
             raise ExperimentError(f"{path}: train_config file not found: {data['train_config']}")
@@ -183,16 +228,9 @@ def load_spec(path: str | Path) -> Spec:
     if data.get("n_envs") is not None:
         spec.n_envs = _int(data["n_envs"], "n_envs", 1, 100)
     if "shield_penalty" in data:
-        value = data["shield_penalty"]
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not -1e6 <= value <= 0:
-            raise ExperimentError(f"{path}: shield_penalty (R_p) must be a number in [-1e6, 0], got {value!r}")
-        spec.shield_penalty = float(value)
+        spec.shield_penalty = _shield_penalty(data["shield_penalty"], f"{path}: shield_penalty")
     if "train_set" in data:
-        if not isinstance(data["train_set"], list) or not all(
-            isinstance(s, str) and "=" in s for s in data["train_set"]
-        ):
-            raise ExperimentError(f"{path}: train_set must be a list of KEY=VALUE strings")
-        spec.train_set = list(data["train_set"])
+        spec.train_set = _train_set(data["train_set"], f"{path}: train_set")
     spec.shipped_group = data.get("shipped_group", spec.shipped_group)
     if spec.shipped_group not in spec.groups:
         raise ExperimentError(f"{path}: shipped_group {spec.shipped_group!r} is not one of the groups")
@@ -450,8 +488,13 @@ class Experiment:
                 ]
                 argv += ["--seed", str(seed), "--timesteps", str(spec.timesteps), "--backend", spec.train_backend]
                 argv += ["--n-envs", str(spec.n_envs)] if spec.n_envs else []
-                argv += [] if spec.groups[group]["shield"] else ["--no-shield"]
-                for item in [f"shield_penalty={spec.shield_penalty}", *spec.train_set, *env_sets]:
+                g = spec.groups[group]
+                argv += [] if g["shield"] else ["--no-shield"]
+                if "init_from" in g:  # a curriculum stage: seed S continues the earlier group's seed-S model
+                    source = self.run_dirs(level)[g["init_from"]][seed] / "final_model.zip"
+                    argv += ["--init-model", str(source.relative_to(self.out / level))]
+                penalty = g.get("shield_penalty", spec.shield_penalty)
+                for item in [f"shield_penalty={penalty}", *spec.train_set, *g.get("train_set", []), *env_sets]:
                     argv += ["--set", item]
                 argv += ["--no-progress"]
                 argv += {"resume": ["--resume"], "overwrite": ["--overwrite"]}.get(action, [])
@@ -635,9 +678,7 @@ class Experiment:
             f"shield penalty R_p = {spec.shield_penalty:g}"
             + (f", {' '.join(spec.train_set)}" if spec.train_set else "")
             + "); groups "
-            + ", ".join(
-                f"{g} (shield {'on' if v['shield'] else 'off'}, seeds {v['seeds']})" for g, v in spec.groups.items()
-            )
+            + ", ".join(f"{g} ({_group_text(v)})" for g, v in spec.groups.items())
             + f". Validation: {spec.validation.episodes} episodes on {spec.validation.backend} (seeds {spec.validation.seed}+).",
             "",
         ]
@@ -645,6 +686,18 @@ class Experiment:
         summary.write_text("\n".join(head + sections) + "\n")
         (self.out / "steps.json").write_text(json.dumps(self.log, indent=1) + "\n")
         return summary
+
+
+def _group_text(group: dict) -> str:
+    """A group in words, for the summary: shield, seeds and what makes it a curriculum stage."""
+    parts = [f"shield {'on' if group['shield'] else 'off'}", f"seeds {group['seeds']}"]
+    if "init_from" in group:
+        parts.append(f"each seed started from group {group['init_from']}'s model of that seed")
+    if "shield_penalty" in group:
+        parts.append(f"R_p = {group['shield_penalty']:g}")
+    if group.get("train_set"):
+        parts.append(" ".join(group["train_set"]))
+    return ", ".join(parts)
 
 
 # ------------------------------------------------------------------------------------------------ CLI
