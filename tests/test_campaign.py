@@ -173,6 +173,16 @@ def test_shipped_specs_load(monkeypatch):
     assert masked.train_set == ["algo=maskable-ppo", *batched.train_set]
     same = sorted(_KEYS - {"levels", "groups", "train_set"})
     assert all(getattr(masked, key) == getattr(batched, key) for key in same)
+    # The curricula: paper_batched.yaml's training, then each shielded seed continued at R_p = -30.
+    for name, level in (("harder_curriculum", "harder"), ("default_curriculum", "default")):
+        curriculum = load_spec(f"configs/experiments/{name}.yaml")
+        assert set(curriculum.levels) == {level} and curriculum.shipped_group == "curriculum"
+        assert curriculum.groups["shield"] == batched.groups["shield"]
+        stage = curriculum.groups["curriculum"]
+        assert stage["init_from"] == "shield" and stage["shield_penalty"] == -30.0
+        assert stage["seeds"] == batched.groups["shield"]["seeds"]
+        same = sorted(_KEYS - {"levels", "groups", "shipped_group"})
+        assert all(getattr(curriculum, key) == getattr(batched, key) for key in same), name
 
 
 @pytest.mark.parametrize(
