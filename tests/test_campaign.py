@@ -5,6 +5,7 @@ what each command would (the real commands are tested by their own tests; a real
 from __future__ import annotations
 
 import json
+import threading
 import zlib
 from pathlib import Path
 
@@ -29,10 +30,12 @@ class FakeHighwayLc:
 
     def __init__(self, fail_on: str | None = None):
         self.calls: list[list[str]] = []
+        self.envs: list[dict] = []
         self.fail_on = fail_on
 
-    def __call__(self, argv: list[str], cwd: Path, log: Path) -> int:
+    def __call__(self, argv: list[str], cwd: Path, log: Path, env: dict | None = None) -> int:
         self.calls.append(argv)
+        self.envs.append(env or {})
         if self.fail_on and self.fail_on in " ".join(argv):
             return 1
         command = argv[0]
@@ -216,6 +219,7 @@ def test_shipped_specs_load(monkeypatch):
             "group stage: shield_penalty (R_p) must be a number",
         ),
         ("groups: {shield: {shield: true, seeds: [0], train_set: [n_steps]}}", "train_set must be a list of KEY=VALUE"),
+        ("train_jobs: 0", "train_jobs must be an integer in [1, 64]"),
     ],
 )
 def test_bad_specs_are_named(tmp_path, change, message):
@@ -333,6 +337,71 @@ def test_a_curriculum_group_starts_each_seed_from_the_earlier_groups_model(tmp_p
     )
 
 
+class SideBySideFake(FakeHighwayLc):
+    """Trainings that must run two at a time (a barrier of 2) and a log of when each starts and ends."""
+
+    def __init__(self, fail_on: str | None = None):
+        super().__init__(fail_on)
+        self.barrier, self.events, self.lock = threading.Barrier(2, timeout=20), [], threading.Lock()
+
+    def __call__(self, argv, cwd, log, env=None):
+        if argv[0] != "train":
+            return super().__call__(argv, cwd, log, env)
+        run = _option(argv, "--out")
+        with self.lock:
+            self.events.append(("start", run))
+        if run in ("runs/shield_seed0", "runs/shield_seed1"):
+            self.barrier.wait()  # both first runs are running at once, or this times out
+        code = super().__call__(argv, cwd, log, env)
+        with self.lock:
+            self.events.append(("end", run))
+        return code
+
+
+def test_trainings_run_side_by_side_and_a_stage_waits_for_its_source(tmp_path, spec_file):
+    spec_file.write_text(
+        SPEC.replace(
+            "  no_shield: {shield: false, seeds: [0]}",
+            "  stage: {shield: true, seeds: [0, 1], init_from: shield}\n  no_shield: {shield: false, seeds: [0]}",
+        )
+        + "train_jobs: 2\n"
+    )
+    fake = SideBySideFake()
+    Experiment(load_spec(spec_file), tmp_path / "out", fake).run()
+    events = fake.events
+    assert len(events) == 10 and events[:2] == [("start", "runs/shield_seed0"), ("start", "runs/shield_seed1")]
+    for seed in (0, 1):  # each stage run starts after its own source run ended
+        assert events.index(("end", f"runs/shield_seed{seed}")) < events.index(("start", f"runs/stage_seed{seed}"))
+    trains = [env for call, env in zip(fake.calls, fake.envs) if call[0] == "train"]
+    assert trains and all(env == campaign.train_job_threads(2) for env in trains)
+    evaluations = [env for call, env in zip(fake.calls, fake.envs) if call[0] == "evaluate"]
+    assert all(env == {} for env in evaluations)  # the evaluations run one at a time, with every thread
+
+
+def test_a_failed_training_stops_new_ones_and_is_raised(tmp_path, spec_file):
+    spec_file.write_text(
+        SPEC.replace(
+            "  no_shield: {shield: false, seeds: [0]}", "  stage: {shield: true, seeds: [0], init_from: shield}"
+        )
+        + "train_jobs: 2\n"
+    )
+    fake = SideBySideFake(fail_on="runs/shield_seed0")
+    fake.barrier = threading.Barrier(1)  # the failing run does not wait for the other
+    with pytest.raises(ExperimentError, match=r"\[hard\] train shield seed 0 failed \(exit code 1\)"):
+        Experiment(load_spec(spec_file), tmp_path / "out", fake).run()
+    started = [run for kind, run in fake.events if kind == "start"]
+    assert "runs/stage_seed0" not in started and fake.commands("evaluate") == []
+
+
+def test_train_job_threads_share_the_cores(monkeypatch):
+    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    assert campaign.train_job_threads(1, cores=8) == {}
+    assert campaign.train_job_threads(2, cores=8) == {"NUMBA_NUM_THREADS": "4"}
+    assert campaign.train_job_threads(3, cores=2) == {"NUMBA_NUM_THREADS": "1"}
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "3")
+    assert campaign.train_job_threads(2, cores=8) == {}  # the user's setting is inherited as it is
+
+
 def test_a_changed_spec_reruns_what_it_changes(tmp_path, spec_file):
     out = tmp_path / "out"
     Experiment(load_spec(spec_file), out, FakeHighwayLc()).run()
@@ -388,6 +457,8 @@ def test_experiment_command_default_path(tmp_path, spec_file, monkeypatch, capsy
     assert "unknown level 'easy'" in capsys.readouterr().err
     assert main(["experiment", "--spec", str(tmp_path / "none.yaml")]) == 2
     assert "experiment spec file not found" in capsys.readouterr().err
+    assert main(["experiment", "--spec", str(spec_file), "--train-jobs", "0"]) == 2
+    assert "--train-jobs must be an integer in [1, 64], got 0" in capsys.readouterr().err
 
 
 @pytest.mark.slow

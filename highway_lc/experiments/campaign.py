@@ -26,11 +26,14 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import shlex
 import shutil
 import subprocess
 import sys
+import threading
 from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -90,6 +93,7 @@ class Spec:
     test: Evaluation = field(default_factory=lambda: Evaluation("highway-env", 20, FINAL_EVAL_SEED))
     reference: list[Evaluation] = field(default_factory=lambda: [Evaluation("highway-env", 20, FINAL_EVAL_SEED)])
     jobs: int = 1
+    train_jobs: int = 1  # trainings run side by side (a curriculum stage waits for the run it starts from)
     bootstrap_reps: int = 10_000
 
 
@@ -108,6 +112,7 @@ _KEYS = {
     "test",
     "reference",
     "jobs",
+    "train_jobs",
     "bootstrap_reps",
 }
 
@@ -156,14 +161,15 @@ def _group(name: Any, group: Any, earlier: dict[str, dict], path: str | Path) ->
     seeds = group["seeds"]
     if not isinstance(seeds, list) or not seeds or len(set(seeds)) != len(seeds):
         raise ExperimentError(f"{path}: group {name}: seeds must be a non-empty list of distinct run seeds")
-    checked = {"shield": group["shield"], "seeds": [_int(s, f"group {name} seed", 0, 999) for s in seeds]}
+    run_seeds = [_int(s, f"group {name} seed", 0, 999) for s in seeds]
+    checked: dict[str, Any] = {"shield": group["shield"], "seeds": run_seeds}
     if "init_from" in group:
         source = group["init_from"]
         if source not in earlier:
             raise ExperimentError(
                 f"{path}: group {name}: init_from {source!r} must name a group listed before it ({', '.join(earlier) or 'none'})"
             )
-        missing = sorted(set(checked["seeds"]) - set(earlier[source]["seeds"]))
+        missing = sorted(set(run_seeds) - set(earlier[source]["seeds"]))
         if missing:
             raise ExperimentError(f"{path}: group {name}: init_from {source} has no run of seed {missing[0]}")
         checked["init_from"] = source
@@ -276,6 +282,8 @@ def load_spec(path: str | Path) -> Spec:
             raise ExperimentError(f"{path}: reference lists a backend twice")
     if "jobs" in data:
         spec.jobs = _int(data["jobs"], "jobs", 0, 256)
+    if "train_jobs" in data:
+        spec.train_jobs = _int(data["train_jobs"], "train_jobs", 1, 64)
     if "bootstrap_reps" in data:
         spec.bootstrap_reps = _int(data["bootstrap_reps"], "bootstrap_reps", 100, 10**6)
     if spec.validation.seed < FINAL_EVAL_SEED <= spec.validation.seed + spec.validation.episodes - 1:
@@ -284,17 +292,29 @@ def load_spec(path: str | Path) -> Spec:
 
 
 # ------------------------------------------------------------------------------------------------ steps
-#: Runs one ``highway-lc`` command: ``(argv, cwd, log file) -> exit code``.
-Executor = Callable[[list[str], Path, Path], int]
+#: Runs one ``highway-lc`` command: ``(argv, cwd, log file, extra environment variables) -> exit code``.
+Executor = Callable[[list[str], Path, Path, dict[str, str]], int]
 
 
-def subprocess_executor(argv: list[str], cwd: Path, log: Path) -> int:
-    """``python -m highway_lc.cli ARGV`` in ``cwd``, stdout and stderr into ``log``."""
+def subprocess_executor(argv: list[str], cwd: Path, log: Path, env: dict[str, str] | None = None) -> int:
+    """``python -m highway_lc.cli ARGV`` in ``cwd``, stdout and stderr into ``log``, ``env`` added to ours."""
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "w") as file:
         return subprocess.run(
-            [sys.executable, "-m", "highway_lc.cli", *argv], cwd=cwd, stdout=file, stderr=subprocess.STDOUT
+            [sys.executable, "-m", "highway_lc.cli", *argv],
+            cwd=cwd,
+            stdout=file,
+            stderr=subprocess.STDOUT,
+            env={**os.environ, **env} if env else None,
         ).returncode
+
+
+def train_job_threads(train_jobs: int, cores: int | None = None) -> dict[str, str]:
+    """The environment of one of ``train_jobs`` trainings run side by side: Numba's threads (the batched
+    backend's) shared out so that the runs do not oversubscribe the cores; a user's own setting wins."""
+    if train_jobs <= 1 or "NUMBA_NUM_THREADS" in os.environ:
+        return {}
+    return {"NUMBA_NUM_THREADS": str(max(1, (cores or os.cpu_count() or 1) // train_jobs))}
 
 
 def _read_json(path: Path) -> Any:
@@ -393,22 +413,28 @@ class Experiment:
         self.train_config = resolve_config_path(spec.train_config).resolve()
         self.level_configs = {name: resolve_config_path(p).resolve() for name, p in spec.levels.items()}
         self.log: list[dict] = []  # one row per step: level, name, action, command
+        self._lock = threading.Lock()
 
     # --- helpers
-    def _step(self, level: str, name: str, argv: list[str], done: bool, action: str = "run") -> None:
-        """Run one command in ``OUT/LEVEL`` unless ``done``; a failure raises :class:`ExperimentError`."""
+    def _step(
+        self, level: str, name: str, argv: list[str], done: bool, action: str = "run", env: dict | None = None
+    ) -> None:
+        """Run one command in ``OUT/LEVEL`` unless ``done``; a failure raises :class:`ExperimentError`.
+
+        Safe to call from several threads (the trainings run side by side with ``train_jobs``)."""
         cwd = self.out / level
         cwd.mkdir(parents=True, exist_ok=True)
         command = "highway-lc " + shlex.join(argv)
-        self.log.append({"level": level, "step": name, "action": "skip" if done else action, "command": command})
-        if done:
-            logger.info(f"[{level}] {name}: done, skipped")
-            return
-        with open(self.out / "commands.sh", "a") as file:
-            file.write(f"(cd {shlex.quote(str(cwd))} && {command})\n")
+        with self._lock:
+            self.log.append({"level": level, "step": name, "action": "skip" if done else action, "command": command})
+            if done:
+                logger.info(f"[{level}] {name}: done, skipped")
+                return
+            with open(self.out / "commands.sh", "a") as file:
+                file.write(f"(cd {shlex.quote(str(cwd))} && {command})\n")
         log = cwd / "logs" / f"{name.replace(' ', '_').replace('/', '_')}.log"
         logger.info(f"[{level}] {name}: {action}: {command}")
-        code = self.execute(argv, cwd, log)
+        code = self.execute(argv, cwd, log, env or {})
         if code != 0:
             raise ExperimentError(f"[{level}] {name} failed (exit code {code}): see {log}")
 
@@ -476,6 +502,7 @@ class Experiment:
         # with the default on-ramp at 250 m would be refused before the ramp's own key arrives).
         level_env = _flat_env(self.level_configs[level])
         env_sets = [f"env={json.dumps(level_env)}"] if level_env else []
+        steps: list[tuple[str, list[str], str, str | None]] = []  # (name, argv, action, the step it waits for)
         for group, runs in self.run_dirs(level).items():
             for seed, run_dir in runs.items():
                 action = train_action(run_dir, spec.timesteps)
@@ -498,7 +525,42 @@ class Experiment:
                     argv += ["--set", item]
                 argv += ["--no-progress"]
                 argv += {"resume": ["--resume"], "overwrite": ["--overwrite"]}.get(action, [])
-                self._step(level, f"train {group} seed {seed}", argv, action == "skip", action)
+                after = f"train {g['init_from']} seed {seed}" if "init_from" in g else None
+                steps.append((f"train {group} seed {seed}", argv, action, after))
+        self._run_side_by_side(level, steps, spec.train_jobs)
+
+    def _run_side_by_side(self, level: str, steps: list[tuple[str, list[str], str, str | None]], jobs: int) -> None:
+        """Run ``steps`` (name, argv, action, the step it waits for) in order, up to ``jobs`` at a time.
+
+        A step starts once the step it waits for has finished; after a failure no new step starts, the
+        running ones finish, and the first failure is raised."""
+        env = train_job_threads(jobs)
+        pending, failure = list(steps), None
+        running: dict[Future, str] = {}
+        finished = {name for name, _, action, _ in steps if action == "skip"}
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            while pending or running:
+                ready = [s for s in pending if s[3] is None or s[3] in finished] if failure is None else []
+                for step in ready[: jobs - len(running)]:
+                    pending.remove(step)
+                    name, argv, action, _ = step
+                    future: Future = pool.submit(self._step, level, name, argv, action == "skip", action, env)
+                    running[future] = name
+                if not running:
+                    if (
+                        failure is None and pending
+                    ):  # cannot happen for a checked spec: init_from names an earlier group
+                        raise ExperimentError(f"[{level}] {pending[0][0]} waits for a step that never runs")
+                    break
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    name = running.pop(future)
+                    if future.exception() is not None:
+                        failure = failure or future.exception()
+                    else:
+                        finished.add(name)
+        if failure is not None:
+            raise failure
 
     def evaluate_runs(self, level: str) -> dict[str, dict[str, dict[int, dict]]]:
         """Validation and test evaluations of every final model: ``{"validation"|"test": {group: {seed: metrics}}}``.
@@ -714,6 +776,12 @@ def add_experiment_command(sub) -> None:
     )
     experiment.add_argument("--out", help="output directory (default results/experiment_SPECNAME)")
     experiment.add_argument("--levels", nargs="+", metavar="LEVEL", help="only these levels of the spec")
+    experiment.add_argument(
+        "--train-jobs",
+        type=int,
+        metavar="N",
+        help="trainings run side by side (default: the spec's train_jobs, else 1); Numba's threads are shared out",
+    )
     experiment.set_defaults(func=cmd_experiment)
 
 
@@ -723,6 +791,8 @@ def cmd_experiment(args) -> int:
 
     try:
         spec = load_spec(args.spec)
+        if args.train_jobs is not None:
+            spec.train_jobs = _int(args.train_jobs, "--train-jobs", 1, 64)
         out = Path(args.out or f"results/experiment_{Path(args.spec).stem}")
         if out.exists() and not out.is_dir():
             raise ExperimentError(f"--out must be a directory, got the file {out}")
