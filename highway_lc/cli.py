@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from highway_lc.experiments.seeds import FINAL_EVAL_SEED
-from highway_lc.outputs import OutputError, check_output_dir, check_output_file, json_text, write_outputs
+from highway_lc.outputs import OutputError, check_output_dir, check_output_file, file_sha256, json_text, write_outputs
 
 logger = logging.getLogger(__name__)
 
@@ -246,7 +246,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             f"interrupted after {metrics['episodes']} of {episodes} episodes" + (": writing those" if json_file else "")
         )
     print(format_summary(label, metrics))
-    _write_json(json_file, {"policy": label, "config": config, **metrics})
+    # A model file's digest: what `experiment` compares to decide that an evaluation is still up to date.
+    digest = {"policy_sha256": file_sha256(args.policy)} if Path(args.policy).is_file() else {}
+    _write_json(json_file, {"policy": label, **digest, "config": config, **metrics})
     return code
 
 

@@ -16,6 +16,7 @@ from highway_lc.config import resolve_config_path, validate_overrides
 from highway_lc.experiments import campaign
 from highway_lc.experiments.campaign import _KEYS, Experiment, ExperimentError, load_spec, train_action
 from highway_lc.experiments.statistics import EpisodeResult, summarize
+from highway_lc.outputs import file_sha256
 from highway_lc.policies.loading import policy_label
 
 LEVELS = ("default", "harder", "two_changes_short")  # paper.yaml's levels
@@ -44,6 +45,7 @@ class FakeHighwayLc:
             results = {t: self._metrics(f"{argv[1]}{t}", 30000000, 4) for t in thresholds}
             data = {
                 "policy": argv[1],
+                "config": validate_overrides(load_env_config(_option(argv, "--config")), _option(argv, "--backend")),
                 "episodes": int(_option(argv, "--episodes")),
                 "seed": int(_option(argv, "--seed")),
                 "backend": _option(argv, "--backend"),
@@ -75,6 +77,8 @@ class FakeHighwayLc:
             metrics = self._metrics(f"{tag}{threshold}{shield}", seed, episodes)
             label = policy_label(policy, threshold, shield)
             data = {"policy": label, "config": config, "seed": seed, "backend": _option(argv, "--backend"), **metrics}
+            if (cwd / policy).is_file():  # as the real command: the model's digest
+                data["policy_sha256"] = file_sha256(cwd / policy)
             self._write(cwd / _option(argv, "--json"), data)
         else:
             raise AssertionError(f"unexpected command {argv}")
@@ -400,6 +404,41 @@ def test_train_job_threads_share_the_cores(monkeypatch):
     assert campaign.train_job_threads(3, cores=2) == {"NUMBA_NUM_THREADS": "1"}
     monkeypatch.setenv("NUMBA_NUM_THREADS", "3")
     assert campaign.train_job_threads(2, cores=8) == {}  # the user's setting is inherited as it is
+
+
+def test_a_copied_experiment_is_complete_and_a_changed_model_or_config_reruns(tmp_path, spec_file):
+    """Freshness by content: a copy with new file times (a fresh clone, ``cp``) skips everything; a model with
+    other bytes reruns its evaluations even when they are newer; a level config with another value reruns
+    the tuning and every evaluation."""
+    import shutil
+
+    level = tmp_path / "level.yaml"
+    level.write_text("distance_to_exit: 300.0\ntraffic_density: 35.0\nonramp_position: 100.0\n")
+    spec_file.write_text(SPEC.replace("configs/levels/hard.yaml", str(level)))
+    out = tmp_path / "out"
+    Experiment(load_spec(spec_file), out, FakeHighwayLc()).run()
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy, copy_function=shutil.copy)  # every file gets a new time, in any order
+    level.touch()
+    again = FakeHighwayLc()
+    Experiment(load_spec(spec_file), copy, again).run()
+    assert again.calls == []
+
+    model = copy / "hard" / "runs" / "shield_seed1" / "final_model.zip"
+    model.write_bytes(b"another model")  # e.g. retrained elsewhere and copied in
+    for path in (copy / "hard" / "validation").iterdir():
+        path.touch()  # newer than the model: the digest decides
+    third = FakeHighwayLc()
+    Experiment(load_spec(spec_file), copy, third).run()
+    assert {_option(c, "--json") for c in third.commands("evaluate")} >= {
+        "validation/shield_seed1.json", "test/shield_seed1.json", "test/shield_seed1_noshield_at_test.json",
+    }  # fmt: skip
+    assert "validation/shield_seed0.json" not in {_option(c, "--json") for c in third.commands("evaluate")}
+
+    level.write_text("distance_to_exit: 300.0\ntraffic_density: 30.0\nonramp_position: 100.0\n")
+    fourth = FakeHighwayLc()
+    Experiment(load_spec(spec_file), copy, fourth).run()
+    assert len(fourth.commands("sweep-baseline")) == 2 and len(fourth.commands("evaluate")) == 3 + 3 + 2 + 4
 
 
 def test_a_changed_spec_reruns_what_it_changes(tmp_path, spec_file):

@@ -18,7 +18,8 @@ seeds), the budget and the evaluations. For each level, in ``OUT/LEVEL/``:
 
 and ``OUT/summary.md`` with every level's tables. Every step is a ``highway-lc`` command run in a
 subprocess, in ``OUT/LEVEL`` (so labels are short relative paths), logged to ``OUT/LEVEL/logs/`` and
-appended to ``OUT/commands.sh``; a step whose outputs are complete and newer than its inputs is skipped, so
+appended to ``OUT/commands.sh``; a step whose outputs are complete (the same episodes, env config and, by its
+recorded SHA-256, model) is skipped, so
 rerunning the command after an interruption continues where it stopped.
 """
 
@@ -39,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from highway_lc.experiments.seeds import FINAL_EVAL_SEED, TUNING_SEED, VALIDATION_SEED
+from highway_lc.outputs import file_sha256
 
 logger = logging.getLogger(__name__)
 
@@ -325,38 +327,54 @@ def _read_json(path: Path) -> Any:
 
 
 def _newer(path: Path, *inputs: Path) -> bool:
-    """``path`` exists and was written after every existing input (a retrained model invalidates it)."""
+    """``path`` exists and was written after every existing input."""
     if not path.is_file():
         return False
     mtime = path.stat().st_mtime
     return all(not i.exists() or i.stat().st_mtime <= mtime for i in inputs)
 
 
-def evaluation_complete(path: Path, evaluation: Evaluation, policy_label: str, *inputs: Path) -> bool:
-    """A saved ``evaluate --json`` of exactly these episodes and policy, not interrupted, newer than its inputs."""
+def _same_model(data: dict, path: Path, model: Path | None) -> bool:
+    """The evaluation in ``path`` (``data``) is of the current bytes of ``model``: by the digest it records,
+    or, for a file saved before the digest was recorded, by being newer than the model (a retrained model
+    invalidates it). A copy of an experiment (a fresh clone, ``cp``) keeps its evaluations either way."""
+    if model is None:
+        return True
+    digest = data.get("policy_sha256")
+    if digest is not None:
+        return model.is_file() and file_sha256(model) == digest
+    return _newer(path, model)
+
+
+def evaluation_complete(
+    path: Path, evaluation: Evaluation, policy_label: str, config: dict, model: Path | None = None
+) -> bool:
+    """A saved ``evaluate --json`` of exactly these episodes, policy and env config, not interrupted, of the
+    current ``model`` (see :func:`_same_model`)."""
     data = _read_json(path)
     return (
         isinstance(data, dict)
         and not data.get("interrupted")
         and data.get("policy") == policy_label
+        and data.get("config") == config
         and data.get("episodes") == evaluation.episodes
         and data.get("seed") == evaluation.seed
         and data.get("backend", "highway-env") == evaluation.backend
-        and _newer(path, *inputs)
+        and _same_model(data, path, model)
     )
 
 
-def sweep_complete(path: Path, tuning: dict, rule: str, config: Path) -> bool:
-    """A saved ``sweep-baseline --json`` of these thresholds and episodes, newer than the level's config."""
+def sweep_complete(path: Path, tuning: dict, rule: str, config: dict) -> bool:
+    """A saved ``sweep-baseline --json`` of these thresholds, episodes and env config."""
     data = _read_json(path)
     return (
         isinstance(data, dict)
         and data.get("policy") == rule
+        and data.get("config") == config
         and data.get("episodes") == tuning["episodes"]
         and data.get("seed") == tuning["seed"]
         and data.get("backend", "highway-env") == tuning["backend"]  # sweeps saved before --backend: highway-env
         and sorted(float(t) for t in data.get("thresholds", {})) == sorted(tuning[rule])
-        and _newer(path, config)
     )
 
 
@@ -447,7 +465,7 @@ class Experiment:
         evaluation: Evaluation,
         json_file: str,
         threshold: float | None = None,
-        inputs: tuple[Path, ...] = (),
+        model: Path | None = None,
     ) -> Path:
         from highway_lc.policies.loading import policy_label
 
@@ -466,9 +484,18 @@ class Experiment:
         ]
         argv += _jobs_option(self.spec.jobs, evaluation.backend)
         argv += ["--no-progress", "--json", json_file]
-        done = evaluation_complete(path, evaluation, label, self.level_configs[level], *inputs)
+        done = evaluation_complete(path, evaluation, label, self.env_config(level, evaluation.backend), model)
         self._step(level, name, argv, done)
         return path
+
+    def env_config(self, level: str, backend: str) -> dict:
+        """The level's env config as ``evaluate`` / ``sweep-baseline`` on ``backend`` record it in their JSON."""
+        from highway_lc.config import validate_overrides
+
+        try:
+            return validate_overrides(_flat_env(self.level_configs[level]), backend)
+        except ValueError as error:
+            raise ExperimentError(f"[{level}] {self.level_configs[level]}: {error}") from None
 
     def run_dirs(self, level: str) -> dict[str, dict[int, Path]]:
         """``{group: {seed: run directory}}`` of a level."""
@@ -488,7 +515,8 @@ class Experiment:
             argv += ["--seed", str(tuning["seed"]), "--backend", tuning["backend"], "--no-progress"]
             argv += _jobs_option(self.spec.jobs, tuning["backend"])
             argv += ["--json", str(path.relative_to(self.out / level))]
-            self._step(level, f"tune {rule}", argv, sweep_complete(path, tuning, rule, self.level_configs[level]))
+            done = sweep_complete(path, tuning, rule, self.env_config(level, tuning["backend"]))
+            self._step(level, f"tune {rule}", argv, done)
             data = _read_json(path)
             if not isinstance(data, dict) or "best_threshold" not in data:
                 raise ExperimentError(f"[{level}] tune {rule}: {path} holds no best_threshold")
@@ -582,7 +610,7 @@ class Experiment:
                     rel = str(model.relative_to(self.out / level))
                     path = self._evaluate(
                         level, f"{kind} {group} seed {seed}{step_suffix}", rel, at_test, getattr(self.spec, kind),
-                        f"{kind}/{group}_seed{seed}{suffix}.json", inputs=(model,),
+                        f"{kind}/{group}_seed{seed}{suffix}.json", model=model,
                     )  # fmt: skip
                     out[kind][key][seed] = _read_json(path)
         return out
@@ -619,7 +647,7 @@ class Experiment:
                 threshold = thresholds.get(policy)
                 files[evaluation.backend][stem] = self._evaluate(
                     level, f"reference {evaluation.backend} {stem}", policy, shield, evaluation,
-                    f"reference/{evaluation.backend}/{stem}.json", threshold, inputs=(model,) if threshold is None else (),
+                    f"reference/{evaluation.backend}/{stem}.json", threshold, model=model if threshold is None else None,
                 )  # fmt: skip
         return files
 
