@@ -1,0 +1,10 @@
+#!/bin/bash
+# the chosen default-curriculum model on the first 100 test seeds, highway-env and batched, with and without the shield
+export PYTHONPATH=/work/wt/exp6 NUMBA_NUM_THREADS=1
+cd /work/runs/i17/campaign_dc/default
+for b in $1; do
+  for sh in "" "--shield"; do
+    n=safe_ppo${sh:+_shield}
+    /work/main/.venv/bin/python -m highway_lc.cli evaluate --policy safe_ppo.zip $sh --config /work/wt/exp6/highway_lc/configs/levels/default.yaml --episodes 100 --seed 20000000 --backend $b --no-progress --json spot_highway_env/$b/$n.json > spot_highway_env/$b-$n.log 2>&1
+  done
+done
