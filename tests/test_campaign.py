@@ -248,6 +248,15 @@ def test_train_action(tmp_path):
     assert train_action(run, 200) == "resume"  # finished, but the spec now asks for more timesteps
     (run / "metrics.json").write_text(json.dumps({"finished": False, "timesteps": 50}))
     assert train_action(run, 100) == "resume"
+    # A curriculum stage: started from the bytes its source has now, or else started again from them.
+    source = tmp_path / "stage1.zip"
+    source.write_bytes(b"stage 1 model")
+    (run / "metrics.json").write_text(json.dumps({"finished": True, "timesteps": 100}))
+    (run / "init_model.json").write_text(json.dumps({"path": str(source), "sha256": file_sha256(source)}))
+    assert train_action(run, 100, source) == "skip"
+    source.write_bytes(b"stage 1 model, retrained")
+    assert train_action(run, 100, source) == "overwrite"
+    assert train_action(run, 100, tmp_path / "not_yet_trained.zip") == "skip"
 
 
 def test_whole_run_then_every_step_is_skipped_and_an_interrupted_run_resumes(tmp_path, spec_file):

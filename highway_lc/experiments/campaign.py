@@ -383,15 +383,21 @@ def _jobs_option(jobs: int, backend: str) -> list[str]:
     return ["--jobs", str(jobs)] if backend != "batched" else []
 
 
-def train_action(run_dir: Path, timesteps: int) -> str:
+def train_action(run_dir: Path, timesteps: int, source: Path | None = None) -> str:
     """What a training step does with its run directory.
 
+    :param source: the model a curriculum stage starts from (its ``--init-model``)
     :return: ``skip`` (finished with at least ``timesteps``), ``resume`` (a checkpoint to continue, also
         a finished run given more timesteps), ``overwrite`` (outputs but no checkpoint: killed before the
-        first one) or ``fresh``
+        first one; or a stage that started from other bytes than ``source`` has now, e.g. a retrained
+        stage 1) or ``fresh``
     """
-    from highway_lc.experiments.training.run_files import checkpoint_exists, existing_outputs
+    from highway_lc.experiments.training.run_files import INIT_MODEL_FILE, checkpoint_exists, existing_outputs
 
+    started_from = _read_json(run_dir / INIT_MODEL_FILE)
+    if source is not None and source.is_file() and isinstance(started_from, dict):
+        if started_from.get("sha256") != file_sha256(source):
+            return "overwrite"
     metrics = _read_json(run_dir / "metrics.json")
     if isinstance(metrics, dict) and metrics.get("finished") and metrics.get("timesteps", 0) >= timesteps:
         if (run_dir / "final_model.zip").is_file():
@@ -532,8 +538,10 @@ class Experiment:
         env_sets = [f"env={json.dumps(level_env)}"] if level_env else []
         steps: list[tuple[str, list[str], str, str | None]] = []  # (name, argv, action, the step it waits for)
         for group, runs in self.run_dirs(level).items():
+            g = spec.groups[group]
             for seed, run_dir in runs.items():
-                action = train_action(run_dir, spec.timesteps)
+                source = self.run_dirs(level)[g["init_from"]][seed] / "final_model.zip" if "init_from" in g else None
+                action = train_action(run_dir, spec.timesteps, source)
                 argv = [
                     "train",
                     "--config",
@@ -543,10 +551,8 @@ class Experiment:
                 ]
                 argv += ["--seed", str(seed), "--timesteps", str(spec.timesteps), "--backend", spec.train_backend]
                 argv += ["--n-envs", str(spec.n_envs)] if spec.n_envs else []
-                g = spec.groups[group]
                 argv += [] if g["shield"] else ["--no-shield"]
-                if "init_from" in g:  # a curriculum stage: seed S continues the earlier group's seed-S model
-                    source = self.run_dirs(level)[g["init_from"]][seed] / "final_model.zip"
+                if source is not None:  # a curriculum stage: seed S continues the earlier group's seed-S model
                     argv += ["--init-model", str(source.relative_to(self.out / level))]
                 penalty = g.get("shield_penalty", spec.shield_penalty)
                 for item in [f"shield_penalty={penalty}", *spec.train_set, *g.get("train_set", []), *env_sets]:
