@@ -60,3 +60,4 @@
 # against the shield's own rule:
 (cd results/issue17/default_curriculum && highway-lc paired --policy reference/batched/safe_ppo_shield.json --against reference/batched/masked_change_shield.json --out reference/batched/paired_masked_change --bootstrap-reps 50000)
 (cd results/issue17/default_curriculum && highway-lc paired --policy reference/batched/safe_ppo.json --against reference/batched/masked_change_shield.json --out reference/batched/paired_masked_change_noshield --bootstrap-reps 50000)
+(cd results/issue17/default_curriculum && highway-lc paired --policy test/curriculum_seed3_noshield_at_test.json --against test/shield_seed3_noshield_at_test.json --out paired_stage2_minus_stage1_seed3 --bootstrap-reps 50000)
