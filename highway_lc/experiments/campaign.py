@@ -183,9 +183,13 @@ def _group(name: Any, group: Any, earlier: dict[str, dict], path: str | Path) ->
 
 
 def _shield_penalty(value: Any, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not -1e6 <= value <= 0:
-        raise ExperimentError(f"{what} (R_p) must be a number in [-1e6, 0], got {value!r}")
-    return float(value)
+    """R_p of a spec, checked as ``train`` checks its ``shield_penalty`` key (the message names ``what``)."""
+    from highway_lc.experiments.rollouts import check_shield_penalty
+
+    try:
+        return check_shield_penalty(value)
+    except ValueError:
+        raise ExperimentError(f"{what} (R_p) must be a number in [-1e6, 0], got {value!r}") from None
 
 
 def _train_set(value: Any, what: str) -> list[str]:
