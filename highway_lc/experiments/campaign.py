@@ -541,10 +541,11 @@ class Experiment:
         level_env = _flat_env(self.level_configs[level])
         env_sets = [f"env={json.dumps(level_env)}"] if level_env else []
         steps: list[tuple[str, list[str], str, str | None]] = []  # (name, argv, action, the step it waits for)
-        for group, runs in self.run_dirs(level).items():
+        run_dirs = self.run_dirs(level)
+        for group, runs in run_dirs.items():
             g = spec.groups[group]
             for seed, run_dir in runs.items():
-                source = self.run_dirs(level)[g["init_from"]][seed] / "final_model.zip" if "init_from" in g else None
+                source = run_dirs[g["init_from"]][seed] / "final_model.zip" if "init_from" in g else None
                 action = train_action(run_dir, spec.timesteps, source)
                 argv = [
                     "train",
