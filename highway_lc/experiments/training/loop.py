@@ -138,13 +138,12 @@ def load_init_parameters(model, path: str | Path) -> dict:
     :return: ``{"path": ..., "sha256": ...}`` of the file, for the run's records
     :raises TrainConfigError: the file is missing, not an SB3 model, or its networks do not fit this run's
     """
+    import hashlib
+
     from stable_baselines3.common.save_util import load_from_zip_file
 
-    from highway_lc.outputs import file_sha256
-
-    file = Path(path)
     try:
-        raw = file.read_bytes()
+        raw = Path(path).read_bytes()
     except OSError as error:
         raise TrainConfigError(f"init_model {path}: {error.strerror or error}") from None
     try:
@@ -165,7 +164,7 @@ def load_init_parameters(model, path: str | Path) -> dict:
             f"init_model {path}: its networks do not fit this run's net_arch / activation "
             f"({first[1].strip() if len(first) > 1 else first[0]})"
         ) from None
-    return {"path": str(path), "sha256": file_sha256(file)}
+    return {"path": str(path), "sha256": hashlib.sha256(raw).hexdigest()}  # of the bytes loaded, read once
 
 
 # ------------------------------------------------------------------------------------------ train
