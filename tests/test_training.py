@@ -343,7 +343,10 @@ def test_a_bad_init_model_is_a_one_line_error(finished_run, tmp_path, capsys):
         assert main(["train", "--config", str(config), "--out", str(out), "--init-model", str(path), *extra]) == 2
         err = capsys.readouterr().err
         assert "init_model" in err and words in err and len(err.strip().splitlines()) == 1, err
-        assert not (out / "checkpoint.json").exists()
+        assert not (out / "checkpoint.json").exists() and not (out / "config.yaml").exists()
+        # ... so the same directory takes a run once the model is right
+        assert main(["train", "--config", str(config), "--out", str(out), "--init-model", str(model)]) == 0
+        capsys.readouterr()
     assert main(["train", "--config", str(config), "--out", str(tmp_path / "empty"), "--set", "init_model=' '"]) == 2
     assert "'init_model' must be the path" in capsys.readouterr().err
 

@@ -268,8 +268,7 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, overwrite
         state = TrainingState(config=cfg.to_dict())
     state.config = cfg.to_dict()
     set_random_seed(training_seed(cfg.seed, state.segment))
-    vec_env = make_vec_env(cfg, state.segment)  # first: envs that cannot be built leave no config.yaml behind
-    _write_atomic(out / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False).encode())
+    vec_env = make_vec_env(cfg, state.segment)
     kwargs = _ppo_kwargs(cfg, out)
     try:
         algorithm = algorithm_class(cfg.algo)
@@ -298,6 +297,9 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, overwrite
                 raise
             write_json_atomic(out / INIT_MODEL_FILE, source)
             logger.info(f"starting from the networks of {cfg.init_model} (sha256 {source['sha256'][:12]})")
+    # Only now: envs that cannot be built or an init_model that cannot be loaded leave no config.yaml behind
+    # (a fresh run would refuse the directory it is in).
+    _write_atomic(out / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False).encode())
     # Episodes finished after the checkpoint (before an interrupt that could not save) are dropped.
     state.episodes = [e for e in state.episodes if e["timesteps"] <= model.num_timesteps]
     state.rollouts = [r for r in state.rollouts if r["timesteps"] <= model.num_timesteps]
