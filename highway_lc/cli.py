@@ -222,6 +222,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     policy = _resolve(args.policy, args.threshold, config)
     label = policy_label(args.policy, getattr(policy, "threshold", None), args.shield)
     executor = _executor(args)
+    # A model file's digest: what `experiment` compares to decide that an evaluation is still up to date.
+    digest = {"policy_sha256": file_sha256(args.policy)} if Path(args.policy).is_file() else {}
+    log = _episode_log(json_file, args, label, digest, config, shield_penalty)
+    finished = log.open() if log is not None else {}
+    if log is not None and (finished or log.replaced):
+        logger.warning(
+            f"resuming: {sum(s in finished for s in range(args.seed, args.seed + episodes))} of {episodes} "
+            f"episodes are in {log.path}"
+            if finished
+            else f"{log.path} was of another evaluation: starting afresh"
+        )
     code = 0
     try:
         metrics = evaluate_policy(
@@ -236,20 +247,54 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             jobs=args.jobs,
             backend=args.backend,
             num_envs=args.num_envs,
+            finished=finished,
+            on_episode=log.append if log is not None else None,
             **executor,
         )
     except ValueError as error:  # what the backend refuses when it is built (e.g. the batched shield)
+        if log is not None and not finished:  # refused before any episode ran: nothing to resume
+            log.remove()
         raise CliError(str(error)) from None
     except EvaluationInterrupted as stop:
         metrics, code = stop.metrics, 130
         logger.warning(
-            f"interrupted after {metrics['episodes']} of {episodes} episodes" + (": writing those" if json_file else "")
+            f"interrupted after {metrics['episodes']} of {episodes} episodes"
+            + (f": writing those; the same command resumes from {log.path}" if log is not None else "")
         )
+    finally:
+        if log is not None:
+            log.close()
     print(format_summary(label, metrics))
-    # A model file's digest: what `experiment` compares to decide that an evaluation is still up to date.
-    digest = {"policy_sha256": file_sha256(args.policy)} if Path(args.policy).is_file() else {}
     _write_json(json_file, {"policy": label, **digest, "config": config, **metrics})
+    if log is not None and code == 0:
+        log.remove()
     return code
+
+
+def _episode_log(json_file, args, label: str, digest: dict, config: dict | None, shield_penalty: float):
+    """The :class:`~highway_lc.experiments.episode_log.EpisodeLog` next to ``--json`` (None without one).
+
+    Its identity is what decides the episodes: the policy (a model file by its digest, the shipped model
+    by its file's), the env config, R_p, the backend and highway-lc's version. Not the seed, the number of
+    episodes, ``--jobs`` or ``--num-envs``: every episode is keyed by its own seed and does not depend on them.
+    """
+    if json_file is None:
+        return None
+    from highway_lc import __version__
+    from highway_lc.experiments.episode_log import EpisodeLog
+    from highway_lc.policies.loading import PRETRAINED_MODEL
+
+    if not digest and args.policy == "pretrained":
+        digest = {"policy_sha256": file_sha256(PRETRAINED_MODEL)}
+    identity = {
+        "highway_lc": __version__,
+        "policy": label,
+        **digest,
+        "config": config,
+        "shield_penalty": shield_penalty if args.shield else None,
+        "backend": args.backend,
+    }
+    return EpisodeLog.next_to(json_file, identity)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -660,7 +705,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument(
         "--init-model",
         metavar="PATH.zip",
-        help="start a new run from a saved model's networks (a curriculum, e.g. another shield penalty); fresh optimizer",
+        help="start a new run from a saved model's networks (a curriculum, e.g. another shield penalty; "
+        "'pretrained': the shipped model's); fresh optimizer",
     )
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
     train.add_argument(

@@ -223,6 +223,11 @@ def test_shipped_specs_load(monkeypatch):
             "group stage: shield_penalty (R_p) must be a number",
         ),
         ("groups: {shield: {shield: true, seeds: [0], train_set: [n_steps]}}", "train_set must be a list of KEY=VALUE"),
+        ("groups: {pretrained: {shield: true, seeds: [0]}}", "other than 'pretrained'"),
+        (
+            "groups: {shield: {shield: true, seeds: [0]}, stage: {shield: true, seeds: [0], init_from: scratch}}",
+            "init_from 'scratch' must name a group listed before it (shield) or be 'pretrained'",
+        ),
         ("train_jobs: 0", "train_jobs must be an integer in [1, 64]"),
     ],
 )
@@ -346,6 +351,22 @@ def test_a_curriculum_group_starts_each_seed_from_the_earlier_groups_model(tmp_p
     assert sets[:3] == ["shield_penalty=-30.0", "env.terminate_on_success=true", "algo=ppo"]  # the group's items last
     assert all("--init-model" not in c and "shield_penalty=-2.5" in c for c in trains[:2])
     assert "stage (shield on, seeds [1], each seed started from group shield's model of that seed, R_p = -30" in (
+        summary.read_text()
+    )
+
+
+def test_a_group_can_start_every_seed_from_the_shipped_model(tmp_path, spec_file):
+    spec_file.write_text(
+        SPEC.replace(
+            "  no_shield: {shield: false, seeds: [0]}",
+            "  fine_tuned: {shield: true, seeds: [0, 1], init_from: pretrained, shield_penalty: -10}",
+        )
+    )
+    spec, fake = load_spec(spec_file), FakeHighwayLc()
+    summary = Experiment(spec, tmp_path / "out", fake).run()
+    tuned = [c for c in fake.commands("train") if "fine_tuned" in _option(c, "--out")]
+    assert [_option(c, "--init-model") for c in tuned] == ["pretrained", "pretrained"]
+    assert "fine_tuned (shield on, seeds [0, 1], each seed started from the shipped model (pretrained), R_p = -10" in (
         summary.read_text()
     )
 

@@ -30,6 +30,7 @@ from highway_lc.experiments.training import (
     resolve_run_config,
     training_seed,
 )
+from highway_lc.outputs import file_sha256
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -327,6 +328,19 @@ def test_a_run_can_start_from_another_runs_networks(finished_run, tmp_path):
     assert main(["train", "--out", str(out), "--resume", "--init-model", str(tmp_path / "other.zip")]) == 2
     assert main(["train", "--out", str(out), "--resume", "--timesteps", "128"]) == 0
     assert json.loads((out / "metrics.json").read_text())["init_model"]["sha256"] == digest
+
+
+def test_init_model_pretrained_is_the_shipped_model(finished_run, tmp_path, monkeypatch):
+    """``--init-model pretrained`` fine-tunes the shipped model (here a stand-in with this run's networks)."""
+    import highway_lc.policies.loading as loading
+
+    model = finished_run[0] / "final_model.zip"
+    monkeypatch.setattr(loading, "PRETRAINED_MODEL", model)
+    config = write_config(tmp_path, {**TINY, "total_timesteps": 64})
+    out = tmp_path / "fine_tuned"
+    assert main(["train", "--config", str(config), "--out", str(out), "--init-model", "pretrained"]) == 0
+    recorded = json.loads((out / "metrics.json").read_text())["init_model"]
+    assert recorded == {"path": "pretrained", "sha256": file_sha256(model)}
 
 
 def test_a_bad_init_model_is_a_one_line_error(finished_run, tmp_path, capsys):

@@ -143,14 +143,19 @@ def _evaluation(data: Any, what: str) -> Evaluation:
 
 #: Keys of a training group: ``shield`` and ``seeds`` always; the rest make it a curriculum stage.
 GROUP_KEYS = {"shield", "seeds", "init_from", "shield_penalty", "train_set"}
+#: ``init_from``'s name of the shipped model (``train --init-model pretrained``).
+PRETRAINED = "pretrained"
 
 
 def _group(name: Any, group: Any, earlier: dict[str, dict], path: str | Path) -> dict:
     """One training group of a spec, checked: ``{shield, seeds}`` and optionally ``init_from`` (an earlier
-    group: run seed S starts from that group's seed-S final model), its own ``shield_penalty`` and
-    ``train_set`` items (after the spec's)."""
-    if not isinstance(name, str) or not name.isidentifier():
-        raise ExperimentError(f"{path}: group name {name!r} must be a word (letters, digits, _)")
+    group: run seed S starts from that group's seed-S final model; or ``pretrained``: every run starts from
+    the shipped model), its own ``shield_penalty`` and ``train_set`` items (after the spec's)."""
+    if not isinstance(name, str) or not name.isidentifier() or name == PRETRAINED:
+        raise ExperimentError(
+            f"{path}: group name {name!r} must be a word (letters, digits, _) other than {PRETRAINED!r} "
+            "(init_from's name of the shipped model)"
+        )
     if (
         not isinstance(group, dict)
         or not {"shield", "seeds"} <= set(group) <= GROUP_KEYS
@@ -167,11 +172,12 @@ def _group(name: Any, group: Any, earlier: dict[str, dict], path: str | Path) ->
     checked: dict[str, Any] = {"shield": group["shield"], "seeds": run_seeds}
     if "init_from" in group:
         source = group["init_from"]
-        if source not in earlier:
+        if source not in earlier and source != PRETRAINED:
             raise ExperimentError(
-                f"{path}: group {name}: init_from {source!r} must name a group listed before it ({', '.join(earlier) or 'none'})"
+                f"{path}: group {name}: init_from {source!r} must name a group listed before it "
+                f"({', '.join(earlier) or 'none'}) or be {PRETRAINED!r}"
             )
-        missing = sorted(set(run_seeds) - set(earlier[source]["seeds"]))
+        missing = sorted(set(run_seeds) - set(earlier[source]["seeds"])) if source != PRETRAINED else []
         if missing:
             raise ExperimentError(f"{path}: group {name}: init_from {source} has no run of seed {missing[0]}")
         checked["init_from"] = source
@@ -545,7 +551,7 @@ class Experiment:
         for group, runs in run_dirs.items():
             g = spec.groups[group]
             for seed, run_dir in runs.items():
-                source = run_dirs[g["init_from"]][seed] / "final_model.zip" if "init_from" in g else None
+                source = self._init_source(g, run_dirs, seed)
                 action = train_action(run_dir, spec.timesteps, source)
                 argv = [
                     "train",
@@ -557,16 +563,28 @@ class Experiment:
                 argv += ["--seed", str(seed), "--timesteps", str(spec.timesteps), "--backend", spec.train_backend]
                 argv += ["--n-envs", str(spec.n_envs)] if spec.n_envs else []
                 argv += [] if g["shield"] else ["--no-shield"]
-                if source is not None:  # a curriculum stage: seed S continues the earlier group's seed-S model
+                if g.get("init_from") == PRETRAINED:
+                    argv += ["--init-model", PRETRAINED]
+                elif source is not None:  # a curriculum stage: seed S continues the earlier group's seed-S model
                     argv += ["--init-model", str(source.relative_to(self.out / level))]
                 penalty = g.get("shield_penalty", spec.shield_penalty)
                 for item in [f"shield_penalty={penalty}", *spec.train_set, *g.get("train_set", []), *env_sets]:
                     argv += ["--set", item]
                 argv += ["--no-progress"]
                 argv += {"resume": ["--resume"], "overwrite": ["--overwrite"]}.get(action, [])
-                after = f"train {g['init_from']} seed {seed}" if "init_from" in g else None
+                after = f"train {g['init_from']} seed {seed}" if g.get("init_from", PRETRAINED) != PRETRAINED else None
                 steps.append((f"train {group} seed {seed}", argv, action, after))
         self._run_side_by_side(level, steps, spec.train_jobs)
+
+    @staticmethod
+    def _init_source(group: dict, run_dirs: dict[str, dict[int, Path]], seed: int) -> Path | None:
+        """The model a run of ``group`` starts from: the shipped one, an earlier group's, or None (from scratch)."""
+        from highway_lc.policies.loading import PRETRAINED_MODEL
+
+        source = group.get("init_from")
+        if source is None:
+            return None
+        return PRETRAINED_MODEL if source == PRETRAINED else run_dirs[source][seed] / "final_model.zip"
 
     def _run_side_by_side(self, level: str, steps: list[tuple[str, list[str], str, str | None]], jobs: int) -> None:
         """Run ``steps`` (name, argv, action, the step it waits for) in order, up to ``jobs`` at a time.
@@ -792,7 +810,9 @@ class Experiment:
 def _group_text(group: dict) -> str:
     """A group in words, for the summary: shield, seeds and what makes it a curriculum stage."""
     parts = [f"shield {'on' if group['shield'] else 'off'}", f"seeds {group['seeds']}"]
-    if "init_from" in group:
+    if group.get("init_from") == PRETRAINED:
+        parts.append("each seed started from the shipped model (pretrained)")
+    elif "init_from" in group:
         parts.append(f"each seed started from group {group['init_from']}'s model of that seed")
     if "shield_penalty" in group:
         parts.append(f"R_p = {group['shield_penalty']:g}")

@@ -6,6 +6,7 @@ processes (every episode reset with its own seed, so the results do not depend o
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -104,6 +105,7 @@ def _run_episodes(
 ) -> list[EpisodeResult]:
     """The episodes of ``seeds`` in this process.
 
+    :param on_episode: called with each finished episode's :class:`EpisodeResult`
     :raises EvaluationInterrupted: on Ctrl-C, with the episodes that finished
     """
     env = make_env(backend, env_config, shield, shield_penalty)
@@ -112,7 +114,7 @@ def _run_episodes(
         for seed in seeds:
             results.append(run_episode(env, policy, seed))
             if on_episode is not None:
-                on_episode()
+                on_episode(results[-1])
     except KeyboardInterrupt:
         raise EvaluationInterrupted(results) from None
     finally:
@@ -127,6 +129,7 @@ def _run_batched(policy: Any, sim, seeds: list[int], shield: bool, on_episode=No
     own seed, so the results do not depend on the number of envs. The policy acts on the batch of observations.
 
     :param shield: ``sim`` was built with the shield (a maskable model gets its masks)
+    :param on_episode: called with each finished episode's :class:`EpisodeResult`
     :raises EvaluationInterrupted: on Ctrl-C, with the episodes that finished
     """
     from highway_lc.backends.batched.simulation import E_TIME
@@ -153,7 +156,7 @@ def _run_batched(policy: Any, sim, seeds: list[int], shield: bool, on_episode=No
                     continue
                 results.append(sums[e].result(running[e], info, sim.episode[e, E_TIME]))
                 if on_episode is not None:
-                    on_episode()
+                    on_episode(results[-1])
                 running[e] = next(upcoming, None)
                 if running[e] is None:
                     active[e] = False
@@ -213,11 +216,12 @@ def _run_parallel(
     shield: bool,
     shield_penalty: float,
     jobs: int,
-    progress,
+    on_episode=None,
     backend: str = "highway-env",
 ) -> list[EpisodeResult]:
     """Episodes in ``jobs`` worker processes, one task per episode; each episode's result does not depend on its worker.
 
+    :param on_episode: called with each finished episode's :class:`EpisodeResult` (in the order they finish)
     :raises EvaluationInterrupted: on Ctrl-C (the workers are terminated at once), with the episodes that finished
     """
     import multiprocessing
@@ -237,7 +241,8 @@ def _run_parallel(
                 partial(_worker_episode, policy, env_config, shield, shield_penalty, backend), seeds
             ):
                 results.append(result)
-                progress.update(1)
+                if on_episode is not None:
+                    on_episode(result)
         except KeyboardInterrupt:
             pool.terminate()
             pool.join()
@@ -265,6 +270,8 @@ def evaluate_policy(
     executor: str = "process",
     address: str | None = None,
     num_envs: int | None = None,
+    finished: Mapping[int, EpisodeResult] | None = None,
+    on_episode: Callable[[EpisodeResult], None] | None = None,
 ) -> dict:
     """Evaluate ``policy`` on ``episodes`` episodes seeded ``seed``, ``seed + 1``, ...
 
@@ -284,6 +291,10 @@ def evaluate_policy(
     :param address: the Ray cluster of ``executor="ray"`` (default: the running Ray, else a new local one)
     :param num_envs: ``batched`` only: envs of the one batch that runs every episode (default
         ``min(episodes, 64)``); the results do not depend on it. The batched backend takes ``jobs=1`` only.
+    :param finished: episodes of this evaluation already run, by seed (an interrupted run's
+        :class:`~highway_lc.experiments.episode_log.EpisodeLog`): only the other seeds run, and the results
+        are those of running them all, since every episode is reset with its own seed
+    :param on_episode: called with each episode's :class:`EpisodeResult` as it finishes (not those of ``finished``)
     :return: :func:`summarize`'s metrics, plus ``seed``, ``shield`` and ``shield_penalty`` (``None`` unshielded)
     :raises ValueError: ``episodes`` not in [1, MAX_EPISODES], ``jobs`` not in [0, MAX_JOBS], a seed < 0, an
         invalid config, a ``shield_penalty`` outside [-1e6, 0]; :class:`EvaluationError` for a bad policy
@@ -305,7 +316,9 @@ def evaluate_policy(
     from tqdm import tqdm
 
     seeds = [int(seed) + i for i in range(int(episodes))]
-    jobs = min(int(jobs) or (os.cpu_count() or 1), len(seeds))
+    done = [finished[s] for s in seeds if s in (finished or {})]
+    todo = [s for s in seeds if s not in (finished or {})]
+    jobs = min(int(jobs) or (os.cpu_count() or 1), max(len(todo), 1))
     head = {
         "seed": int(seed),
         "shield": bool(shield),
@@ -316,26 +329,40 @@ def evaluate_policy(
     if backend == "batched":  # built before the progress bar: what it refuses is one clean error
         from highway_lc.backends.batched.batch import BatchSimulator
 
-        batch = BatchSimulator(num_envs, env_config, shield=shield, shield_penalty=shield_penalty)
+        # A resumed evaluation's batch has no more envs than seeds left (the results do not depend on it).
+        batch = BatchSimulator(
+            max(min(num_envs, len(todo)), 1), env_config, shield=shield, shield_penalty=shield_penalty
+        )
         head["num_envs"] = num_envs
-    with tqdm(total=len(seeds), desc=description, unit="ep", disable=not progress, leave=False) as bar:
+
+    def record(result: EpisodeResult) -> None:
+        bar.update(1)
+        if on_episode is not None:
+            on_episode(result)
+
+    with tqdm(
+        total=len(seeds), initial=len(done), desc=description, unit="ep", disable=not progress, leave=False
+    ) as bar:
         try:
-            if batch is not None:
-                results = _run_batched(policy, batch, seeds, shield, on_episode=lambda: bar.update(1))
+            if not todo:
+                results = []
+            elif batch is not None:
+                results = _run_batched(policy, batch, todo, shield, on_episode=record)
             elif executor == "ray":
                 results = run_episodes_ray(
-                    policy, env_config, seeds, shield, shield_penalty, bar, backend=backend, address=address
+                    policy, env_config, todo, shield, shield_penalty, record, backend=backend, address=address
                 )
             elif jobs <= 1:
                 results = _run_episodes(
-                    policy, env_config, seeds, shield, shield_penalty, on_episode=lambda: bar.update(1), backend=backend
+                    policy, env_config, todo, shield, shield_penalty, on_episode=record, backend=backend
                 )
             else:
-                results = _run_parallel(policy, env_config, seeds, shield, shield_penalty, jobs, bar, backend=backend)
+                results = _run_parallel(policy, env_config, todo, shield, shield_penalty, jobs, record, backend=backend)
         except EvaluationInterrupted as stop:
+            stop.results = sorted(done + stop.results, key=lambda r: r.seed)
             stop.metrics = {**head, "interrupted": True, "episodes_planned": len(seeds), **summarize(stop.results)}
             raise
-    return {**head, **summarize(results)}
+    return {**head, **summarize(sorted(done + results, key=lambda r: r.seed))}
 
 
 def check_shield_penalty(value: Any, name: str = "shield_penalty") -> float:

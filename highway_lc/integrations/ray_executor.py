@@ -77,14 +77,14 @@ def run_episodes_ray(
     seeds: list[int],
     shield: bool,
     shield_penalty: float,
-    progress=None,
+    on_episode=None,
     backend: str = "highway-env",
     address: str | None = None,
 ) -> list:
     """Episodes of ``seeds`` on Ray workers; :class:`EpisodeResult` rows sorted by seed.
 
     :param policy: a policy object (SB3 model or rule-based)
-    :param progress: a tqdm bar to advance (optional)
+    :param on_episode: called with each finished episode's result (optional)
     :param address: the Ray cluster (see :func:`connect`)
     :raises EvaluationInterrupted: on Ctrl-C, with the finished chunks' episodes (the others are cancelled)
     """
@@ -111,9 +111,10 @@ def run_episodes_ray(
     try:
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
-            results.extend(ray.get(done[0]))
-            if progress is not None:
-                progress.update(len(results) - progress.n)
+            chunk_results = ray.get(done[0])
+            results.extend(chunk_results)
+            for result in chunk_results if on_episode is not None else ():
+                on_episode(result)
     except KeyboardInterrupt:
         for ref in pending:
             ray.cancel(ref, force=True)

@@ -134,7 +134,8 @@ def load_init_parameters(model, path: str | Path) -> dict:
     any new run. PPO and MaskablePPO models share one network layout, so either can start the other.
 
     :param model: the freshly built PPO / MaskablePPO model of this run
-    :param path: an SB3 model zip with the same observation and action spaces, ``net_arch`` and ``activation``
+    :param path: an SB3 model zip with the same observation and action spaces, ``net_arch`` and ``activation``;
+        ``pretrained``: the shipped model (fine-tuning it, e.g. on another level)
     :return: ``{"path": ..., "sha256": ...}`` of the file, for the run's records
     :raises TrainConfigError: the file is missing, not an SB3 model, or its networks do not fit this run's
     """
@@ -142,8 +143,10 @@ def load_init_parameters(model, path: str | Path) -> dict:
 
     from stable_baselines3.common.save_util import load_from_zip_file
 
+    from highway_lc.policies.loading import PRETRAINED_MODEL
+
     try:
-        raw = Path(path).read_bytes()
+        raw = (PRETRAINED_MODEL if str(path) == "pretrained" else Path(path)).read_bytes()
     except OSError as error:
         raise TrainConfigError(f"init_model {path}: {error.strerror or error}") from None
     try:
