@@ -67,3 +67,15 @@
 (cd results/issue17/default_curriculum && highway-lc evaluate --policy safe_ppo.zip --config configs/levels/default.yaml --episodes 100 --seed 20000000 --backend batched --no-progress --json spot_highway_env/batched/safe_ppo.json)
 (cd results/issue17/default_curriculum && highway-lc evaluate --policy safe_ppo.zip --shield --config configs/levels/default.yaml --episodes 100 --seed 20000000 --backend batched --no-progress --json spot_highway_env/batched/safe_ppo_shield.json)
 (cd results/issue17/default_curriculum/spot_highway_env && highway-lc sim-to-sim --highway-env highway-env/*.json --batched batched/*.json --out .)
+# Session 10: the chosen model's highway-env reference (1,000 test seeds; the campaign's reference commands, in
+# /work/runs/i17/campaign_dc/default, both at once with --jobs 1; 62 min without and 67 min with the shield, beside two trainings), then the
+# tables. The tuned rules' highway-env files are results/issue17/default/reference/highway-env/{ttc,gap}.json
+# (the same argv, seeds and config), copied in:
+(cd /work/runs/i17/campaign_dc/default && highway-lc evaluate --policy safe_ppo.zip --config configs/levels/default.yaml --shield --episodes 1000 --seed 20000000 --backend highway-env --jobs 1 --no-progress --json reference/highway-env/safe_ppo_shield.json)
+(cd /work/runs/i17/campaign_dc/default && highway-lc evaluate --policy safe_ppo.zip --config configs/levels/default.yaml --episodes 1000 --seed 20000000 --backend highway-env --jobs 1 --no-progress --json reference/highway-env/safe_ppo.json)
+(cd results/issue17/default_curriculum/reference/highway-env && highway-lc paired --policy safe_ppo_shield.json --against ttc.json gap.json --out paired --bootstrap-reps 50000)
+(cd results/issue17/default_curriculum/reference/highway-env && highway-lc paired --policy safe_ppo.json --against ttc.json gap.json --out paired_noshield --bootstrap-reps 50000)
+(cd results/issue17/default_curriculum/reference && highway-lc sim-to-sim --highway-env highway-env/safe_ppo_shield.json highway-env/safe_ppo.json highway-env/ttc.json highway-env/gap.json --batched batched/safe_ppo_shield.json batched/safe_ppo.json batched/ttc.json batched/gap.json --out sim_to_sim)
+# It is the shipped model since (copied to highway_lc/policies/models/safe_ppo.zip); none of its 1,000 test seeds has a
+# policy-started abort (batched search, no shield): `highway-lc render --policy pretrained --find policy-abort --out x.gif`
+# ("no episode with policy-abort in seeds 20000000..20000999").
