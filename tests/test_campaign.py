@@ -193,7 +193,10 @@ def test_shipped_specs_load(monkeypatch):
     # two_changes_short_transfer.yaml: the same training on level two_changes_short, every seed from the shipped model.
     transfer = load_spec("configs/experiments/two_changes_short_transfer.yaml")
     assert set(transfer.levels) == {"two_changes_short"} and transfer.shipped_group == "transfer"
-    assert transfer.groups == {"transfer": {**batched.groups["shield"], "init_from": "pretrained"}}
+    assert transfer.groups == {
+        "transfer": {**batched.groups["shield"], "init_from": "pretrained"},
+        "no_shield": {**batched.groups["no_shield"], "init_from": "pretrained"},
+    }
     same = sorted(_KEYS - {"levels", "groups", "shipped_group", "train_jobs"})  # train_jobs: 2 (two side by side)
     assert all(getattr(transfer, key) == getattr(batched, key) for key in same)
 

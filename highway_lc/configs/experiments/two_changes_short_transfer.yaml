@@ -6,8 +6,7 @@
 # 300 m, so changing only costs (comfort, shield penalties) and keeping the lane became the optimum. The
 # shipped model already changes lanes and times its gaps (75.5% success behind the shield on this level's
 # validation seeds, untrained here), so the level's training starts where changes pay.
-# No --no-shield group on this level (the default and harder levels have one): the session that ran it had
-# the CPU for the five shielded runs and the shipped model's references only.
+# Group no_shield is the ablation: the same fine-tuning without the shield in training (3 seeds).
 # Every evaluation batched. Each run: 2 M steps, ~12 min on this 2-core machine (runs/*/metrics.json).
 # Usage: highway-lc experiment --spec configs/experiments/two_changes_short_transfer.yaml --out results/issue17_two_changes
 
@@ -15,6 +14,7 @@ levels:
   two_changes_short: configs/levels/two_changes_short.yaml
 groups:
   transfer: {shield: true, seeds: [0, 1, 2, 3, 4], init_from: pretrained}
+  no_shield: {shield: false, seeds: [0, 1, 2], init_from: pretrained}
 shipped_group: transfer       # the level's model is the transfer group's run with the best validation score
 
 train_config: configs/ppo_paper.yaml   # the paper's Table I, with the overrides of train_set (paper.yaml says why)
