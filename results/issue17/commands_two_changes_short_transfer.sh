@@ -29,3 +29,10 @@
 (cd results/issue17/two_changes_short_transfer/reference/batched && highway-lc paired --policy safe_ppo.json --against before_fine_tuning.json masked_change_shield.json --out paired_noshield_vs_before --bootstrap-reps 50000)
 # The GIF (highway-env, no shield: the policy's own two changes; 2 policy changes, success, 0 interventions):
 (cd results/issue17/two_changes_short_transfer && highway-lc render --policy safe_ppo.zip --config configs/levels/two_changes_short.yaml --seed 20000002 --max-seconds 20 --out ../../../docs/two_changes_short_policy.gif)
+# highway-env spot check of the chosen model: the first 100 test seeds on batched and highway-env, with and without the
+# shield (in the level directory, then copied), then sim-to-sim:
+(cd /work/runs/i17/campaign_tt/two_changes_short && highway-lc evaluate --policy safe_ppo.zip --config configs/levels/two_changes_short.yaml --episodes 100 --seed 20000000 --backend batched --no-progress --json spot_highway_env/batched/safe_ppo.json)
+(cd /work/runs/i17/campaign_tt/two_changes_short && highway-lc evaluate --policy safe_ppo.zip --shield --config configs/levels/two_changes_short.yaml --episodes 100 --seed 20000000 --backend batched --no-progress --json spot_highway_env/batched/safe_ppo_shield.json)
+(cd /work/runs/i17/campaign_tt/two_changes_short && highway-lc evaluate --policy safe_ppo.zip --config configs/levels/two_changes_short.yaml --episodes 100 --seed 20000000 --backend highway-env --no-progress --json spot_highway_env/highway-env/safe_ppo.json)
+(cd /work/runs/i17/campaign_tt/two_changes_short && highway-lc evaluate --policy safe_ppo.zip --shield --config configs/levels/two_changes_short.yaml --episodes 100 --seed 20000000 --backend highway-env --no-progress --json spot_highway_env/highway-env/safe_ppo_shield.json)
+(cd results/issue17/two_changes_short_transfer/spot_highway_env && highway-lc sim-to-sim --highway-env highway-env/*.json --batched batched/*.json --out .)
