@@ -225,7 +225,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     # A model file's digest: what `experiment` compares to decide that an evaluation is still up to date.
     digest = {"policy_sha256": file_sha256(args.policy)} if Path(args.policy).is_file() else {}
     log = _episode_log(json_file, args, label, digest, config, shield_penalty)
-    finished = log.open() if log is not None else {}
+    finished = {}
+    if log is not None:
+        try:
+            finished = log.open()
+        except OSError as error:  # e.g. a read-only directory: --json's own write reports that at the end
+            logger.warning(f"cannot keep the episode log {log.path} ({error.strerror or error}): no resume")
+            log = None
     if log is not None and (finished or log.replaced):
         logger.warning(
             f"resuming: {sum(s in finished for s in range(args.seed, args.seed + episodes))} of {episodes} "
@@ -272,13 +278,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _episode_log(json_file, args, label: str, digest: dict, config: dict | None, shield_penalty: float):
-    """The :class:`~highway_lc.experiments.episode_log.EpisodeLog` next to ``--json`` (None without one).
+    """The :class:`~highway_lc.experiments.episode_log.EpisodeLog` next to ``--json`` (None without one, or
+    when ``--json`` is not a regular file, e.g. ``/dev/stdout``).
 
     Its identity is what decides the episodes: the policy (a model file by its digest, the shipped model
     by its file's), the env config, R_p, the backend and highway-lc's version. Not the seed, the number of
     episodes, ``--jobs`` or ``--num-envs``: every episode is keyed by its own seed and does not depend on them.
     """
-    if json_file is None:
+    if json_file is None or (json_file.exists() and not json_file.is_file()):  # none next to /dev/stdout
         return None
     from highway_lc import __version__
     from highway_lc.experiments.episode_log import EpisodeLog

@@ -146,3 +146,15 @@ def test_the_module_example_runs():
     import highway_lc.experiments.episode_log as episode_log
 
     assert doctest.testmod(episode_log).failed == 0
+
+
+def test_an_evaluation_runs_without_a_log_it_cannot_keep(tmp_path, capsys, monkeypatch):
+    def refused(self):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(EpisodeLog, "open", refused)  # (a read-only directory: root may write anywhere)
+    config = tmp_path / "quick.yaml"
+    config.write_text(yaml.safe_dump({"env": QUICK}))
+    out = tmp_path / "e.json"
+    assert main(evaluate_argv(str(config), out) + ["--no-progress"]) == 0
+    assert "cannot keep the episode log" in capsys.readouterr().err and json.loads(out.read_text())["episodes"] == 5
