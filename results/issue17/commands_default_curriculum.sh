@@ -79,3 +79,13 @@
 # It is the shipped model since (copied to highway_lc/policies/models/safe_ppo.zip); none of its 1,000 test seeds has a
 # policy-started abort (batched search, no shield): `highway-lc render --policy pretrained --find policy-abort --out x.gif`
 # ("no episode with policy-abort in seeds 20000000..20000999").
+# The chosen model's SUMO reference (300 test seeds; the campaign's reference commands, in the level directory, both at
+# once beside trainings; resumable since this session: each ran with its episode log, F.partial.jsonl), then the
+# tables (the tuned rules' SUMO files are results/issue17/default/reference/sumo/{ttc,gap}.json, copied in):
+(cd /work/runs/i17/campaign_dc/default && highway-lc evaluate --policy safe_ppo.zip --config configs/levels/default.yaml --shield --episodes 300 --seed 20000000 --backend sumo --jobs 1 --no-progress --json reference/sumo/safe_ppo_shield.json)
+(cd /work/runs/i17/campaign_dc/default && highway-lc evaluate --policy safe_ppo.zip --config configs/levels/default.yaml --episodes 300 --seed 20000000 --backend sumo --jobs 1 --no-progress --json reference/sumo/safe_ppo.json)
+(cd results/issue17/default_curriculum/reference && highway-lc sim-to-sim --batched batched/safe_ppo_shield.json batched/safe_ppo.json batched/ttc.json batched/gap.json --sumo sumo/safe_ppo_shield.json sumo/safe_ppo.json sumo/ttc.json sumo/gap.json --out sim_to_sim_sumo)
+(cd results/issue17/default_curriculum/reference && highway-lc paired --policy sumo/safe_ppo_shield.json --against sumo/ttc.json sumo/gap.json --out sumo/paired --bootstrap-reps 50000)
+(cd results/issue17/default_curriculum/reference && highway-lc paired --policy sumo/safe_ppo.json --against sumo/ttc.json sumo/gap.json --out sumo/paired_noshield --bootstrap-reps 50000)
+# the one SUMO-only collision (seed 20,000,284, with the shield), rendered:
+highway-lc render --policy pretrained --shield --backend sumo --seed 20000284 --max-seconds 7.5 --out results/issue17/default_curriculum/reference/sumo/collision_seed20000284_shield.gif
