@@ -36,3 +36,6 @@
 (cd /work/runs/i17/campaign_tt/two_changes_short && highway-lc evaluate --policy safe_ppo.zip --config configs/levels/two_changes_short.yaml --episodes 100 --seed 20000000 --backend highway-env --no-progress --json spot_highway_env/highway-env/safe_ppo.json)
 (cd /work/runs/i17/campaign_tt/two_changes_short && highway-lc evaluate --policy safe_ppo.zip --shield --config configs/levels/two_changes_short.yaml --episodes 100 --seed 20000000 --backend highway-env --no-progress --json spot_highway_env/highway-env/safe_ppo_shield.json)
 (cd results/issue17/two_changes_short_transfer/spot_highway_env && highway-lc sim-to-sim --highway-env highway-env/*.json --batched batched/*.json --out .)
+# The --no-shield group (3 seeds), added back to the spec after the above: the experiment command again (it skipped
+# every finished step, trained no_shield seeds 0-2 two at a time and evaluated them, then rewrote the tables):
+(cd /work/runs/i17 && highway-lc experiment --spec configs/experiments/two_changes_short_transfer.yaml --out campaign_tt --train-jobs 2)
