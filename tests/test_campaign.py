@@ -492,6 +492,33 @@ def test_a_changed_spec_reruns_what_it_changes(tmp_path, spec_file):
     assert fake.commands("train") == [] and fake.commands("sweep-baseline") == []
 
 
+def test_a_run_trained_with_other_settings_is_refused_not_reused(tmp_path, spec_file):
+    """A finished run whose config.yaml has another level setting (the level file changed since) is an error,
+    not silently reused by the tables; with the step's settings it is skipped."""
+    import yaml
+
+    out, fake = tmp_path / "out", FakeHighwayLc()
+    Experiment(load_spec(spec_file), out, fake).run()  # the fake writes no config.yaml: nothing to compare
+    run = out / "hard" / _option(fake.commands("train")[0], "--out")
+    level = load_env_config("configs/levels/hard.yaml")
+    trained = {"shield": True, "shield_penalty": -2.5, "env": {"terminate_on_success": True, **level}}
+    (run / "config.yaml").write_text(yaml.safe_dump(trained))
+    again = FakeHighwayLc()
+    Experiment(load_spec(spec_file), out, again).run()
+    assert again.commands("train") == []  # the same settings: skipped
+    trained["env"]["traffic_density"] = 20.0  # trained on an earlier version of the level
+    (run / "config.yaml").write_text(yaml.safe_dump(trained))
+    with pytest.raises(
+        ExperimentError,
+        match=r"train shield seed 0: .* was trained with env.traffic_density = 20.0, the spec now gives 35.0",
+    ):
+        Experiment(load_spec(spec_file), out, FakeHighwayLc()).run()
+    trained["env"]["traffic_density"], trained["shield_penalty"] = 35.0, -10.0
+    (run / "config.yaml").write_text(yaml.safe_dump(trained))
+    with pytest.raises(ExperimentError, match=r"shield_penalty = -10.0, the spec now gives -2.5"):
+        Experiment(load_spec(spec_file), out, FakeHighwayLc()).run()
+
+
 def test_tuning_on_the_batched_backend_and_a_changed_tuning_backend_reruns_it(tmp_path, spec_file):
     out = tmp_path / "out"
     Experiment(load_spec(spec_file), out, FakeHighwayLc()).run()  # tuned on highway-env (the default)

@@ -417,6 +417,40 @@ def train_action(run_dir: Path, timesteps: int, source: Path | None = None) -> s
     return "overwrite" if existing_outputs(run_dir) else "fresh"
 
 
+def check_trained_settings(run_dir: Path, sets: list[str], shield: bool, what: str) -> None:
+    """Refuse to reuse a run (skip or resume it) that was trained with other settings than its step's.
+
+    Compared with the run's ``config.yaml``: the shield, and every key the step's ``--set`` items give
+    (``shield_penalty``, ``env.KEY`` and the level's ``env={...}``); other keys are not compared. A run
+    without a readable ``config.yaml`` is not checked (``train`` itself checks what a resume may change).
+
+    :param sets: the step's ``--set`` items
+    :param what: the step, for the message
+    :raises ExperimentError: a setting differs (the message names it): a level file or a spec changed after
+        the run trained; retraining it would discard it, so that is left to the user
+    """
+    from highway_lc.config import read_yaml_mapping
+    from highway_lc.experiments.training.train_config import parse_override
+
+    try:
+        trained = read_yaml_mapping(run_dir / "config.yaml", "run config")
+    except ValueError:
+        return
+    expected: dict[str, Any] = {"shield": shield}
+    for item in sets:
+        override = parse_override(item)
+        expected.update({k: v for k, v in override.items() if k != "env"})
+        expected.update({f"env.{k}": v for k, v in (override.get("env") or {}).items()})
+    for key, value in expected.items():
+        section, _, name = key.rpartition(".")
+        recorded = (trained.get(section) or {}).get(name) if section else trained.get(name)
+        if recorded != value:
+            raise ExperimentError(
+                f"{what}: {run_dir} was trained with {key} = {recorded!r}, the spec now gives {value!r} "
+                "(a changed level or spec): move that run directory away, or use another --out, to train it again"
+            )
+
+
 def _flat_env(config_path: Path) -> dict:
     from highway_lc.cli import CliError, load_env_config
 
@@ -568,8 +602,11 @@ class Experiment:
                 elif source is not None:  # a curriculum stage: seed S continues the earlier group's seed-S model
                     argv += ["--init-model", str(source.relative_to(self.out / level))]
                 penalty = g.get("shield_penalty", spec.shield_penalty)
-                for item in [f"shield_penalty={penalty}", *spec.train_set, *g.get("train_set", []), *env_sets]:
+                sets = [f"shield_penalty={penalty}", *spec.train_set, *g.get("train_set", []), *env_sets]
+                for item in sets:
                     argv += ["--set", item]
+                if action in ("skip", "resume"):
+                    check_trained_settings(run_dir, sets, g["shield"], f"[{level}] train {group} seed {seed}")
                 argv += ["--no-progress"]
                 argv += {"resume": ["--resume"], "overwrite": ["--overwrite"]}.get(action, [])
                 after = f"train {g['init_from']} seed {seed}" if g.get("init_from", PRETRAINED) != PRETRAINED else None
