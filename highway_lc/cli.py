@@ -224,21 +224,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     executor = _executor(args)
     # A model file's digest: what `experiment` compares to decide that an evaluation is still up to date.
     digest = {"policy_sha256": file_sha256(args.policy)} if Path(args.policy).is_file() else {}
-    log = _episode_log(json_file, args, label, digest, config, shield_penalty)
-    finished = {}
-    if log is not None:
-        try:
-            finished = log.open()
-        except OSError as error:  # e.g. a read-only directory: --json's own write reports that at the end
-            logger.warning(f"cannot keep the episode log {log.path} ({error.strerror or error}): no resume")
-            log = None
-    if log is not None and (finished or log.replaced):
-        logger.warning(
-            f"resuming: {sum(s in finished for s in range(args.seed, args.seed + episodes))} of {episodes} "
-            f"episodes are in {log.path}"
-            if finished
-            else f"{log.path} was of another evaluation: starting afresh"
-        )
+    log, finished = _open_episode_log(json_file, args, episodes, label, digest, config, shield_penalty)
     code = 0
     try:
         metrics = evaluate_policy(
@@ -277,22 +263,25 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return code
 
 
-def _episode_log(json_file, args, label: str, digest: dict, config: dict | None, shield_penalty: float):
-    """The :class:`~highway_lc.experiments.episode_log.EpisodeLog` next to ``--json`` (None without one, or
-    when ``--json`` is not a regular file, e.g. ``/dev/stdout``).
+def _open_episode_log(
+    json_file, args, episodes: int, label: str, digest: dict, config: dict | None, shield_penalty: float
+):
+    """The open :class:`~highway_lc.experiments.episode_log.EpisodeLog` next to ``--json`` and the episodes
+    it already has (``(None, {})`` without ``--json``, when ``--json`` is not a regular file, e.g.
+    ``/dev/stdout``, or when the log cannot be created: a warning).
 
     Its identity is what decides the episodes: the policy (a model file by its digest, the shipped model
     by its file's), the env config, R_p, the backend and highway-lc's version. Not the seed, the number of
     episodes, ``--jobs`` or ``--num-envs``: every episode is keyed by its own seed and does not depend on them.
     """
     if json_file is None or (json_file.exists() and not json_file.is_file()):  # none next to /dev/stdout
-        return None
+        return None, {}
     from highway_lc import __version__
     from highway_lc.experiments.episode_log import EpisodeLog
-    from highway_lc.policies.loading import PRETRAINED_MODEL
+    from highway_lc.policies.loading import model_file
 
-    if not digest and args.policy == "pretrained":
-        digest = {"policy_sha256": file_sha256(PRETRAINED_MODEL)}
+    if not digest and model_file(args.policy).is_file():  # the shipped model: the JSON does not name its digest
+        digest = {"policy_sha256": file_sha256(model_file(args.policy))}
     identity = {
         "highway_lc": __version__,
         "policy": label,
@@ -301,7 +290,18 @@ def _episode_log(json_file, args, label: str, digest: dict, config: dict | None,
         "shield_penalty": shield_penalty if args.shield else None,
         "backend": args.backend,
     }
-    return EpisodeLog.next_to(json_file, identity)
+    log = EpisodeLog.next_to(json_file, identity)
+    try:
+        finished = log.open()
+    except OSError as error:  # e.g. a read-only directory: --json's own write reports that at the end
+        logger.warning(f"cannot keep the episode log {log.path} ({error.strerror or error}): no resume")
+        return None, {}
+    if finished:
+        kept = sum(s in finished for s in range(args.seed, args.seed + episodes))
+        logger.warning(f"resuming: {kept} of {episodes} episodes are in {log.path}")
+    elif log.replaced:
+        logger.warning(f"{log.path} was of another evaluation: starting afresh")
+    return log, finished
 
 
 def cmd_compare(args: argparse.Namespace) -> int:

@@ -437,13 +437,16 @@ def check_trained_settings(run_dir: Path, sets: list[str], shield: bool, what: s
     except ValueError:
         return
     expected: dict[str, Any] = {"shield": shield}
+    expected_env: dict[str, Any] = {}
     for item in sets:
         override = parse_override(item)
-        expected.update({k: v for k, v in override.items() if k != "env"})
-        expected.update({f"env.{k}": v for k, v in (override.get("env") or {}).items()})
-    for key, value in expected.items():
-        section, _, name = key.rpartition(".")
-        recorded = (trained.get(section) or {}).get(name) if section else trained.get(name)
+        expected_env.update(override.pop("env", None) or {})
+        expected.update(override)
+    trained_env = trained.get("env") or {}
+    for key, value, recorded in [
+        *((k, v, trained.get(k)) for k, v in expected.items()),
+        *((f"env.{k}", v, trained_env.get(k)) for k, v in expected_env.items()),
+    ]:
         if recorded != value:
             raise ExperimentError(
                 f"{what}: {run_dir} was trained with {key} = {recorded!r}, the spec now gives {value!r} "
@@ -609,7 +612,8 @@ class Experiment:
                     check_trained_settings(run_dir, sets, g["shield"], f"[{level}] train {group} seed {seed}")
                 argv += ["--no-progress"]
                 argv += {"resume": ["--resume"], "overwrite": ["--overwrite"]}.get(action, [])
-                after = f"train {g['init_from']} seed {seed}" if g.get("init_from", PRETRAINED) != PRETRAINED else None
+                source_group = g.get("init_from")
+                after = f"train {source_group} seed {seed}" if source_group not in (None, PRETRAINED) else None
                 steps.append((f"train {group} seed {seed}", argv, action, after))
         self._run_side_by_side(level, steps, spec.train_jobs)
 

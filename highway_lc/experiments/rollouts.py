@@ -316,8 +316,9 @@ def evaluate_policy(
     from tqdm import tqdm
 
     seeds = [int(seed) + i for i in range(int(episodes))]
-    done = [finished[s] for s in seeds if s in (finished or {})]
-    todo = [s for s in seeds if s not in (finished or {})]
+    finished = finished or {}
+    done = [finished[s] for s in seeds if s in finished]
+    todo = [s for s in seeds if s not in finished]
     jobs = min(int(jobs) or (os.cpu_count() or 1), max(len(todo), 1))
     head = {
         "seed": int(seed),

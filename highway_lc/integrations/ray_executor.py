@@ -113,8 +113,9 @@ def run_episodes_ray(
             done, pending = ray.wait(pending, num_returns=1)
             chunk_results = ray.get(done[0])
             results.extend(chunk_results)
-            for result in chunk_results if on_episode is not None else ():
-                on_episode(result)
+            if on_episode is not None:
+                for result in chunk_results:
+                    on_episode(result)
     except KeyboardInterrupt:
         for ref in pending:
             ray.cancel(ref, force=True)

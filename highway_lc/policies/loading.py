@@ -17,6 +17,11 @@ from highway_lc.policies.baselines import POLICIES, make_policy
 PRETRAINED_MODEL = Path(__file__).resolve().parent / "models" / "safe_ppo.zip"
 
 
+def model_file(spec: str | Path) -> Path:
+    """The file of a model given as ``pretrained`` (the shipped one) or as a path."""
+    return PRETRAINED_MODEL if str(spec) == "pretrained" else Path(spec)
+
+
 class EvaluationError(ValueError):
     """A policy or model that cannot be evaluated (unknown name, missing or incompatible model file)."""
 

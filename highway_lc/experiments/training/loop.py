@@ -143,10 +143,10 @@ def load_init_parameters(model, path: str | Path) -> dict:
 
     from stable_baselines3.common.save_util import load_from_zip_file
 
-    from highway_lc.policies.loading import PRETRAINED_MODEL
+    from highway_lc.policies.loading import model_file
 
     try:
-        raw = (PRETRAINED_MODEL if str(path) == "pretrained" else Path(path)).read_bytes()
+        raw = model_file(path).read_bytes()
     except OSError as error:
         raise TrainConfigError(f"init_model {path}: {error.strerror or error}") from None
     try:
