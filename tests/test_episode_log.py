@@ -78,55 +78,54 @@ def evaluate_argv(config: str, out, policy: str = "keep") -> list[str]:
     return ["evaluate", "--policy", policy, "--config", config, "--episodes", "5", "--seed", "40", "--json", str(out)]
 
 
-def test_the_cli_resumes_a_crashed_evaluation_from_its_log(tmp_path, capsys, monkeypatch):
-    config = tmp_path / "quick.yaml"
-    config.write_text(yaml.safe_dump({"env": QUICK}))
-    out, log = tmp_path / "e.json", tmp_path / ("e.json" + SUFFIX)
+@pytest.fixture
+def config(tmp_path) -> str:
+    path = tmp_path / "quick.yaml"
+    path.write_text(yaml.safe_dump({"env": QUICK}))
+    return str(path)
+
+
+def record_episodes(monkeypatch, fail_at: int | None = None, error: BaseException | None = None) -> list[int]:
+    """The seeds ``run_episode`` is called with, from now on; the ``fail_at``-th call raises ``error``."""
     real, calls = rollouts.run_episode, []
 
-    def crashing_third(env, policy, seed):
+    def recorded(env, policy, seed):
         calls.append(seed)
-        if len(calls) == 3:
-            raise RuntimeError("the machine went away")
+        if len(calls) == fail_at:
+            raise error
         return real(env, policy, seed)
 
-    monkeypatch.setattr(rollouts, "run_episode", crashing_third)
+    monkeypatch.setattr(rollouts, "run_episode", recorded)
+    return calls
+
+
+def test_the_cli_resumes_a_crashed_evaluation_from_its_log(tmp_path, config, capsys, monkeypatch):
+    out, log = tmp_path / "e.json", tmp_path / ("e.json" + SUFFIX)
+    record_episodes(monkeypatch, fail_at=3, error=RuntimeError("the machine went away"))
     with pytest.raises(RuntimeError, match="went away"):
-        main(evaluate_argv(str(config), out))  # the default path: with the progress bar
+        main(evaluate_argv(config, out))  # the default path: with the progress bar
     assert not out.exists() and len(log.read_text().splitlines()) == 1 + 2  # identity + two episodes
 
-    calls.clear()
-    monkeypatch.setattr(
-        rollouts, "run_episode", lambda env, policy, seed: calls.append(seed) or real(env, policy, seed)
-    )
-    assert main(evaluate_argv(str(config), out)) == 0
+    monkeypatch.undo()
+    calls = record_episodes(monkeypatch)
+    assert main(evaluate_argv(config, out)) == 0
     assert "resuming: 2 of 5 episodes are in" in capsys.readouterr().err
     assert calls == [42, 43, 44] and not log.exists()
     resumed = json.loads(out.read_text())
-    assert main(evaluate_argv(str(config), tmp_path / "whole.json")) == 0
+    assert main(evaluate_argv(config, tmp_path / "whole.json")) == 0
     whole = json.loads((tmp_path / "whole.json").read_text())
     assert resumed["per_episode"] == whole["per_episode"] and resumed["average_return"] == whole["average_return"]
 
 
-def test_ctrl_c_keeps_the_log_and_another_policy_starts_afresh(tmp_path, capsys, monkeypatch):
-    config = tmp_path / "quick.yaml"
-    config.write_text(yaml.safe_dump({"env": QUICK}))
+def test_ctrl_c_keeps_the_log_and_another_policy_starts_afresh(tmp_path, config, capsys, monkeypatch):
     out, log = tmp_path / "e.json", tmp_path / ("e.json" + SUFFIX)
-    real, calls = rollouts.run_episode, []
-
-    def interrupted_second(env, policy, seed):
-        calls.append(seed)
-        if len(calls) == 2:
-            raise KeyboardInterrupt
-        return real(env, policy, seed)
-
-    monkeypatch.setattr(rollouts, "run_episode", interrupted_second)
-    assert main(evaluate_argv(str(config), out) + ["--no-progress"]) == 130
+    record_episodes(monkeypatch, fail_at=2, error=KeyboardInterrupt())
+    assert main(evaluate_argv(config, out) + ["--no-progress"]) == 130
     assert f"the same command resumes from {log}" in capsys.readouterr().err
     assert json.loads(out.read_text())["episodes"] == 1 and log.exists()
 
-    monkeypatch.setattr(rollouts, "run_episode", real)
-    assert main(evaluate_argv(str(config), out, policy="change") + ["--no-progress"]) == 0
+    monkeypatch.undo()
+    assert main(evaluate_argv(config, out, policy="change") + ["--no-progress"]) == 0
     assert "was of another evaluation: starting afresh" in capsys.readouterr().err
     assert json.loads(out.read_text())["episodes"] == 5 and not log.exists()
 
@@ -148,13 +147,11 @@ def test_the_module_example_runs():
     assert doctest.testmod(episode_log).failed == 0
 
 
-def test_an_evaluation_runs_without_a_log_it_cannot_keep(tmp_path, capsys, monkeypatch):
+def test_an_evaluation_runs_without_a_log_it_cannot_keep(tmp_path, config, capsys, monkeypatch):
     def refused(self):
         raise PermissionError(13, "Permission denied")
 
     monkeypatch.setattr(EpisodeLog, "open", refused)  # (a read-only directory: root may write anywhere)
-    config = tmp_path / "quick.yaml"
-    config.write_text(yaml.safe_dump({"env": QUICK}))
     out = tmp_path / "e.json"
-    assert main(evaluate_argv(str(config), out) + ["--no-progress"]) == 0
+    assert main(evaluate_argv(config, out) + ["--no-progress"]) == 0
     assert "cannot keep the episode log" in capsys.readouterr().err and json.loads(out.read_text())["episodes"] == 5
