@@ -8,6 +8,11 @@
 # What ran here, in /work/runs/i17/campaign_tt (a scratch --out, its outputs copied into the repo):
 # - tuning: the two_changes_short probe's tuning files (results/issue17/two_changes_short_probe/tuning/, the same
 #   argv: 300 batched tuning seeds), copied in; the experiment skipped them.
+# - first, the shipped model as it is on the level's 200 validation seeds (the spec's "75.5% success behind the
+#   shield"; 67.0% / 9.5% without it), in /work/runs/i17/tc_transfer, copied to
+#   two_changes_short_transfer/reference/batched/validation_before_fine_tuning{_shield,}.json:
+(cd /work/runs/i17/tc_transfer && highway-lc evaluate --policy default_curriculum.zip --shield --config configs/levels/two_changes_short.yaml --episodes 200 --seed 15000000 --backend batched --no-progress --json val_dc_shield.json)
+(cd /work/runs/i17/tc_transfer && highway-lc evaluate --policy default_curriculum.zip --config configs/levels/two_changes_short.yaml --episodes 200 --seed 15000000 --backend batched --no-progress --json val_dc.json)
 # - transfer seed 0 ran first, by hand, as a probe, with the experiment's argv except `--init-model
 #   default_curriculum.zip` (a copy of results/issue17/default_curriculum/safe_ppo.zip, the same bytes as the
 #   shipped model the experiment's `--init-model pretrained` loads: sha256 eac89ebf..., in its init_model.json),
