@@ -44,7 +44,8 @@ Assumptions (the stock simulation loop satisfies them): positions do not change 
 
 :func:`accelerate` puts a FastRoad into highway-env's own environments.
 
-Modules: :mod:`~.lanes` (scalar lane maths), :mod:`~.road` (:class:`FastRoad`), :mod:`~.vehicles` (the fast
+Modules: :mod:`~.lanes` (scalar lane maths), :mod:`~.geometry_cache` (each lane's geometry, cached),
+:mod:`~.collisions` (the collision broad phase), :mod:`~.road` (:class:`FastRoad`), :mod:`~.vehicles` (the fast
 vehicle methods, their class factory and pickling), :mod:`~.acceleration` (:func:`accelerate`).
 """
 
@@ -52,8 +53,6 @@ from __future__ import annotations
 
 from highway_lc.backends.fast_road.acceleration import accelerate
 from highway_lc.backends.fast_road.lanes import _power  # noqa: F401  (its identities are tested from here)
-
-# road first: it imports the vehicles, which refer back to it (see vehicles.py)
 from highway_lc.backends.fast_road.road import FastRoad
 from highway_lc.backends.fast_road.vehicles import fast_vehicle_class, steering_angle
 

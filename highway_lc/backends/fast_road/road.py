@@ -3,23 +3,22 @@ a sort-and-sweep collision broad phase and vectorised lane localisation."""
 
 from __future__ import annotations
 
-import math
 from bisect import bisect_left
 from typing import Any
 
 import numpy as np
-from highway_env.road.lane import AbstractLane, CircularLane, SineLane
+from highway_env.road.lane import AbstractLane
 from highway_env.road.road import LaneIndex, Road, RoadNetwork
 from highway_env.vehicle.kinematics import Vehicle
-from highway_env.vehicle.objects import Landmark, RoadObject
+from highway_env.vehicle.objects import Landmark
 
+from highway_lc.backends.fast_road.collisions import collision_candidates
+from highway_lc.backends.fast_road.geometry_cache import GeometryCacheRoad
 from highway_lc.backends.fast_road.lanes import (
     _PI,
     _STRAIGHT,
     _TWO_PI,
     _lane_distance_with_heading,
-    _lane_geometry,
-    _local,
     _nearest_on_lane,
 )
 from highway_lc.backends.fast_road.vehicles import _DEFERRING_STEPS, _FastVehicleMixin, fast_vehicle_class
@@ -41,7 +40,7 @@ class _LaneIndexData:
         self.members = set(order)
 
 
-class FastRoad(Road):
+class FastRoad(GeometryCacheRoad):
     """``Road`` with the same results, many times faster in dense traffic (see the module docstring).
 
     Constructor arguments are the stock ``Road``'s.
@@ -53,13 +52,11 @@ class FastRoad(Road):
 
     def _init_fast(self) -> None:
         """Set up the caches (also used when an existing ``Road`` is converted in place)."""
-        self._geometries: dict[int, tuple[AbstractLane, tuple]] = {}
-        self._aabbs: dict[int, tuple[AbstractLane, tuple[float, float, float, float] | None]] = {}
+        self._init_geometry()
         self._snapshot: dict | None = None
         self._in_act = False
         #: Vehicles whose lane localisation is deferred to one batch (see :meth:`step`), or None.
         self._deferred: list | None = None
-        self._flat_lanes: tuple | None = None
 
     @classmethod
     def convert(cls, road: Road) -> FastRoad:
@@ -75,66 +72,6 @@ class FastRoad(Road):
         road.__class__ = cls
         road._init_fast()
         return road
-
-    # --- lane geometry
-    def _geometry(self, lane: AbstractLane) -> tuple:
-        entry = self._geometries.get(id(lane))
-        if entry is None or entry[0] is not lane:  # the entry holds the lane: its id cannot be reused
-            entry = (lane, _lane_geometry(lane))
-            self._geometries[id(lane)] = entry
-        return entry[1]
-
-    def local_coordinates(self, lane: AbstractLane, position: np.ndarray) -> tuple[float, float]:
-        """``lane.local_coordinates(position)`` (same operations), faster for straight, sine and circular lanes.
-
-        :param lane: a lane of this road's network
-        :param position: a world position
-        """
-        return _local(self._geometry(lane), lane, position)
-
-    def closest_lane_index(self, position: np.ndarray, heading: float | None = None) -> LaneIndex:
-        """``network.get_closest_lane_index(position, heading)`` (same operations, first minimum).
-
-        :param position: a world position [m]
-        :param heading: a heading [rad], or None
-        """
-        network = self.network
-        if type(network).get_closest_lane_index is not RoadNetwork.get_closest_lane_index:
-            return network.get_closest_lane_index(position, heading)
-        best, best_index = None, None
-        geometries = self._geometries
-        for _from, to_dict in network.graph.items():
-            for _to, lanes in to_dict.items():
-                for _id, lane in enumerate(lanes):
-                    entry = geometries.get(id(lane))
-                    geom = entry[1] if entry is not None and entry[0] is lane else self._geometry(lane)
-                    d = _lane_distance_with_heading(geom, lane, position, heading)
-                    if d != d:  # NaN: let NumPy's argmin decide, as the stock code does
-                        return network.get_closest_lane_index(position, heading)
-                    if best is None or d < best:
-                        best, best_index = d, (_from, _to, _id)
-        if best_index is None:
-            return network.get_closest_lane_index(position, heading)  # empty network: stock error
-        return best_index
-
-    def _flat_network(self) -> tuple:
-        """Lanes of the network in the stock search order, with arrays of the straight ones' scalars."""
-        indexes, lanes = [], []
-        for _from, to_dict in self.network.graph.items():
-            for _to, lanes_ in to_dict.items():
-                for _id, lane in enumerate(lanes_):
-                    indexes.append((_from, _to, _id))
-                    lanes.append(lane)
-        cached = self._flat_lanes
-        if cached is not None and cached[1] == lanes and cached[0] == indexes:
-            return cached
-        geoms = [self._geometry(lane) for lane in lanes]
-        straight = [k for k, g in enumerate(geoms) if g[0] == _STRAIGHT]
-        other = [k for k, g in enumerate(geoms) if g[0] != _STRAIGHT]
-        columns = np.array([[geoms[k][c] for c in range(1, 9)] for k in straight], dtype=float).reshape(-1, 8).T
-        cached = (indexes, lanes, geoms, np.array(straight, dtype=int), other, columns)
-        self._flat_lanes = cached
-        return cached
 
     def localise(self, vehicles: list) -> None:
         """Set ``lane_index`` and ``lane`` of several vehicles at once, as ``Vehicle.on_state_update``.
@@ -181,32 +118,6 @@ class FastRoad(Road):
             v.lane = get_lane(v.lane_index)
             if record:
                 v.history.appendleft(v.create_from(v))
-
-    def _aabb(self, lane: AbstractLane) -> tuple[float, float, float, float] | None:
-        """Axis-aligned box containing every point ``on_lane(margin=1)`` of a curved lane, or None.
-
-        Both sine and circular lanes are straight in the lateral coordinate at fixed s, so the region
-        ``-5 <= s < length + 5, |r| <= width / 2 + 1`` is covered by the box of densely sampled edge
-        points, padded by more than the sampling's chord error.
-        """
-        entry = self._aabbs.get(id(lane))
-        if entry is not None and entry[0] is lane:
-            return entry[1]
-        box = None
-        t = type(lane)
-        if t is SineLane or t is CircularLane:
-            half = lane.width / 2 + 1.0
-            s_values = np.linspace(-lane.VEHICLE_LENGTH - 1.0, lane.length + lane.VEHICLE_LENGTH + 1.0, 400)
-            points = np.array([lane.position(s, r) for s in s_values for r in (-half - 0.5, half + 0.5)])
-            pad = 2.0 + (lane.length + 12.0) / 400
-            box = (
-                points[:, 0].min() - pad,
-                points[:, 0].max() + pad,
-                points[:, 1].min() - pad,
-                points[:, 1].max() + pad,
-            )
-        self._aabbs[id(lane)] = (lane, box)
-        return box
 
     # --- snapshot of the scene
     def _current_snapshot(self) -> dict:
@@ -439,38 +350,5 @@ class FastRoad(Road):
 
     def _collision_candidates(self, dt: float) -> list[tuple[int, int]] | None:
         """Pairs (i, j) in stock order that can pass the stock spherical pre-check, or None to run
-        the stock loop (unknown collision code, non-finite state)."""
-        vehicles, objects = self.vehicles, self.objects
-        items = vehicles + objects
-        n = len(vehicles)
-        if n == 0:
-            return []
-        for o in items:
-            t = type(o)
-            if (
-                t.handle_collisions is not RoadObject.handle_collisions
-                or t._is_colliding is not RoadObject._is_colliding
-            ):
-                return None
-        xs = [float(o.position[0]) for o in items]
-        diag = max(float(o.diagonal) for o in items)
-        reach = max(float(v.speed) * dt for v in vehicles)
-        if not all(map(math.isfinite, xs)) or not math.isfinite(diag) or not math.isfinite(reach):
-            return None
-        # distance > (d_i + d_j) / 2 + speed_i * dt is implied by |dx| > max_diag + max(speed * dt, 0).
-        radius = diag + max(reach, 0.0) + 1e-6 * (1.0 + max(abs(x) for x in xs))
-        order = sorted(range(len(items)), key=xs.__getitem__)
-        pairs = []
-        m = len(order)
-        for a in range(m):
-            ia = order[a]
-            xa = xs[ia]
-            b = a + 1
-            while b < m and xs[order[b]] - xa <= radius:
-                ib = order[b]
-                i, j = (ia, ib) if ia < ib else (ib, ia)
-                if i < n:  # object-object pairs are never tested by the stock loop
-                    pairs.append((i, j))
-                b += 1
-        pairs.sort()
-        return pairs
+        the stock loop (see :func:`~highway_lc.backends.fast_road.collisions.collision_candidates`)."""
+        return collision_candidates(self.vehicles, self.objects, dt)

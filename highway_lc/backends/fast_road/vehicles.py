@@ -16,9 +16,7 @@ from highway_env.vehicle.controller import ControlledVehicle
 from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import RoadObject
 
-from highway_lc.backends.fast_road import (
-    road as _road,
-)  # FastRoad; a cycle (road uses the vehicles), resolved at call time
+from highway_lc.backends.fast_road.geometry_cache import GeometryCacheRoad
 from highway_lc.backends.fast_road.lanes import (
     _PI,
     _clip,
@@ -50,7 +48,7 @@ def _direction(obj: RoadObject) -> tuple[float, float]:
 
 
 def _road_local(road: Road, lane: AbstractLane, position: np.ndarray) -> tuple[float, float]:
-    if isinstance(road, _road.FastRoad):
+    if isinstance(road, GeometryCacheRoad):
         return road.local_coordinates(lane, position)
     return lane.local_coordinates(position)
 
@@ -66,7 +64,7 @@ def steering_angle(vehicle: ControlledVehicle, target_lane_index: LaneIndex, max
     """
     road = vehicle.road
     target_lane = road.network.get_lane(target_lane_index)
-    if isinstance(road, _road.FastRoad):
+    if isinstance(road, GeometryCacheRoad):
         geom = road._geometry(target_lane)
     else:
         geom = _lane_geometry(target_lane)
@@ -92,7 +90,7 @@ class _FastVehicleMixin:
     def on_state_update(self) -> None:
         road = self.road
         if road:
-            if isinstance(road, _road.FastRoad):
+            if isinstance(road, GeometryCacheRoad):
                 self.lane_index = road.closest_lane_index(self.position, self.heading)
             else:
                 self.lane_index = road.network.get_closest_lane_index(self.position, self.heading)
