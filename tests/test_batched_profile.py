@@ -24,8 +24,9 @@ from highway_lc.backends.batched.geometry import (
     on_lane,
     position,
 )
+from highway_lc.backends.batched.neighbours import prepare_scene
 from highway_lc.backends.batched.phases import END_PHASES, FRAME_PHASES
-from highway_lc.backends.batched.traffic import acting_velocity, prepare_scene, velocity
+from highway_lc.backends.batched.traffic import acting_velocity, velocity
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import ab_batched  # noqa: E402

@@ -15,7 +15,8 @@ import pytest
 from highway_lc.backends.batched import ego as batched_ego
 from highway_lc.backends.batched.batch import BatchSimulator
 from highway_lc.backends.batched.fidelity import compare_episode, shielded_actions
-from highway_lc.backends.batched.traffic import idm, prepare_scene
+from highway_lc.backends.batched.neighbours import prepare_scene
+from highway_lc.backends.batched.traffic import idm
 from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.vehicle import lateral
 from tests.conftest import EMPTY_ROAD

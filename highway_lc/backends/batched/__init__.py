@@ -1,9 +1,10 @@
 """The batched backend: every env of a process in one struct-of-arrays state, stepped by compiled kernels.
 
 Modules by concept: :mod:`.geometry` (the road network as arrays, lane formulas), :mod:`.state` (the
-arrays and parameters), :mod:`.traffic` (IDM / MOBIL traffic, kinematics, collisions, inflow and
-removal), :mod:`.ego` (the lane-changing ego), :mod:`.simulation` (one decision: steps, observation,
-reward), :mod:`.batch` (the Python driver).
+arrays and parameters), :mod:`.neighbours` (neighbour queries), :mod:`.traffic` (IDM / MOBIL traffic,
+controllers, kinematics), :mod:`.collisions`, :mod:`.inflows` (removal and inflow), :mod:`.ego` (the
+lane-changing ego), :mod:`.simulation` (one decision: steps, observation, reward), :mod:`.batch` (the
+Python driver) and :mod:`.status` (what it reports per env).
 """
 
 import os

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from highway_lc.backends.batched import ego, simulation, traffic
+from highway_lc.backends.batched import collisions, ego, inflows, neighbours, simulation, traffic
 from highway_lc.backends.batched.geometry import kernel
 from highway_lc.backends.batched.state import EGO
 
@@ -81,7 +81,7 @@ def frame_phase(
                 if actions[e] >= 0:
                     ego.command(cfg, road, ids, veh, ego_state, e, actions[e] // 2, actions[e] % 2)
         elif phase == 1:
-            traffic.prepare_scene(road, veh, e, scratch)
+            neighbours.prepare_scene(road, veh, e, scratch)
         elif phase == 2:
             act_traffic(cfg, road, ids, veh, scratch, e)
         elif phase == 3:
@@ -97,11 +97,11 @@ def frame_phase(
                 else:
                     traffic.traffic_step(road, veh, e, i, dt)
         elif phase == 5:
-            traffic.collisions(veh, scratch, e, dt)
+            collisions.collisions(veh, scratch, e, dt)
         elif phase == 6:
-            traffic.remove_vehicles(cfg, road, ids, veh, traffic_state, e, ego_state[0][e])
+            inflows.remove_vehicles(cfg, road, ids, veh, traffic_state, e, ego_state[0][e])
         elif phase == 7:
-            traffic.inflow(cfg, road, ids, veh, traffic_state, rates, rngs[e], e, ego_state[0][e])
+            inflows.inflow(cfg, road, ids, veh, traffic_state, rates, rngs[e], e, ego_state[0][e])
         else:
             simulation.account(cfg, ids, veh, ego_state, episode, e)
 

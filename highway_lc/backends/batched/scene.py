@@ -23,6 +23,7 @@ from highway_lc.backends.batched.geometry import (
     main_lane,
     position,
 )
+from highway_lc.backends.batched.inflows import equilibrium_speed
 from highway_lc.backends.batched.state import (
     C_BRAKE,
     C_EXIT_FRACTION,
@@ -42,7 +43,6 @@ from highway_lc.backends.batched.state import (
     VEHICLE_LENGTH,
     VEHICLE_WIDTH,
 )
-from highway_lc.backends.batched.traffic import equilibrium_speed
 from highway_lc.road.traffic import MIN_SPACING
 
 # Indices of the scene parameters (``scene_parameters``).

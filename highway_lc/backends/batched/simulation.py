@@ -13,17 +13,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from highway_lc.backends.batched.collisions import collisions
 from highway_lc.backends.batched.ego import command, ego_act, ego_step, observe_surroundings, target_lane_id
 from highway_lc.backends.batched.geometry import kernel
+from highway_lc.backends.batched.inflows import inflow, remove_vehicles
+from highway_lc.backends.batched.neighbours import prepare_scene
 from highway_lc.backends.batched.state import C_DT, C_LANE_WIDTH, C_PERCEPTION, C_X_EXIT, EGO, I_TARGET_LANE, IDLE
-from highway_lc.backends.batched.traffic import (
-    collisions,
-    inflow,
-    prepare_scene,
-    remove_vehicles,
-    traffic_act,
-    traffic_step,
-)
+from highway_lc.backends.batched.traffic import traffic_act, traffic_step
 from highway_lc.envs.observation import CLIP, OBSERVATION_SIZE
 
 # Columns of the per-env episode accumulators (``BatchSimulator.episode``).
