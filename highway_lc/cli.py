@@ -731,7 +731,7 @@ def build_parser() -> argparse.ArgumentParser:
     from highway_lc.integrations.ray_tune import add_tune_command
 
     add_tune_command(sub)
-    from highway_lc.experiments.campaign import add_experiment_command
+    from highway_lc.experiments.campaigns.command import add_experiment_command
     from highway_lc.experiments.paired import add_paired_command
 
     add_paired_command(sub)

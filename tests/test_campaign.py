@@ -1,4 +1,4 @@
-"""The experiment runner (highway_lc.experiments.campaign, ``highway-lc experiment``): its spec checks,
+"""The experiment runner (highway_lc.experiments.campaigns, ``highway-lc experiment``): its spec checks,
 the skip / resume / overwrite logic of every step, and a whole run with a fake ``highway-lc`` that writes
 what each command would (the real commands are tested by their own tests; a real tiny run is slow)."""
 
@@ -13,8 +13,10 @@ import pytest
 
 from highway_lc.cli import load_env_config, main
 from highway_lc.config import resolve_config_path, validate_overrides
-from highway_lc.experiments import campaign
-from highway_lc.experiments.campaign import _KEYS, Experiment, ExperimentError, load_spec, train_action
+from highway_lc.experiments.campaigns import runner, steps
+from highway_lc.experiments.campaigns.runner import Experiment
+from highway_lc.experiments.campaigns.spec import _KEYS, ExperimentError, load_spec
+from highway_lc.experiments.campaigns.steps import train_action
 from highway_lc.experiments.statistics import EpisodeResult, summarize
 from highway_lc.outputs import file_sha256
 from highway_lc.policies.loading import policy_label
@@ -416,7 +418,7 @@ def test_trainings_run_side_by_side_and_a_stage_waits_for_its_source(tmp_path, s
     for seed in (0, 1):  # each stage run starts after its own source run ended
         assert events.index(("end", f"runs/shield_seed{seed}")) < events.index(("start", f"runs/stage_seed{seed}"))
     trains = [env for call, env in zip(fake.calls, fake.envs) if call[0] == "train"]
-    assert trains and all(env == campaign.train_job_threads(2) for env in trains)
+    assert trains and all(env == steps.train_job_threads(2) for env in trains)
     evaluations = [env for call, env in zip(fake.calls, fake.envs) if call[0] == "evaluate"]
     assert all(env == {} for env in evaluations)  # the evaluations run one at a time, with every thread
 
@@ -438,11 +440,11 @@ def test_a_failed_training_stops_new_ones_and_is_raised(tmp_path, spec_file):
 
 def test_train_job_threads_share_the_cores(monkeypatch):
     monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
-    assert campaign.train_job_threads(1, cores=8) == {}
-    assert campaign.train_job_threads(2, cores=8) == {"NUMBA_NUM_THREADS": "4"}
-    assert campaign.train_job_threads(3, cores=2) == {"NUMBA_NUM_THREADS": "1"}
+    assert steps.train_job_threads(1, cores=8) == {}
+    assert steps.train_job_threads(2, cores=8) == {"NUMBA_NUM_THREADS": "4"}
+    assert steps.train_job_threads(3, cores=2) == {"NUMBA_NUM_THREADS": "1"}
     monkeypatch.setenv("NUMBA_NUM_THREADS", "3")
-    assert campaign.train_job_threads(2, cores=8) == {}  # the user's setting is inherited as it is
+    assert steps.train_job_threads(2, cores=8) == {}  # the user's setting is inherited as it is
 
 
 def test_a_copied_experiment_is_complete_and_a_changed_model_or_config_reruns(tmp_path, spec_file):
@@ -553,7 +555,7 @@ def test_a_missing_simulator_is_named_before_anything_runs(tmp_path, spec_file, 
 
 def test_experiment_command_default_path(tmp_path, spec_file, monkeypatch, capsys):
     fake = FakeHighwayLc()
-    monkeypatch.setattr(campaign, "subprocess_executor", fake)
+    monkeypatch.setattr(runner, "subprocess_executor", fake)
     monkeypatch.chdir(tmp_path)
     assert main(["experiment", "--spec", str(spec_file)]) == 0  # default --out: results/experiment_SPECNAME
     assert (tmp_path / "results" / "experiment_spec" / "summary.md").is_file()
