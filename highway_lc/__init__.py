@@ -6,7 +6,6 @@
 
 from __future__ import annotations
 
-from highway_lc import _moved
 from highway_lc.backends.fast_road import FastRoad, accelerate
 from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.envs.registration import ENV_IDS, register_envs
@@ -17,7 +16,6 @@ from highway_lc.policies.shield import SafetyShield, TrajectoryPredictor
 __version__ = "0.1.0"
 
 register_envs()
-_moved.install()
 
 __all__ = [
     "ChangePolicy",

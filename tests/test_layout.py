@@ -1,4 +1,5 @@
-"""The package layout: old flat module paths still import (deprecated), subpackages re-export."""
+"""The package layout: subpackages re-export, the old flat module paths are gone, and every tracked model
+loads without them."""
 
 import importlib
 import subprocess
@@ -6,31 +7,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
-
-def test_old_module_paths_are_the_moved_modules_with_a_warning():
-    # A fresh interpreter: in this one an alias may already be in sys.modules (warned once, then cached).
-    code = (
-        "import importlib, warnings\n"
-        "from highway_lc._moved import MOVED_MODULES\n"
-        "for old, new in MOVED_MODULES.items():\n"
-        "    with warnings.catch_warnings(record=True) as caught:\n"
-        "        warnings.simplefilter('always')\n"
-        "        module = importlib.import_module(old)\n"
-        "    assert module is importlib.import_module(new), old\n"
-        "    assert any(issubclass(w.category, DeprecationWarning) and new in str(w.message) for w in caught), old\n"
-    )
-    subprocess.run([sys.executable, "-c", code], check=True)
-
-
-def test_old_class_paths_resolve_to_the_same_classes():
-    from highway_env import utils
-
-    from highway_lc.road.traffic import TrafficVehicle
-
-    with pytest.warns(DeprecationWarning):
-        importlib.import_module("highway_lc.traffic")
-    assert utils.class_from_path("highway_lc.traffic.TrafficVehicle") is TrafficVehicle
 
 
 def test_road_and_vehicle_packages_keep_the_old_module_names():
@@ -44,7 +20,7 @@ def test_road_and_vehicle_packages_keep_the_old_module_names():
 
 
 def test_subpackages_export_what_they_list():
-    for name in ("envs", "road", "vehicle", "policies", "experiments"):
+    for name in ("envs", "road", "vehicle", "policies"):
         package = importlib.import_module(f"highway_lc.{name}")
         assert package.__doc__, name
         for exported in package.__all__:
@@ -63,38 +39,31 @@ def test_registered_entry_points_and_shipped_model_exist():
     assert PRETRAINED_MODEL.is_file()
 
 
-@pytest.mark.parametrize(
-    "model, timesteps",
-    [
-        ("PRETRAINED_MODEL", 2_002_944),  # the shipped model (issue 17's paper-scale run)
-        # the first shipped model, which pickles highway_lc.training.LinearAnneal (the path before the layout)
-        (f"Path({str(Path(__file__).parent.parent / 'results/history_30k/safe_ppo_30k.zip')!r})", 30_720),
-    ],
-)
-def test_shipped_models_load_without_the_old_class_paths(model, timesteps):
-    # Loading must not need the old module paths (nor warn).
+def test_old_flat_module_paths_are_gone():
+    # The import hook that aliased them (highway_lc/_moved.py) was removed: a model loads without them.
+    for old in ("highway_lc.training", "highway_lc.traffic", "highway_lc.env"):
+        with pytest.raises(ModuleNotFoundError):
+            importlib.import_module(old)
+
+
+#: The tracked models whose pickles name a module path that no longer exists (or a re-export): the loader
+#: replaces their schedules (custom_objects), so it never unpickles those names.
+OLD_PATH_MODELS = {
+    "results/history_30k/safe_ppo_30k.zip": 30_720,  # highway_lc.training.LinearAnneal
+    "results/ablation/ppo_noshield.zip": None,  # highway_lc.training.LinearAnneal
+    "results/maskable/maskable_ppo_4k.zip": None,  # highway_lc.experiments.training.LinearAnneal
+}
+
+
+@pytest.mark.parametrize("model, timesteps", [("PRETRAINED_MODEL", 2_002_944), *OLD_PATH_MODELS.items()])
+def test_models_load_without_the_old_class_paths(model, timesteps):
+    # Loading must not import an old module path (nor warn): -W error turns any DeprecationWarning into a failure.
+    path = model if model == "PRETRAINED_MODEL" else repr(str(Path(__file__).parent.parent / model))
     code = (
         "import sys\n"
-        "from pathlib import Path\n"
-        "from highway_lc._moved import _MovedModuleFinder\n"
-        "sys.meta_path[:] = [f for f in sys.meta_path if not isinstance(f, _MovedModuleFinder)]\n"
-        "from highway_lc.experiments.evaluation import PRETRAINED_MODEL, load_model\n"
-        f"model = load_model({model})\n"
-        f"assert model.num_timesteps == {timesteps}, model.num_timesteps\n"
+        "from highway_lc.policies.loading import PRETRAINED_MODEL, load_model\n"
+        f"model = load_model({path})\n"
+        f"assert {timesteps} is None or model.num_timesteps == {timesteps}, model.num_timesteps\n"
         "assert not [name for name in sys.modules if name.startswith('highway_lc.training')]\n"
     )
     subprocess.run([sys.executable, "-W", "error::DeprecationWarning", "-c", code], check=True)
-
-
-def test_old_training_path_still_unpickles_the_schedule():
-    # Runs saved before the split pickle highway_lc.training.LinearAnneal and
-    # highway_lc.experiments.training.LinearAnneal: both must resolve to the one class.
-    from highway_env import utils
-
-    from highway_lc.experiments.training.schedules import LinearAnneal
-
-    assert utils.class_from_path("highway_lc.experiments.training.LinearAnneal") is LinearAnneal
-    sys.modules.pop("highway_lc.training", None)  # an earlier test may have imported (and cached) the alias
-    with pytest.warns(DeprecationWarning):
-        importlib.import_module("highway_lc.training")
-    assert utils.class_from_path("highway_lc.training.LinearAnneal") is LinearAnneal

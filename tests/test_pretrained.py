@@ -21,3 +21,16 @@ def test_shipped_model_loads_and_acts():
 def test_shipped_model_behind_the_shield_completes_an_episode():
     metrics = evaluate_policy("pretrained", {"traffic_density": 10.0}, episodes=1, seed=20_000_001, shield=True)
     assert metrics["episodes"] == 1 and np.isfinite(metrics["average_return"])
+
+
+def test_shipped_model_acts_as_recorded_on_fixed_observations():
+    # tests/data/make_pretrained_actions.py recorded the shipped model's deterministic actions on 1,000 fixed
+    # observations: loading (its pickle's class paths, the replaced schedules) must not change a single one.
+    from pathlib import Path
+
+    recorded = np.load(Path(__file__).parent / "data" / "pretrained_actions.npz")
+    assert recorded["observations"].shape == (1000, 21)
+    assert len(np.unique(recorded["actions"])) >= 3  # the check covers more than the lane-keeping action
+    actions, _ = resolve_policy("pretrained").predict(recorded["observations"], deterministic=True)
+    mismatched = np.flatnonzero(actions != recorded["actions"])
+    assert not len(mismatched), f"{len(mismatched)} of 1000 actions differ, first at {mismatched[:5]}"
