@@ -26,6 +26,7 @@ def test_shipped_model_behind_the_shield_completes_an_episode():
 def test_shipped_model_acts_as_recorded_on_fixed_observations():
     # tests/data/make_pretrained_actions.py recorded the shipped model's deterministic actions on 1,000 fixed
     # observations: loading (its pickle's class paths, the replaced schedules) must not change a single one.
+    # The smallest gap between the best two logits over them is 0.003, far above float32 rounding between machines.
     from pathlib import Path
 
     recorded = np.load(Path(__file__).parent / "data" / "pretrained_actions.npz")
