@@ -103,7 +103,7 @@ def test_a_catastrophic_change_is_replaced_and_penalised():
     assert scores[2] < 0 and scores[0] >= 0  # changing (following the current leader) is catastrophic
     assert not sim.action_masks()[0, 2]
     sim.step(np.array([2]))
-    info = sim.info(0, 2)
+    info = sim.info(0)
     expected = SafetyShield(env, penalty=-2.0)
     _, reward, _, _, expected_info = expected.step(2)
     assert info["shield"] == expected_info["shield"]
@@ -132,7 +132,7 @@ def test_a_change_into_a_fast_follower_is_aborted():
     sim.load_scene(0, env)
     _, _, _, _, info = shield.step(0)  # "keep" continues the change: catastrophic here
     sim.step(np.array([0]))
-    assert sim.info(0, 0)["shield"] == info["shield"]
+    assert sim.info(0)["shield"] == info["shield"]
     assert info["shield"]["intervened"] and info["shield"]["executed_action"] in (4, 5)
 
 
@@ -155,8 +155,8 @@ def run_shielded_side_by_side(seeds, config: dict | None = None) -> int:
         for e in np.flatnonzero(running):
             obs, reward, terminated, truncated, info = envs[e].step(int(actions[e]))
             assert_same(envs[e].unwrapped, sim, e, obs, reward, terminated, info)
-            assert sim.info(e, int(actions[e]))["shield"] == info["shield"]
-            assert sim.info(e, int(actions[e]))["action"] == info["action"]
+            assert sim.info(e)["shield"] == info["shield"]
+            assert sim.info(e)["action"] == info["action"]
             interventions += info["shield"]["intervened"]
             running[e] = not (terminated or truncated)
     return interventions

@@ -171,6 +171,13 @@ class ExitLaneChangeEnv(AbstractEnv):
         self.road.vehicles.append(vehicle)
         return vehicle
 
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = super().reset(seed=seed, options=options)
+        # highway-env's reset info holds a random sample of the action space: -1 says "no decision yet"
+        # (an int, as after a step, so that a vector env's info keeps one dtype; the batched backend's too).
+        info["action"] = -1
+        return obs, info
+
     # --- dynamics
     def step(self, action):
         self._command = split_action(action)  # once per step; a bad action fails here, before anything is simulated
@@ -226,16 +233,20 @@ class ExitLaneChangeEnv(AbstractEnv):
         ego = self.vehicle
         info.update(
             {
+                # Python scalars of one type every step (a vector env's info arrays take the first one's type).
+                "speed": float(ego.speed),
+                "action": -1 if action is None else int(action),
+                "rewards": {key: float(value) for key, value in info["rewards"].items()},
                 "is_success": self._is_success(),
                 "crashed": bool(ego.crashed),
                 "distance_to_exit": float(self.geometry.x_exit - ego.position[0]),
                 "lane_change_mode": ego.mode,
                 "current_lane": int(ego.origin_lane),
                 "target_lane": int(ego.target_lane),
-                "completed_changes": ego.completed_changes,
-                "completed_aborts": ego.completed_aborts,
+                "completed_changes": int(ego.completed_changes),
+                "completed_aborts": int(ego.completed_aborts),
                 "vehicles_count": len(self.road.vehicles),
-                "traffic_collisions": self.traffic.stats.traffic_collisions,
+                "traffic_collisions": int(self.traffic.stats.traffic_collisions),
             }
         )
         return info

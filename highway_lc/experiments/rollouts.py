@@ -150,7 +150,7 @@ def _run_batched(policy: Any, sim, seeds: list[int], shield: bool, on_episode=No
             sim.step(actions, active)
             rewards, done = sim.reward(), sim.terminated() | sim.truncated()
             for e in np.flatnonzero(active):
-                info = sim.info(int(e), int(actions[e]))
+                info = sim.info(int(e))
                 sums[e].add(int(actions[e]), rewards[e], info)
                 if not done[e]:
                     continue

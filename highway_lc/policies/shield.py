@@ -218,7 +218,8 @@ class TrajectoryPredictor:
 class SafetyShield(gym.Wrapper):
     """Replaces catastrophic actions by safe ones before they are executed, and penalises them.
 
-    ``info["shield"] = {"intervened", "proposed_action", "executed_action", "penalty"}`` every step.
+    ``info["shield"] = {"intervened", "proposed_action", "executed_action", "penalty"}`` every step (after a
+    reset: no intervention, actions -1).
     :meth:`action_masks` gives the safe actions, for sb3-contrib's ``MaskablePPO``.
 
     >>> import gymnasium as gym, highway_lc
@@ -285,9 +286,11 @@ class SafetyShield(gym.Wrapper):
 
     def reset(self, **kwargs):
         self._scores = None
-        result = self.env.reset(**kwargs)
+        obs, info = self.env.reset(**kwargs)
         self._has_scene = True
-        return result
+        # The reset's info has the step's keys with their types (a vector env's info keeps one dtype a key).
+        info["shield"] = {"intervened": False, "proposed_action": -1, "executed_action": -1, "penalty": 0.0}
+        return obs, info
 
     def step(self, action):
         proposed = check_action(action)  # the env splits the executed action
@@ -297,10 +300,10 @@ class SafetyShield(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(executed)
         self._scores = None
         info["shield"] = {
-            "intervened": intervened,
-            "proposed_action": proposed,
-            "executed_action": executed,
-            "penalty": penalty,
+            "intervened": bool(intervened),
+            "proposed_action": int(proposed),
+            "executed_action": int(executed),
+            "penalty": float(penalty),
         }
         if "rewards" in info:
             info["rewards"] = {

@@ -13,10 +13,11 @@ from gymnasium.utils import seeding
 from numba import typed
 
 from highway_lc import config as config_schema
+from highway_lc.backends.batched import info as batch_info
 from highway_lc.backends.batched import scene, simulation
 from highway_lc.backends.batched import shield as batched_shield
 from highway_lc.backends.batched.geometry import lane_table, road_arrays
-from highway_lc.backends.batched.state import MODE_NAMES, BatchState, parameters
+from highway_lc.backends.batched.state import BatchState, parameters
 from highway_lc.envs.action import ACTIONS_COUNT
 from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.envs.observation import OBSERVATION_SIZE
@@ -76,7 +77,7 @@ def _check_actions(actions, num_envs: int) -> np.ndarray:
 class BatchSimulator:
     """The scenario for ``num_envs`` envs at once (no autoreset: see the vector envs for that).
 
-    :param num_envs: number of envs
+    :param num_envs: number of envs, 1 to :attr:`MAX_NUM_ENVS` (16,384: memory, see there)
     :param config: config overrides (same schema as the other backends)
     :param parallel: spread the envs over Numba's threads (``NUMBA_NUM_THREADS``, default one per core);
         default: from 16 envs on (the parallel kernel compiles once, in about a minute)
@@ -86,6 +87,10 @@ class BatchSimulator:
     """
 
     PARALLEL_FROM = 16
+    #: Upper bound of ``num_envs``. An env's arrays take about 66 KB at the default config's 129 vehicle
+    #: slots (measured: 67.7 MB for 1,024 envs; about 23 KB of it resident after the reset), twice that
+    #: after each doubling of the slots in denser traffic: 16,384 envs are about 1.1 GB (2.2 GB doubled).
+    MAX_NUM_ENVS = 16384
 
     def __init__(
         self,
@@ -97,6 +102,10 @@ class BatchSimulator:
     ) -> None:
         if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if num_envs > self.MAX_NUM_ENVS:
+            raise ValueError(
+                f"num_envs = {num_envs} is too many: at most {self.MAX_NUM_ENVS} (about 66 KB of arrays per env)"
+            )
         if not isinstance(shield_penalty, (int, float, np.integer, np.floating)) or isinstance(shield_penalty, bool):
             raise ValueError(f"shield_penalty must be a number <= 0, got {shield_penalty!r}")
         if shield_penalty > 0:
@@ -138,6 +147,9 @@ class BatchSimulator:
         self.obs = np.zeros((self.num_envs, OBSERVATION_SIZE), dtype=np.float64)
         self.rewards = np.zeros((self.num_envs, len(simulation.REWARD_KEYS)))
         self.last_actions = np.zeros(self.num_envs, dtype=np.int64)
+        # The info's executed and proposed actions of each env's last decision (-1: none since its reset).
+        self.info_actions = np.full(self.num_envs, -1, dtype=np.int64)
+        self.info_proposed = np.full(self.num_envs, -1, dtype=np.int64)
         # The shield: its predictor's parameters, the scores of the current scenes (``_stale``: to redo),
         # and the last decision's proposed actions (``last_actions`` are the executed ones).
         g = self.geometry
@@ -255,6 +267,8 @@ class BatchSimulator:
         self._stale[e] = True
         self.scratch[4][e] = 0
         self.episode[e] = 0.0
+        self.rewards[e] = 0.0  # a reset's info has no reward terms
+        self.info_actions[e] = self.info_proposed[e] = -1
 
     def _observe(self, envs) -> None:
         """Observations (raw and normalised) of the envs ``envs`` into ``obs_si`` / ``obs``."""
@@ -352,6 +366,8 @@ class BatchSimulator:
             self.rewards[active, 2] += penalty[active]
             self.rewards[active, _SHIELD_PENALTY] = penalty[active]
         self._stale |= active
+        self.info_actions[active] = self.last_actions[active]
+        self.info_proposed[active] = (self.proposed_actions if self.shield else self.last_actions)[active]
 
     # --- the shield
     def _run_shield(self, actions: np.ndarray) -> None:
@@ -430,40 +446,11 @@ class BatchSimulator:
     def reward(self) -> np.ndarray:
         return self.rewards[:, 0] + self.rewards[:, 1] + self.rewards[:, 2]
 
-    def info(self, e: int, action=None) -> dict:
-        """``ExitLaneChangeEnv``'s info dict of env ``e`` (after a step, ``action`` given); with the shield,
-        ``info["shield"]`` as :class:`~highway_lc.policies.shield.SafetyShield` has it and ``info["action"]``
-        the executed action, as the wrapped env sees it."""
-        s, q = self.state, int(self.state.ego_slot[e])
-        origin = int(s.origin_lane[e])
-        shielded = {}
-        if self.shield and action is not None:
-            proposed, executed = int(self.proposed_actions[e]), int(self.last_actions[e])
-            action = executed
-            shielded = {
-                "shield": {
-                    "intervened": executed != proposed,
-                    "proposed_action": proposed,
-                    "executed_action": executed,
-                    "penalty": self.shield_penalty if executed != proposed else 0.0,
-                }
-            }
-        return {
-            "speed": float(s.speed[e, q]),
-            "crashed": bool(s.crashed[e, q]),
-            "action": action,
-            "rewards": dict(zip(simulation.REWARD_KEYS, self.rewards[e].tolist())),
-            "is_success": bool(self.success()[e]),
-            "distance_to_exit": float(self.geometry.x_exit - s.x[e, q]),
-            "lane_change_mode": MODE_NAMES[int(s.mode[e])],
-            "current_lane": origin,
-            "target_lane": min(origin + 1, self.geometry.target_lane),
-            "completed_changes": int(s.completed_changes[e]),
-            "completed_aborts": int(s.completed_aborts[e]),
-            "vehicles_count": int(s.count[e]),
-            "traffic_collisions": int(s.traffic_collisions[e]),
-            **shielded,
-        }
+    def info(self, e: int) -> dict:
+        """``ExitLaneChangeEnv``'s info dict of env ``e`` (:mod:`.info`: every key at every step; ``action``
+        the executed action, -1 after a reset); with the shield, ``info["shield"]`` as
+        :class:`~highway_lc.policies.shield.SafetyShield` has it."""
+        return batch_info.env_info(batch_info.info_columns(self), e)
 
     def observations(self) -> np.ndarray:
         """The normalised observations, float32 as the other backends'."""

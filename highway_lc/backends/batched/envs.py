@@ -1,10 +1,8 @@
 """The batched backend behind gymnasium's and Stable-Baselines3's interfaces.
 
 - :class:`BatchedVectorEnv`: a gymnasium ``VectorEnv`` (``gym.make_vec("highway_lc:exit-lane-change-batched-v0",
-  num_envs=N, config={...})``). Autoreset mode **SAME_STEP**: an env whose episode ends is reset within the
-  same ``step``; the returned observation is the new episode's first, the last one is in
-  ``info["final_obs"]`` and the last info in ``info["final_info"]`` (masks ``info["_final_obs"]``),
-  as gymnasium's ``SyncVectorEnv`` does in that mode. Its new episode continues the env's random stream.
+  num_envs=N, config={...})``), equal to gymnasium's ``SyncVectorEnv`` over N single envs in autoreset mode
+  **SAME_STEP** (see the class).
 - :class:`BatchedExitLaneChangeEnv`: one env as a ``gym.Env`` (``gym.make``), no autoreset.
 - :class:`~highway_lc.backends.batched.sb3.BatchedSB3VecEnv`: an SB3 ``VecEnv`` over the same batch.
 
@@ -26,6 +24,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from highway_lc.backends.batched.batch import BatchSimulator, check_supported
+from highway_lc.backends.batched.info import info_columns, vector_info
 from highway_lc.envs.action import ACTIONS_COUNT, split_action
 from highway_lc.envs.observation import CLIP, OBSERVATION_SIZE
 
@@ -47,6 +46,15 @@ def _seeds(seed, num_envs: int) -> list:
     return [int(seed) + i for i in range(num_envs)]
 
 
+def _reset_mask(mask, num_envs: int) -> np.ndarray:
+    """The envs a reset resets: ``options["reset_mask"]`` (checked as ``SyncVectorEnv`` does) or all."""
+    if mask is None:
+        return np.ones(num_envs, dtype=np.bool_)
+    if not isinstance(mask, np.ndarray) or mask.shape != (num_envs,) or mask.dtype != np.bool_ or not mask.any():
+        raise ValueError(f"options['reset_mask'] must be a boolean array of {num_envs} with a True, got {mask!r}")
+    return mask.copy()
+
+
 def _batch_actions(actions, num_envs: int) -> np.ndarray:
     """Validate a batch of actions: one integer in 0..5 per env."""
     array = np.asarray(actions)
@@ -60,9 +68,19 @@ def _batch_actions(actions, num_envs: int) -> np.ndarray:
 
 
 class BatchedVectorEnv(VectorEnv):
-    """``num_envs`` envs of the scenario in one batch (autoreset SAME_STEP, see the module docstring).
+    """``num_envs`` envs of the scenario in one batch, as ``SyncVectorEnv(..., autoreset_mode=SAME_STEP)`` over
+    ``num_envs`` :class:`BatchedExitLaneChangeEnv` returns them (observations, rewards, terminations,
+    truncations and infos).
 
-    :param num_envs: number of envs
+    Autoreset mode ``AutoresetMode.SAME_STEP`` (``metadata["autoreset_mode"]``): an env whose episode ends is
+    reset within the same ``step``. Its observation and info are then the new episode's first (``action``
+    -1, reward terms 0); the episode's last observation is in ``info["final_obs"]`` (an object array,
+    ``None`` for the other envs) and its last info in ``info["final_info"]`` (each key masked by
+    ``_key``: 0 for the other envs), both masked by ``info["_final_obs"]`` / ``info["_final_info"]``.
+    The new episode continues the env's random stream (seed only at ``reset``). Every info key is there
+    for every env at every step with one dtype (:mod:`.info`), so each ``info["_key"]`` is all True.
+
+    :param num_envs: number of envs, 1 to ``BatchSimulator.MAX_NUM_ENVS`` (16,384; ValueError otherwise)
     :param config: config overrides (the schema of :mod:`highway_lc.config`)
     :param shield: put the batched safety shield in front of every env
     :param shield_penalty: its R_p (<= 0)
@@ -101,15 +119,17 @@ class BatchedVectorEnv(VectorEnv):
         return self.sim.config
 
     def reset(self, *, seed=None, options: dict | None = None):
-        """Reset every env (``seed + i`` for env i, or a list of seeds)."""
+        """Reset every env (``seed + i`` for env i, or a list of seeds), or those of ``options["reset_mask"]``
+        (a boolean array, as ``SyncVectorEnv`` has it: the others keep their episode, their info is masked)."""
+        options = dict(options or {})
+        mask = _reset_mask(options.pop("reset_mask", None), self.num_envs)
         if options:
-            raise ValueError(f"reset options are not supported by the batched backend, got {sorted(options)}")
-        self.sim.reset_envs(range(self.num_envs), _seeds(seed, self.num_envs))
+            raise ValueError(f"reset options other than 'reset_mask' are not supported, got {sorted(options)}")
+        seeds = _seeds(seed, self.num_envs)
+        envs = np.flatnonzero(mask)
+        self.sim.reset_envs(envs, [seeds[e] for e in envs])
         self._started = True
-        infos: dict = {}
-        for e in range(self.num_envs):
-            infos = self._add_info(infos, self.sim.info(e), e)
-        return self.sim.observations(), infos
+        return self.sim.observations(), vector_info(info_columns(self.sim), mask)
 
     def step(self, actions):
         if not self._started:
@@ -120,20 +140,18 @@ class BatchedVectorEnv(VectorEnv):
         obs = sim.observations()
         rewards = sim.reward()
         terminated, truncated = sim.terminated(), sim.truncated()
-        infos: dict = {}
-        done = np.flatnonzero(terminated | truncated)
-        finals = {int(e): (obs[e].copy(), sim.info(int(e), int(actions[e]))) for e in done}
-        if len(done):
-            sim.reset_envs(done)
-            obs = sim.observations()
-        for e in range(self.num_envs):
-            if e in finals:
-                final_obs, final_info = finals[e]
-                infos = self._add_info(infos, {"final_obs": final_obs, "final_info": final_info}, e)
-                infos = self._add_info(infos, sim.info(e), e)
-            else:
-                infos = self._add_info(infos, sim.info(e, int(actions[e])), e)
-        return obs, rewards, terminated, truncated, infos
+        done = terminated | truncated
+        every = np.ones(self.num_envs, dtype=np.bool_)
+        if not done.any():
+            return obs, rewards, terminated, truncated, vector_info(info_columns(sim), every)
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for e in np.flatnonzero(done):
+            final_obs[e] = obs[e]
+        final_info = vector_info(info_columns(sim), done)
+        sim.reset_envs(np.flatnonzero(done))
+        infos = vector_info(info_columns(sim), every)
+        infos.update(final_obs=final_obs, _final_obs=done.copy(), final_info=final_info, _final_info=done.copy())
+        return sim.observations(), rewards, terminated, truncated, infos
 
     def action_masks(self) -> np.ndarray:
         """The shield's safe actions of every env, shape (num_envs, 6) (needs ``shield=True``)."""
@@ -205,7 +223,7 @@ class BatchedExitLaneChangeEnv(gym.Env):
             float(sim.reward()[0]),
             bool(sim.terminated()[0]),
             bool(sim.truncated()[0]),
-            sim.info(0, int(action)),
+            sim.info(0),
         )
 
     def action_masks(self) -> np.ndarray:

@@ -82,7 +82,7 @@ class BatchedMirror:
         frames, start = sim.frames, board.time
         before = snapshot(sim)
         sim.step(np.array([int(action)], dtype=np.int64))
-        info = sim.info(0, int(action))
+        info = sim.info(0)
         result = (sim.observations()[0], float(sim.reward()[0]), bool(sim.terminated()[0]), bool(sim.truncated()[0]))
         after = snapshot(sim)
         board.action_type.last_action = int(info.get("shield", {}).get("executed_action", action))

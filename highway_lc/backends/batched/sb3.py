@@ -10,12 +10,14 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from highway_lc.backends.batched.batch import BatchSimulator
 from highway_lc.backends.batched.envs import _batch_actions, _masks, _observation_space, _seeds
+from highway_lc.backends.batched.info import env_info, info_columns
 from highway_lc.envs.action import ACTIONS_COUNT
 
 
 class BatchedSB3VecEnv(VecEnv):
-    """Stable-Baselines3 ``VecEnv`` over one batch: SB3's autoreset (reset at once, the last observation
-    in ``info["terminal_observation"]``, ``info["TimeLimit.truncated"]`` for a time-limit end).
+    """Stable-Baselines3 ``VecEnv`` over one batch, as SB3's ``DummyVecEnv`` over single envs: reset at once,
+    the last observation in ``info["terminal_observation"]``, ``info["TimeLimit.truncated"]`` at every step
+    (True for a time-limit end), the new episode's reset info in ``reset_infos``; float32 rewards.
 
     :param num_envs: number of envs
     :param config: config overrides
@@ -44,7 +46,8 @@ class BatchedSB3VecEnv(VecEnv):
         self._first_seed = None
         self.sim.reset_envs(range(self.num_envs), seeds)
         self._reset_seeds()
-        self.reset_infos = [self.sim.info(e) for e in range(self.num_envs)]
+        columns = info_columns(self.sim)
+        self.reset_infos = [env_info(columns, e) for e in range(self.num_envs)]
         return self.sim.observations()
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -57,14 +60,19 @@ class BatchedSB3VecEnv(VecEnv):
         rewards = sim.reward().astype(np.float32)
         terminated, truncated = sim.terminated(), sim.truncated()
         dones = terminated | truncated
-        infos = [sim.info(e, int(actions[e])) for e in range(self.num_envs)]
+        columns = info_columns(sim)
+        infos = [env_info(columns, e) for e in range(self.num_envs)]
+        for e, info in enumerate(infos):
+            info["TimeLimit.truncated"] = bool(truncated[e] and not terminated[e])
         done = np.flatnonzero(dones)
         for e in done:
             infos[e]["terminal_observation"] = obs[e].copy()
-            infos[e]["TimeLimit.truncated"] = bool(truncated[e] and not terminated[e])
         if len(done):
             sim.reset_envs(done)
             obs = sim.observations()
+            columns = info_columns(sim)
+            for e in done:
+                self.reset_infos[e] = env_info(columns, int(e))
         return obs, rewards, dones, infos
 
     def close(self) -> None:
