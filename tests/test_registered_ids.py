@@ -18,8 +18,7 @@ SHORT = {"duration": 10.0, "distance_to_exit": 200.0, "onramp_position": 50.0, "
 
 def make_kwargs(env_id: str) -> dict:
     """The id's config (the light id's traffic kept) with the short episodes."""
-    spec = gym.spec(env_id)
-    return {"config": {**spec.kwargs.get("config", {}), **SHORT}}
+    return {"config": {**ENV_IDS[env_id.split(":", 1)[1]], **SHORT}}
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -31,10 +30,12 @@ def test_gymnasium_and_sb3_check_env(env_id):
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # a checker's warning fails the test
-            check_env(env.unwrapped, skip_render_check=True)
+            # Its close check makes a second env: libsumo runs one simulation a process (checked below instead).
+            check_env(env.unwrapped, skip_render_check=True, skip_close_check=True)
             sb3_check_env(env.unwrapped, warn=True, skip_render_check=True)
     finally:
         env.close()
+    env.close()  # closing twice is allowed
 
 
 def info_layout(info: dict) -> dict:
@@ -43,11 +44,13 @@ def info_layout(info: dict) -> dict:
 
 @pytest.mark.parametrize("env_id", IDS)
 def test_make_vec_sync_runs_through_episode_ends_with_one_info_layout(env_id):
-    envs = gym.make_vec(env_id, num_envs=2, vectorization_mode="sync", **make_kwargs(env_id))
+    # libsumo runs one simulation a process: one SUMO env in a sync vector env (async: one a worker).
+    num_envs = 1 if "sumo" in env_id else 2
+    envs = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync", **make_kwargs(env_id))
     try:
         _, info = envs.reset(seed=3)
         layout, ends = info_layout(info), 0
-        for _ in range(22):  # 10 s at 2 Hz: both envs end an episode by then
+        for _ in range(22):  # 10 s at 2 Hz: every env ends an episode by then
             _, rewards, terminated, truncated, info = envs.step(envs.action_space.sample())
             finals = {k: info.pop(k) for k in ("final_obs", "_final_obs", "final_info", "_final_info") if k in info}
             assert info_layout(info) == layout
@@ -55,7 +58,7 @@ def test_make_vec_sync_runs_through_episode_ends_with_one_info_layout(env_id):
             if finals:
                 assert info_layout(finals["final_info"]) == layout
             ends += int((terminated | truncated).sum())
-        assert ends >= 2 and rewards.dtype == np.float64
+        assert ends >= num_envs and rewards.dtype == np.float64
     finally:
         envs.close()
 

@@ -22,6 +22,8 @@ ID = "highway_lc:exit-lane-change-batched-v0"
 #: Episodes of at most 20 decisions, some ended by passing the exit or a collision.
 SHORT = {"duration": 10.0, "distance_to_exit": 200.0, "onramp_position": 50.0, "onramp_length": 60.0}
 ATOL = 1e-5
+#: The long run: segments of steps of 64 envs (10,000 steps in all), 4 envs shadowed in each.
+SEGMENTS, SEGMENT_STEPS = 10, 1000
 
 
 def sync_reference(num_envs: int, shield: bool, config: dict = SHORT) -> SyncVectorEnv:
@@ -98,8 +100,8 @@ def test_64_envs_600_random_steps_end_many_episodes_with_one_info_layout(shield)
         if done.any():
             np.testing.assert_array_equal(final["_final_obs"], done)
             assert info_layout(final["final_info"]) == layout
+        np.testing.assert_array_equal(info["action"] == -1, done)  # a reset env's info is its reset's
     assert ends >= 64 and terminated.dtype == np.bool_
-    assert (info["action"] >= 0).all()
 
 
 @pytest.mark.parametrize("shield", [False, True])
@@ -194,11 +196,11 @@ def _approx_equal(a: dict, b: dict) -> None:
 @pytest.mark.parametrize("shield", [False, True])
 @pytest.mark.parametrize("actions", ["random", "policy"])
 def test_10000_steps_of_64_envs_equal_sync_vector_env_on_shadowed_envs(shield, actions):
-    """10 segments of 1,000 steps; in each, 4 of the 64 envs (others each segment) are shadowed by single
-    envs in a ``SyncVectorEnv`` with their seeds and actions."""
+    """:data:`SEGMENTS` segments of :data:`SEGMENT_STEPS` steps; in each, 4 of the 64 envs (others each segment)
+    are shadowed by single envs in a ``SyncVectorEnv`` with their seeds and actions."""
     batch = gym.make_vec(ID, num_envs=64, config=SHORT, shield=shield)
     rng, policy = np.random.default_rng(3), linear_policy()
-    for segment in range(10):
+    for segment in range(SEGMENTS):
         shadowed = np.sort(rng.choice(64, size=4, replace=False))
         seed = 1000 * segment
         reference = sync_reference(4, shield)
@@ -206,7 +208,7 @@ def test_10000_steps_of_64_envs_equal_sync_vector_env_on_shadowed_envs(shield, a
         expected = reference.reset(seed=[seed + int(e) for e in shadowed])
         np.testing.assert_allclose(obs[shadowed], expected[0], rtol=0, atol=ATOL)
         assert_info_equal(rows(info, shadowed), expected[1])
-        for _ in range(1000):
+        for _ in range(SEGMENT_STEPS):
             chosen = rng.integers(0, 6, size=64) if actions == "random" else policy(obs)
             got = batch.step(chosen)
             want = reference.step(chosen[shadowed])
