@@ -132,6 +132,7 @@ def _run_batched(policy: Any, sim, seeds: list[int], shield: bool, on_episode=No
     :param on_episode: called with each finished episode's :class:`EpisodeResult`
     :raises EvaluationInterrupted: on Ctrl-C, with the episodes that finished
     """
+    from highway_lc.backends.batched.info import env_info, info_columns
     from highway_lc.backends.batched.simulation import E_TIME
 
     n = sim.num_envs
@@ -149,8 +150,9 @@ def _run_batched(policy: Any, sim, seeds: list[int], shield: bool, on_episode=No
             actions = np.where(active, np.asarray(actions, dtype=np.int64).reshape(n), 0)
             sim.step(actions, active)
             rewards, done = sim.reward(), sim.terminated() | sim.truncated()
+            columns = info_columns(sim)  # every env's info at once (sim.info(e) builds one env's)
             for e in np.flatnonzero(active):
-                info = sim.info(int(e))
+                info = env_info(columns, int(e))
                 sums[e].add(int(actions[e]), rewards[e], info)
                 if not done[e]:
                     continue

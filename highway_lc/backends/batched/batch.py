@@ -450,7 +450,7 @@ class BatchSimulator:
         """``ExitLaneChangeEnv``'s info dict of env ``e`` (:mod:`.info`: every key at every step; ``action``
         the executed action, -1 after a reset); with the shield, ``info["shield"]`` as
         :class:`~highway_lc.policies.shield.SafetyShield` has it."""
-        return batch_info.env_info(batch_info.info_columns(self), e)
+        return batch_info.env_info(batch_info.info_columns(self, np.array([e])), 0)
 
     def observations(self) -> np.ndarray:
         """The normalised observations, float32 as the other backends'."""

@@ -26,35 +26,38 @@ if TYPE_CHECKING:
 _MODE_NAMES = np.array(MODE_NAMES, dtype=object)
 
 
-def info_columns(sim: BatchSimulator) -> dict[str, Any]:
-    """Every env's ``info`` as one array per key (nested dicts for ``rewards`` and ``shield``).
+def info_columns(sim: BatchSimulator, envs: np.ndarray | None = None) -> dict[str, Any]:
+    """The ``info`` of envs as one array per key (nested dicts for ``rewards`` and ``shield``).
 
     :param sim: the batch, after a reset or a step
+    :param envs: env numbers (default: every env, in order)
     """
-    s, envs = sim.state, np.arange(sim.num_envs)
-    q = s.ego_slot
-    origin = s.origin_lane.astype(np.int64)
+    s = sim.state
+    envs = np.arange(sim.num_envs) if envs is None else np.asarray(envs, dtype=np.int64)
+    q = s.ego_slot[envs]
+    origin = s.origin_lane[envs]  # the state's arrays are float64 / int64 / bool: indexing copies them
+    actions, proposed, rewards = sim.info_actions[envs], sim.info_proposed[envs], sim.rewards[envs].T
     columns: dict[str, Any] = {
-        "speed": s.speed[envs, q].astype(np.float64),
-        "crashed": s.crashed[envs, q].astype(np.bool_),
-        "action": sim.info_actions.copy(),
-        "rewards": {key: sim.rewards[:, k].copy() for k, key in enumerate(REWARD_KEYS)},
-        "is_success": sim.success(),
-        "distance_to_exit": (sim.geometry.x_exit - s.x[envs, q]).astype(np.float64),
-        "lane_change_mode": _MODE_NAMES[s.mode.astype(np.int64)],
+        "speed": s.speed[envs, q],
+        "crashed": s.crashed[envs, q],
+        "action": actions,
+        "rewards": dict(zip(REWARD_KEYS, rewards)),
+        "is_success": sim.success()[envs],
+        "distance_to_exit": sim.geometry.x_exit - s.x[envs, q],
+        "lane_change_mode": _MODE_NAMES[s.mode[envs]],
         "current_lane": origin,
-        "target_lane": np.minimum(origin + 1, sim.geometry.target_lane).astype(np.int64),
-        "completed_changes": s.completed_changes.astype(np.int64),
-        "completed_aborts": s.completed_aborts.astype(np.int64),
-        "vehicles_count": s.count.astype(np.int64),
-        "traffic_collisions": s.traffic_collisions.astype(np.int64),
+        "target_lane": np.minimum(origin + 1, sim.geometry.target_lane),
+        "completed_changes": s.completed_changes[envs],
+        "completed_aborts": s.completed_aborts[envs],
+        "vehicles_count": s.count[envs],
+        "traffic_collisions": s.traffic_collisions[envs],
     }
     if sim.shield:
-        intervened = sim.info_actions != sim.info_proposed
+        intervened = actions != proposed
         columns["shield"] = {
             "intervened": intervened,
-            "proposed_action": sim.info_proposed.copy(),
-            "executed_action": sim.info_actions.copy(),
+            "proposed_action": proposed,
+            "executed_action": actions.copy(),
             "penalty": np.where(intervened, sim.shield_penalty, 0.0),
         }
     return columns
@@ -64,7 +67,7 @@ def env_info(columns: dict[str, Any], e: int) -> dict[str, Any]:
     """Env ``e``'s ``info`` (Python ``float``, ``int``, ``bool``, ``str``) from :func:`info_columns`.
 
     :param columns: the columns
-    :param e: env number
+    :param e: the env's position in the columns
     """
     return {key: env_info(value, e) if isinstance(value, dict) else _scalar(value[e]) for key, value in columns.items()}
 
