@@ -77,7 +77,7 @@ def _check_actions(actions, num_envs: int) -> np.ndarray:
 class BatchSimulator(EpisodeStatus):
     """The scenario for ``num_envs`` envs at once (no autoreset: see the vector envs for that).
 
-    :param num_envs: number of envs
+    :param num_envs: number of envs, 1 to :attr:`MAX_NUM_ENVS` (16,384: memory, see there)
     :param config: config overrides (same schema as the other backends)
     :param parallel: spread the envs over Numba's threads (``NUMBA_NUM_THREADS``, default one per core);
         default: from 16 envs on (the parallel kernel compiles once, in about a minute)
@@ -87,6 +87,10 @@ class BatchSimulator(EpisodeStatus):
     """
 
     PARALLEL_FROM = 16
+    #: Upper bound of ``num_envs``. An env's arrays take about 66 KB at the default config's 129 vehicle
+    #: slots (measured: 67.7 MB for 1,024 envs; about 23 KB of it resident after the reset), twice that
+    #: after each doubling of the slots in denser traffic: 16,384 envs are about 1.1 GB (2.2 GB doubled).
+    MAX_NUM_ENVS = 16384
 
     def __init__(
         self,
@@ -98,6 +102,10 @@ class BatchSimulator(EpisodeStatus):
     ) -> None:
         if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if num_envs > self.MAX_NUM_ENVS:
+            raise ValueError(
+                f"num_envs = {num_envs} is too many: at most {self.MAX_NUM_ENVS} (about 66 KB of arrays per env)"
+            )
         if not isinstance(shield_penalty, (int, float, np.integer, np.floating)) or isinstance(shield_penalty, bool):
             raise ValueError(f"shield_penalty must be a number <= 0, got {shield_penalty!r}")
         if shield_penalty > 0:
@@ -139,6 +147,9 @@ class BatchSimulator(EpisodeStatus):
         self.obs = np.zeros((self.num_envs, OBSERVATION_SIZE), dtype=np.float64)
         self.rewards = np.zeros((self.num_envs, len(simulation.REWARD_KEYS)))
         self.last_actions = np.zeros(self.num_envs, dtype=np.int64)
+        # The info's executed and proposed actions of each env's last decision (-1: none since its reset).
+        self.info_actions = np.full(self.num_envs, -1, dtype=np.int64)
+        self.info_proposed = np.full(self.num_envs, -1, dtype=np.int64)
         # The shield: its predictor's parameters, the scores of the current scenes (``_stale``: to redo),
         # and the last decision's proposed actions (``last_actions`` are the executed ones).
         g = self.geometry
@@ -256,6 +267,8 @@ class BatchSimulator(EpisodeStatus):
         self._stale[e] = True
         self.scratch[4][e] = 0
         self.episode[e] = 0.0
+        self.rewards[e] = 0.0  # a reset's info has no reward terms
+        self.info_actions[e] = self.info_proposed[e] = -1
 
     def _observe(self, envs) -> None:
         """Observations (raw and normalised) of the envs ``envs`` into ``obs_si`` / ``obs``."""
@@ -353,6 +366,8 @@ class BatchSimulator(EpisodeStatus):
             self.rewards[active, 2] += penalty[active]
             self.rewards[active, _SHIELD_PENALTY] = penalty[active]
         self._stale |= active
+        self.info_actions[active] = self.last_actions[active]
+        self.info_proposed[active] = (self.proposed_actions if self.shield else self.last_actions)[active]
 
     # --- the shield
     def _run_shield(self, actions: np.ndarray) -> None:

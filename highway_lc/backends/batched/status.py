@@ -4,12 +4,11 @@ all computed from the batch's arrays."""
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
+from highway_lc.backends.batched import info as batch_info
 from highway_lc.backends.batched import simulation
-from highway_lc.backends.batched.state import MODE_NAMES, BatchState
+from highway_lc.backends.batched.state import BatchState
 from highway_lc.road.geometry import ExitRampGeometry
 
 
@@ -57,40 +56,11 @@ class EpisodeStatus:
     def reward(self) -> np.ndarray:
         return self.rewards[:, 0] + self.rewards[:, 1] + self.rewards[:, 2]
 
-    def info(self, e: int, action: Any = None) -> dict:
-        """``ExitLaneChangeEnv``'s info dict of env ``e`` (after a step, ``action`` given); with the shield,
-        ``info["shield"]`` as :class:`~highway_lc.policies.shield.SafetyShield` has it and ``info["action"]``
-        the executed action, as the wrapped env sees it."""
-        s, q = self.state, int(self.state.ego_slot[e])
-        origin = int(s.origin_lane[e])
-        shielded = {}
-        if self.shield and action is not None:
-            proposed, executed = int(self.proposed_actions[e]), int(self.last_actions[e])
-            action = executed
-            shielded = {
-                "shield": {
-                    "intervened": executed != proposed,
-                    "proposed_action": proposed,
-                    "executed_action": executed,
-                    "penalty": self.shield_penalty if executed != proposed else 0.0,
-                }
-            }
-        return {
-            "speed": float(s.speed[e, q]),
-            "crashed": bool(s.crashed[e, q]),
-            "action": action,
-            "rewards": dict(zip(simulation.REWARD_KEYS, self.rewards[e].tolist())),
-            "is_success": bool(self.success()[e]),
-            "distance_to_exit": float(self.geometry.x_exit - s.x[e, q]),
-            "lane_change_mode": MODE_NAMES[int(s.mode[e])],
-            "current_lane": origin,
-            "target_lane": min(origin + 1, self.geometry.target_lane),
-            "completed_changes": int(s.completed_changes[e]),
-            "completed_aborts": int(s.completed_aborts[e]),
-            "vehicles_count": int(s.count[e]),
-            "traffic_collisions": int(s.traffic_collisions[e]),
-            **shielded,
-        }
+    def info(self, e: int) -> dict:
+        """``ExitLaneChangeEnv``'s info dict of env ``e`` (:mod:`.info`: every key at every step; ``action``
+        the executed action, -1 after a reset); with the shield, ``info["shield"]`` as
+        :class:`~highway_lc.policies.shield.SafetyShield` has it."""
+        return batch_info.env_info(batch_info.info_columns(self, np.array([e])), 0)
 
     def observations(self) -> np.ndarray:
         """The normalised observations, float32 as the other backends'."""
