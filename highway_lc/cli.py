@@ -12,11 +12,22 @@ import argparse
 import json
 import logging
 import math
+import os
 import sys
 from pathlib import Path
 
 from highway_lc.experiments.seeds import FINAL_EVAL_SEED
-from highway_lc.outputs import OutputError, check_output_dir, check_output_file, file_sha256, json_text, write_outputs
+from highway_lc.output_lock import hold_outputs
+from highway_lc.outputs import (
+    OutputError,
+    check_not_input,
+    check_output_dir,
+    check_output_file,
+    file_sha256,
+    json_text,
+    os_error_line,
+    write_outputs,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -81,13 +92,33 @@ def command_inputs(args: argparse.Namespace) -> dict[str, str]:
         ]
     except ValueError as error:  # a bad entry: the same one-line error as when the comparison plans it
         raise CliError(str(error)) from None
-    for name in candidates:
-        if name is not None and Path(name).is_file():
-            inputs[f"model {name}"] = name
+    from highway_lc.policies.loading import model_file
+
+    for name in candidates + [getattr(args, "init_model", None)]:
+        if name is not None and model_file(name).is_file():  # 'pretrained': the shipped model's file
+            inputs[f"model {name}"] = str(model_file(name))
     for option in ("from_json", "highway_env", "sumo", "batched", "first", "second"):
         for name in getattr(args, option, None) or []:
             inputs[f"input file {name}"] = name
     return inputs
+
+
+def command_outputs(args: argparse.Namespace) -> dict[str, tuple[str, bool]]:
+    """The folders and files a command writes, ``{description: (path, is_dir)}``: each is locked while it runs."""
+    outputs = {}
+    if getattr(args, "json", None):
+        outputs["--json"] = (args.json, False)
+    out = getattr(args, "out", None)
+    if args.command == "experiment":
+        from highway_lc.experiments.campaign import experiment_out
+
+        out = str(experiment_out(args))
+    if out:
+        outputs["--out"] = (out, args.command != "render")  # render's --out is its GIF
+    inputs = command_inputs(args)
+    for what, (path, _) in outputs.items():  # before a lock is made next to it (e.g. in the package's models)
+        check_not_input(Path(path), inputs, what)
+    return outputs
 
 
 def _episodes(args: argparse.Namespace) -> int:
@@ -99,6 +130,11 @@ def _episodes(args: argparse.Namespace) -> int:
         check_evaluation_size(episodes, args.seed, getattr(args, "jobs", 1))
     except ValueError as error:
         raise CliError(f"--{error}") from None
+    cores = os.cpu_count() or 1
+    if getattr(args, "jobs", 0) > cores and getattr(args, "executor", "process") == "process":
+        # More workers than cores only share them, each with its own memory (64 workers: 8.8 GB on 2 cores).
+        logger.warning(f"--jobs {args.jobs} is more than the {cores} cores here: running {cores} workers")
+        args.jobs = cores
     return episodes
 
 
@@ -291,6 +327,7 @@ def _open_episode_log(
         "backend": args.backend,
     }
     log = EpisodeLog.next_to(json_file, identity)
+    check_output_file(str(log.path), "episode log", command_inputs(args))  # never a symlink, nor an input
     try:
         finished = log.open()
     except OSError as error:  # e.g. a read-only directory: --json's own write reports that at the end
@@ -486,8 +523,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     < ``--set KEY=VALUE`` < the named flags.
     """
     from highway_lc.experiments.training import (
-        RUN_OUTPUTS,
         TrainConfigError,
+        check_run_outputs,
         load_config_file,
         parse_override,
         resolve_run_config,
@@ -497,10 +534,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CliError(f"--out must be a directory, got the file {args.out}")
-    if args.config and any(Path(args.config).resolve().is_relative_to((out / name).resolve()) for name in RUN_OUTPUTS):
-        raise CliError(
-            f"--config {args.config} is an output of the run in {args.out} (training would overwrite it); copy it elsewhere"
-        )
+    check_run_outputs(out, {"--config": args.config, "--init-model": args.init_model})
     flags = {
         "total_timesteps": args.timesteps,
         "seed": args.seed,
@@ -773,10 +807,16 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    outputs: dict[str, tuple[str, bool]] = {}
     try:
-        return int(args.func(args) or 0)
+        outputs = command_outputs(args)
+        with hold_outputs(outputs):  # one writer per output: released on any exit
+            return int(args.func(args) or 0)
     except (CliError, OutputError) as error:
         print(f"highway-lc: error: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:  # a user-given path the command could not use: one line, not a traceback
+        print(f"highway-lc: {os_error_line(error, [Path(p) for p, _ in outputs.values()])}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as interrupt:
         print("highway-lc: interrupted", file=sys.stderr)

@@ -9,13 +9,20 @@ from __future__ import annotations
 
 import difflib
 import math
-import re
 from dataclasses import KW_ONLY, dataclass
-from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
-import yaml
+
+# The YAML files' reading lives in its own module; these names stay importable from here.
+from highway_lc.yaml_input import (  # noqa: F401
+    CONFIGS_DIR,
+    load_yaml,
+    read_yaml_mapping,
+    resolve_config_path,
+    short_text,
+    yaml_error_line,
+)
 
 Number = (int, float)
 #: Bound of the reward weights: any larger is no longer a weighting, and sums over an episode stay finite.
@@ -270,6 +277,11 @@ def plain_config(config: dict) -> dict:
     return {name: plain_value(value) for name, value in config.items()}
 
 
+def _shown(value: Any) -> str:
+    """A value as a message shows it: its ``repr``, cut short (a config's value can be huge)."""
+    return short_text(repr(value), 80)
+
+
 def check_value(name: str, key: Key, value: Any, what: str = "config") -> None:
     """Raise ``ValueError`` if ``value`` is not allowed by ``key``; the message names ``what`` key ``name``.
 
@@ -286,18 +298,18 @@ def check_value(name: str, key: Key, value: Any, what: str = "config") -> None:
         raise ValueError(f"{label} must not be null; allowed: {key.range_text()}")
     numeric = any(t in (int, float) for t in key.kind)
     if isinstance(value, bool) and bool not in key.kind:
-        raise ValueError(f"{label} must be {key.range_text()}, got the boolean {value!r}")
+        raise ValueError(f"{label} must be {key.range_text()}, got the boolean {_shown(value)}")
     if not isinstance(value, key.kind):
-        raise ValueError(f"{label} must be of type {key.type_text()}, got {type(value).__name__} {value!r}")
+        raise ValueError(f"{label} must be of type {key.type_text()}, got {type(value).__name__} {_shown(value)}")
     if numeric and not isinstance(value, bool):
         number = cast(float, value)  # an int or a float: the isinstance check above
         unit = f" {key.unit}" if key.unit != "-" else ""  # "-": dimensionless
         if not math.isfinite(number):  # inf passes the range checks of open-ended keys, NaN passes every comparison
-            raise ValueError(f"{label} = {value!r} is not a finite number; allowed: {key.range_text()}{unit}")
+            raise ValueError(f"{label} = {_shown(value)} is not a finite number; allowed: {key.range_text()}{unit}")
         if (key.low is not None and number < key.low) or (key.high is not None and number > key.high):
-            raise ValueError(f"{label} = {value!r} is out of range; allowed: {key.range_text()}{unit}")
+            raise ValueError(f"{label} = {_shown(value)} is out of range; allowed: {key.range_text()}{unit}")
     if key.choices and value not in key.choices:
-        raise ValueError(f"{label} = {value!r}; allowed: {key.range_text()}")
+        raise ValueError(f"{label} = {_shown(value)}; allowed: {key.range_text()}")
 
 
 def check_names(names, keys: dict[str, Key], what: str = "config", source: str | None = None) -> None:
@@ -310,12 +322,12 @@ def check_names(names, keys: dict[str, Key], what: str = "config", source: str |
     """
     for name in names:
         if not isinstance(name, str):
-            raise ValueError(f"{what} key {name!r} must be a string, got {type(name).__name__} (in YAML, quote it)")
+            raise ValueError(f"{what} key {_shown(name)} must be a string, got {type(name).__name__} (in YAML, quote it)")
         if name not in keys:
             close = difflib.get_close_matches(name, list(keys), n=1)
             where = f" in {source}" if source else ""
             hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ValueError(f"unknown {what} key {name!r}{where}{hint}")
+            raise ValueError(f"unknown {what} key {_shown(name)}{where}{hint}")
 
 
 def check_values(config: dict, keys: dict[str, Key], what: str = "config") -> None:
@@ -350,6 +362,8 @@ def _cross_checks(config: dict) -> None:
             "config key 'policy_frequency' must divide 'simulation_frequency' "
             f"(got {config['policy_frequency']} and {config['simulation_frequency']})"
         )
+    for name in ("observation", "action"):  # fixed dicts: a typo inside one would otherwise be ignored
+        check_names(config[name], {"type": ALL_KEYS[name]}, f"config {name!r}")
     if config["observation"].get("type") != "LaneChangeObservation":
         raise ValueError("config key 'observation' is fixed to {'type': 'LaneChangeObservation'}")
     if config["action"].get("type") != "LaneChangeAction":
@@ -408,96 +422,6 @@ def validate_overrides(overrides: Any, backend: str = "highway-env") -> dict:
     validate_config(merged, extra_keys)
     env_class.check_backend_config(merged)  # e.g. the batched backend's unsupported keys
     return overrides
-
-
-#: The YAML configs shipped inside the package (the docs' ``configs/NAME.yaml``).
-CONFIGS_DIR = Path(__file__).resolve().parent / "configs"
-
-
-def resolve_config_path(path) -> Path:
-    """``path``, or the shipped ``CONFIGS_DIR / NAME.yaml`` when ``path`` is ``configs/NAME.yaml`` and
-    no such file exists: the docs' ``--config configs/ppo_paper.yaml`` works from any directory, also
-    from an installed wheel (a local file of that name still takes precedence).
-
-    :param path: a config file path as the user gave it
-    """
-    file = Path(path)
-    # Also one folder down (configs/levels/NAME.yaml, configs/experiments/NAME.yaml).
-    parts = file.parts
-    if not file.is_file() and parts[:1] == ("configs",) and len(parts) in (2, 3) and ".." not in parts:
-        shipped = CONFIGS_DIR.joinpath(*parts[1:])
-        if shipped.is_file():
-            return shipped
-    return file
-
-
-class _YamlLoader(yaml.SafeLoader):
-    """PyYAML's safe loader, reading numbers as YAML 1.2 (and a user) writes them.
-
-    YAML 1.1's float pattern needs a dot, so PyYAML reads ``3e-4`` and ``1e5`` as strings.
-    """
-
-
-_FLOAT_TAG = "tag:yaml.org,2002:float"
-_YamlLoader.yaml_implicit_resolvers = {
-    first: [(tag, regexp) for tag, regexp in resolvers if tag != _FLOAT_TAG]
-    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
-}
-_YamlLoader.add_implicit_resolver(
-    _FLOAT_TAG,
-    re.compile(
-        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-        |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
-        |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-        |[-+]?\.(?:inf|Inf|INF)
-        |\.(?:nan|NaN|NAN))$""",
-        re.X,
-    ),
-    list("-+0123456789."),
-)
-
-
-def load_yaml(text: str) -> Any:
-    """Parse YAML text safely, with numbers as written (``3e-4`` is a float).
-
-    :raises yaml.YAMLError: invalid YAML
-    """
-    return yaml.load(text, Loader=_YamlLoader)  # noqa: S506 - a SafeLoader subclass
-
-
-def yaml_error_line(error: yaml.YAMLError) -> str:
-    """One line for a YAML error: where (line, column) and what."""
-    mark = getattr(error, "problem_mark", None) or getattr(error, "context_mark", None)
-    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
-    what = " ".join(str(getattr(error, "problem", None) or error).split())
-    return where + what
-
-
-def read_yaml_mapping(path, what: str = "config") -> dict:
-    """The mapping held by a YAML file (an empty file is an empty mapping).
-
-    :param path: the file (``configs/NAME.yaml``: see :func:`resolve_config_path`)
-    :param what: what the file holds, for the messages (e.g. ``"training config"``)
-    :raises ValueError: missing or unreadable file, not UTF-8, invalid YAML, not a mapping (one line, naming the file)
-    """
-    file = resolve_config_path(path)
-    if not file.is_file():
-        raise ValueError(f"{what} file not found: {path}")
-    try:
-        text = file.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as error:
-        raise ValueError(f"{what} file {path} is not UTF-8 text (byte {error.start}: {error.reason})") from None
-    except OSError as error:
-        raise ValueError(f"cannot read {what} file {path}: {error.strerror or error}") from None
-    try:
-        data = load_yaml(text)
-    except yaml.YAMLError as error:
-        raise ValueError(f"{what} file {path} is not valid YAML ({yaml_error_line(error)})") from None
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise ValueError(f"{what} file {path} must hold a mapping of {what} keys")
-    return data
 
 
 def config_table_markdown() -> str:

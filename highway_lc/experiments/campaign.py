@@ -885,6 +885,11 @@ def add_experiment_command(sub) -> None:
     experiment.set_defaults(func=cmd_experiment)
 
 
+def experiment_out(args) -> Path:
+    """The output directory of ``highway-lc experiment``: ``--out``, else ``results/experiment_SPECNAME``."""
+    return Path(args.out or f"results/experiment_{Path(args.spec).stem}")
+
+
 def cmd_experiment(args) -> int:
     """Run (or continue) the experiment of ``--spec``; print where the summary is."""
     from highway_lc.cli import CliError
@@ -893,7 +898,7 @@ def cmd_experiment(args) -> int:
         spec = load_spec(args.spec)
         if args.train_jobs is not None:
             spec.train_jobs = _int(args.train_jobs, "--train-jobs", 1, 64)
-        out = Path(args.out or f"results/experiment_{Path(args.spec).stem}")
+        out = experiment_out(args)
         if out.exists() and not out.is_dir():
             raise ExperimentError(f"--out must be a directory, got the file {out}")
         summary = Experiment(spec, out).run(args.levels)

@@ -140,6 +140,8 @@ def saved_evaluations(files: list[str]) -> tuple[dict, dict, int, int, str]:
         ]
         if missing:
             raise EvaluationError(f"{name} is not an evaluate --json file (missing {', '.join(missing)})")
+        if not data["episodes"]:  # an evaluation interrupted before its first episode: rates of nothing
+            raise EvaluationError(f"{name} holds 0 episodes: nothing to tabulate")
         data.setdefault("backend", "highway-env")  # files written before there was a SUMO backend
         if first is None:
             first = (name, data)

@@ -116,6 +116,8 @@ def read_results(path: str | Path) -> tuple[str, dict, dict[str, dict]]:
     else:
         raise ValueError(f"{path} is neither a `compare` results.json nor an `evaluate --json` file")
     for label, metrics in results.items():
+        if isinstance(metrics, dict) and metrics.get("episodes") == 0:
+            raise ValueError(f"{path}: {label} holds 0 episodes: nothing to tabulate")
         if not isinstance(metrics, dict) or not metrics.get("per_episode"):
             raise ValueError(f"{path}: {label} has no per-episode results (written by an older version?)")
     backends = {metrics.get("backend", data.get("backend", "highway-env")) for metrics in results.values()}

@@ -24,11 +24,13 @@ evaluation has exactly the episodes of an uninterrupted one. The log goes once `
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import asdict
 from pathlib import Path
 from typing import IO, Any
 
 from highway_lc.experiments.statistics import EpisodeResult
+from highway_lc.outputs import write_atomic
 
 #: What the log of ``evaluate --json F`` is called: F's name with this suffix.
 SUFFIX = ".partial.jsonl"
@@ -73,12 +75,12 @@ class EpisodeLog:
                 finished[result.seed] = result
         else:
             self.replaced = bool(lines)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        # Rewritten with what was kept, so that a cut line is not followed by new ones.
-        with open(self.path, "w") as file:
-            file.write(json.dumps(self.identity, sort_keys=True) + "\n")
-            file.writelines(json.dumps(asdict(r)) + "\n" for r in finished.values())
-        self._file = open(self.path, "a")
+        # Rewritten with what was kept, so that a cut line is not followed by new ones; as a new file
+        # renamed into place, so that a symlink there is replaced, never written through.
+        kept = [json.dumps(self.identity, sort_keys=True)] + [json.dumps(asdict(r)) for r in finished.values()]
+        write_atomic(self.path, "".join(line + "\n" for line in kept).encode())
+        # O_NOFOLLOW: a symlink put there since is refused (ELOOP), not appended through.
+        self._file = os.fdopen(os.open(self.path, os.O_WRONLY | os.O_APPEND | getattr(os, "O_NOFOLLOW", 0)), "a")
         return finished
 
     def append(self, result: EpisodeResult) -> None:
@@ -88,7 +90,7 @@ class EpisodeLog:
         """
         if self._file is None:
             raise RuntimeError("EpisodeLog.append() needs open() first")
-        self._file.write(json.dumps(asdict(result)) + "\n")
+        self._file.write(json.dumps(asdict(result)) + "\n")  # one whole line a write: a kill never splits one
         self._file.flush()
 
     def close(self) -> None:

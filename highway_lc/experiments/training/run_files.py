@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 
 from highway_lc.experiments.training.train_config import TrainConfigError, config_from_dict
+from highway_lc.outputs import OutputError, check_not_symlink
+from highway_lc.outputs import write_atomic as _write_atomic
 
 STATE_FILE = "checkpoint.json"
 #: One JSON line per finished training episode, appended at each checkpoint; ``checkpoint.json`` keeps only
@@ -43,18 +45,6 @@ STATE_COPIES_KEPT = 3
 
 
 # ------------------------------------------------------------------------------------------ files
-def _write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` so that ``path`` holds either its old or its new content, never a partial one."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as file:
-        file.write(data)
-        file.flush()
-        os.fsync(file.fileno())
-    os.replace(tmp, path)
-    _fsync_directory(path.parent)  # the rename itself is durable only once the directory entry is on disk
-
-
 def _fsync_directory(path: Path) -> None:
     directory = os.open(path, os.O_RDONLY)
     try:
@@ -287,6 +277,25 @@ def load_checkpoint(out_dir: str | Path) -> tuple[TrainingState, str | None]:
             continue
         return state, f"{problem}; falling back to the checkpoint {candidate} ({state.num_timesteps} timesteps)"
     raise problem
+
+
+def check_run_outputs(out_dir: str | Path, inputs: dict[str, str | None]) -> None:
+    """Refuse a run directory where training would overwrite one of its inputs or write through a symlink
+    (e.g. an ``episodes.jsonl`` linked to another run's log).
+
+    :param out_dir: the run's directory
+    :param inputs: ``{option: path}`` of the files the run reads (``None``: not given; ``pretrained``: the
+        shipped model, never in a run directory)
+    :raises OutputError: naming the path
+    """
+    out = Path(out_dir)
+    for name in RUN_OUTPUTS:
+        check_not_symlink(out / name, "run output")
+        for option, value in inputs.items():
+            if value and value != "pretrained" and Path(value).resolve().is_relative_to((out / name).resolve()):
+                raise OutputError(
+                    f"{option} {value} is an output of the run in {out_dir} (training would overwrite it); copy it elsewhere"
+                )
 
 
 def existing_outputs(out_dir: str | Path) -> list[str]:

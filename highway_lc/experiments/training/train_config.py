@@ -175,16 +175,21 @@ def _check_net_arch(value: Any) -> dict:
     """Normalise ``net_arch``: a list of layer sizes (same for pi and vf) or ``{pi: [...], vf: [...]}``."""
     if isinstance(value, (list, tuple)):
         value = {"pi": list(value), "vf": list(value)}
+    if isinstance(value, dict):  # a typo (e.g. 'pj') named with a suggestion, not as a wrong shape
+        try:
+            env_schema.check_names(value, dict.fromkeys(("pi", "vf")), "training config 'net_arch'")
+        except ValueError as error:
+            raise TrainConfigError(str(error)) from None
     if not isinstance(value, dict) or set(value) != {"pi", "vf"}:
         raise TrainConfigError(
-            f"training config key 'net_arch' must be a list of layer sizes or {{pi: [...], vf: [...]}}, got {value!r}"
+            f"training config key 'net_arch' must be a list of layer sizes or {{pi: [...], vf: [...]}}, got {env_schema.short_text(repr(value), 80)}"
         )
     for part, layers in value.items():
         if not isinstance(layers, (list, tuple)) or not all(
             isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 4096 for n in layers
         ):
             raise TrainConfigError(
-                f"training config key 'net_arch.{part}' must be a list of layer sizes in [1, 4096], got {layers!r}"
+                f"training config key 'net_arch.{part}' must be a list of layer sizes in [1, 4096], got {env_schema.short_text(repr(layers), 80)}"
             )
     return {"pi": list(value["pi"]), "vf": list(value["vf"])}
 
