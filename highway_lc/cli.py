@@ -29,7 +29,7 @@ from highway_lc.outputs import (
     write_outputs,
 )
 
-logger = logging.getLogger(__name__)
+logger = logging.getLogger("highway_lc.cli")  # also under `python -m highway_lc.cli` (__name__: __main__)
 
 
 class CliError(Exception):
