@@ -322,7 +322,9 @@ def check_names(names, keys: dict[str, Key], what: str = "config", source: str |
     """
     for name in names:
         if not isinstance(name, str):
-            raise ValueError(f"{what} key {_shown(name)} must be a string, got {type(name).__name__} (in YAML, quote it)")
+            raise ValueError(
+                f"{what} key {_shown(name)} must be a string, got {type(name).__name__} (in YAML, quote it)"
+            )
         if name not in keys:
             close = difflib.get_close_matches(name, list(keys), n=1)
             where = f" in {source}" if source else ""

@@ -120,7 +120,8 @@ def test_two_evaluations_into_one_json(tmp_path, quick_config):
     after = run_cli("evaluate", "--policy", "ttc", "--episodes", "2", *common)  # the lock went with Ctrl-C
     assert after.returncode == 0 and "stale" not in after.stderr, after.stderr
     data = json.loads(out.read_text())
-    assert data["policy"] == "ttc(3)" and [e["seed"] for e in data["per_episode"]] == [FINAL_EVAL_SEED, FINAL_EVAL_SEED + 1]
+    seeds = [e["seed"] for e in data["per_episode"]]
+    assert data["policy"] == "ttc(3)" and seeds == [FINAL_EVAL_SEED, FINAL_EVAL_SEED + 1]
 
 
 def test_a_killed_writer_leaves_a_lock_that_is_taken_over(tmp_path, quick_config):
