@@ -7,8 +7,8 @@ lock file records the holder's PID and host while it is held, for the message th
 writer; a record left by a process that died (its PID no longer runs on this host) is taken over with a
 one-line notice.
 
-Where the lock lives: ``D/.highway-lc.lock`` for a folder ``D``; ``.NAME.lock`` next to a file ``NAME``
-(the lock files stay: removing one while another process opens it would let two processes hold it).
+Where the lock lives: ``D/.highway-lc.lock`` for a folder ``D``; ``.NAME.lock`` next to a file ``NAME``.
+A clean exit removes it; one left by a killed process records that process, and is taken over.
 """
 
 from __future__ import annotations
@@ -108,10 +108,11 @@ class OutputLock:
         self._record(f"{os.getpid()} {socket.gethostname()}\n")
 
     def release(self) -> None:
-        """Clear the holder's record, then release (a clean exit leaves no stale record)."""
+        """Remove the lock file, then release: a clean exit leaves nothing behind (a process that opened the
+        removed file meanwhile sees it unlinked once it gets the lock, and does not count it as held)."""
         if self._lock.is_locked:
             with contextlib.suppress(OSError):
-                self._record("")
+                self.path.unlink()
             self._lock.release(force=True)
 
     def _record(self, text: str) -> None:

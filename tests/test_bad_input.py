@@ -241,7 +241,7 @@ def test_a_failed_json_write_keeps_the_results(quick_config, capsys, monkeypatch
     )
     line = error_line(capsys)
     assert not Path("/dev/full.partial.jsonl").exists()  # no episode log next to a device
-    assert "cannot write /dev/full (No space left on device); the results are saved in" in line
+    assert "cannot write /dev/full (no space left on device); the results are saved in" in line
     fallback = Path(line.rsplit(" ", 1)[1])
     assert fallback.parent == tmp_path and json.loads(fallback.read_text())["episodes"] == 1
 

@@ -98,7 +98,7 @@ def test_two_trains_into_one_out(tmp_path):
     rows = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]  # every line parses
     state = json.loads((out / "checkpoint.json").read_text())
     assert len(rows) == state["episodes"] > 0 and state["num_timesteps"] >= 256
-    assert (out / ".highway-lc.lock").read_text() == ""  # released cleanly: no holder recorded
+    assert not (out / ".highway-lc.lock").exists()  # released cleanly: nothing left
     resumed = run_cli("train", "--resume", "--out", str(out), "--timesteps", "320", timeout=600)
     assert resumed.returncode == 0 and "stale" not in resumed.stderr, resumed.stderr
 
@@ -139,7 +139,7 @@ def test_a_killed_writer_leaves_a_lock_that_is_taken_over(tmp_path, quick_config
         f"highway-lc: --json {out}: taking over the stale lock of PID {first.pid} on {socket.gethostname()} "
         "(no longer running)"
     ]
-    assert json.loads(out.read_text())["episodes"] == 2 and lock.read_text() == ""
+    assert json.loads(out.read_text())["episodes"] == 2 and not lock.exists()
 
 
 def test_a_lock_held_by_another_process_refuses_in_one_line(tmp_path):
@@ -152,7 +152,7 @@ def test_a_lock_held_by_another_process_refuses_in_one_line(tmp_path):
         lock.release()
     line = one_error_line(result)
     assert f"is in use by PID {os.getpid()} on {socket.gethostname()}" in line
-    assert sorted(p.name for p in out.iterdir()) == [".highway-lc.lock"]  # nothing written by the refused one
+    assert list(out.iterdir()) == []  # nothing written by the refused one, and the lock file went with release()
 
 
 # --- inputs are never outputs
