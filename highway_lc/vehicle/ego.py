@@ -194,7 +194,12 @@ class LaneChangeVehicle(ControlledVehicle):
     def step(self, dt: float) -> None:
         """Integrate one simulation step: longitudinal Euler step, lateral state from the time-scaled plan."""
         if self.crashed or self.impact is not None:
-            Vehicle.step(self, dt)  # highway-env's crash handling: impact, then braking to a stop
+            # highway-env's crash handling, braking to a stop along the heading, without its impact: that
+            # translates a vehicle by half the footprints' overlap in one step (seen: 0.2 m sideways at
+            # 1.3 m/s), a slide that speed and heading bound do not allow. The impact still makes a crash.
+            hit, self.impact = self.impact is not None, None
+            Vehicle.step(self, dt)
+            self.crashed = self.crashed or hit
             return
         acceleration = max(self.action["acceleration"], -self.speed / dt)  # never reverse
         self.clock, y, vy, ay, jy, self.heading = self.plan.step(

@@ -239,7 +239,11 @@ def ego_step(cfg, road, ids, veh, ego_state, e: int) -> None:
     completed_changes, completed_aborts = ego_state[10], ego_state[11]
     q, dt = ego_slot[e], cfg[C_DT]
     if crashed[e, q] or has_impact[e, q]:
+        # LaneChangeVehicle.step: the stock crash kinematics without the impact's translation.
+        hit = has_impact[e, q]
+        has_impact[e, q] = False
         kinematics_step(road, veh, e, q, dt, EGO_CRASHED_MIN_SPEED, False)
+        crashed[e, q] = crashed[e, q] or hit
         return
     a = max(acceleration[e, q], -speed[e, q] / dt)  # never reverse
     clock[e], yy, vy, ay, jy, heading[e, q] = _time_scaled_step(

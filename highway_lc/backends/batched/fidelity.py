@@ -170,7 +170,7 @@ def _batch_record(sim: BatchSimulator) -> list:
     ]
 
 
-def _batch_decision(sim: BatchSimulator, action: int, on_step) -> None:
+def batch_decision(sim: BatchSimulator, action: int, on_step) -> None:
     """One decision of env 0, step by step (``simulation.decide_env``'s parts), ``on_step(k)`` after each."""
     s = sim.state
     simulation.begin_decision(sim.episode, 0)
@@ -261,7 +261,7 @@ def compare_episode(
     for action in ego_actions:
         steps.clear()
         _, _, terminated, truncated, _ = env.step(action)
-        _batch_decision(sim, action, check)
+        batch_decision(sim, action, check)
         result.decisions += 1
         if terminated or truncated or result.parted is not None:
             break
