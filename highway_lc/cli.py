@@ -15,6 +15,7 @@ import math
 import sys
 from pathlib import Path
 
+from highway_lc import quick
 from highway_lc.experiments.seeds import FINAL_EVAL_SEED
 from highway_lc.outputs import OutputError, check_output_dir, check_output_file, file_sha256, json_text, write_outputs
 
@@ -769,7 +770,7 @@ def configure_logging(level: int = logging.INFO) -> None:
 def main(argv: list[str] | None = None) -> int:
     configure_logging()
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = quick.apply(parser.parse_args(argv))  # HIGHWAY_LC_QUICK=1: the docs' commands, small
     if not getattr(args, "func", None):
         parser.print_help()
         return 0

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from highway_lc import quick
 from highway_lc.experiments.seeds import FINAL_EVAL_SEED, TUNING_SEED, VALIDATION_SEED
 from highway_lc.outputs import file_sha256
 
@@ -890,7 +891,7 @@ def cmd_experiment(args) -> int:
     from highway_lc.cli import CliError
 
     try:
-        spec = load_spec(args.spec)
+        spec = quick.cap_spec(load_spec(args.spec))  # HIGHWAY_LC_QUICK=1: the docs' commands, small
         if args.train_jobs is not None:
             spec.train_jobs = _int(args.train_jobs, "--train-jobs", 1, 64)
         out = Path(args.out or f"results/experiment_{Path(args.spec).stem}")
