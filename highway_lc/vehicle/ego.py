@@ -8,8 +8,8 @@ command \\ mode          idle (centred in a lane)    changing (origin -> target)
 ======================  ==========================  ==============================  ======================
 0 keep                  stay in lane                continue the change             continue the return
 1 change                start a change to the       continue the change             resume the change from
-                        target lane (no-op when                                     the current state
-                        already in the target lane)
+                        target lane (a no-op                                        the current state
+                        in the target lane)
 2 abort                 no-op (already in lane)     return to the origin lane       continue the return
                                                     from the current state
 ======================  ==========================  ==============================  ======================
