@@ -13,7 +13,7 @@ import yaml
 from stable_baselines3 import PPO
 
 import highway_lc  # noqa: F401  (registers highway_lc:exit-lane-change-v0)
-from highway_lc import SafetyShield
+from highway_lc import SafetyShield, quick
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("model", help="a .zip saved by PPO.save (only load files you trust: they hold pickles)")
@@ -22,6 +22,7 @@ parser.add_argument("--seed", type=int, default=20_000_000, help="seed of the fi
 parser.add_argument("--env", default="{}", help='env config overrides as YAML, e.g. "{traffic_density: 10}"')
 parser.add_argument("--no-shield", action="store_true", help="evaluate without the safety shield")
 args = parser.parse_args()
+args.episodes = quick.cap("episodes", args.episodes)  # HIGHWAY_LC_QUICK=1 (the test suite): a few
 
 model = PPO.load(args.model, device="cpu")
 env = gym.make("highway_lc:exit-lane-change-v0", config=yaml.safe_load(args.env) or {})

@@ -12,6 +12,7 @@ import argparse
 
 import yaml
 
+from highway_lc import quick
 from highway_lc.experiments.evaluation import resolve_policy
 from highway_lc.experiments.rendering import record_episode, save_gif
 
@@ -23,6 +24,7 @@ parser.add_argument("--env", default="{}", help='env config overrides as YAML, e
 parser.add_argument("--shield", action="store_true", help="run with the safety shield")
 parser.add_argument("--max-seconds", type=float, default=None, help="stop after this much simulated time")
 args = parser.parse_args()
+args.max_seconds = quick.cap("max_seconds", args.max_seconds)  # HIGHWAY_LC_QUICK=1 (the test suite): short
 env_config = yaml.safe_load(args.env) or {}
 
 # A baseline name or a model file -> anything with SB3's predict().

@@ -18,7 +18,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 import highway_lc  # noqa: F401  (registers highway_lc:exit-lane-change-v0)
-from highway_lc import SafetyShield
+from highway_lc import SafetyShield, quick
 
 
 # 1. The env: the scenario, the safety shield (replaces catastrophic actions and adds R_p = -1 to the
@@ -41,6 +41,9 @@ if __name__ == "__main__":
     parser.add_argument("--no-shield", action="store_true", help="train without the safety shield")
     parser.add_argument("--out", default="safe_ppo.zip", help="where to save the model")
     args = parser.parse_args()
+    # HIGHWAY_LC_QUICK=1 (the test suite runs this script so): a few hundred steps
+    args.timesteps, args.n_envs = quick.cap("timesteps", args.timesteps), quick.cap("n_envs", args.n_envs)
+    args.n_steps = quick.cap("n_steps", args.n_steps)
 
     factories = [partial(make_env, yaml.safe_load(args.env) or {}, not args.no_shield)] * args.n_envs
     vec_env = DummyVecEnv(factories) if args.n_envs == 1 else SubprocVecEnv(factories)

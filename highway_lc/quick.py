@@ -21,6 +21,7 @@ CAPS: dict[str, int] = {
     "num_samples": 1,  # Ray Tune trials
     "max_seconds": 5,  # seconds of simulated time in a GIF
     "n_envs": 2,
+    "n_steps": 128,  # PPO steps per env per update (example scripts)
     "thresholds": 2,  # thresholds of a baseline sweep
 }
 #: Training-config values quick mode sets unless the command sets them itself (``--set KEY=VALUE``).

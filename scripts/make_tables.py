@@ -50,7 +50,9 @@ def _table_two(paths: list[Path]) -> str:
     from highway_lc.experiments.reports import table_markdown
 
     results, _, episodes, seed, backend = saved_evaluations([str(p) for p in paths])
-    head = f"{episodes:,} episodes, test seeds {seed:,}..{seed + episodes - 1:,}, {backend} backend; 95% Wilson intervals."
+    head = (
+        f"{episodes:,} episodes, test seeds {seed:,}..{seed + episodes - 1:,}, {backend} backend; 95% Wilson intervals."
+    )
     return head + "\n\n" + table_markdown(_relabel(results))
 
 
@@ -192,7 +194,9 @@ def config_tables() -> dict[str, str]:
     tables = {"config_scenario": config.SCENARIO_KEYS, "config_highway_env": config.HIGHWAY_ENV_KEYS}
     for backend in ("sumo", "batched"):
         tables[f"config_{backend}"] = config.backend_keys(backend)
-    return {name: config_table(keys) if keys else "This backend adds no key of its own.\n" for name, keys in tables.items()}
+    return {
+        name: config_table(keys) if keys else "This backend adds no key of its own.\n" for name, keys in tables.items()
+    }
 
 
 def write_tables(out: Path = OUT) -> list[Path]:
@@ -219,7 +223,10 @@ def main(argv: list[str] | None = None) -> int:
     wanted = headline_for_readme()
     if args.check:
         if text[i:j] != wanted:
-            print("README.md's headline table differs from the tracked results: run scripts/make_tables.py", file=sys.stderr)
+            print(
+                "README.md's headline table differs from the tracked results: run scripts/make_tables.py",
+                file=sys.stderr,
+            )
             return 1
         return 0
     for path in write_tables():
