@@ -41,7 +41,10 @@ myst_heading_anchors = 3
 
 autosummary_generate = True
 autosummary_imported_members = False
-autodoc_default_options = {"members": True, "show-inheritance": False}
+# Each name documented once, where it is defined: the packages' __all__ re-export their modules' names.
+autodoc_default_options = {"members": True, "ignore-module-all": True}
+# Methods without a docstring of their own (gymnasium's step, reset, ...) show none rather than the parent's.
+autodoc_inherit_docstrings = False
 autodoc_typehints = "description"
 autodoc_member_order = "bysource"
 # The shipped modules import heavy optional dependencies lazily; these are the ones imported at module level.

@@ -4,19 +4,19 @@ All lateral positions are measured from the target (exit) lane's centre, positiv
 0 means "in the exit lane" whatever the number of lanes. Distances are signed, centre to centre, along
 the road (positive ahead).
 
-===  ===============================  ======  ===================================================
-idx  feature                          unit    normalised by
-===  ===============================  ======  ===================================================
-0    ego distance to the exit point   m       / distance_to_exit (1 at the start, 0 at the exit)
-1    ego speed                        m/s     / speed_limit
-2    ego longitudinal acceleration    m/s^2   / max_braking
-3    ego lateral position             m       / (lane_width * (lanes_count - 1))
-4    ego lateral speed                m/s     / 2 m/s
-5+4k Ck relative distance             m       / perception_distance
-6+4k Ck longitudinal speed            m/s     / speed_limit
-7+4k Ck acceleration                  m/s^2   / max_braking
-8+4k Ck lateral position              m       / (lane_width * (lanes_count - 1))
-===  ===============================  ======  ===================================================
+====  ===============================  ======  ===================================================
+idx   feature                          unit    normalised by
+====  ===============================  ======  ===================================================
+0     ego distance to the exit point   m       / distance_to_exit (1 at the start, 0 at the exit)
+1     ego speed                        m/s     / speed_limit
+2     ego longitudinal acceleration    m/s^2   / max_braking
+3     ego lateral position             m       / (lane_width * (lanes_count - 1))
+4     ego lateral speed                m/s     / 2 m/s
+5+4k  Ck relative distance             m       / perception_distance
+6+4k  Ck longitudinal speed            m/s     / speed_limit
+7+4k  Ck acceleration                  m/s^2   / max_braking
+8+4k  Ck lateral position              m       / (lane_width * (lanes_count - 1))
+====  ===============================  ======  ===================================================
 
 k = 0 C0 current-lane leader, 1 C1 target-lane leader, 2 C2 current-lane follower, 3 C3 target-lane
 follower. A **missing** neighbour (none within ``perception_distance``) is a vehicle at the edge of
