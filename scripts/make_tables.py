@@ -91,6 +91,19 @@ def _across_seeds(paths: list[Path]) -> str:
     return aggregate_markdown(json.loads(paths[0].read_text()))
 
 
+def _bench_batched(paths: list[Path]) -> str:
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from bench_batched import Result, markdown
+
+    data = json.loads(paths[0].read_text())
+    head = (
+        f"{data['steps']} decisions x {data['seeds']} seeds per row, random actions; load average "
+        f"{data['load_average']:.1f} (idle); first call {data['first_call_cold_s']:.0f} s with a fresh Numba cache, "
+        f"{data['first_call_warm_s']:.1f} s warm; peak memory {data['peak_rss_mb']:.0f} MB."
+    )
+    return head + "\n\n" + markdown([Result(**row) for row in data["results"]])
+
+
 REF = f"{SHIPPED}/reference"
 TABLES: tuple[Table, ...] = (
     Table(
@@ -139,6 +152,15 @@ TABLES: tuple[Table, ...] = (
         _across_seeds,
         "highway-lc experiment --spec configs/experiments/default_curriculum.yaml --out results/default_curriculum --train-jobs 2",
         "IQM: interquartile mean over the runs; intervals: rliable's stratified bootstrap.",
+    ),
+    Table(
+        "bench_batched",
+        "Simulation speed: the batched backend against highway-env (2 cores, idle)",
+        ("results/bench/batched_idle_session8.json",),
+        _bench_batched,
+        "python benchmarks/bench_batched.py --densities 25 --num-envs 1 64 256 --steps 20 --seeds 3 --shield both --json bench.json",
+        "Machine: the project's 2-core machine without a GPU, every other job stopped; Numba's threads over both "
+        "cores (workqueue layer), one torch thread.",
     ),
     Table(
         "first_model",
