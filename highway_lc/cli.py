@@ -16,6 +16,7 @@ import os
 import sys
 from pathlib import Path
 
+from highway_lc import quick
 from highway_lc.experiments.seeds import FINAL_EVAL_SEED
 from highway_lc.output_lock import hold_outputs
 from highway_lc.outputs import (
@@ -803,7 +804,7 @@ def configure_logging(level: int = logging.INFO) -> None:
 def main(argv: list[str] | None = None) -> int:
     configure_logging()
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = quick.apply(parser.parse_args(argv))  # HIGHWAY_LC_QUICK=1: the docs' commands, small
     if not getattr(args, "func", None):
         parser.print_help()
         return 0

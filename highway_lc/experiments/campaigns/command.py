@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+from highway_lc import quick
 from highway_lc.experiments.campaigns.runner import Experiment
 from highway_lc.experiments.campaigns.spec import ExperimentError, checked_int, load_spec
 
@@ -43,7 +44,7 @@ def cmd_experiment(args) -> int:
     from highway_lc.cli import CliError
 
     try:
-        spec = load_spec(args.spec)
+        spec = quick.cap_spec(load_spec(args.spec))  # HIGHWAY_LC_QUICK=1: the docs' commands, small
         if args.train_jobs is not None:
             spec.train_jobs = checked_int(args.train_jobs, "--train-jobs", 1, 64)
         out = experiment_out(args)
