@@ -19,6 +19,10 @@ from highway_lc.experiments.seeds import FINAL_EVAL_SEED
 from highway_lc.outputs import OutputError, check_output_dir, check_output_file, file_sha256, json_text, write_outputs
 
 logger = logging.getLogger(__name__)
+#: Training speed of a backend, as ``train --help`` states it (benchmarks/bench_train_defaults.py measures it).
+TRAIN_SPEEDS = {"batched": "~2,000 steps/s on 2 cores", "highway-env": "~100 steps/s"}
+#: ``--config`` of the evaluation commands.
+CONFIG_HELP = "YAML file of env config overrides (default: none, the env's defaults)"
 
 
 class CliError(Exception):
@@ -205,9 +209,19 @@ def _trained_shield_penalty(path: Path) -> float | None:
     return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
 
 
-def _write_json(file: Path | None, data: dict) -> None:
-    if file is not None:
+def _write_json(file: Path | None, data: dict, stdout: bool = False) -> None:
+    """``data`` into ``file`` (``None``: nowhere), or onto stdout (``--json -``: nothing else is printed there)."""
+    if stdout:
+        sys.stdout.write(json_text(data))
+    elif file is not None:
         write_outputs({file: json_text(data)}, data)
+
+
+def _json_file(args: argparse.Namespace) -> Path | None:
+    """``--json``'s file, checked now (``None``: no ``--json``, or ``-``: stdout)."""
+    if not args.json or args.json == "-":
+        return None
+    return check_output_file(args.json, "--json file", command_inputs(args))
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -216,7 +230,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     episodes = _episodes(args)
     _check_batched(args)
-    json_file = check_output_file(args.json, "--json file", command_inputs(args)) if args.json else None
+    json_file = _json_file(args)
     config = _validated_config(args.config, args.backend)
     shield_penalty = _shield_penalty(args, args.shield, [args.policy])
     policy = _resolve(args.policy, args.threshold, config)
@@ -256,8 +270,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     finally:
         if log is not None:
             log.close()
-    print(format_summary(label, metrics))
-    _write_json(json_file, {"policy": label, **digest, "config": config, **metrics})
+    # With --json -, stdout holds the JSON alone: the table goes to stderr.
+    print(format_summary(label, metrics), file=sys.stderr if args.json == "-" else sys.stdout)
+    _write_json(json_file, {"policy": label, **digest, "config": config, **metrics}, stdout=args.json == "-")
     if log is not None and code == 0:
         log.remove()
     return code
@@ -404,7 +419,7 @@ def cmd_sweep_baseline(args: argparse.Namespace) -> int:
 
     episodes = _episodes(args)
     _check_batched(args)
-    json_file = check_output_file(args.json, "--json file", command_inputs(args)) if args.json else None
+    json_file = _json_file(args)
     config = _validated_config(args.config, args.backend)
     shield_penalty = _shield_penalty(args, args.shield)
     for threshold in args.thresholds:
@@ -422,8 +437,8 @@ def cmd_sweep_baseline(args: argparse.Namespace) -> int:
         backend=args.backend,
         num_envs=args.num_envs,
     )
-    print(sweep_table(sweep))
-    _write_json(json_file, {"config": config, **sweep})
+    print(sweep_table(sweep), file=sys.stderr if args.json == "-" else sys.stdout)
+    _write_json(json_file, {"config": config, **sweep}, stdout=args.json == "-")
     return 0
 
 
@@ -526,27 +541,45 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+class DefaultsFormatter(argparse.HelpFormatter):
+    """Help that states each option's default: ``(default: X)`` appended unless the text already says it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "default" in text.lower() or action.default in (None, False, argparse.SUPPRESS) or action.required:
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+class _Parser(argparse.ArgumentParser):
+    """Every (sub)command's parser: help with the defaults (:class:`DefaultsFormatter`)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", DefaultsFormatter)
+        super().__init__(*args, **kwargs)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from highway_lc.envs.registration import BACKEND_IDS
     from highway_lc.experiments.algorithms import ALGORITHMS
     from highway_lc.integrations.ray_executor import EXECUTORS
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="highway-lc",
         description="Mandatory exit lane change with abort (Ye et al., IEEE IV 2020) on highway-env.",
     )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     run = sub.add_parser("run", help="run one episode of a constant action and print its metrics")
     run.add_argument("--action", type=int, default=2, choices=range(6), help="action 0..5 (default 2: change lane)")
-    run.add_argument("--seed", type=int, default=0)
-    run.add_argument("--config", help="YAML file of env config overrides")
+    run.add_argument("--seed", type=int, default=0, help="seed of the episode (default 0)")
+    run.add_argument("--config", help=CONFIG_HELP)
     run.set_defaults(func=cmd_run)
 
     policy_help = "keep, change, masked-change (change whenever the shield allows; needs --shield), gap, ttc, pretrained (the shipped model) or a PATH.zip of an SB3 PPO model"
 
     def common(p: argparse.ArgumentParser, episodes: bool = True) -> None:
-        p.add_argument("--config", help="YAML file of env config overrides")
+        p.add_argument("--config", help=CONFIG_HELP)
         p.add_argument(
             "--seed",
             type=int,
@@ -605,7 +638,9 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--shield", action="store_true", help="wrap the env in the safety shield")
     shield_penalty_option(evaluate)
     evaluate.add_argument("--threshold", type=float, help="threshold of gap [m] / ttc [s] (defaults 10 m / 3 s)")
-    evaluate.add_argument("--json", help="write the metrics (and per-episode results) to this JSON file")
+    evaluate.add_argument(
+        "--json", help="write the metrics (and per-episode results) to this JSON file; - for stdout (default: none)"
+    )
     common(evaluate)
     backend_option(evaluate)
     executor_options(evaluate)
@@ -617,19 +652,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--policies",
         nargs="+",
         metavar="ENTRY",
-        help="NAME[:THRESHOLD][+shield], e.g. gap:10 ttc:3 pretrained+shield model.zip",
+        help="NAME[:THRESHOLD][+shield], e.g. gap:10 ttc:3 pretrained+shield model.zip (default: none; this or --from-json)",
     )
     sources.add_argument(
         "--from-json",
         nargs="+",
         metavar="FILE",
-        help="build the table from saved `evaluate --json` files of the same episodes instead of running them",
+        help="build the table from saved `evaluate --json` files of the same episodes instead of running them (default: none)",
     )
     compare.add_argument(
         "--shield-for",
         action="append",
         metavar="NAMES",
-        help="comma-separated names to run with the shield (same as NAME+shield)",
+        help="comma-separated names to run with the shield (same as NAME+shield; default: none)",
     )
     shield_penalty_option(compare)
     compare.add_argument("--out", required=True, help="directory for table2.md, table2.csv and results.json")
@@ -643,7 +678,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--thresholds", type=float, nargs="+", required=True, help="thresholds (gap: m, ttc: s)")
     sweep.add_argument("--shield", action="store_true", help="wrap the env in the safety shield")
     shield_penalty_option(sweep)
-    sweep.add_argument("--json", help="write the sweep to this JSON file")
+    sweep.add_argument("--json", help="write the sweep to this JSON file; - for stdout (default: none)")
     common(sweep)
     backend_option(sweep)
     sweep.set_defaults(func=cmd_sweep_baseline)
@@ -656,21 +691,27 @@ def build_parser() -> argparse.ArgumentParser:
             f"--{backend}",
             nargs="+",
             metavar="FILE",
-            help=f"compare results.json / evaluate --json files of the {label} backend",
+            help=f"compare results.json / evaluate --json files of the {label} backend (default: none)",
         )
     crosssim.add_argument(
-        "--first", nargs="+", metavar="FILE", help="result files of one backend (any; read from the files)"
+        "--first",
+        nargs="+",
+        metavar="FILE",
+        help="result files of one backend (any; read from the files; default: none)",
     )
     crosssim.add_argument(
-        "--second", nargs="+", metavar="FILE", help="result files of another backend: the gaps are second minus first"
+        "--second",
+        nargs="+",
+        metavar="FILE",
+        help="result files of another backend: the gaps are second minus first (default: none)",
     )
-    crosssim.add_argument("--out", help="directory for sim_to_sim.md and sim_to_sim.json")
+    crosssim.add_argument("--out", help="directory for sim_to_sim.md and sim_to_sim.json (default: none, stdout only)")
     crosssim.set_defaults(func=cmd_sim_to_sim)
 
     render = sub.add_parser("render", help="render one episode off-screen to an annotated GIF (10 frames/s)")
     render.add_argument("--policy", required=True, help=policy_help)
     render.add_argument("--shield", action="store_true", help="wrap the env in the safety shield")
-    render.add_argument("--threshold", type=float, help="threshold of gap [m] / ttc [s]")
+    render.add_argument("--threshold", type=float, help="threshold of gap [m] / ttc [s] (defaults 10 m / 3 s)")
     render.add_argument("--out", required=True, help="output .gif file")
     render.add_argument(
         "--max-seconds", type=float, help="stop after this much simulated time (default: whole episode)"
@@ -679,7 +720,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--find",
         choices=("policy-abort", "shield-abort", "collision"),
         help="render the first episode from --seed on of this kind (policy-abort: the policy itself started an "
-        "abort); searched on the batched backend, checked on --backend",
+        "abort); searched on the batched backend, checked on --backend (default: none, the episode of --seed)",
     )
     render.add_argument("--find-limit", type=int, help="with --find: seeds searched at most (default 1000)")
     common(render, episodes=False)
@@ -689,20 +730,30 @@ def build_parser() -> argparse.ArgumentParser:
     train = sub.add_parser(
         "train", help="train Safe PPO (paper hyperparameters); resumable, with evaluation, checkpoints, plots"
     )
-    train.add_argument("--config", help="training YAML (like configs/ppo_paper.yaml; env overrides under env:)")
-    train.add_argument("--timesteps", type=int, help="total timesteps of the run (resume: the new total)")
     train.add_argument(
-        "--seed", type=int, help="run seed 0..999 (training env seeds: seed*10000 + segment*100 + worker)"
+        "--config",
+        help="training YAML (like configs/ppo_paper.yaml; env overrides under env:; default: none, its values)",
     )
     train.add_argument(
-        "--n-envs", type=int, help="parallel envs (default: os.cpu_count(); --backend batched: 64 envs of one batch)"
+        "--timesteps", type=int, help="total timesteps of the run (default 500,000; resume: the new total)"
+    )
+    train.add_argument(
+        "--seed", type=int, help="run seed 0..999 (default 0; training env seeds: seed*10000 + segment*100 + worker)"
+    )
+    train.add_argument(
+        "--n-envs",
+        type=int,
+        help="parallel envs (default: on batched 64 envs of one batch in this process; on highway-env and sumo "
+        "os.cpu_count() env processes)",
     )
     train.add_argument("--out", default="runs/safe_ppo", help="run directory (default runs/safe_ppo)")
     train.add_argument("--no-shield", action="store_true", help="train without the safety shield (ablation)")
     train.add_argument(
         "--backend",
         choices=tuple(BACKEND_IDS),
-        help="simulation backend of training and its evaluations (default highway-env; batched: one compiled batch)",
+        help="simulation backend of training and its evaluations (default batched: one compiled batch, "
+        f"{TRAIN_SPEEDS['batched']}; highway-env: {TRAIN_SPEEDS['highway-env']}, the paper's config takes 6-10 h; "
+        "sumo: SUMO's traffic, the highway-lc[sumo] extra)",
     )
     train.add_argument(
         "--algo",
@@ -713,7 +764,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--init-model",
         metavar="PATH.zip",
         help="start a new run from a saved model's networks (a curriculum, e.g. another shield penalty; "
-        "'pretrained': the shipped model's); fresh optimizer",
+        "'pretrained': the shipped model's); fresh optimizer (default: none, random networks)",
     )
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
     train.add_argument(
@@ -723,7 +774,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--set",
         action="append",
         metavar="KEY=VALUE",
-        help="override any config key (YAML value), e.g. n_steps=256 or env.traffic_density=10",
+        help="override any config key (YAML value), e.g. n_steps=256 or env.traffic_density=10 (default: none)",
     )
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.set_defaults(func=cmd_train)
@@ -767,20 +818,27 @@ def configure_logging(level: int = logging.INFO) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from highway_lc import interrupts
+    from highway_lc.extras import MissingExtra
+
     configure_logging()
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 0
-    try:
-        return int(args.func(args) or 0)
-    except (CliError, OutputError) as error:
-        print(f"highway-lc: error: {error}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt as interrupt:
-        print("highway-lc: interrupted", file=sys.stderr)
-        return 128 + getattr(interrupt, "signum", 2)  # the shell's convention: 130 for Ctrl-C, 143 for SIGTERM
+    with interrupts.recording():
+        try:
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            if not getattr(args, "func", None):
+                parser.print_help()
+                return 0
+            return int(args.func(args) or 0)
+        except (CliError, OutputError, MissingExtra) as error:
+            print(f"highway-lc: error: {error}", file=sys.stderr)
+            return 2
+        except BaseException as error:  # Ctrl-C, also when it surfaced as another error (numba compiling)
+            signum = interrupts.interrupt_signal(error)
+            if signum is None:
+                raise
+            print("highway-lc: interrupted", file=sys.stderr)
+            return 128 + signum  # the shell's convention: 130 for Ctrl-C, 143 for SIGTERM
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Build the wheel, install it into a fresh venv outside the repo and run the CLI from an empty
 # directory, as a user of the package would: the shipped model and configs must be inside the wheel,
-# and neither the build nor a clean run may print a deprecation warning or an "error:" line.
+# neither the build nor a clean run may print a deprecation warning or an "error:" line, and the
+# installed venv (CPU torch + the core dependencies) must stay <= 1.5 GB.
 # Usage: bash scripts/check_wheel.sh   (needs python3 with venv; about 2 minutes)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -32,6 +33,10 @@ if missing or not any(n.endswith("licenses/LICENSE") for n in names):
     sys.exit(f"check_wheel: the wheel lacks {missing or 'LICENSE'}")
 PY
 "$venv/python" -m pip install --quiet "$wheel"
+# The core install (CPU torch, no extra) stays small: at most 1.5 GB on disk.
+size_mb=$(du -sm "$work/venv" | cut -f1)
+[ "$size_mb" -le 1536 ] || fail "the core install takes ${size_mb} MB (> 1536 MB): a dependency belongs in an extra"
+echo "check_wheel: core install ${size_mb} MB"
 
 mkdir "$work/user" && cd "$work/user"
 # A headless user: none of SDL's or the desktop's variables (CI's own SDL_AUDIODRIVER included).

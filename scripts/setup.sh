@@ -1,9 +1,18 @@
 #!/usr/bin/env bash
-# Create .venv and install highway-lc with its test, sumo, zoo (rl-zoo3) and ray extras. Safe to rerun.
+# Create .venv and install highway-lc. Safe to rerun.
+#   bash scripts/setup.sh          the core install: what scripts/main.sh needs (train, evaluate, compare,
+#                                  render on the highway-env and batched backends; <= 1.5 GB with CPU torch)
+#   bash scripts/setup.sh --test   also every extra the tests exercise (test, sumo, zoo, ray, analysis,
+#                                  tensorboard, docs; ~3.2 GB): what scripts/test.sh and .ci/run use
 # torch's CPU wheel is installed first (pinned 2.13.0, which this kind of machine serves locally), so the
 # package's open `torch>=2.1` range is already met and pip never pulls a multi-GB CUDA build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+case "${1:-}" in
+  "") target="." ;;
+  --test) target=".[test,sumo,zoo,ray,analysis,tensorboard,docs]" ;;
+  *) echo "setup: unknown option $1 (use: bash scripts/setup.sh [--test])" >&2; exit 2 ;;
+esac
 PYTHON=${PYTHON:-python3}
 [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
 . .venv/bin/activate
@@ -12,4 +21,4 @@ if ! python -c "import torch" 2>/dev/null; then
   python -m pip install --quiet "torch==2.13.0" \
     || echo "setup: torch==2.13.0 is not available here; pip will pick a torch build for the package" >&2
 fi
-python -m pip install --quiet -e ".[test,sumo,zoo,ray]"
+python -m pip install --quiet -e "$target"

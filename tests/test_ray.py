@@ -85,6 +85,7 @@ def test_cli_evaluate_and_compare_with_the_ray_executor(local_ray, tmp_path, cap
 
 #: Two tiny trials: 64 steps each, one evaluation episode at the end.
 TUNE = {
+    "backend": "highway-env",
     "total_timesteps": 64,
     "n_steps": 32,
     "batch_size": 32,

@@ -49,6 +49,7 @@ TINY_ENV = {
     "policy_frequency": 2,
 }
 TINY = {
+    "backend": "highway-env",  # (train's default is batched: these tests are about the loop, not the kernels)
     "total_timesteps": 256,
     "n_envs": 1,
     "n_steps": 64,

@@ -10,7 +10,7 @@ n_envs: null                # null: os.cpu_count(), one env process per core (ba
 seed: 0                     # 0..999; training env seeds: seed*10000 + segment*100 + worker (< 10,000,000)
 device: cpu
 torch_threads: 1            # torch threads of the learner (the env workers use the other cores); 0: torch's default
-backend: highway-env        # or sumo (pip install "highway-lc[sumo]"): SUMO's traffic, one SUMO per env worker; or batched: compiled envs in one process
+backend: batched            # compiled envs in one process (>= 10x highway-env's steps/s); or highway-env (one env process per core); or sumo (pip install "highway-lc[sumo]"): SUMO's traffic, one SUMO per env worker
 algo: ppo                   # or maskable-ppo (sb3-contrib): the shield's action masks remove catastrophic actions instead of replacing them
 
 # --- policy: MlpPolicy. The paper gives no network; OpenAI Baselines' default MLP (whose PPO argument
@@ -48,7 +48,7 @@ eval_at_start: true         # evaluate the untrained policy too (the curves' fir
 # --- outputs
 checkpoint_freq: 20000      # timesteps; also at the end and on Ctrl-C. 0: only those
 progress_bar: true
-tensorboard: true           # SB3 TensorBoard logs in OUT/tensorboard (skipped with a warning if not installed)
+tensorboard: false          # true: SB3 TensorBoard logs in OUT/tensorboard (pip install "highway-lc[tensorboard]")
 verbose: 0
 
 # --- env config overrides (flat keys, validated by the env's schema; see README / highway_lc.config)

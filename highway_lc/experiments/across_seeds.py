@@ -39,10 +39,11 @@ GRID_POINTS = 50
 
 
 def _rliable():
-    try:
-        from rliable import library, metrics
-    except ImportError:
-        raise ImportError('aggregating across seeds needs rliable: pip install "highway-lc[analysis]"') from None
+    from highway_lc.extras import require
+
+    require("rliable", "analysis", "aggregating across seeds (rliable)")
+    from rliable import library, metrics
+
     return library, metrics
 
 

@@ -875,7 +875,7 @@ def add_experiment_command(sub) -> None:
         help="experiment YAML: configs/experiments/small.yaml (tiny budgets) or configs/experiments/paper.yaml",
     )
     experiment.add_argument("--out", help="output directory (default results/experiment_SPECNAME)")
-    experiment.add_argument("--levels", nargs="+", metavar="LEVEL", help="only these levels of the spec")
+    experiment.add_argument("--levels", nargs="+", metavar="LEVEL", help="only these levels of the spec (default: all)")
     experiment.add_argument(
         "--train-jobs",
         type=int,

@@ -179,7 +179,7 @@ def add_paired_command(sub) -> None:
     paired.add_argument(
         "--against", nargs="+", required=True, metavar="FILE", help="evaluate --json files of the same episodes"
     )
-    paired.add_argument("--out", help="directory for paired.md and paired.json")
+    paired.add_argument("--out", help="directory for paired.md and paired.json (default: none, stdout only)")
     paired.add_argument(
         "--bootstrap-reps", type=int, default=BOOTSTRAP_REPS, help=f"bootstrap resamples (default {BOOTSTRAP_REPS:,})"
     )

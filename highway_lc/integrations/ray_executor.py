@@ -22,11 +22,9 @@ EXECUTORS = ("process", "ray")
 
 def require_ray():
     """Import Ray, or fail with one line naming the extra."""
-    try:
-        import ray
-    except ImportError:
-        raise ImportError('the Ray executor needs Ray: pip install "highway-lc[ray]"') from None
-    return ray
+    from highway_lc.extras import require
+
+    return require("ray", "ray", "--executor ray")
 
 
 def connect(address: str | None = None):

@@ -142,6 +142,9 @@ def tune_training(
             out / SPEC_FILE,
             {"overrides": overrides, "seeds": list(seeds), "grid": grid, "cpus_per_trial": cpus_per_trial},
         )
+    from highway_lc.extras import require
+
+    require("ray", "ray", "highway-lc tune")
     connect(address)
     from ray import tune
 
@@ -293,15 +296,21 @@ def add_tune_command(sub) -> None:
     tune = sub.add_parser(
         "tune", help='Ray Tune over training seeds x a grid of config keys (pip install "highway-lc[ray]")'
     )
-    tune.add_argument("--config", help="training YAML applied to every trial (like configs/ppo_paper.yaml)")
     tune.add_argument(
-        "--set", action="append", metavar="KEY=VALUE", help="override a config key in every trial (as in train)"
+        "--config", help="training YAML applied to every trial (like configs/ppo_paper.yaml; default: none)"
+    )
+    tune.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a config key in every trial (as in train; default: none)",
     )
     tune.add_argument(
         "--grid",
         action="append",
         metavar="KEY=V1,V2,...",
-        help="a grid over a config key (any --set key, e.g. env.traffic_density=15,25); repeat for a product",
+        help="a grid over a config key (any --set key, e.g. env.traffic_density=15,25); repeat for a product "
+        "(default: none, one trial per seed)",
     )
     tune.add_argument(
         "--seeds",

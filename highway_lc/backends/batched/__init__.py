@@ -17,3 +17,8 @@ import numba
 # A user's NUMBA_THREADING_LAYER still decides.
 if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "workqueue"
+
+from highway_lc.backends.batched import kernel_cache  # noqa: E402  (numba's config first)
+
+# Before any kernel module is imported: numba picks a kernel's cache folder when it is decorated.
+kernel_cache.configure()

@@ -13,7 +13,7 @@ from gymnasium.utils import seeding
 from numba import typed
 
 from highway_lc import config as config_schema
-from highway_lc.backends.batched import scene, simulation
+from highway_lc.backends.batched import kernel_cache, scene, simulation
 from highway_lc.backends.batched import shield as batched_shield
 from highway_lc.backends.batched.geometry import lane_table, road_arrays
 from highway_lc.backends.batched.state import MODE_NAMES, BatchState, parameters
@@ -105,6 +105,8 @@ class BatchSimulator:
         self.shield_penalty = float(shield_penalty)
         self.num_envs = int(num_envs)
         self.parallel = self.num_envs >= self.PARALLEL_FROM if parallel is None else bool(parallel)
+        self._kernels = f"{'parallel' if self.parallel else 'serial'}-{'shield' if self.shield else 'plain'}"
+        kernel_cache.announce_cold_compile(self._kernels)  # the first reset and decision compile them
         self.config = batched_config(config)
         self.template = ExitLaneChangeEnv(config=dict(self.config))
         self.template.reset(seed=0)
@@ -352,6 +354,9 @@ class BatchSimulator:
             self.rewards[active, 2] += penalty[active]
             self.rewards[active, _SHIELD_PENALTY] = penalty[active]
         self._stale |= active
+        if self._kernels:
+            kernel_cache.mark_warm(self._kernels)
+            self._kernels = ""
 
     # --- the shield
     def _run_shield(self, actions: np.ndarray) -> None:

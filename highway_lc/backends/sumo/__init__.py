@@ -10,19 +10,19 @@ an ``ImportError`` with :data:`MISSING_SUMO_MESSAGE`.
 
 from __future__ import annotations
 
-MISSING_SUMO_MESSAGE = (
-    "the SUMO backend needs SUMO's Python packages (eclipse-sumo, libsumo, sumolib); "
-    'install the extra: pip install "highway-lc[sumo]"'
-)
+from highway_lc.extras import install_hint, require, stdout_to_stderr
+
+MISSING_SUMO_MESSAGE = install_hint("--backend sumo", "sumo")
 
 
 def require_sumo() -> None:
-    """Import libsumo and sumolib, or raise ``ImportError`` naming the extra to install."""
-    try:
-        import libsumo  # noqa: F401
-        import sumolib  # noqa: F401
-    except ImportError as error:
-        raise ImportError(MISSING_SUMO_MESSAGE) from error
+    """Import libsumo and sumolib, or raise :class:`~highway_lc.extras.MissingExtra` (an ``ImportError``)
+    naming the extra to install."""
+    # libsumo prints a warning on stdout when the installed pyarrow (e.g. Ray's) is not the one it was
+    # built against: on stderr, stdout stays a command's results.
+    with stdout_to_stderr():
+        require("libsumo", "sumo", "--backend sumo")
+    require("sumolib", "sumo", "--backend sumo")
 
 
 def __getattr__(name: str):

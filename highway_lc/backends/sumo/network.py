@@ -159,8 +159,9 @@ def netconvert_binary() -> str:
     found = shutil.which("netconvert")
     if found is None:
         from highway_lc.backends.sumo import MISSING_SUMO_MESSAGE
+        from highway_lc.extras import MissingExtra
 
-        raise ImportError(MISSING_SUMO_MESSAGE)
+        raise MissingExtra(MISSING_SUMO_MESSAGE)
     return found
 
 

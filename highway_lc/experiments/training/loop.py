@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import io
 import logging
 import signal
@@ -14,11 +13,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from highway_lc import interrupts
 from highway_lc.experiments.algorithms import algorithm_class
 from highway_lc.experiments.env_factory import make_env
 from highway_lc.experiments.seeds import training_seed
 from highway_lc.experiments.training.callback import REWARD_COMPONENTS, _callback_class
 from highway_lc.experiments.training.plots import plot_training
+from highway_lc.experiments.training.progress import _progress_class
 from highway_lc.experiments.training.run_files import (
     INIT_MODEL_FILE,
     STATE_FILE,
@@ -110,11 +111,9 @@ def _ppo_kwargs(cfg: TrainConfig, out_dir: Path) -> dict:
 def _tensorboard_dir(cfg: TrainConfig, out_dir: Path) -> str | None:
     if not cfg.tensorboard:
         return None
-    try:
-        import tensorboard  # noqa: F401
-    except ImportError:
-        logger.warning("tensorboard is not installed: no TensorBoard logs (pip install tensorboard)")
-        return None
+    from highway_lc.extras import require
+
+    require("tensorboard", "tensorboard", "tensorboard: true (TensorBoard logs)")
     return str(out_dir / "tensorboard")
 
 
@@ -174,13 +173,16 @@ def load_init_parameters(model, path: str | Path) -> dict:
 def resolve_run_config(
     out_dir: str | Path, resume: bool, overrides: list[dict], overwrite: bool = False
 ) -> tuple[TrainConfig, list[str]]:
-    """:func:`_resolve_run_config`, with a warning when the run would end past ``total_timesteps``."""
+    """:func:`_resolve_run_config`, saying so when the run would end past ``total_timesteps`` (a warning
+    when by more than 10%: the default 500,000 ends at 524,288 on the batched backend's 64 x 512 rollouts)."""
     cfg, changed = _resolve_run_config(out_dir, resume, overrides, overwrite)
     if cfg.final_timesteps != cfg.total_timesteps:
-        logger.warning(
+        level = logging.WARNING if cfg.final_timesteps > 1.1 * cfg.total_timesteps else logging.INFO
+        logger.log(
+            level,
             f"total_timesteps {cfg.total_timesteps} is not a multiple of a rollout (n_steps * n_envs = "
             f"{cfg.n_steps} * {cfg.resolved_n_envs}): PPO collects whole rollouts, so the run ends at "
-            f"{cfg.final_timesteps} timesteps"
+            f"{cfg.final_timesteps} timesteps",
         )
     return cfg, changed
 
@@ -308,32 +310,43 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, overwrite
     state.rollouts = [r for r in state.rollouts if r["timesteps"] <= model.num_timesteps]
     state.evaluations = [r for r in state.evaluations if r["timesteps"] <= model.num_timesteps]
     callback = _callback_class()(cfg, state, out)
+    progress = _progress_class()(state, cfg.final_timesteps) if cfg.progress_bar else None
     remaining = cfg.total_timesteps - model.num_timesteps
     try:
         with _sigterm_as_interrupt():
             if remaining > 0:
                 model.learn(
                     total_timesteps=remaining,
-                    callback=callback,
+                    callback=[callback, progress] if progress is not None else callback,
                     reset_num_timesteps=not resume,
                     tb_log_name=algorithm.__name__,
-                    progress_bar=cfg.progress_bar and _progress_bar_available(),
                 )
             else:
                 _attach(callback, model)
-    except KeyboardInterrupt as interrupt:
+    except BaseException as interrupt:  # Ctrl-C, also as the error it surfaced as (numba compiling)
+        signum = interrupts.interrupt_signal(interrupt)
+        if signum is None:
+            raise
+        if progress is not None:
+            progress.close()
         _attach(callback, model)
         callback.rewind_to_boundary()
-        callback.checkpoint()
-        write_outputs(state, out, cfg, interrupted=True)
-        logger.info(
-            f"interrupted; checkpoint saved at the last complete update, {model.num_timesteps} timesteps "
-            f"(the unfinished rollout is dropped); continue with --resume --out {out}"
-        )
         _close(vec_env)
+        if not resume and model.num_timesteps == 0:
+            # Nothing trained (e.g. stopped while the kernels compiled): leave no run behind, so that the
+            # same command starts afresh instead of finding an earlier run's outputs in --out.
+            clear_run_outputs(out)
+            logger.info(f"interrupted before the first update: nothing to keep in {out}")
+        else:
+            callback.checkpoint()
+            write_outputs(state, out, cfg, interrupted=True)
+            logger.info(
+                f"interrupted; checkpoint saved at the last complete update, {model.num_timesteps} timesteps "
+                f"(the unfinished rollout is dropped); continue with --resume --out {out}"
+            )
         if isinstance(interrupt, TrainingInterrupted):
             raise
-        raise TrainingInterrupted(signal.SIGINT) from None
+        raise TrainingInterrupted(signum) from None
     # The curves end at the final model: evaluate it unless the last evaluation already did.
     if cfg.eval_freq and (not state.evaluations or state.evaluations[-1]["timesteps"] != model.num_timesteps):
         callback.evaluate_now()
@@ -366,14 +379,6 @@ class _sigterm_as_interrupt:
     def __exit__(self, *exc) -> None:
         if self._previous is not None:
             signal.signal(signal.SIGTERM, self._previous)
-
-
-def _progress_bar_available() -> bool:
-    """SB3's progress bar needs tqdm and rich (dependencies of highway-lc): without them, train without it."""
-    missing = [name for name in ("tqdm", "rich") if importlib.util.find_spec(name) is None]
-    if missing:
-        logger.warning(f"no progress bar: {' and '.join(missing)} not installed (pip install {' '.join(missing)})")
-    return not missing
 
 
 def _attach(callback, model) -> None:

@@ -50,7 +50,9 @@ class TrainConfig:
     seed: int = 0
     device: str = "cpu"
     torch_threads: int = 1  # the workers use the other cores; a 64x64 MLP does not need more
-    backend: str = "highway-env"  # sumo (the highway-lc[sumo] extra) or batched: where the episodes run
+    # Where the episodes run: batched (compiled envs in one process, ~10x+ highway-env's steps/s), highway-env,
+    # or sumo (the highway-lc[sumo] extra).
+    backend: str = "batched"
     algo: str = (
         "ppo"  # or "maskable-ppo": the shield's masks remove catastrophic actions (highway_lc.experiments.algorithms)
     )
@@ -85,7 +87,7 @@ class TrainConfig:
     # --- outputs
     checkpoint_freq: int = 20_000  # timesteps
     progress_bar: bool = True
-    tensorboard: bool = True
+    tensorboard: bool = False  # SB3's TensorBoard logs: the highway-lc[tensorboard] extra
     verbose: int = 0
     # --- env config overrides (validated by the env's schema, see highway_lc.config)
     env: dict = field(default_factory=dict)

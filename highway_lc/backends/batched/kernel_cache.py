@@ -1,0 +1,107 @@
+"""Where the batched backend's compiled kernels are cached, and the one line announcing a cold compile.
+
+Numba caches each ``@njit(cache=True)`` kernel keyed by the content of *its own* file only: a kernel
+that calls (inlines) a kernel of another file keeps its stale machine code when only that other file
+changes. So the kernels are cached in a folder keyed by highway-lc's version and a hash of every
+``backends/batched/*.py`` source: an in-place upgrade or an edit compiles afresh, never runs stale code.
+
+The folder is ``$NUMBA_CACHE_DIR/highway-lc-<version>-<hash>`` when the user sets ``NUMBA_CACHE_DIR``,
+else ``$XDG_CACHE_HOME/highway-lc/kernels/<version>-<hash>`` (``~/.cache`` without ``XDG_CACHE_HOME``).
+Old folders are never used again and can be deleted. :func:`configure` must run before any kernel
+module is imported (numba picks a kernel's cache folder when it is decorated): the package's
+``__init__`` calls it.
+
+The first decision of a batch with a cold cache compiles for 40-90 s: :func:`announce_cold_compile`
+says so in one line (INFO on logger ``highway_lc``: ``highway-lc`` prints it on stderr), once per
+kernel variant, until :func:`mark_warm` records that the variant compiled in this folder.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import time
+from pathlib import Path
+
+logger = logging.getLogger(__name__)
+
+#: Seconds a cold compile took on the machine this estimate was measured on (2 shared cores), when
+#: no earlier compile on this machine was timed.
+DEFAULT_COMPILE_S = 60
+_TIMING_FILE = "last_compile_s"
+_announced: dict[str, float] = {}  # variant -> time.monotonic() at the announcement (this process)
+
+
+def source_key() -> str:
+    """``<version>-<sha256 of the batched backend's sources, 12 hex digits>``."""
+    from highway_lc import __version__
+
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).resolve().parent.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return f"{__version__}-{digest.hexdigest()[:12]}"
+
+
+def cache_root() -> tuple[Path, str]:
+    """The folder holding the keyed cache folders, and the prefix of their names."""
+    user = os.environ.get("NUMBA_CACHE_DIR")
+    if user:
+        return Path(user).expanduser(), "highway-lc-"
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "highway-lc" / "kernels", ""
+
+
+def cache_dir() -> Path:
+    """This package's kernel cache folder (see the module's docstring)."""
+    root, prefix = cache_root()
+    return root / f"{prefix}{source_key()}"
+
+
+def configure() -> Path:
+    """Point numba's cache at :func:`cache_dir` (before the kernel modules are imported)."""
+    import numba
+
+    folder = cache_dir()
+    numba.config.CACHE_DIR = str(folder)
+    return folder
+
+
+def _marker(variant: str) -> Path:
+    return Path(_configured_dir()) / f"warm-{variant}"
+
+
+def _configured_dir() -> str:
+    import numba
+
+    return numba.config.CACHE_DIR or str(cache_dir())
+
+
+def is_warm(variant: str) -> bool:
+    """Whether the kernels of ``variant`` (e.g. ``parallel-shield``) compiled in this cache folder."""
+    return _marker(variant).is_file()
+
+
+def announce_cold_compile(variant: str) -> None:
+    """One line before the first decision of a ``variant`` whose kernels are not cached yet."""
+    if variant in _announced or is_warm(variant):
+        return
+    _announced[variant] = time.monotonic()
+    estimate = DEFAULT_COMPILE_S
+    try:
+        estimate = max(int(float((Path(_configured_dir()).parent / _TIMING_FILE).read_text())), 1)
+    except (OSError, ValueError):
+        pass
+    logger.info(f"compiling the batched kernels once, ~{estimate} s; cached in {_configured_dir()}")
+
+
+def mark_warm(variant: str) -> None:
+    """Record that ``variant`` compiled (after its first decision); time the compile that was announced."""
+    try:
+        _marker(variant).parent.mkdir(parents=True, exist_ok=True)
+        _marker(variant).touch()
+        if variant in _announced:
+            seconds = time.monotonic() - _announced.pop(variant)
+            (Path(_configured_dir()).parent / _TIMING_FILE).write_text(f"{seconds:.0f}\n")
+    except OSError:  # a read-only cache: numba then compiles in memory each run; the line repeats
+        pass
