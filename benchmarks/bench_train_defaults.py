@@ -8,7 +8,7 @@ Two rates per run: the training rate (timesteps / the time of the rollouts and P
 run's ``metrics.json``; periodic evaluation excluded) and the wall rate (timesteps / the command's wall time).
 The JSON goes to ``results/bench/train_defaults.json``::
 
-    python benchmarks/bench_train_defaults.py                 # 65,536 default steps, 4,096 highway-env steps
+    python benchmarks/bench_train_defaults.py                 # 32,768 default steps, 2,048 highway-env steps
 """
 
 from __future__ import annotations
@@ -53,14 +53,15 @@ def train(out: Path, timesteps: int, backend: list[str]) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--timesteps", type=int, default=65_536, help="of the default run (default 65,536: 2 rollouts)")
+    parser.add_argument("--timesteps", type=int, default=32_768, help="of the default run (default 32,768: 1 rollout)")
     parser.add_argument(
-        "--highway-env-timesteps", type=int, default=4_096, help="of the highway-env run (default 4,096)"
+        "--highway-env-timesteps", type=int, default=2_048, help="of the highway-env run (default 2,048: 2 rollouts)"
     )
     parser.add_argument("--out", default="results/bench/train_defaults.json", help="the JSON (default %(default)s)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as work:
-        warm = train(Path(work) / "warm", 32_768, [])  # compiles (or loads) the kernels: not counted
+        # Compiles (or loads) the kernels of training (64 envs) and of its evaluations: not counted.
+        warm = train(Path(work) / "warm", 512, ["--set", "n_steps=8", "--set", "eval_episodes=1"])
         default = train(Path(work) / "default", args.timesteps, [])
         highway_env = train(Path(work) / "highway_env", args.highway_env_timesteps, ["--backend", "highway-env"])
     result = {

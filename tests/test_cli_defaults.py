@@ -5,6 +5,7 @@ kernel cache keyed by the sources, and nothing third-party on stdout."""
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import logging
 import os
@@ -215,14 +216,15 @@ def test_a_cold_compile_is_announced_once_until_warm(monkeypatch, tmp_path, capl
 def test_evaluate_on_sumo_prints_pure_json_even_when_libsumo_warns(tmp_path):
     """libsumo prints a warning on stdout when pyarrow's version is not the one it was built against: a
     fake pyarrow 1.0 distribution first on the path makes it print, and stdout must still be the JSON."""
-    pytest.importorskip("libsumo")
+    if importlib.util.find_spec("libsumo") is None:  # (not imported here: it would print in this process)
+        pytest.skip("the sumo extra is not installed")
     fake = tmp_path / "site"
     (fake / "pyarrow-1.0.0.dist-info").mkdir(parents=True)
     (fake / "pyarrow-1.0.0.dist-info" / "METADATA").write_text("Metadata-Version: 2.1\nName: pyarrow\nVersion: 1.0.0\n")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(fake), os.environ.get("PYTHONPATH", "")])}
     env.pop("LIBSUMO_AS_TRACI", None)
     argv = ["evaluate", "--policy", "keep", "--backend", "sumo", "--episodes", "1", "--no-progress", "--json", "-"]
-    argv += ["--config", str(write_config(tmp_path, {"duration": 5.0}, "env.yaml"))]
+    argv += ["--config", str(write_config(tmp_path, {"duration": 10.0}, "env.yaml"))]
     done = subprocess.run([str(HIGHWAY_LC), *argv], capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
     assert "pyarrow is installed with version 1.0.0" in done.stderr  # the warning did trigger

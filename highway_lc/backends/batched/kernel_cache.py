@@ -12,8 +12,9 @@ module is imported (numba picks a kernel's cache folder when it is decorated): t
 ``__init__`` calls it.
 
 The first decision of a batch with a cold cache compiles for 40-90 s: :func:`announce_cold_compile`
-says so in one line (INFO on logger ``highway_lc``: ``highway-lc`` prints it on stderr), once per
-kernel variant, until :func:`mark_warm` records that the variant compiled in this folder.
+says so in one line (INFO on logger ``highway_lc``: ``highway-lc`` prints it on stderr), once a
+process, until :func:`mark_warm` records that each variant (serial or parallel, with or without the
+shield) compiled in this folder.
 """
 
 from __future__ import annotations
@@ -83,10 +84,14 @@ def is_warm(variant: str) -> bool:
 
 
 def announce_cold_compile(variant: str) -> None:
-    """One line before the first decision of a ``variant`` whose kernels are not cached yet."""
+    """One line before the first decision of a ``variant`` whose kernels are not cached yet (one line a
+    process: training's batch and its evaluations' compile one after the other)."""
     if variant in _announced or is_warm(variant):
         return
+    said = bool(_announced)
     _announced[variant] = time.monotonic()
+    if said:
+        return
     estimate = DEFAULT_COMPILE_S
     try:
         estimate = max(int(float((Path(_configured_dir()).parent / _TIMING_FILE).read_text())), 1)

@@ -83,9 +83,19 @@ def make_vec_env(cfg: TrainConfig, segment: int = 0):
         batch.seed(training_seed(cfg.seed, segment))  # env i gets the seed + i, as SubprocVecEnv's worker i
         return VecMonitor(batch, info_keywords=("is_success", "crashed"))
     factory = partial(make_env, cfg.backend, cfg.env, cfg.shield, cfg.shield_penalty, monitor=True)
-    vec_env = DummyVecEnv([factory]) if n_envs == 1 and cfg.backend != "sumo" else SubprocVecEnv([factory] * n_envs)
+    if n_envs == 1 and cfg.backend != "sumo":
+        vec_env = DummyVecEnv([factory])
+    else:
+        vec_env = SubprocVecEnv([partial(_worker_env, factory)] * n_envs)
     vec_env.seed(training_seed(cfg.seed, segment))  # VecEnv.seed gives worker i the seed + i
     return vec_env
+
+
+def _worker_env(factory):
+    """``factory()`` in a SubprocVecEnv worker, which ignores Ctrl-C: it reaches the whole process group,
+    and the learner handles it (checkpoint, then closing the workers) without a traceback from each worker."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return factory()
 
 
 # ------------------------------------------------------------------------------------------ model
