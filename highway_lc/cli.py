@@ -19,8 +19,9 @@ from highway_lc.experiments.seeds import FINAL_EVAL_SEED
 from highway_lc.outputs import OutputError, check_output_dir, check_output_file, file_sha256, json_text, write_outputs
 
 logger = logging.getLogger(__name__)
-#: Training speed of a backend, as ``train --help`` states it (benchmarks/bench_train_defaults.py measures it).
-TRAIN_SPEEDS = {"batched": "~2,000 steps/s on 2 cores", "highway-env": "~100 steps/s"}
+#: Training speed of a backend, as ``train --help`` states it, measured on the idle 2-core machine (batched with the
+#: shield: results/bench/training_idle_n_envs_64_shield_true.json; highway-env: the README's 19.6 steps/s run).
+TRAIN_SPEEDS = {"batched": "~2,100 steps/s on 2 idle cores", "highway-env": "~20 steps/s"}
 #: ``--config`` of the evaluation commands.
 CONFIG_HELP = "YAML file of env config overrides (default: none, the env's defaults)"
 
