@@ -147,9 +147,7 @@ def import_graph() -> dict[str, dict[str, int]]:
 
 def upward_imports(graph: dict[str, dict[str, int]]) -> dict[tuple[str, str], int]:
     """The imports from a lower layer to a higher one: (importer, imported) -> line."""
-    return {
-        (a, b): line for a, edges in graph.items() for b, line in edges.items() if layer_of(b) > layer_of(a)
-    }
+    return {(a, b): line for a, edges in graph.items() for b, line in edges.items() if layer_of(b) > layer_of(a)}
 
 
 def cycles(graph: dict[str, dict[str, int]], ignored: set[tuple[str, str]]) -> list[list[str]]:
