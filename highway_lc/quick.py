@@ -76,7 +76,7 @@ def apply(args: Any) -> Any:
 
 
 def cap_spec(spec: Any) -> Any:
-    """Shrink an experiment spec (:class:`~highway_lc.experiments.campaign.Spec`) in place (quick mode only).
+    """Shrink an experiment spec (:class:`~highway_lc.experiments.campaigns.spec.Spec`) in place (quick mode only).
 
     One seed a group, one threshold a rule, ``timesteps`` and every evaluation's episodes capped.
     """

@@ -8,7 +8,7 @@ import pytest
 
 from highway_lc import quick
 from highway_lc.cli import build_parser
-from highway_lc.experiments.campaign import load_spec
+from highway_lc.experiments.campaigns.spec import load_spec
 
 
 def parse(*argv: str) -> argparse.Namespace:
