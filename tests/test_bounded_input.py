@@ -7,29 +7,17 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 import yaml
+from cli_process import one_error_line, run_cli  # the tests directory is on sys.path
 
 from highway_lc import config as schema
 from highway_lc.yaml_input import MAX_DEPTH, MAX_MESSAGE, read_yaml_mapping
 
 QUICK = {"traffic_density": 10.0, "onramp_flow": 200.0, "duration": 10.0}
-CLI = [sys.executable, "-m", "highway_lc.cli"]
-
-
-def run_cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=timeout)
-
-
-def one_error_line(result: subprocess.CompletedProcess) -> str:
-    lines = result.stderr.strip().splitlines()
-    assert result.returncode == 2 and len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
-    return lines[0]
 
 
 def alias_bomb(levels: int = 9, width: int = 9) -> str:

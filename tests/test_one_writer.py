@@ -13,12 +13,13 @@ import os
 import signal
 import socket
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 import yaml
+from cli_process import CLI, one_error_line, run_cli  # the tests directory is on sys.path
+from test_training import TINY  # a training run of a few seconds
 
 from highway_lc.experiments.seeds import FINAL_EVAL_SEED
 from highway_lc.output_lock import OutputLock, lock_path
@@ -26,43 +27,6 @@ from highway_lc.outputs import file_sha256
 from highway_lc.policies.loading import PRETRAINED_MODEL
 
 QUICK = {"traffic_density": 10.0, "onramp_flow": 200.0, "duration": 10.0}
-#: A training run of a few seconds (as tests/test_training.py's TINY).
-TINY_TRAIN = {
-    "total_timesteps": 256,
-    "n_envs": 1,
-    "n_steps": 64,
-    "batch_size": 32,
-    "n_epochs": 2,
-    "eval_freq": 128,
-    "eval_episodes": 2,
-    "checkpoint_freq": 128,
-    "progress_bar": False,
-    "tensorboard": False,
-    "env": {
-        "traffic_density": 5.0,
-        "onramp_flow": 0.0,
-        "upstream_flow": 0.0,
-        "distance_to_exit": 300.0,
-        "onramp_position": 0.0,
-        "onramp_length": 40.0,
-        "upstream_length": 50.0,
-        "downstream_length": 50.0,
-        "duration": 30.0,
-        "simulation_frequency": 2,
-        "policy_frequency": 2,
-    },
-}
-CLI = [sys.executable, "-m", "highway_lc.cli"]
-
-
-def run_cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=timeout)
-
-
-def one_error_line(result: subprocess.CompletedProcess) -> str:
-    lines = result.stderr.strip().splitlines()
-    assert result.returncode == 2 and len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
-    return lines[0]
 
 
 def start_holding(args: list[str], lock: Path, timeout: float = 300) -> subprocess.Popen:
@@ -87,7 +51,7 @@ def quick_config(tmp_path) -> str:
 @pytest.mark.slow
 def test_two_trains_into_one_out(tmp_path):
     config = tmp_path / "tiny.yaml"
-    config.write_text(yaml.safe_dump(TINY_TRAIN))
+    config.write_text(yaml.safe_dump(TINY))
     out = tmp_path / "run"
     first = start_holding(["train", "--config", str(config), "--out", str(out)], lock_path(out, True))
     second = run_cli("train", "--config", str(config), "--out", str(out))
