@@ -13,7 +13,7 @@ from highway_lc.experiments.evaluation import evaluate_policy
 from highway_lc.policies.baselines import ChangePolicy, GapBaseline, KeepPolicy, TTCBaseline, make_policy
 from highway_lc.policies.shield import SafetyShield, TrajectoryPredictor
 
-__version__ = "0.1.0"
+from highway_lc.version import __version__
 
 register_envs()
 

@@ -22,7 +22,18 @@ PACKAGE = Path(__file__).resolve().parents[1] / "highway_lc"
 #: A module belongs to the layer of its longest listed prefix (``highway_lc.backends.fast_road`` is below
 #: ``highway_lc.backends``). See ARCHITECTURE.md for why this order.
 LAYERS: list[tuple[str, ...]] = [
-    ("highway_lc.config", "highway_lc.outputs"),  # the config schema; writing output files
+    # the config schema and its reading; writing output files and their locks; what every command shares
+    # (the version, quick mode, interrupts, the names of optional extras): none imports anything above it
+    (
+        "highway_lc.config",
+        "highway_lc.yaml_input",
+        "highway_lc.outputs",
+        "highway_lc.output_lock",
+        "highway_lc.version",
+        "highway_lc.quick",
+        "highway_lc.interrupts",
+        "highway_lc.extras",
+    ),
     ("highway_lc.backends.fast_road",),  # highway-env's Road and vehicles, faster; needs nothing of ours
     ("highway_lc.road",),  # the exit-ramp geometry and the IDM / MOBIL traffic model
     ("highway_lc.vehicle",),  # the lane-changing ego vehicle

@@ -36,7 +36,7 @@ _announced: dict[str, float] = {}  # variant -> time.monotonic() at the announce
 
 def source_key() -> str:
     """``<version>-<sha256 of the batched backend's sources, 12 hex digits>``."""
-    from highway_lc import __version__
+    from highway_lc.version import __version__
 
     digest = hashlib.sha256()
     for path in sorted(Path(__file__).resolve().parent.glob("*.py")):
