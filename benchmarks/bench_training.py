@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 import highway_lc  # noqa: F401  (registers the envs)
-from highway_lc.experiments.algorithms import algorithm_class
+from highway_lc.experiments.training.algorithms import algorithm_class
 from highway_lc.experiments.training.loop import _policy_kwargs, _ppo_kwargs, make_vec_env
 from highway_lc.experiments.training.train_config import (
     config_from_dict,

@@ -4,7 +4,7 @@
     python examples/render_gif.py --policy gap --out gap.gif --max-seconds 10
 
 Frames come from highway-env's viewer drawn off-screen (render_mode="rgb_array"); no display needed.
-Do not set SDL_VIDEODRIVER=dummy yourself: highway-env 1.12 then draws black frames (highway_lc.experiments.rendering
+Do not set SDL_VIDEODRIVER=dummy yourself: highway-env 1.12 then draws black frames (highway_lc.experiments.rendering.gif
 works around it when it is set).
 """
 
@@ -13,8 +13,8 @@ import argparse
 import yaml
 
 from highway_lc import quick
-from highway_lc.experiments.evaluation import resolve_policy
-from highway_lc.experiments.rendering import record_episode, save_gif
+from highway_lc.experiments.rendering.gif import record_episode, save_gif
+from highway_lc.policies.loading import resolve_policy
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--policy", default="gap", help="a model .zip, or a baseline: keep, change, gap, ttc")

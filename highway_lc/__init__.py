@@ -9,7 +9,7 @@ from __future__ import annotations
 from highway_lc.backends.fast_road import FastRoad, accelerate
 from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.envs.registration import ENV_IDS, register_envs
-from highway_lc.experiments.evaluation import evaluate_policy
+from highway_lc.experiments.evaluation.rollouts import evaluate_policy
 from highway_lc.policies.baselines import ChangePolicy, GapBaseline, KeepPolicy, TTCBaseline, make_policy
 from highway_lc.policies.shield import SafetyShield, TrajectoryPredictor
 

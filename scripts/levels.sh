@@ -5,7 +5,7 @@
 #      keep, change and change+shield (references/), the TTC and gap sweeps (ttc.json, gap.json);
 #   2. a highway-env spot check (the reference backend) of the tuned rules and change+shield on the first
 #      SPOT seeds, against the batched backend on the same seeds (spot/sim_to_sim.md);
-#   3. the table of every level: results/levels/ladder.md (python -m highway_lc.experiments.levels).
+#   3. the table of every level: results/levels/ladder.md (python -m highway_lc.experiments.comparisons.levels).
 # Usage: bash scripts/levels.sh [EPISODES] [LEVEL ...]   (default 300 episodes; levels: default hard harder two_changes two_changes_short)
 # SPOT=0 skips the spot check; OUT=DIR writes elsewhere; finished steps are skipped (delete a level's directory to rerun it).
 set -euo pipefail
@@ -37,4 +37,4 @@ for level in $LEVELS; do
       --out "$out/spot" > /dev/null
   fi
 done
-"$PYTHON" -m highway_lc.experiments.levels "$OUT" $LEVELS
+"$PYTHON" -m highway_lc.experiments.comparisons.levels "$OUT" $LEVELS

@@ -46,8 +46,8 @@ def _relabel(results: dict) -> dict:
 
 
 def _table_two(paths: list[Path]) -> str:
-    from highway_lc.experiments.comparison import saved_evaluations
-    from highway_lc.experiments.reports import table_markdown
+    from highway_lc.experiments.analysis.reports import table_markdown
+    from highway_lc.experiments.comparisons.comparison import saved_evaluations
 
     results, _, episodes, seed, backend = saved_evaluations([str(p) for p in paths])
     head = (
@@ -57,7 +57,7 @@ def _table_two(paths: list[Path]) -> str:
 
 
 def _compare_results(paths: list[Path]) -> str:
-    from highway_lc.experiments.reports import table_markdown
+    from highway_lc.experiments.analysis.reports import table_markdown
 
     data = json.loads(paths[0].read_text())
     results = data["results"]
@@ -68,7 +68,7 @@ def _compare_results(paths: list[Path]) -> str:
 
 
 def _sim_to_sim(paths: list[Path]) -> str:
-    from highway_lc.experiments.crosssim import sim_to_sim_markdown
+    from highway_lc.experiments.comparisons.crosssim import sim_to_sim_markdown
 
     rows = json.loads(paths[0].read_text())["rows"]
     for row in rows:
@@ -77,7 +77,7 @@ def _sim_to_sim(paths: list[Path]) -> str:
 
 
 def _paired(paths: list[Path]) -> str:
-    from highway_lc.experiments.paired import paired_markdown
+    from highway_lc.experiments.analysis.paired import paired_markdown
 
     rows = [row for path in paths for row in json.loads(path.read_text())["rows"]]
     for row in rows:
@@ -86,7 +86,7 @@ def _paired(paths: list[Path]) -> str:
 
 
 def _across_seeds(paths: list[Path]) -> str:
-    from highway_lc.experiments.across_seeds import aggregate_markdown
+    from highway_lc.experiments.analysis.across_seeds import aggregate_markdown
 
     return aggregate_markdown(json.loads(paths[0].read_text()))
 

@@ -32,7 +32,8 @@ from collections import Counter
 import numpy as np
 
 from highway_lc.experiments.env_factory import make_env
-from highway_lc.experiments.evaluation import act, resolve_policy
+from highway_lc.experiments.evaluation.rollouts import act
+from highway_lc.policies.loading import resolve_policy
 
 SLOW = 5.0  # m/s
 #: A vehicle yawed by more than this to its lane is still finishing a change [rad].

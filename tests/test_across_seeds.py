@@ -1,4 +1,4 @@
-"""Results across training seeds (highway_lc.experiments.across_seeds): rliable's IQM and intervals on
+"""Results across training seeds (highway_lc.experiments.analysis.across_seeds): rliable's IQM and intervals on
 inputs whose answer is known by hand, and learning curves over runs."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from highway_lc.experiments.across_seeds import (
+from highway_lc.experiments.analysis.across_seeds import (
     aggregate_final_scores,
     aggregate_markdown,
     aggregate_runs,

@@ -16,10 +16,10 @@ from test_cli import error_line  # (the tests directory is on sys.path)
 
 from highway_lc.cli import main
 from highway_lc.envs.action import ACTION_NAMES, CHANGE, describe_action, split_action
-from highway_lc.experiments.rendering import FIND_EPISODES
-from highway_lc.experiments.reports import action_rows, format_summary
-from highway_lc.experiments.rollouts import evaluate_policy, run_episode
-from highway_lc.experiments.statistics import EpisodeResult, started_manoeuvre, summarize
+from highway_lc.experiments.analysis.reports import action_rows, format_summary
+from highway_lc.experiments.evaluation.rollouts import evaluate_policy, run_episode
+from highway_lc.experiments.evaluation.statistics import EpisodeResult, started_manoeuvre, summarize
+from highway_lc.experiments.rendering.gif import FIND_EPISODES
 from highway_lc.vehicle.ego import ABORT, ABORTING, CHANGING, IDLE
 
 EVAL = Path(__file__).resolve().parent.parent / "results" / "eval"

@@ -258,7 +258,7 @@ def test_json_output_is_strict():
 
 # --- Ctrl-C and lifecycle (item 6)
 def test_ctrl_c_writes_the_finished_episodes(tmp_path, quick_config, capsys, monkeypatch):
-    import highway_lc.experiments.rollouts as rollouts  # where the episodes are run
+    import highway_lc.experiments.evaluation.rollouts as rollouts  # where the episodes are run
 
     calls = []
     real = rollouts.run_episode

@@ -147,7 +147,8 @@ def test_masked_change_batches_and_refuses_bad_masks():
 
 def test_masked_change_needs_the_shield_and_is_never_replaced():
     """Behind the shield it gets the masks, so the shield never replaces its action; without it, a clear error."""
-    from highway_lc.experiments.evaluation import EvaluationError, evaluate_policy
+    from highway_lc.experiments.evaluation.rollouts import evaluate_policy
+    from highway_lc.policies.loading import EvaluationError
 
     config = {"traffic_density": 35.0, "distance_to_exit": 300.0, "onramp_position": 100.0}
     with pytest.raises(EvaluationError, match="needs the shield"):

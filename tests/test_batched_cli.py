@@ -14,7 +14,7 @@ import pytest
 from test_cli import error_line  # (the tests directory is on sys.path)
 
 from highway_lc.cli import main
-from highway_lc.experiments.rollouts import EvaluationInterrupted, evaluate_policy
+from highway_lc.experiments.evaluation.rollouts import EvaluationInterrupted, evaluate_policy
 from highway_lc.policies.baselines import GapBaseline, TTCBaseline
 
 #: Default density, 10 s episodes: dense traffic, short runs (conftest's ``short_config`` as a file).

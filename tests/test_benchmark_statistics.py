@@ -6,7 +6,7 @@ README's numbers for these policies come from ``highway-lc evaluate`` with the s
 
 import pytest
 
-from highway_lc.experiments.evaluation import evaluate_policy
+from highway_lc.experiments.evaluation.rollouts import evaluate_policy
 from highway_lc.experiments.seeds import TUNING_SEED
 
 EPISODES, SEED = 100, TUNING_SEED  # the README's reference points: tuning seeds, never the final evaluations'

@@ -17,7 +17,7 @@ from highway_lc.experiments.campaigns import runner, steps
 from highway_lc.experiments.campaigns.runner import Experiment
 from highway_lc.experiments.campaigns.spec import _KEYS, ExperimentError, load_spec
 from highway_lc.experiments.campaigns.steps import train_action
-from highway_lc.experiments.statistics import EpisodeResult, summarize
+from highway_lc.experiments.evaluation.statistics import EpisodeResult, summarize
 from highway_lc.outputs import file_sha256
 from highway_lc.policies.loading import policy_label
 

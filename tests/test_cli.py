@@ -11,8 +11,8 @@ import pytest
 import yaml
 
 from highway_lc.cli import main
-from highway_lc.experiments.comparison import parse_policy_entry
-from highway_lc.experiments.evaluation import EvaluationError
+from highway_lc.experiments.comparisons.comparison import parse_policy_entry
+from highway_lc.policies.loading import EvaluationError
 
 QUICK = {"traffic_density": 10.0, "onramp_flow": 200.0, "duration": 10.0, "fast_simulation": True}
 
@@ -126,8 +126,8 @@ def test_incompatible_and_corrupt_models(tmp_path, capsys):
 
 
 def test_unwritable_outputs_fail_before_running(tmp_path, capsys, monkeypatch):
-    import highway_lc.experiments.comparison as comparison
-    import highway_lc.experiments.evaluation as evaluation
+    import highway_lc.experiments.comparisons.comparison as comparison
+    import highway_lc.experiments.evaluation.rollouts as evaluation
 
     def must_not_run(*args, **kwargs):
         raise AssertionError("episodes ran before the output path was checked")
@@ -440,7 +440,7 @@ def test_compare_refuses_a_shield_penalty_without_a_shielded_policy(tmp_path, ca
 
 
 def test_evaluate_policy_refuses_a_bad_shield_penalty():
-    from highway_lc.experiments.evaluation import evaluate_policy
+    from highway_lc.experiments.evaluation.rollouts import evaluate_policy
 
     with pytest.raises(ValueError, match="shield_penalty = 0.5 is out of range"):
         evaluate_policy("keep", QUICK, episodes=1, shield=True, shield_penalty=0.5)

@@ -10,16 +10,11 @@ import random
 import pytest
 
 from highway_lc.cli import main
-from highway_lc.experiments import crosssim
-from highway_lc.experiments.crosssim import (
-    PairedOutcomes,
-    check_same_scenario,
-    merge_results,
-    pair_outcomes,
-    read_results,
-    sim_to_sim_rows,
-)
-from highway_lc.experiments.evaluation import wilson_interval
+from highway_lc.experiments.analysis.paired_outcomes import PairedOutcomes, pair_outcomes
+from highway_lc.experiments.analysis.reports import read_results
+from highway_lc.experiments.comparisons import crosssim
+from highway_lc.experiments.comparisons.crosssim import check_same_scenario, merge_results, sim_to_sim_rows
+from highway_lc.experiments.evaluation.statistics import wilson_interval
 
 
 def test_module_docstring_example():

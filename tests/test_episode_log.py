@@ -8,11 +8,11 @@ import json
 import pytest
 import yaml
 
-import highway_lc.experiments.rollouts as rollouts  # where the episodes are run
+import highway_lc.experiments.evaluation.rollouts as rollouts  # where the episodes are run
 from highway_lc.cli import main
-from highway_lc.experiments.episode_log import SUFFIX, EpisodeLog
-from highway_lc.experiments.rollouts import evaluate_policy
-from highway_lc.experiments.statistics import EpisodeResult
+from highway_lc.experiments.evaluation.episode_log import SUFFIX, EpisodeLog
+from highway_lc.experiments.evaluation.rollouts import evaluate_policy
+from highway_lc.experiments.evaluation.statistics import EpisodeResult
 from highway_lc.policies.baselines import TTCBaseline
 
 QUICK = {"traffic_density": 10.0, "onramp_flow": 200.0, "duration": 10.0}
@@ -142,7 +142,7 @@ def test_a_refused_evaluation_leaves_no_log(tmp_path, capsys):
 def test_the_module_example_runs():
     import doctest
 
-    import highway_lc.experiments.episode_log as episode_log
+    import highway_lc.experiments.evaluation.episode_log as episode_log
 
     assert doctest.testmod(episode_log).failed == 0
 

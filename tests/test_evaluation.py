@@ -9,18 +9,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from highway_lc.experiments.evaluation import (
-    EvaluationError,
-    best_threshold,
-    evaluate_policy,
-    load_model,
-    resolve_policy,
-    sweep_baseline,
-    table_markdown,
-    wilson_interval,
-    write_table_csv,
-)
+from highway_lc.experiments.analysis.reports import table_markdown, write_table_csv
+from highway_lc.experiments.evaluation.rollouts import evaluate_policy
+from highway_lc.experiments.evaluation.statistics import wilson_interval
+from highway_lc.experiments.evaluation.sweeps import best_threshold, sweep_baseline
 from highway_lc.policies.baselines import GapBaseline, KeepPolicy
+from highway_lc.policies.loading import EvaluationError, load_model, resolve_policy
 
 #: Light traffic, 10 s episodes (20 decisions): a few seconds per evaluation.
 QUICK = {"traffic_density": 10.0, "onramp_flow": 200.0, "duration": 10.0, "fast_simulation": True}

@@ -14,7 +14,7 @@ import pytest
 
 from highway_lc.backends.batched.batch import BatchSimulator
 from highway_lc.backends.batched.fidelity import batch_decision
-from highway_lc.experiments.lateral_bound import ego_trace, step_excess, worst_excess, worst_in_trace
+from highway_lc.experiments.comparisons.lateral_bound import ego_trace, step_excess, worst_excess, worst_in_trace
 from highway_lc.vehicle.lateral import QuinticProfile, time_scaled_step
 from tests.conftest import EMPTY_ROAD, make_empty_env
 

@@ -29,7 +29,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("highway_lc.envs",),  # the gymnasium env: action, observation, reward, registration
     ("highway_lc.policies",),  # rule baselines, the safety shield, model loading
     ("highway_lc.backends",),  # the batched and SUMO simulators of the same env (they reuse the shield)
-    ("highway_lc.experiments",),  # training, evaluation, sweeps, comparisons, campaigns
+    ("highway_lc.experiments",),  # evaluation, training, analysis, comparisons, campaigns, rendering (by job)
     ("highway_lc.integrations",),  # Ray, rl-zoo3: experiments on other runners
     ("highway_lc.cli", "highway_lc"),  # the command line; the package's own facade (its __init__)
 ]
@@ -47,12 +47,8 @@ ALLOWED: dict[tuple[str, str], str] = {
         "level_env_config uses the CLI's load_env_config and CliError; removed by the config split "
         "(load_env_config moves to config loading)"
     ),
-    ("highway_lc.experiments.paired", "highway_lc.cli"): (
+    ("highway_lc.experiments.analysis.paired", "highway_lc.cli"): (
         "the paired command's CliError; removed by the CLI package split (the command moves into it)"
-    ),
-    ("highway_lc.experiments.rollouts", "highway_lc.integrations.ray_executor"): (
-        "--executor ray dispatches to the Ray executor; removed by the experiments-by-job split "
-        "(the executor is chosen by the caller and passed in)"
     ),
     ("highway_lc.integrations.ray_tune", "highway_lc.cli"): (
         "load_env_config and CliError of the CLI; removed by the config split (load_env_config moves to config loading)"
@@ -60,13 +56,7 @@ ALLOWED: dict[tuple[str, str], str] = {
 }
 
 #: Known cycles inside a layer, by the edge that closes each: (importer, imported) -> why and the step.
-ALLOWED_CYCLES: dict[tuple[str, str], str] = {
-    ("highway_lc.backends.sumo", "highway_lc.backends.sumo.env"): (
-        "the package's lazy __getattr__ imports the env class, whose module needs require_sumo from the package; "
-        "removed by moving require_sumo and its message into a module of their own (after the SUMO backend's "
-        "current changes merge)"
-    ),
-}
+ALLOWED_CYCLES: dict[tuple[str, str], str] = {}
 
 
 def module_name(path: Path) -> str:

@@ -31,7 +31,7 @@ def test_registered_entry_points_and_shipped_model_exist():
     import gymnasium as gym
 
     import highway_lc
-    from highway_lc.experiments.evaluation import PRETRAINED_MODEL
+    from highway_lc.policies.loading import PRETRAINED_MODEL
 
     for env_id in highway_lc.ENV_IDS:
         module, _, attr = gym.spec(env_id).entry_point.partition(":")

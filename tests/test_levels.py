@@ -79,7 +79,7 @@ def test_every_level_loads_validates_and_says_why_it_is_hard(level):
 # ------------------------------------------------------------------------------------------ the ladder's table
 def test_ladder_table_reads_the_levels_results(tmp_path, short_config, capsys):
     """The files scripts/levels.sh writes (here: 3 short batched episodes), summarised with missed exits."""
-    from highway_lc.experiments import levels
+    from highway_lc.experiments.comparisons import levels
 
     level = tmp_path / "short"
     run = ["--config", short_config, "--episodes", "3", "--seed", "30000000", "--backend", "batched", "--no-progress"]

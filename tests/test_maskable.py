@@ -87,7 +87,8 @@ def test_maskable_model_loads_as_maskable_and_its_masks_bind(maskable_run):
     from sb3_contrib import MaskablePPO
 
     from highway_lc.experiments.env_factory import make_env
-    from highway_lc.experiments.evaluation import act, load_model
+    from highway_lc.experiments.evaluation.rollouts import act
+    from highway_lc.policies.loading import load_model
 
     out, _, _, _ = maskable_run
     model = load_model(out / "final_model.zip")

@@ -1,4 +1,4 @@
-"""Paired comparisons on the same episodes (highway_lc.experiments.paired) and ``highway-lc paired``."""
+"""Paired comparisons on the same episodes (highway_lc.experiments.analysis.paired) and ``highway-lc paired``."""
 
 from __future__ import annotations
 
@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 
 from highway_lc.cli import main
-from highway_lc.experiments.paired import paired_markdown, paired_mean_difference, paired_row, read_paired_inputs
+from highway_lc.experiments.analysis.paired import (
+    paired_markdown,
+    paired_mean_difference,
+    paired_row,
+    read_paired_inputs,
+)
 
 
 def _episodes(outcomes: list[tuple[bool, bool, float]], first_seed: int = 100) -> list[dict]:

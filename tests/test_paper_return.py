@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import pytest
 
+from highway_lc.experiments.analysis.reports import format_summary, table_markdown, table_rows
 from highway_lc.experiments.env_factory import make_env
-from highway_lc.experiments.reports import format_summary, table_markdown, table_rows
-from highway_lc.experiments.rollouts import run_episode
-from highway_lc.experiments.statistics import EpisodeResult, summarize
+from highway_lc.experiments.evaluation.rollouts import run_episode
+from highway_lc.experiments.evaluation.statistics import EpisodeResult, summarize
 from highway_lc.policies.baselines import TTCBaseline
 
 #: The hard level's short road: episodes of ~25 s.
@@ -57,7 +57,7 @@ def test_summary_and_table_two_show_it_only_when_every_episode_has_it():
 
 def test_the_batched_rollout_sums_the_same_way():
     """One accumulator for every backend's rollout: the return to the change is the sum up to the first success."""
-    from highway_lc.experiments.statistics import EpisodeAccumulator
+    from highway_lc.experiments.evaluation.statistics import EpisodeAccumulator
 
     rewards = {"comfort": 0.0, "efficiency": -1.0, "safety": 0.0}
     start = {"lane_change_mode": "idle", "completed_changes": 0, "completed_aborts": 0, "distance_to_exit": 800.0}

@@ -3,7 +3,8 @@
 import gymnasium as gym
 import numpy as np
 
-from highway_lc.experiments.evaluation import PRETRAINED_MODEL, evaluate_policy, resolve_policy
+from highway_lc.experiments.evaluation.rollouts import evaluate_policy
+from highway_lc.policies.loading import PRETRAINED_MODEL, resolve_policy
 
 
 def test_shipped_model_loads_and_acts():

@@ -12,8 +12,9 @@ ray = pytest.importorskip("ray", reason='Ray is not installed (pip install -e ".
 from test_training import TINY_ENV  # noqa: E402  (the tests directory is on sys.path)
 
 from highway_lc.cli import main  # noqa: E402
-from highway_lc.experiments.evaluation import evaluate_policy, resolve_policy  # noqa: E402
+from highway_lc.experiments.evaluation.rollouts import evaluate_policy  # noqa: E402
 from highway_lc.experiments.training import FINAL_EVAL_SEED  # noqa: E402
+from highway_lc.policies.loading import resolve_policy  # noqa: E402
 
 
 @pytest.fixture(scope="module")

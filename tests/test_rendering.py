@@ -8,7 +8,7 @@ import pytest
 from conftest import EMPTY_ROAD
 
 from highway_lc.experiments.env_factory import make_env
-from highway_lc.experiments.rendering import (
+from highway_lc.experiments.rendering.gif import (
     ALERT_COLOUR,
     BANNER_HEIGHT,
     EGO_COLOUR,
@@ -112,7 +112,7 @@ def test_headless_render_prints_no_sdl_error_and_draws():
 
     script = (
         "from highway_lc.policies.baselines import GapBaseline\n"
-        "from highway_lc.experiments.rendering import record_episode\n"
+        "from highway_lc.experiments.rendering.gif import record_episode\n"
         f"config = {QUICK!r}\n"
         "frames, _ = record_episode(GapBaseline(10.0, config), config, seed=0, max_seconds=0.5, hold_seconds=0.0)\n"
         "print(len(frames), float(frames[-1].mean()))\n"

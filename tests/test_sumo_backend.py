@@ -330,8 +330,8 @@ def test_bad_sumo_config_names_the_key():
 
 @needs_sumo
 def test_gap_baseline_evaluation_and_render_on_sumo(tmp_path):
-    from highway_lc.experiments.evaluation import evaluate_policy
-    from highway_lc.experiments.rendering import record_episode
+    from highway_lc.experiments.evaluation.rollouts import evaluate_policy
+    from highway_lc.experiments.rendering.gif import record_episode
 
     config = {"distance_to_exit": 300.0, "onramp_position": 100.0, "traffic_density": 15.0}
     metrics = evaluate_policy(GapBaseline(10.0, config), config, episodes=1, seed=20_000_000, backend="sumo")

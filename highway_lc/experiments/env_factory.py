@@ -26,7 +26,7 @@ def make_env(
     :param shield: wrap in :class:`highway_lc.SafetyShield` (batched: the batch's own shield)
     :param shield_penalty: the shield's penalty R_p
     :param render_mode: gymnasium's render mode (``rgb_array`` for GIFs; the batched env does not render, see
-        :mod:`highway_lc.experiments.rendering`)
+        :mod:`highway_lc.experiments.rendering.gif`)
     :param monitor: wrap in SB3's ``Monitor`` (episode return and length, ``is_success``, ``crashed``)
     :raises ValueError: unknown backend or bad config; ``ImportError``: the SUMO extra is not installed
     """

@@ -14,6 +14,7 @@ episode.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 #: ``--executor`` names: worker processes on this machine (``--jobs``), or Ray tasks.
@@ -57,7 +58,7 @@ def _episodes_task(
     import tempfile
     from pathlib import Path
 
-    from highway_lc.experiments import rollouts
+    from highway_lc.experiments.evaluation import rollouts
     from highway_lc.policies.loading import load_model
 
     rollouts._worker_init()
@@ -88,7 +89,7 @@ def run_episodes_ray(
     """
     import io
 
-    from highway_lc.experiments.rollouts import EvaluationInterrupted
+    from highway_lc.experiments.evaluation.rollouts import EvaluationInterrupted
     from highway_lc.policies.loading import _is_sb3_model
 
     ray = connect(address)
@@ -119,3 +120,30 @@ def run_episodes_ray(
             ray.cancel(ref, force=True)
         raise EvaluationInterrupted(sorted(results, key=lambda r: r.seed)) from None
     return sorted(results, key=lambda r: r.seed)
+
+
+@dataclass(frozen=True)
+class RayExecutor:
+    """``evaluate_policy(executor=RayExecutor(address))``: the episodes as Ray tasks
+    (:func:`run_episodes_ray`); an :class:`~highway_lc.experiments.evaluation.rollouts.EpisodeExecutor`.
+
+    :param address: the Ray cluster (see :func:`connect`)
+    """
+
+    address: str | None = None
+    name: str = "ray"
+
+    def __call__(
+        self,
+        policy: Any,
+        env_config: dict | None,
+        seeds: list[int],
+        shield: bool,
+        shield_penalty: float,
+        on_episode=None,
+        backend: str = "highway-env",
+    ) -> list:
+        """The episodes of ``seeds`` on Ray workers, sorted by seed."""
+        return run_episodes_ray(
+            policy, env_config, seeds, shield, shield_penalty, on_episode, backend=backend, address=self.address
+        )

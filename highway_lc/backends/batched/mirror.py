@@ -3,7 +3,7 @@
 As the SUMO backend mirrors SUMO's traffic, :class:`BatchedMirror` copies env 0 of a one-env
 :class:`~highway_lc.backends.batched.batch.BatchSimulator` into the road of an ``ExitLaneChangeEnv`` (the
 "board", reset with the same seed: the same road, ego and obstacle) after every simulation step, and
-:class:`~highway_lc.experiments.rendering.EpisodeRecorder` draws the board as it draws the other backends.
+:class:`~highway_lc.experiments.rendering.gif.EpisodeRecorder` draws the board as it draws the other backends.
 
 The batch steps whole decisions (one compiled call), so the intermediate frames are recomputed: from a
 snapshot of the batch before the decision, a decision of ``k`` simulation steps (k = 1 .. frames - 1) is

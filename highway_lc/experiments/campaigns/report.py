@@ -29,8 +29,9 @@ def level_report(
     :param thresholds: the tuned rules' thresholds
     :param files: ``{backend: {stem: evaluation JSON}}`` of the reference evaluations
     """
-    from highway_lc.experiments import across_seeds, comparison, paired
-    from highway_lc.experiments.reports import action_markdown
+    from highway_lc.experiments.analysis import across_seeds, paired
+    from highway_lc.experiments.analysis.reports import action_markdown
+    from highway_lc.experiments.comparisons import comparison
     from highway_lc.outputs import json_text, write_outputs
 
     section = [f"## Level {level} (`{spec.levels[level]}`)", ""]

@@ -154,7 +154,7 @@ def _group(name: Any, group: Any, earlier: dict[str, dict], path: str | Path) ->
 
 def _shield_penalty(value: Any, what: str) -> float:
     """R_p of a spec, checked as ``train`` checks its ``shield_penalty`` key (the message names ``what``)."""
-    from highway_lc.experiments.rollouts import check_shield_penalty
+    from highway_lc.experiments.evaluation.rollouts import check_shield_penalty
 
     try:
         return check_shield_penalty(value)

@@ -19,12 +19,12 @@ logger = logging.getLogger(__name__)
 
 # ---------------------------------------------------------------------------------------- evaluation
 def evaluate(policy, cfg: TrainConfig) -> dict:
-    """Periodic evaluation: :func:`highway_lc.experiments.evaluation.evaluate_policy` on the fixed evaluation seeds.
+    """Periodic evaluation: :func:`highway_lc.experiments.evaluation.rollouts.evaluate_policy` on the fixed evaluation seeds.
 
     With the shield when training uses it (the paper's training curves are those of the shielded agent).
     The per-episode rows are left out (the training history keeps only the aggregates).
     """
-    from highway_lc.experiments.evaluation import evaluate_policy
+    from highway_lc.experiments.evaluation.rollouts import evaluate_policy
 
     result = evaluate_policy(
         policy, cfg.env, cfg.eval_episodes, cfg.eval_seed, cfg.shield, cfg.shield_penalty, backend=cfg.backend

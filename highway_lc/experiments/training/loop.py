@@ -14,9 +14,9 @@ import numpy as np
 import yaml
 
 from highway_lc import interrupts
-from highway_lc.experiments.algorithms import algorithm_class
 from highway_lc.experiments.env_factory import make_env
 from highway_lc.experiments.seeds import training_seed
+from highway_lc.experiments.training.algorithms import algorithm_class
 from highway_lc.experiments.training.callback import REWARD_COMPONENTS, _callback_class
 from highway_lc.experiments.training.plots import plot_training
 from highway_lc.experiments.training.progress import _progress_class

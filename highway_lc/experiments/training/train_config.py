@@ -14,7 +14,6 @@ import yaml
 
 from highway_lc import config as env_schema
 from highway_lc.envs.registration import BACKEND_IDS
-from highway_lc.experiments.algorithms import ALGORITHMS, MASKING
 from highway_lc.experiments.seeds import (  # noqa: F401  (re-exported: the seed layout is part of the training API)
     EVAL_SEED,
     FINAL_EVAL_SEED,
@@ -22,6 +21,7 @@ from highway_lc.experiments.seeds import (  # noqa: F401  (re-exported: the seed
     SEED_STRIDE,
     SEGMENT_STRIDE,
 )
+from highway_lc.experiments.training.algorithms import ALGORITHMS, MASKING
 
 #: Default ``n_envs`` of the batched backend: one batch in one process, its envs over Numba's threads.
 BATCHED_N_ENVS = 64
@@ -53,9 +53,7 @@ class TrainConfig:
     # Where the episodes run: batched (compiled envs in one process, ~10x+ highway-env's steps/s), highway-env,
     # or sumo (the highway-lc[sumo] extra).
     backend: str = "batched"
-    algo: str = (
-        "ppo"  # or "maskable-ppo": the shield's masks remove catastrophic actions (highway_lc.experiments.algorithms)
-    )
+    algo: str = "ppo"  # or "maskable-ppo": the shield's masks remove catastrophic actions (training.algorithms)
     # --- policy (the paper does not give its network: Baselines' default MLP, 2 x 64 tanh, separate pi/vf)
     net_arch: dict = field(default_factory=lambda: {"pi": [64, 64], "vf": [64, 64]})
     activation: str = "tanh"

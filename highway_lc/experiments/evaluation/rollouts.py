@@ -8,12 +8,12 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from highway_lc.experiments.env_factory import make_env
-from highway_lc.experiments.statistics import EpisodeAccumulator, EpisodeResult, summarize
+from highway_lc.experiments.evaluation.statistics import EpisodeAccumulator, EpisodeResult, summarize
 from highway_lc.policies.loading import EvaluationError, _is_sb3_model, load_model, resolve_policy
 
 #: Most episodes of one evaluation (their per-episode results are kept in memory and in the JSON).
@@ -34,6 +34,30 @@ class EvaluationInterrupted(KeyboardInterrupt):
         super().__init__()
         self.results = results
         self.metrics: dict | None = None  # set by evaluate_policy: the summary of ``results``
+
+
+class EpisodeExecutor(Protocol):
+    """Runs episodes somewhere other than this process's pool (``evaluate_policy(executor=...)``), e.g.
+    :class:`highway_lc.integrations.ray_executor.RayExecutor`. The caller builds it, so this layer needs
+    none of the runners' packages; every episode is reset with its own seed, so the results must be those
+    of a serial run, sorted by seed.
+    """
+
+    #: The name ``--executor`` gives it (in error messages).
+    name: str
+
+    def __call__(
+        self,
+        policy: Any,
+        env_config: dict | None,
+        seeds: list[int],
+        shield: bool,
+        shield_penalty: float,
+        on_episode: Callable[[EpisodeResult], None] | None = None,
+        backend: str = "highway-env",
+    ) -> list[EpisodeResult]:
+        """The episodes of ``seeds``; :class:`EvaluationInterrupted` on Ctrl-C with the finished ones."""
+        ...
 
 
 #: Envs of one batched evaluation by default (fewer when there are fewer episodes), and at most.
@@ -269,8 +293,7 @@ def evaluate_policy(
     description: str = "evaluate",
     jobs: int = 1,
     backend: str = "highway-env",
-    executor: str = "process",
-    address: str | None = None,
+    executor: str | EpisodeExecutor = "process",
     num_envs: int | None = None,
     finished: Mapping[int, EpisodeResult] | None = None,
     on_episode: Callable[[EpisodeResult], None] | None = None,
@@ -288,13 +311,13 @@ def evaluate_policy(
     :param jobs: worker processes (1: in this process; 0: one per core). The results are the same for
         any number of jobs: every episode is reset with its own seed.
     :param backend: simulation backend, ``highway-env`` or ``sumo`` (libsumo: one simulation per worker process)
-    :param executor: ``process`` (``jobs`` worker processes here) or ``ray`` (Ray tasks over the cluster's
-        CPUs, ``jobs`` unused; :mod:`highway_lc.integrations.ray_executor`): the same per-episode results
-    :param address: the Ray cluster of ``executor="ray"`` (default: the running Ray, else a new local one)
+    :param executor: ``process`` (``jobs`` worker processes here) or an :class:`EpisodeExecutor` (``jobs``
+        unused), e.g. Ray tasks over a cluster's CPUs (:class:`highway_lc.integrations.ray_executor.RayExecutor`):
+        the same per-episode results
     :param num_envs: ``batched`` only: envs of the one batch that runs every episode (default
         ``min(episodes, 64)``); the results do not depend on it. The batched backend takes ``jobs=1`` only.
     :param finished: episodes of this evaluation already run, by seed (an interrupted run's
-        :class:`~highway_lc.experiments.episode_log.EpisodeLog`): only the other seeds run, and the results
+        :class:`~highway_lc.experiments.evaluation.episode_log.EpisodeLog`): only the other seeds run, and the results
         are those of running them all, since every episode is reset with its own seed
     :param on_episode: called with each episode's :class:`EpisodeResult` as it finishes (not those of ``finished``)
     :return: :func:`summarize`'s metrics, plus ``seed``, ``shield`` and ``shield_penalty`` (``None`` unshielded)
@@ -304,11 +327,10 @@ def evaluate_policy(
     """
     check_evaluation_size(episodes, seed, jobs)
     check_shield_penalty(shield_penalty)
-    from highway_lc.integrations.ray_executor import EXECUTORS, run_episodes_ray
-
-    if executor not in EXECUTORS:
-        raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
-    num_envs = check_batched_options(backend, num_envs, jobs, executor, episodes)
+    if isinstance(executor, str) and executor != "process":
+        raise ValueError(f"executor must be 'process' or an EpisodeExecutor (e.g. a RayExecutor), got {executor!r}")
+    executor_name = executor if isinstance(executor, str) else executor.name
+    num_envs = check_batched_options(backend, num_envs, jobs, executor_name, episodes)
     if isinstance(policy, (str, Path)):
         policy = resolve_policy(str(policy), env_config=env_config)
     if getattr(policy, "uses_action_masks", False) and not shield:
@@ -351,10 +373,8 @@ def evaluate_policy(
                 results = []
             elif batch is not None:
                 results = _run_batched(policy, batch, todo, shield, on_episode=record)
-            elif executor == "ray":
-                results = run_episodes_ray(
-                    policy, env_config, todo, shield, shield_penalty, record, backend=backend, address=address
-                )
+            elif not isinstance(executor, str):
+                results = executor(policy, env_config, todo, shield, shield_penalty, record, backend=backend)
             elif jobs <= 1:
                 results = _run_episodes(
                     policy, env_config, todo, shield, shield_penalty, on_episode=record, backend=backend

@@ -6,7 +6,7 @@ the same tuning seeds. This module reads them back and summarises each policy as
 *missed exit* (an episode that ends with neither: the ego ran out of road or time), and the share of seeds
 that some policy solves, which says the level is still feasible where the tuned rules fail.
 
-``python -m highway_lc.experiments.levels DIR [LEVEL ...]`` prints the table and writes ``DIR/ladder.md``
+``python -m highway_lc.experiments.comparisons.levels DIR [LEVEL ...]`` prints the table and writes ``DIR/ladder.md``
 and ``DIR/ladder.json``.
 """
 
@@ -17,8 +17,8 @@ import json
 import sys
 from pathlib import Path
 
-from highway_lc.experiments.reports import read_evaluation_json
-from highway_lc.experiments.sweeps import best_threshold
+from highway_lc.experiments.analysis.reports import read_evaluation_json
+from highway_lc.experiments.evaluation.sweeps import best_threshold
 
 #: The reference policies of ``references/results.json``, by their labels.
 REFERENCES = ("keep", "change", "change+shield")
@@ -113,7 +113,9 @@ def thresholds_markdown(summaries: dict[str, dict]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m highway_lc.experiments.levels", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m highway_lc.experiments.comparisons.levels", description=__doc__.split("\n")[0]
+    )
     parser.add_argument("dir", help="the levels' results directory (scripts/levels.sh: results/levels)")
     parser.add_argument("levels", nargs="*", help="levels in table order (default: every subdirectory)")
     args = parser.parse_args(argv)

@@ -64,7 +64,7 @@ def format_summary(name: str, metrics: dict) -> str:
 
 
 def _action_summary(stats: dict | None) -> list[tuple[str, str]]:
-    """The summary's rows of :func:`~highway_lc.experiments.statistics.action_statistics` (none if not recorded)."""
+    """The summary's rows of :func:`~highway_lc.experiments.evaluation.statistics.action_statistics` (none if not recorded)."""
     if stats is None:
         return []
     shares = ", ".join(f"{name} {100 * v:.1f}%" for name, v in stats["action_shares"].items() if v > 0)
@@ -195,3 +195,26 @@ def rows_csv(rows: list[dict]) -> str:
     writer.writeheader()
     writer.writerows(rows)
     return text.getvalue()
+
+
+def read_results(path: str | Path) -> tuple[str, dict, dict[str, dict]]:
+    """``(backend, config, {policy label: metrics})`` of a ``compare`` ``results.json`` or an ``evaluate --json`` file.
+
+    :raises ValueError: the file is missing, unreadable, or has no per-episode results (``EvaluationError`` is one)
+    """
+    data = read_evaluation_json(path)
+    if isinstance(data, dict) and isinstance(data.get("results"), dict):  # compare's results.json
+        results = data["results"]
+    elif isinstance(data, dict) and "policy" in data:  # evaluate --json
+        results = {data["policy"]: data}
+    else:
+        raise ValueError(f"{path} is neither a `compare` results.json nor an `evaluate --json` file")
+    for label, metrics in results.items():
+        if isinstance(metrics, dict) and metrics.get("episodes") == 0:
+            raise ValueError(f"{path}: {label} holds 0 episodes: nothing to tabulate")
+        if not isinstance(metrics, dict) or not metrics.get("per_episode"):
+            raise ValueError(f"{path}: {label} has no per-episode results (written by an older version?)")
+    backends = {metrics.get("backend", data.get("backend", "highway-env")) for metrics in results.values()}
+    if len(backends) != 1:
+        raise ValueError(f"{path} mixes backends {sorted(backends)}")
+    return backends.pop(), data.get("config", {}), results

@@ -8,7 +8,7 @@ evaluation has exactly the episodes of an uninterrupted one. The log goes once `
 
 >>> import tempfile
 >>> from pathlib import Path
->>> from highway_lc.experiments.statistics import EpisodeResult
+>>> from highway_lc.experiments.evaluation.statistics import EpisodeResult
 >>> path = Path(tempfile.mkdtemp()) / "ttc.json.partial.jsonl"
 >>> log = EpisodeLog(path, {"policy": "ttc:3"})
 >>> log.open()  # nothing finished yet
@@ -29,7 +29,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import IO, Any
 
-from highway_lc.experiments.statistics import EpisodeResult
+from highway_lc.experiments.evaluation.statistics import EpisodeResult
 from highway_lc.outputs import write_atomic
 
 #: What the log of ``evaluate --json F`` is called: F's name with this suffix.

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from highway_lc.envs.action import LATERAL_NAMES, split_action
-from highway_lc.experiments.statistics import EpisodeAccumulator
+from highway_lc.experiments.evaluation.statistics import EpisodeAccumulator
 
 #: Colours (RGB) of the ego and of its neighbours C0..C3.
 EGO_COLOUR = (50, 200, 0)
@@ -48,7 +48,7 @@ BANNER_BACKGROUND = (30, 30, 30)
 TEXT_COLOUR = (235, 235, 235)
 ALERT_COLOUR = (255, 70, 70)
 SHORT_LONGITUDINAL = ("follow C0", "follow C1")
-#: The manoeuvre counts of :class:`~highway_lc.experiments.statistics.EpisodeResult` that ``render`` prints with its summary.
+#: The manoeuvre counts of :class:`~highway_lc.experiments.evaluation.statistics.EpisodeResult` that ``render`` prints with its summary.
 RENDER_SUMMARY_STARTS = ("policy_changes", "shield_changes", "policy_aborts", "shield_aborts")
 #: What ``render --find`` looks for in an episode: a test of its ``per_episode`` row (or ``render``'s summary).
 FIND_EPISODES = {
@@ -209,7 +209,7 @@ def record_episode(
 ) -> tuple[list[np.ndarray], dict]:
     """Run one episode of ``policy`` and capture its annotated frames at the simulation rate.
 
-    :param policy: anything with SB3's ``predict`` (see :func:`highway_lc.experiments.evaluation.resolve_policy`)
+    :param policy: anything with SB3's ``predict`` (see :func:`highway_lc.policies.loading.resolve_policy`)
     :param env_config: config overrides of the scenario
     :param seed: reset seed
     :param shield: wrap the env in the safety shield
@@ -221,7 +221,7 @@ def record_episode(
         and the changes and aborts started by the policy and by the shield, as in the evaluations' ``per_episode``)
     """
     from highway_lc.experiments.env_factory import make_env
-    from highway_lc.experiments.evaluation import act
+    from highway_lc.experiments.evaluation.rollouts import act
 
     config = {**(env_config or {}), "offscreen_rendering": True}
     env: Any
@@ -302,7 +302,7 @@ def find_episode(
     :return: the seed and its ``per_episode`` row (on the search's backend), or None when no seed matched
     :raises ValueError: an unknown ``kind``, ``limit`` < 1
     """
-    from highway_lc.experiments.rollouts import check_evaluation_size, evaluate_policy
+    from highway_lc.experiments.evaluation.rollouts import check_evaluation_size, evaluate_policy
 
     if kind not in FIND_EPISODES:
         raise ValueError(f"unknown episode kind {kind!r}: one of {', '.join(FIND_EPISODES)}")

@@ -6,7 +6,7 @@ A car moves sideways only by moving forward: over a step of ``dt`` at speeds ``v
 backend, records the ego after every simulation step, and returns the step where ``|dy|`` exceeds that
 bound the most (negative: the bound holds everywhere with that margin).
 
-``python -m highway_lc.experiments.lateral_bound`` prints the worst excess per backend over a few
+``python -m highway_lc.experiments.comparisons.lateral_bound`` prints the worst excess per backend over a few
 episodes from standstill (``ego_initial_speed: 0``) and from the default start.
 """
 

@@ -5,6 +5,7 @@ Every backend starts episode ``seed`` from the same scene (:mod:`highway_lc.back
 share, with Newcombe's interval for a difference of paired proportions and the exact McNemar test on
 the seeds whose outcome differs between the backends.
 
+>>> from highway_lc.experiments.analysis.paired_outcomes import PairedOutcomes
 >>> paired = PairedOutcomes(both=90, only_first=4, only_second=1, neither=5)
 >>> round(paired.difference, 2), round(paired.mcnemar_p, 3)
 (-0.03, 0.375)
@@ -12,11 +13,10 @@ the seeds whose outcome differs between the backends.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 from pathlib import Path
 
-from highway_lc.experiments.evaluation import read_evaluation_json, wilson_interval
+from highway_lc.experiments.analysis.paired_outcomes import pair_outcomes
+from highway_lc.experiments.analysis.reports import read_results
 
 #: Backends of a cross-simulator comparison, in table order (the gap is the later one minus the earlier one).
 BACKENDS = ("highway-env", "sumo", "batched")
@@ -27,103 +27,6 @@ BACKEND_NAMES = {"highway-env": "highway-env", "sumo": "SUMO", "batched": "batch
 def backend_key(backend: str) -> str:
     """The backend as part of a JSON key: ``only_highway_env``, ``only_sumo``, ``only_batched``."""
     return backend.replace("-", "_")
-
-
-@dataclass(frozen=True)
-class PairedOutcomes:
-    """A binary outcome (success, or collision) on the seeds of two runs: the 2 x 2 table.
-
-    :param both: seeds where it happened in both runs
-    :param only_first: seeds where it happened in the first run only
-    :param only_second: seeds where it happened in the second run only
-    :param neither: seeds where it happened in neither
-    """
-
-    both: int
-    only_first: int
-    only_second: int
-    neither: int
-
-    @property
-    def n(self) -> int:
-        """Matched seeds."""
-        return self.both + self.only_first + self.only_second + self.neither
-
-    @property
-    def rates(self) -> tuple[float, float]:
-        """The outcome's rate in the first and in the second run."""
-        return (self.both + self.only_first) / self.n, (self.both + self.only_second) / self.n
-
-    @property
-    def difference(self) -> float:
-        """Second rate minus first rate."""
-        first, second = self.rates
-        return second - first
-
-    def difference_interval(self) -> tuple[float, float]:
-        """95% interval of :attr:`difference`: Newcombe (1998, paired method 10), from the two Wilson intervals
-        and the (continuity-corrected) phi correlation of the outcomes across seeds."""
-        a, b, c, d = self.both, self.only_first, self.only_second, self.neither
-        p1, p2 = self.rates
-        l1, u1 = wilson_interval(a + b, self.n)
-        l2, u2 = wilson_interval(a + c, self.n)
-        margins = (a + b) * (c + d) * (a + c) * (b + d)
-        # Newcombe's continuity-corrected phi: a positive correlation counts only beyond n / 2.
-        cross = a * d - b * c
-        corrected = cross - self.n / 2 if cross > self.n / 2 else min(cross, 0)
-        phi = corrected / math.sqrt(margins) if margins > 0 else 0.0
-        diff = p2 - p1
-        low = diff - math.sqrt(max((p2 - l2) ** 2 - 2 * phi * (p2 - l2) * (u1 - p1) + (u1 - p1) ** 2, 0.0))
-        high = diff + math.sqrt(max((u2 - p2) ** 2 - 2 * phi * (u2 - p2) * (p1 - l1) + (p1 - l1) ** 2, 0.0))
-        return max(low, -1.0), min(high, 1.0)
-
-    @property
-    def mcnemar_p(self) -> float:
-        """Two-sided exact McNemar p-value: are the discordant seeds split evenly between the runs?"""
-        discordant = self.only_first + self.only_second
-        if discordant == 0:
-            return 1.0
-        k = min(self.only_first, self.only_second)
-        tail = sum(math.comb(discordant, i) for i in range(k + 1)) / 2**discordant
-        return min(1.0, 2 * tail)
-
-
-def pair_outcomes(first: list[dict], second: list[dict], key: str) -> PairedOutcomes:
-    """The 2 x 2 table of ``key`` (``"success"`` or ``"collision"``) over the seeds both runs have.
-
-    :param first: per-episode records (``seed`` and ``key``) of the first run
-    :param second: those of the second run
-    :param key: the outcome
-    """
-    by_seed = {episode["seed"]: bool(episode[key]) for episode in second}
-    counts = {(True, True): 0, (True, False): 0, (False, True): 0, (False, False): 0}
-    for episode in first:
-        if episode["seed"] in by_seed:
-            counts[bool(episode[key]), by_seed[episode["seed"]]] += 1
-    return PairedOutcomes(counts[True, True], counts[True, False], counts[False, True], counts[False, False])
-
-
-def read_results(path: str | Path) -> tuple[str, dict, dict[str, dict]]:
-    """``(backend, config, {policy label: metrics})`` of a ``compare`` ``results.json`` or an ``evaluate --json`` file.
-
-    :raises ValueError: the file is missing, unreadable, or has no per-episode results (``EvaluationError`` is one)
-    """
-    data = read_evaluation_json(path)
-    if isinstance(data, dict) and isinstance(data.get("results"), dict):  # compare's results.json
-        results = data["results"]
-    elif isinstance(data, dict) and "policy" in data:  # evaluate --json
-        results = {data["policy"]: data}
-    else:
-        raise ValueError(f"{path} is neither a `compare` results.json nor an `evaluate --json` file")
-    for label, metrics in results.items():
-        if isinstance(metrics, dict) and metrics.get("episodes") == 0:
-            raise ValueError(f"{path}: {label} holds 0 episodes: nothing to tabulate")
-        if not isinstance(metrics, dict) or not metrics.get("per_episode"):
-            raise ValueError(f"{path}: {label} has no per-episode results (written by an older version?)")
-    backends = {metrics.get("backend", data.get("backend", "highway-env")) for metrics in results.values()}
-    if len(backends) != 1:
-        raise ValueError(f"{path} mixes backends {sorted(backends)}")
-    return backends.pop(), data.get("config", {}), results
 
 
 def merge_results(paths: list[str | Path], backend: str | None = None) -> tuple[dict, dict[str, dict]]:

@@ -1,5 +1,5 @@
 """Paired comparisons of two policies on the same episodes (issue 17): success and collisions as paired
-proportions (:class:`~highway_lc.experiments.crosssim.PairedOutcomes`: Newcombe's interval and the exact
+proportions (:class:`~highway_lc.experiments.analysis.paired_outcomes.PairedOutcomes`: Newcombe's interval and the exact
 McNemar test), returns as the mean of the per-seed differences with a paired bootstrap interval.
 
 Two evaluations with the same first seed and scenario start every episode from the same scene, so the
@@ -69,7 +69,7 @@ def paired_row(
     :param reps: bootstrap resamples of the return differences
     :raises ValueError: no seed in common
     """
-    from highway_lc.experiments.crosssim import pair_outcomes
+    from highway_lc.experiments.analysis.paired_outcomes import pair_outcomes
 
     by_seed = {e["seed"]: e for e in against}
     mine = [e for e in episodes if e["seed"] in by_seed]
@@ -107,7 +107,7 @@ def read_paired_inputs(policy_file: str | Path, against_files: list[str | Path])
         or was run on another backend or scenario than the policy's
     """
 
-    from highway_lc.experiments.crosssim import read_results
+    from highway_lc.experiments.analysis.reports import read_results
 
     def one(path) -> list[dict]:
         backend, config, results = read_results(path)

@@ -1,7 +1,7 @@
 """Comparisons of policies on the same episodes: the paper's Table II, from a run or from saved
 evaluations. The command line's ``compare`` only parses its arguments and calls these.
 
-Errors are :class:`~highway_lc.experiments.evaluation.EvaluationError` (a ``ValueError``) naming the
+Errors are :class:`~highway_lc.policies.loading.EvaluationError` (a ``ValueError``) naming the
 entry or file at fault.
 """
 
@@ -10,19 +10,16 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from highway_lc.experiments.evaluation import (
-    EvaluationError,
-    EvaluationInterrupted,
+from highway_lc.experiments.analysis.reports import (
     action_markdown,
     action_rows,
-    evaluate_policy,
-    policy_label,
     read_evaluation_json,
-    resolve_policy,
     rows_csv,
     table_csv,
     table_markdown,
 )
+from highway_lc.experiments.evaluation.rollouts import EpisodeExecutor, EvaluationInterrupted, evaluate_policy
+from highway_lc.policies.loading import EvaluationError, policy_label, resolve_policy
 
 logger = logging.getLogger(__name__)
 
@@ -87,8 +84,7 @@ def run_comparison(
     jobs: int = 1,
     backend: str = "highway-env",
     progress: bool = False,
-    executor: str = "process",
-    address: str | None = None,
+    executor: str | EpisodeExecutor = "process",
     num_envs: int | None = None,
     shield_penalty: float = -1.0,
 ) -> tuple[dict, bool]:
@@ -112,7 +108,6 @@ def run_comparison(
                 jobs=jobs,
                 backend=backend,
                 executor=executor,
-                address=address,
                 num_envs=num_envs,
             )
         except EvaluationInterrupted as stop:
@@ -161,7 +156,7 @@ def table_two(
     results: dict, out_dir: Path, episodes: int, seed: int, backend: str, interrupted: bool = False
 ) -> tuple[str, dict[Path, str]]:
     """The paper's Table II as Markdown, and the texts of ``table2.md`` (saying which episodes) and ``table2.csv``,
-    and of the action table next to it (``actions.md``, ``actions.csv``: :func:`~highway_lc.experiments.reports.action_rows`).
+    and of the action table next to it (``actions.md``, ``actions.csv``: :func:`~highway_lc.experiments.analysis.reports.action_rows`).
 
     :return: the Markdown table and ``{path in out_dir: text}`` (written by the caller)
     """

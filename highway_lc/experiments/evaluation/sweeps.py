@@ -4,7 +4,7 @@ picks the best.
 
 from __future__ import annotations
 
-from highway_lc.experiments.rollouts import evaluate_policy
+from highway_lc.experiments.evaluation.rollouts import evaluate_policy
 from highway_lc.policies.loading import EvaluationError, resolve_policy
 
 
@@ -79,7 +79,7 @@ def sweep_baseline(
 
 
 def sweep_table(sweep: dict) -> str:
-    """A threshold sweep (:func:`~highway_lc.experiments.evaluation.sweep_baseline`) as Markdown and its choice."""
+    """A threshold sweep (:func:`~highway_lc.experiments.evaluation.sweeps.sweep_baseline`) as Markdown and its choice."""
     unit = "m" if sweep["policy"] == "gap" else "s"
     lines = [
         f"| {sweep['policy']} threshold ({unit}) | success rate (%) | collision rate (%) | average return |",
