@@ -211,9 +211,10 @@ def test_allowed_cycles_still_exist():
     assert not stale, "ALLOWED_CYCLES lists edges that close no cycle any more (delete them):\n" + "\n".join(stale)
 
 
-def test_experiments_package_imports_none_of_its_modules():
+@pytest.mark.parametrize("package", ["", ".evaluation", ".analysis", ".comparisons", ".rendering", ".campaigns"])
+def test_experiments_packages_import_none_of_their_modules(package):
     # A package __init__ that re-exports its children is imported by each of them: the cycle it made.
-    tree = package_modules()["highway_lc.experiments"]
+    tree = package_modules()["highway_lc.experiments" + package]
     assert not [node for node in ast.walk(tree) if isinstance(node, (ast.Import, ast.ImportFrom))]
 
 

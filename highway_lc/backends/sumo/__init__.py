@@ -10,19 +10,7 @@ an ``ImportError`` with :data:`MISSING_SUMO_MESSAGE`.
 
 from __future__ import annotations
 
-from highway_lc.extras import install_hint, require, stdout_to_stderr
-
-MISSING_SUMO_MESSAGE = install_hint("--backend sumo", "sumo")
-
-
-def require_sumo() -> None:
-    """Import libsumo and sumolib, or raise :class:`~highway_lc.extras.MissingExtra` (an ``ImportError``)
-    naming the extra to install."""
-    # libsumo prints a warning on stdout when the installed pyarrow (e.g. Ray's) is not the one it was
-    # built against: on stderr, stdout stays a command's results.
-    with stdout_to_stderr():
-        require("libsumo", "sumo", "--backend sumo")
-    require("sumolib", "sumo", "--backend sumo")
+from highway_lc.backends.sumo.require import MISSING_SUMO_MESSAGE, require_sumo
 
 
 def __getattr__(name: str):

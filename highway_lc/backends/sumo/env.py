@@ -40,7 +40,7 @@ from highway_env.vehicle.graphics import VehicleGraphics
 from highway_env.vehicle.kinematics import Vehicle
 
 from highway_lc import config as config_schema
-from highway_lc.backends.sumo import require_sumo
+from highway_lc.backends.sumo.require import require_sumo
 from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.road.geometry import RAMP_CONVERGE_LENGTH, ExitRampGeometry, build_network
 
@@ -141,7 +141,7 @@ class MirrorVehicle(Vehicle):
         self._color = value
 
     def update(self, state, locator: LaneLocator) -> None:
-        """Copy a :class:`~highway_lc.backends.sumo.simulation.VehicleState` (our frame)."""
+        """Copy a :class:`~highway_lc.backends.sumo.scene.VehicleState` (our frame)."""
         self.position = np.array([state.x, state.y])
         self.heading, self.speed = state.heading, state.speed
         self.action = {"steering": 0.0, "acceleration": state.acceleration}
@@ -211,7 +211,7 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
         Called at reset and by :meth:`clear_traffic` / :meth:`add_vehicle`; also for a scene edited by hand
         on ``road.vehicles`` (positions, speeds, ``target_speed``).
         """
-        from highway_lc.backends.sumo.simulation import EGO_ID, SceneVehicle
+        from highway_lc.backends.sumo.scene import EGO_ID, SceneVehicle
 
         ego = self.vehicle
         scene = []
@@ -281,10 +281,10 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
     def _mirror(self, report, dt: float) -> None:
         """Copy SUMO's traffic into the mirror road and handle collisions.
 
-        :param report: the :class:`~highway_lc.backends.sumo.simulation.StepReport` of the last SUMO step
+        :param report: the :class:`~highway_lc.backends.sumo.scene.StepReport` of the last SUMO step
         :param dt: its duration [s] (0 for a freshly loaded scene: no look-ahead in the footprint test)
         """
-        from highway_lc.backends.sumo.simulation import EGO_ID
+        from highway_lc.backends.sumo.scene import EGO_ID
 
         cfg, ego = self.config, self.vehicle
         mirrors = {}

@@ -158,7 +158,7 @@ def netconvert_binary() -> str:
         pass
     found = shutil.which("netconvert")
     if found is None:
-        from highway_lc.backends.sumo import MISSING_SUMO_MESSAGE
+        from highway_lc.backends.sumo.require import MISSING_SUMO_MESSAGE
         from highway_lc.extras import MissingExtra
 
         raise MissingExtra(MISSING_SUMO_MESSAGE)

@@ -1,13 +1,9 @@
-"""One libsumo simulation of the scenario: vehicle types, routes, flows, the ego's pose, stepping.
+"""One libsumo simulation of the scenario: SUMO started on a scene, stepped with the ego's pose, its
+vehicles read back, closed. The frames, the records of its interface and the scene's route file are
+:mod:`highway_lc.backends.sumo.scene`'s.
 
-Everything that crosses this module's interface is in **our** frame (:mod:`highway_lc.road.geometry`): vehicle
-*centres*, x along the road, y to the right, headings in radians with y to the right. SUMO's frame
-differs in three ways, all handled here: its y points left (:mod:`highway_lc.backends.sumo.network` flips it),
-a vehicle's position is its **front bumper**, and angles are compass degrees (0 north, clockwise).
-
-Scene and ordering. A scene (the traffic and the ego at one instant) is loaded by writing it as a route
-file of vehicles (``insertionChecks="none"``: they appear exactly where they are, mid-lane-change
-included, via ``departPosLat``) plus the Poisson flows, and running one insertion step, after which
+Scene and ordering. A scene (the traffic and the ego at one instant) is loaded by writing its route file
+(:class:`~highway_lc.backends.sumo.scene.SceneWriter`) and running one insertion step, after which
 SUMO's vehicles stand where the scene put them. Each later :meth:`SumoSimulation.step` first places the
 ego (``moveToXY`` with ``keepRoute=2``: the exact pose, lateral offset included, so SUMO's sublane
 model sees it straddle two lanes during a change or an abort) and sets its speed, then advances SUMO
@@ -24,34 +20,22 @@ refuses to start a second one while another :class:`SumoSimulation` is open.
 
 from __future__ import annotations
 
-import math
 import shutil
 import tempfile
 import weakref
-import xml.etree.ElementTree as ET
-from dataclasses import dataclass
 from pathlib import Path
 
-from highway_env.vehicle.kinematics import Vehicle
-
-from highway_lc.backends.sumo.network import MAIN_EDGES, VCLASS, build_sumo_network
+from highway_lc.backends.sumo.network import build_sumo_network
+from highway_lc.backends.sumo.scene import (
+    EGO_ID,
+    SceneVehicle,
+    SceneWriter,
+    StepReport,
+    VehicleState,
+    from_sumo,
+    to_sumo,
+)
 from highway_lc.road.geometry import ExitRampGeometry
-from highway_lc.vehicle.ego import IDM_DELTA, IDM_DISTANCE_WANTED, IDM_TIME_WANTED
-
-#: Vehicle length and width [m], as highway-env's.
-LENGTH, WIDTH = Vehicle.LENGTH, Vehicle.WIDTH
-#: Jam gap, bumper to bumper [m]: SUMO's minGap; our IDM's jam distance is centre to centre.
-MIN_GAP = IDM_DISTANCE_WANTED - LENGTH
-#: An exit-bound vehicle gets the off-ramp route only with this much road per lane it must cross [m]
-#: (highway-env's exit traffic gives up too late a change; a SUMO vehicle would stop at the lane's end).
-EXIT_ROOM_PER_LANE = 100.0
-#: The ego's emergency braking capability in SUMO (a passenger car's, SUMO's default): its braking is
-#: ours, at most ``max_braking`` while driving; only highway-env's stop after a crash exceeds it.
-EGO_EMERGENCY_DECEL = 9.0
-EGO_ID = "ego"
-THROUGH_ROUTE = tuple(name for name, *_ in MAIN_EDGES)
-EXIT_ROUTE = THROUGH_ROUTE[:-1] + ("offramp",)
-ONRAMP_ROUTES = (("onramp",) + THROUGH_ROUTE[1:], ("onramp",) + EXIT_ROUTE[1:])
 
 _OPEN: list[SumoSimulation] = []
 
@@ -66,88 +50,13 @@ def _check_single() -> None:
 
 def _libsumo():
     """libsumo and its constants, or the clear message naming the extra."""
-    from highway_lc.backends.sumo import require_sumo
+    from highway_lc.backends.sumo.require import require_sumo
 
     require_sumo()
     import libsumo
     from libsumo import constants
 
     return libsumo, constants
-
-
-# --- frames
-def to_sumo(x: float, y: float, heading: float) -> tuple[float, float, float]:
-    """Our centre pose -> SUMO front-bumper position and compass angle [deg]."""
-    fx, fy = x + LENGTH / 2 * math.cos(heading), y + LENGTH / 2 * math.sin(heading)
-    return fx, -fy, 90.0 + math.degrees(heading)
-
-
-def from_sumo(fx: float, fy: float, angle: float) -> tuple[float, float, float]:
-    """SUMO front-bumper position and compass angle [deg] -> our centre pose."""
-    heading = math.radians(angle - 90.0)
-    return fx - LENGTH / 2 * math.cos(heading), -fy - LENGTH / 2 * math.sin(heading), heading
-
-
-@dataclass
-class SceneVehicle:
-    """A vehicle to place when a scene is loaded (our frame).
-
-    :param vehicle_id: SUMO id
-    :param x: centre, longitudinal [m]
-    :param y: centre, lateral [m]
-    :param heading: heading [rad]
-    :param speed: speed [m/s]
-    :param desired_speed: desired speed [m/s] (the IDM's v0)
-    :param wants_exit: heads for the off-ramp
-    """
-
-    vehicle_id: str
-    x: float
-    y: float
-    heading: float
-    speed: float
-    desired_speed: float
-    wants_exit: bool = False
-
-
-@dataclass
-class VehicleState:
-    """A SUMO vehicle after a step, in our frame.
-
-    :param x: centre, longitudinal [m]
-    :param y: centre, lateral [m]
-    :param heading: heading [rad]
-    :param speed: longitudinal speed [m/s]
-    :param lateral_speed: lateral speed, positive to the right [m/s]
-    :param acceleration: acceleration of the last step [m/s^2]
-    :param edge: SUMO edge (or internal junction lane) id
-    :param desired_speed: desired speed [m/s]
-    :param wants_exit: its route takes the off-ramp
-    """
-
-    x: float
-    y: float
-    heading: float
-    speed: float
-    lateral_speed: float
-    acceleration: float
-    edge: str
-    desired_speed: float
-    wants_exit: bool
-
-
-@dataclass
-class StepReport:
-    """What happened in one SUMO step.
-
-    :param vehicles: state of every vehicle but the ego, by id
-    :param collisions: (collider, victim) pairs SUMO detected
-    :param teleports: ids of vehicles SUMO started to teleport
-    """
-
-    vehicles: dict[str, VehicleState]
-    collisions: list[tuple[str, str]]
-    teleports: list[str]
 
 
 class SumoSimulation:
@@ -174,7 +83,7 @@ class SumoSimulation:
         self._started = False
         self._desired: dict[str, tuple[float, bool]] = {}  # id -> (desired speed, wants the exit)
         self.arrivals_inserted = 0  # flow vehicles SUMO has inserted since the scene was loaded
-        self._lanes = self._read_lanes()
+        self.scenes = SceneWriter(geometry, config, self.net_file)
         self._variables = [
             self.tc.VAR_POSITION,
             self.tc.VAR_ANGLE,
@@ -183,165 +92,6 @@ class SumoSimulation:
             self.tc.VAR_ACCELERATION,
             self.tc.VAR_ROAD_ID,
         ]
-
-    def _read_lanes(self) -> list[tuple[str, str, int, object]]:
-        """(lane id, edge id, index, sumolib lane) of every non-internal lane, for placing scene vehicles."""
-        import sumolib
-
-        net = sumolib.net.readNet(str(self.net_file))
-        return [
-            (lane.getID(), edge.getID(), lane.getIndex(), lane) for edge in net.getEdges() for lane in edge.getLanes()
-        ]
-
-    # --- scene files
-    def _vtypes(self, root: ET.Element) -> None:
-        cfg = self.config
-        limit = cfg["speed_limit"]
-        common = {
-            "vClass": VCLASS,
-            "length": f"{LENGTH}",
-            "width": f"{WIDTH}",
-            "minGap": f"{MIN_GAP}",
-            "carFollowModel": "IDM",
-            "accel": f"{cfg['max_acceleration']}",
-            "decel": f"{cfg['max_braking']}",
-            "tau": f"{IDM_TIME_WANTED}",
-            "delta": f"{IDM_DELTA}",
-            "maxSpeed": f"{max(limit, 1.0) * 1.5:.3f}",
-            "laneChangeModel": "SL2015",
-            "latAlignment": "center",
-            # highway-env's traffic has no rule against passing on the right; SUMO's default makes a
-            # right-lane vehicle brake hard (up to its limit) not to pass a slightly slower one on its left.
-            "lcOvertakeRight": "1",
-        }
-        # Desired speeds normal(mean, std) within [5 m/s, the limit], as the highway-env traffic's
-        # (SUMO redraws outside the bounds where highway-env clips to them).
-        mean, std = cfg["desired_speed_mean"] / limit, max(cfg["desired_speed_std"], 1e-6) / limit
-        speed_factor = f"normc({mean:.5f},{std:.5f},{min(5.0 / limit, 1.0):.5f},1.0)"
-        ET.SubElement(
-            root,
-            "vType",
-            id="traffic",
-            speedFactor=speed_factor,
-            emergencyDecel=f"{cfg['max_braking']}",
-            maxSpeedLat=f"{cfg['sumo_traffic_max_lateral_speed']}",
-            attrib=common,
-        )
-        ET.SubElement(
-            root,
-            "vType",
-            id="ego",
-            speedFactor="1",
-            emergencyDecel=f"{EGO_EMERGENCY_DECEL}",
-            color="0,200,50",
-            attrib=common,
-        )
-
-    def _flows(self, root: ET.Element, sources: dict[str, float]) -> None:
-        """Poisson flows: ``period="exp(rate)"`` per main lane at the upstream end, and at the on-ramp.
-
-        Arrivals enter at the lane's average speed, made safe (``departSpeed="avg"``): in dense traffic
-        SUMO's IDM admits ``"max"`` only at a crawl behind the last vehicle, and the entry becomes a
-        bottleneck (at 25 veh/km/lane, 40 s: 39 insertions with ``"max"``, 34 ``"desired"``, 49
-        ``"avg"``; highway-env's model: 45).
-        """
-        fraction = self.config["exit_fraction"]
-        g = self.geometry
-        for name, rate in sources.items():
-            if rate <= 0:
-                continue
-            if name == "onramp":
-                routes, lane = ONRAMP_ROUTES, "0"
-            else:
-                routes, lane = (THROUGH_ROUTE, EXIT_ROUTE), str(g.lanes_count - 1 - int(name[len("lane") :]))
-            # Independent Poisson flows of rates (1-f) r and f r add up to one of rate r with a fraction f exiting.
-            for route, share in zip(routes, (1.0 - fraction, fraction)):
-                if share * rate <= 0:
-                    continue
-                flow = ET.SubElement(
-                    root,
-                    "flow",
-                    id=f"{name}_{'exit' if route[-1] == 'offramp' else 'through'}",
-                    type="traffic",
-                    begin="0",
-                    end="1e9",
-                    period=f"exp({share * rate:.8f})",
-                    departLane=lane,
-                    departPos="base",
-                    departSpeed="avg",
-                )
-                ET.SubElement(flow, "route", edges=" ".join(route))
-
-    def _locate(self, v: SceneVehicle) -> tuple[str, int, float, float]:
-        """(edge, SUMO lane index, lane position of the front bumper, lateral offset) of a scene vehicle."""
-        fx, fy, _ = to_sumo(v.x, v.y, v.heading)
-        best = None
-        for _, edge, index, lane in self._lanes:
-            pos, dist = lane.getClosestLanePosAndDist((fx, fy))
-            if best is None or dist < best[0]:
-                best = (dist, edge, index, lane, pos)
-        _, edge, index, lane, pos = best
-        # Lateral offset of the centre (SUMO inserts a vehicle along its lane), positive to the left.
-        from sumolib.geomhelper import positionAtShapeOffset  # SUMO is imported only once a simulation exists
-
-        cx, cy = v.x, -v.y
-        centre_pos, distance = lane.getClosestLanePosAndDist((cx, cy))
-        (x0, y0), (x1, y1) = (
-            positionAtShapeOffset(lane.getShape(), centre_pos),
-            positionAtShapeOffset(lane.getShape(), centre_pos + 0.5),
-        )
-        side = (x1 - x0) * (cy - y0) - (y1 - y0) * (cx - x0)
-        offset = math.copysign(distance, side) if distance > 1e-9 else 0.0
-        return edge, index, min(max(pos, 0.0), lane.getLength()), offset
-
-    def _route(self, edge: str, lane_index: int, x: float, wants_exit: bool) -> tuple[str, ...]:
-        """Route of a scene vehicle from its edge: through, or to the off-ramp if it wants the exit and can make it."""
-        g = self.geometry
-        if edge == "offramp" or (edge == "main_de" and lane_index == 0):
-            return EXIT_ROUTE[EXIT_ROUTE.index(edge) :]
-        route = ONRAMP_ROUTES[0] if edge == "onramp" else THROUGH_ROUTE[THROUGH_ROUTE.index(edge) :]
-        if wants_exit and edge != "main_ef":
-            # Lane changes to the deceleration lane (SUMO lane 0 of main_de), counted from this edge.
-            lanes_to_cross = {"onramp": 2, "main_bc": max(lane_index, 1)}.get(edge, lane_index + 1)
-            if x < g.x_exit - EXIT_ROOM_PER_LANE * lanes_to_cross:
-                route = route[:-1] + ("offramp",)
-        return route
-
-    def scene_file(self, vehicles: list[SceneVehicle], ego: SceneVehicle, sources: dict[str, float]) -> Path:
-        """Write the route file of a scene: vehicle types, the scene's vehicles (ego included) and the flows.
-
-        :param vehicles: the traffic
-        :param ego: the ego
-        :param sources: Poisson rates [veh/s] by source (``lane<i>``, ``onramp``), as the highway-env traffic model's
-        """
-        root = ET.Element("routes")
-        self._vtypes(root)
-        limit = self.config["speed_limit"]
-        self._desired = {}
-        for v in [*vehicles, ego]:
-            edge, index, pos, offset = self._locate(v)
-            is_ego = v.vehicle_id == EGO_ID
-            route = self._route(edge, index, v.x, v.wants_exit)
-            element = ET.SubElement(
-                root,
-                "vehicle",
-                id=v.vehicle_id,
-                type="ego" if is_ego else "traffic",
-                depart="0",
-                departLane=str(index),
-                departPos=f"{pos:.4f}",
-                departPosLat=f"{offset:.4f}",
-                departSpeed=f"{max(v.speed, 0.0):.4f}",
-                speedFactor=f"{v.desired_speed / limit:.9f}",
-                insertionChecks="none",
-            )
-            ET.SubElement(element, "route", edges=" ".join(route))
-            self._desired[v.vehicle_id] = (v.desired_speed, route[-1] == "offramp")
-        self._flows(root, sources)
-        ET.indent(root)
-        path = self.directory / "scene.rou.xml"
-        ET.ElementTree(root).write(path, encoding="utf-8", xml_declaration=True)
-        return path
 
     # --- running
     def arguments(self, routes: Path, seed: int) -> list[str]:
@@ -385,7 +135,8 @@ class SumoSimulation:
         """
         if not self._started:
             _check_single()
-        routes = self.scene_file(vehicles, ego, sources)
+        routes = self.directory / "scene.rou.xml"
+        self._desired = self.scenes.write(routes, vehicles, ego, sources)
         self._scenes += 1
         arguments = self.arguments(routes, seed)
         ls = self.libsumo
