@@ -14,6 +14,7 @@ from test_training import TINY_ENV  # noqa: E402  (the tests directory is on sys
 from highway_lc.cli import main  # noqa: E402
 from highway_lc.experiments.evaluation.rollouts import evaluate_policy  # noqa: E402
 from highway_lc.experiments.training import FINAL_EVAL_SEED  # noqa: E402
+from highway_lc.integrations.ray_executor import RayExecutor  # noqa: E402
 from highway_lc.policies.loading import resolve_policy  # noqa: E402
 
 
@@ -28,7 +29,7 @@ def test_ray_episodes_are_those_of_a_serial_run_and_of_jobs(local_ray):
     policy = resolve_policy("pretrained")
     runs = {
         name: evaluate_policy(policy, TINY_ENV, 5, FINAL_EVAL_SEED, shield=True, **kwargs)
-        for name, kwargs in {"serial": {}, "jobs": {"jobs": 2}, "ray": {"executor": "ray"}}.items()
+        for name, kwargs in {"serial": {}, "jobs": {"jobs": 2}, "ray": {"executor": RayExecutor()}}.items()
     }
     assert [e["seed"] for e in runs["ray"]["per_episode"]] == list(range(FINAL_EVAL_SEED, FINAL_EVAL_SEED + 5))
     # Same machine, so the same floating-point results: every episode identical, whatever ran it.
