@@ -12,7 +12,6 @@ from highway_lc.envs.registration import ENV_IDS, register_envs
 from highway_lc.experiments.evaluation.rollouts import evaluate_policy
 from highway_lc.policies.baselines import ChangePolicy, GapBaseline, KeepPolicy, TTCBaseline, make_policy
 from highway_lc.policies.shield import SafetyShield, TrajectoryPredictor
-
 from highway_lc.version import __version__
 
 register_envs()

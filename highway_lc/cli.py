@@ -74,7 +74,7 @@ def make_env(config: dict, render_mode: str | None = None, backend: str = "highw
 def cmd_run(args: argparse.Namespace) -> int:
     """Run one episode of a constant action and print its metrics as JSON."""
     _episodes(args)  # the seed
-    from highway_lc.experiments.rollouts import run_constant_action
+    from highway_lc.experiments.evaluation.rollouts import run_constant_action
 
     env = make_env(load_env_config(args.config))
     try:
@@ -90,7 +90,7 @@ def command_inputs(args: argparse.Namespace) -> dict[str, str]:
     inputs = {}
     if getattr(args, "config", None):
         inputs["--config file"] = args.config
-    from highway_lc.experiments.comparison import parse_policy_entry
+    from highway_lc.experiments.comparisons.comparison import parse_policy_entry
 
     try:
         candidates = [getattr(args, "policy", None)] + [
@@ -129,7 +129,7 @@ def command_outputs(args: argparse.Namespace) -> dict[str, tuple[str, bool]]:
 
 def _episodes(args: argparse.Namespace) -> int:
     """``--episodes``, checked with ``--seed`` and ``--jobs`` (when the command has them)."""
-    from highway_lc.experiments.evaluation import check_evaluation_size
+    from highway_lc.experiments.evaluation.rollouts import check_evaluation_size
 
     episodes = getattr(args, "episodes", 1)
     try:
@@ -146,7 +146,7 @@ def _episodes(args: argparse.Namespace) -> int:
 
 def _check_batched(args: argparse.Namespace) -> None:
     """``--num-envs`` with ``--backend``, ``--jobs`` and ``--executor`` (when the command has it), checked before anything runs."""
-    from highway_lc.experiments.rollouts import check_batched_options
+    from highway_lc.experiments.evaluation.rollouts import check_batched_options
 
     try:
         check_batched_options(
@@ -160,22 +160,22 @@ def _check_batched(args: argparse.Namespace) -> None:
 
 
 def _executor(args: argparse.Namespace) -> dict:
-    """``executor``/``address`` of ``evaluate_policy``; with Ray, connected now (before any episode)."""
+    """``executor`` of ``evaluate_policy``: with Ray, a :class:`RayExecutor` connected now (before any episode)."""
     if args.executor != "ray":
         if args.address:
             raise CliError("--address needs --executor ray")
         return {}
-    from highway_lc.integrations.ray_executor import connect
+    from highway_lc.integrations.ray_executor import RayExecutor, connect
 
     try:
         connect(args.address)
     except (ImportError, ConnectionError) as error:
         raise CliError(str(error)) from None
-    return {"executor": "ray", "address": args.address}
+    return {"executor": RayExecutor(args.address)}
 
 
 def _resolve(spec: str, threshold: float | None, env_config: dict):
-    from highway_lc.experiments.evaluation import EvaluationError, resolve_policy
+    from highway_lc.policies.loading import EvaluationError, resolve_policy
 
     try:
         return resolve_policy(spec, threshold, env_config)
@@ -207,7 +207,7 @@ def _shield_penalty(args: argparse.Namespace, shielded: bool, models: list[str] 
     :raises CliError: a bad value, or ``--shield-penalty`` without the shield
     """
     from highway_lc.config import read_yaml_mapping
-    from highway_lc.experiments.rollouts import check_shield_penalty
+    from highway_lc.experiments.evaluation.rollouts import check_shield_penalty
     from highway_lc.experiments.training.train_config import TrainConfig
 
     value, source = args.shield_penalty, "--shield-penalty"
@@ -264,7 +264,9 @@ def _json_file(args: argparse.Namespace) -> Path | None:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Evaluate one policy on seeded episodes; print a table, optionally write JSON."""
-    from highway_lc.experiments.evaluation import EvaluationInterrupted, evaluate_policy, format_summary, policy_label
+    from highway_lc.experiments.analysis.reports import format_summary
+    from highway_lc.experiments.evaluation.rollouts import EvaluationInterrupted, evaluate_policy
+    from highway_lc.policies.loading import policy_label
 
     episodes = _episodes(args)
     _check_batched(args)
@@ -319,7 +321,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def _open_episode_log(
     json_file, args, episodes: int, label: str, digest: dict, config: dict | None, shield_penalty: float
 ):
-    """The open :class:`~highway_lc.experiments.episode_log.EpisodeLog` next to ``--json`` and the episodes
+    """The open :class:`~highway_lc.experiments.evaluation.episode_log.EpisodeLog` next to ``--json`` and the episodes
     it already has (``(None, {})`` without ``--json``, when ``--json`` is not a regular file, e.g.
     ``/dev/stdout``, or when the log cannot be created: a warning).
 
@@ -330,7 +332,7 @@ def _open_episode_log(
     if json_file is None or (json_file.exists() and not json_file.is_file()):  # none next to /dev/stdout
         return None, {}
     from highway_lc import __version__
-    from highway_lc.experiments.episode_log import EpisodeLog
+    from highway_lc.experiments.evaluation.episode_log import EpisodeLog
     from highway_lc.policies.loading import model_file
 
     if not digest and model_file(args.policy).is_file():  # the shipped model: the JSON does not name its digest
@@ -360,7 +362,7 @@ def _open_episode_log(
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """Evaluate several policies on the same seeds (or read saved evaluations); write Table II as Markdown and CSV."""
-    from highway_lc.experiments import comparison
+    from highway_lc.experiments.comparisons import comparison
 
     out = check_output_dir(args.out, comparison.COMPARE_FILES, command_inputs(args))
     interrupted = False
@@ -403,7 +405,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_sim_to_sim(args: argparse.Namespace) -> int:
     """The cross-simulator table: policies evaluated on two backends, paired by seed."""
     from highway_lc.config import backend_keys
-    from highway_lc.experiments.crosssim import (
+    from highway_lc.experiments.comparisons.crosssim import (
         BACKENDS,
         backend_key,
         check_same_scenario,
@@ -454,7 +456,7 @@ def cmd_sim_to_sim(args: argparse.Namespace) -> int:
 
 def cmd_sweep_baseline(args: argparse.Namespace) -> int:
     """Evaluate a rule-based baseline at several thresholds and report the best."""
-    from highway_lc.experiments.sweeps import sweep_baseline, sweep_table
+    from highway_lc.experiments.evaluation.sweeps import sweep_baseline, sweep_table
 
     episodes = _episodes(args)
     _check_batched(args)
@@ -484,8 +486,8 @@ def cmd_sweep_baseline(args: argparse.Namespace) -> int:
 def cmd_render(args: argparse.Namespace) -> int:
     """Render one episode off-screen to an annotated GIF; with ``--find``, the first seed from ``--seed`` on
     whose episode is of that kind (searched on the batched backend, then checked on the one rendered)."""
-    from highway_lc.experiments.evaluation import check_evaluation_size
-    from highway_lc.experiments.rendering import FIND_EPISODES, find_episode, record_episode, save_gif
+    from highway_lc.experiments.evaluation.rollouts import check_evaluation_size
+    from highway_lc.experiments.rendering.gif import FIND_EPISODES, find_episode, record_episode, save_gif
 
     if not args.out.lower().endswith(".gif"):
         raise CliError(f"--out must be a .gif file, got {args.out}")
@@ -597,7 +599,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     from highway_lc.envs.registration import BACKEND_IDS
-    from highway_lc.experiments.algorithms import ALGORITHMS
+    from highway_lc.experiments.training.algorithms import ALGORITHMS
     from highway_lc.integrations.ray_executor import EXECUTORS
 
     parser = _Parser(
@@ -818,8 +820,8 @@ def build_parser() -> argparse.ArgumentParser:
     from highway_lc.integrations.ray_tune import add_tune_command
 
     add_tune_command(sub)
+    from highway_lc.experiments.analysis.paired import add_paired_command
     from highway_lc.experiments.campaigns.command import add_experiment_command
-    from highway_lc.experiments.paired import add_paired_command
 
     add_paired_command(sub)
     add_experiment_command(sub)
