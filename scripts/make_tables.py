@@ -212,10 +212,11 @@ def config_table(keys: dict) -> str:
 def config_tables() -> dict[str, str]:
     """``{file name: Markdown}`` of the env's schema: scenario keys, highway-env's keys, each backend's own."""
     from highway_lc import config
+    from highway_lc.envs.backend_config import backend_keys
 
     tables = {"config_scenario": config.SCENARIO_KEYS, "config_highway_env": config.HIGHWAY_ENV_KEYS}
     for backend in ("sumo", "batched"):
-        tables[f"config_{backend}"] = config.backend_keys(backend)
+        tables[f"config_{backend}"] = backend_keys(backend)
     return {
         name: config_table(keys) if keys else "This backend adds no key of its own.\n" for name, keys in tables.items()
     }

@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 from highway_lc import config as schema
-from highway_lc.yaml_input import MAX_DEPTH, MAX_MESSAGE, read_yaml_mapping
+from highway_lc.config.loading import MAX_DEPTH, MAX_MESSAGE, read_yaml_mapping
 
 QUICK = {"traffic_density": 10.0, "onramp_flow": 200.0, "duration": 10.0}
 CLI = [sys.executable, "-m", "highway_lc.cli"]

@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 
 from highway_lc.cli import load_env_config, main
-from highway_lc.config import resolve_config_path, validate_overrides
+from highway_lc.config import resolve_config_path
+from highway_lc.envs.backend_config import validate_overrides
 from highway_lc.experiments.campaigns import runner, steps
 from highway_lc.experiments.campaigns.runner import Experiment
 from highway_lc.experiments.campaigns.spec import _KEYS, ExperimentError, load_spec

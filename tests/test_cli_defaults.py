@@ -20,6 +20,7 @@ from test_training import TINY, write_config
 
 from highway_lc import cli, extras, interrupts
 from highway_lc.cli import DefaultsFormatter, build_parser, main
+from highway_lc.cli.commands import run as run_command
 from highway_lc.experiments.training import TrainConfig, resolve_run_config
 from highway_lc.experiments.training.progress import episode_summary
 
@@ -134,7 +135,7 @@ def _interrupted_as(error: type[BaseException]):
 
 @pytest.mark.parametrize("error", [KeyboardInterrupt, RuntimeError])
 def test_ctrl_c_is_one_line_and_exit_130_whatever_it_surfaces_as(monkeypatch, capsys, error):
-    monkeypatch.setattr(cli, "cmd_run", _interrupted_as(error))
+    monkeypatch.setattr(run_command, "cmd_run", _interrupted_as(error))
     assert main(["run"]) == 130
     assert capsys.readouterr().err == "highway-lc: interrupted\n"
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored

@@ -71,7 +71,7 @@ def test_readme_config_table_is_up_to_date():
 
 def test_backend_keys_come_from_the_backend_env_class():
     from highway_lc.backends.sumo.env import SumoExitLaneChangeEnv
-    from highway_lc.config import backend_keys, validate_overrides
+    from highway_lc.envs.backend_config import backend_keys, validate_overrides
 
     assert backend_keys("highway-env") == {}
     assert backend_keys("sumo") == SumoExitLaneChangeEnv.EXTRA_CONFIG_KEYS

@@ -22,7 +22,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "highway_lc"
 #: A module belongs to the layer of its longest listed prefix (``highway_lc.backends.fast_road`` is below
 #: ``highway_lc.backends``). See ARCHITECTURE.md for why this order.
 LAYERS: list[tuple[str, ...]] = [
-    ("highway_lc.config", "highway_lc.outputs"),  # the config schema; writing output files
+    ("highway_lc.config", "highway_lc.errors", "highway_lc.outputs"),  # the config; user errors; output files
     ("highway_lc.backends.fast_road",),  # highway-env's Road and vehicles, faster; needs nothing of ours
     ("highway_lc.road",),  # the exit-ramp geometry and the IDM / MOBIL traffic model
     ("highway_lc.vehicle",),  # the lane-changing ego vehicle
@@ -36,26 +36,9 @@ LAYERS: list[tuple[str, ...]] = [
 
 #: Known violations, (importer, imported) -> why it is there and the step that removes it.
 ALLOWED: dict[tuple[str, str], str] = {
-    ("highway_lc.config", "highway_lc.envs.registration"): (
-        "the backend names (BACKEND_IDS) and the env classes' extra keys are looked up in the registry; "
-        "removed by the config split (schema / loading / validation: the backend-specific validation moves up)"
-    ),
-    ("highway_lc.experiments.campaigns.command", "highway_lc.cli"): (
-        "cmd_experiment raises the CLI's CliError; removed by the CLI package split (the command moves into it)"
-    ),
-    ("highway_lc.experiments.campaigns.steps", "highway_lc.cli"): (
-        "level_env_config uses the CLI's load_env_config and CliError; removed by the config split "
-        "(load_env_config moves to config loading)"
-    ),
-    ("highway_lc.experiments.paired", "highway_lc.cli"): (
-        "the paired command's CliError; removed by the CLI package split (the command moves into it)"
-    ),
     ("highway_lc.experiments.rollouts", "highway_lc.integrations.ray_executor"): (
         "--executor ray dispatches to the Ray executor; removed by the experiments-by-job split "
         "(the executor is chosen by the caller and passed in)"
-    ),
-    ("highway_lc.integrations.ray_tune", "highway_lc.cli"): (
-        "load_env_config and CliError of the CLI; removed by the config split (load_env_config moves to config loading)"
     ),
 }
 

@@ -8,7 +8,8 @@ import pytest
 from test_cli import error_line  # (the tests directory is on sys.path)
 
 from highway_lc.cli import load_env_config, main
-from highway_lc.config import resolve_config_path, validate_overrides
+from highway_lc.config import resolve_config_path
+from highway_lc.envs.backend_config import validate_overrides
 
 
 def sweep(argv: list[str], out) -> dict:

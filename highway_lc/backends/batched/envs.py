@@ -174,7 +174,7 @@ class BatchedExitLaneChangeEnv(gym.Env):
     """
 
     metadata = {"render_modes": []}
-    #: The backend adds no config keys to the schema (see :func:`highway_lc.config.backend_keys`).
+    #: The backend adds no config keys to the schema (see :func:`highway_lc.envs.backend_config.backend_keys`).
     EXTRA_CONFIG_KEYS: dict = {}
 
     @classmethod

@@ -116,7 +116,7 @@ class Experiment:
 
     def env_config(self, level: str, backend: str) -> dict:
         """The level's env config as ``evaluate`` / ``sweep-baseline`` on ``backend`` record it in their JSON."""
-        from highway_lc.config import validate_overrides
+        from highway_lc.envs.backend_config import validate_overrides
 
         try:
             return validate_overrides(level_env_config(self.level_configs[level]), backend)

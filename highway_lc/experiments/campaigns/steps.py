@@ -165,9 +165,10 @@ def check_trained_settings(run_dir: Path, sets: list[str], shield: bool, what: s
 
 
 def level_env_config(config_path: Path) -> dict:
-    from highway_lc.cli import CliError, load_env_config
+    from highway_lc.config.loading import load_env_config
+    from highway_lc.errors import UserError
 
     try:
         return load_env_config(str(config_path))
-    except CliError as error:
+    except UserError as error:
         raise ExperimentError(str(error)) from None

@@ -13,6 +13,7 @@ from typing import Any
 import yaml
 
 from highway_lc import config as env_schema
+from highway_lc.envs.backend_config import validate_overrides
 from highway_lc.envs.registration import BACKEND_IDS
 from highway_lc.experiments.algorithms import ALGORITHMS, MASKING
 from highway_lc.experiments.seeds import (  # noqa: F401  (re-exported: the seed layout is part of the training API)
@@ -206,7 +207,7 @@ def validate_env_overrides(env: Any, backend: str = "highway-env") -> dict:
     if not isinstance(env, dict):
         raise TrainConfigError(f"training config key 'env' must be a mapping of env config keys, got {env!r}")
     try:
-        return env_schema.validate_overrides(env, backend)
+        return validate_overrides(env, backend)
     except ValueError as error:
         raise TrainConfigError(f"env: {error}") from None
 

@@ -1,4 +1,4 @@
-"""Reading the YAML files a user gives (configs, training configs, experiment specs), with bounds.
+"""Reading the YAML files a user gives (env configs, training configs, experiment specs), with bounds.
 
 A config is a small file: anything else is refused in one line before it can hang or exhaust the
 command. The file must be a regular file of at most :data:`MAX_CONFIG_BYTES` (checked on the open
@@ -17,8 +17,10 @@ from typing import Any
 
 import yaml
 
+from highway_lc.errors import UserError
+
 #: The YAML configs shipped inside the package (the docs' ``configs/NAME.yaml``).
-CONFIGS_DIR = Path(__file__).resolve().parent / "configs"
+CONFIGS_DIR = Path(__file__).resolve().parents[1] / "configs"
 #: Largest config file read (the shipped ones are a few kB).
 MAX_CONFIG_BYTES = 1 << 20
 #: Aliases (``*name``) one document may use.
@@ -213,4 +215,25 @@ def read_yaml_mapping(path, what: str = "config") -> dict:
         return {}
     if not isinstance(data, dict):
         raise ValueError(f"{what} file {path} must hold a mapping of {what} keys")
+    return data
+
+
+def load_env_config(path: str | None) -> dict:
+    """Env config overrides from a YAML file (``None``: defaults), not yet validated.
+
+    The file is either a flat mapping of env keys or has them under ``env:`` (a training config such as a
+    run's ``config.yaml``).
+
+    :param path: the file (``configs/NAME.yaml``: see :func:`resolve_config_path`)
+    :raises UserError: see :func:`read_yaml_mapping`, or ``env`` is not a mapping (one line, naming the file)
+    """
+    if path is None:
+        return {}
+    try:
+        data = read_yaml_mapping(path)
+    except ValueError as error:
+        raise UserError(str(error)) from None
+    data = data.get("env", data)
+    if not isinstance(data, dict):
+        raise UserError(f"config file {path}: 'env' must be a mapping of config keys")
     return data

@@ -2,18 +2,18 @@
 
 from __future__ import annotations
 
+import argparse
 import logging
 from pathlib import Path
 
 from highway_lc import quick
-from highway_lc.experiments.campaigns.runner import Experiment
-from highway_lc.experiments.campaigns.spec import ExperimentError, checked_int, load_spec
+from highway_lc.errors import UserError
 
 logger = logging.getLogger(__name__)
 
 
-def add_experiment_command(sub) -> None:
-    """``highway-lc experiment``: the whole experiment of a spec, resumable."""
+def add_parser(sub) -> None:
+    """The ``experiment`` subcommand: the whole experiment of a spec, resumable."""
     experiment = sub.add_parser(
         "experiment",
         help="the multi-seed experiment of a spec (tune, train, validate, test, tables, curves); rerun to resume",
@@ -34,14 +34,15 @@ def add_experiment_command(sub) -> None:
     experiment.set_defaults(func=cmd_experiment)
 
 
-def experiment_out(args) -> Path:
+def experiment_out(args: argparse.Namespace) -> Path:
     """The output directory of ``highway-lc experiment``: ``--out``, else ``results/experiment_SPECNAME``."""
     return Path(args.out or f"results/experiment_{Path(args.spec).stem}")
 
 
-def cmd_experiment(args) -> int:
+def cmd_experiment(args: argparse.Namespace) -> int:
     """Run (or continue) the experiment of ``--spec``; print where the summary is."""
-    from highway_lc.cli import CliError
+    from highway_lc.experiments.campaigns.runner import Experiment
+    from highway_lc.experiments.campaigns.spec import ExperimentError, checked_int, load_spec
 
     try:
         spec = quick.cap_spec(load_spec(args.spec))  # HIGHWAY_LC_QUICK=1: the docs' commands, small
@@ -52,7 +53,7 @@ def cmd_experiment(args) -> int:
             raise ExperimentError(f"--out must be a directory, got the file {out}")
         summary = Experiment(spec, out).run(args.levels)
     except ExperimentError as error:
-        raise CliError(str(error)) from None
+        raise UserError(str(error)) from None
     print(summary.read_text())
     logger.info(f"summary in {summary}")
     return 0

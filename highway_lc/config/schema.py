@@ -1,28 +1,16 @@
-"""Configuration schema of the exit-lane-change scenario: every key, its unit, default and allowed range.
+"""The env's configuration schema: every key of the exit-lane-change scenario, its unit, default, range and meaning.
 
 highway-env keeps an env's configuration as a plain dict filled by ``default_config()``; we keep that
-convention, and add a schema so that a wrong key or value fails at ``gym.make`` / ``configure`` with a
-message naming it, instead of deep inside a step.
+convention, and add this schema so that a wrong key or value fails at ``gym.make`` / ``configure`` with a
+message naming it (:mod:`highway_lc.config.validation`), instead of deep inside a step.
 """
 
 from __future__ import annotations
 
-import difflib
-import math
 from dataclasses import KW_ONLY, dataclass
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
-
-# The YAML files' reading lives in its own module; these names stay importable from here.
-from highway_lc.yaml_input import (  # noqa: F401
-    CONFIGS_DIR,
-    load_yaml,
-    read_yaml_mapping,
-    resolve_config_path,
-    short_text,
-    yaml_error_line,
-)
 
 Number = (int, float)
 #: Bound of the reward weights: any larger is no longer a weighting, and sums over an episode stay finite.
@@ -275,155 +263,6 @@ def plain_value(value: Any) -> Any:
 def plain_config(config: dict) -> dict:
     """A copy of ``config`` whose values are :func:`plain_value`."""
     return {name: plain_value(value) for name, value in config.items()}
-
-
-def _shown(value: Any) -> str:
-    """A value as a message shows it: its ``repr``, cut short (a config's value can be huge)."""
-    return short_text(repr(value), 80)
-
-
-def check_value(name: str, key: Key, value: Any, what: str = "config") -> None:
-    """Raise ``ValueError`` if ``value`` is not allowed by ``key``; the message names ``what`` key ``name``.
-
-    :param name: the key's name
-    :param key: its schema row
-    :param value: the value to check (numpy scalars count as Python ones)
-    :param what: the schema's name in messages (``config``, ``training config``)
-    """
-    value = plain_value(value)
-    label = f"{what} key {name!r}"
-    if value is None:
-        if key.nullable:
-            return
-        raise ValueError(f"{label} must not be null; allowed: {key.range_text()}")
-    numeric = any(t in (int, float) for t in key.kind)
-    if isinstance(value, bool) and bool not in key.kind:
-        raise ValueError(f"{label} must be {key.range_text()}, got the boolean {_shown(value)}")
-    if not isinstance(value, key.kind):
-        raise ValueError(f"{label} must be of type {key.type_text()}, got {type(value).__name__} {_shown(value)}")
-    if numeric and not isinstance(value, bool):
-        number = cast(float, value)  # an int or a float: the isinstance check above
-        unit = f" {key.unit}" if key.unit != "-" else ""  # "-": dimensionless
-        if not math.isfinite(number):  # inf passes the range checks of open-ended keys, NaN passes every comparison
-            raise ValueError(f"{label} = {_shown(value)} is not a finite number; allowed: {key.range_text()}{unit}")
-        if (key.low is not None and number < key.low) or (key.high is not None and number > key.high):
-            raise ValueError(f"{label} = {_shown(value)} is out of range; allowed: {key.range_text()}{unit}")
-    if key.choices and value not in key.choices:
-        raise ValueError(f"{label} = {_shown(value)}; allowed: {key.range_text()}")
-
-
-def check_names(names, keys: dict[str, Key], what: str = "config", source: str | None = None) -> None:
-    """Raise ``ValueError`` naming the first name that is not a key of ``keys`` (with a "did you mean").
-
-    :param names: the names to check (a config's keys)
-    :param keys: the schema
-    :param what: the schema's name in messages
-    :param source: where the names come from (a file), for the message
-    """
-    for name in names:
-        if not isinstance(name, str):
-            raise ValueError(
-                f"{what} key {_shown(name)} must be a string, got {type(name).__name__} (in YAML, quote it)"
-            )
-        if name not in keys:
-            close = difflib.get_close_matches(name, list(keys), n=1)
-            where = f" in {source}" if source else ""
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ValueError(f"unknown {what} key {_shown(name)}{where}{hint}")
-
-
-def check_values(config: dict, keys: dict[str, Key], what: str = "config") -> None:
-    """:func:`check_value` for every key of ``keys`` that ``config`` sets, in the schema's order."""
-    for name, key in keys.items():
-        if name in config:
-            check_value(name, key, config[name], what)
-
-
-def _cross_checks(config: dict) -> None:
-    """Constraints between keys."""
-    lanes, offset = config["lanes_count"], config["start_lane_offset"]
-    if offset >= lanes:
-        raise ValueError(
-            f"config key 'start_lane_offset' = {offset} must be < lanes_count = {lanes}; allowed: [1, {lanes - 1}]"
-        )
-    # A change needs its duration at up to the speed limit, plus room to react: 150 m per lane to cross.
-    minimum = 150.0 * offset
-    if config["distance_to_exit"] < minimum:
-        raise ValueError(
-            f"config key 'distance_to_exit' = {config['distance_to_exit']} m is too short to change "
-            f"{offset} lane(s); allowed: >= {minimum:g} m (150 m per lane)"
-        )
-    ramp_end = config["onramp_position"] + config["onramp_length"]
-    if ramp_end > config["distance_to_exit"] - 50.0:
-        raise ValueError(
-            f"config keys 'onramp_position' + 'onramp_length' = {ramp_end:g} m must end at least 50 m "
-            f"before the exit ('distance_to_exit' = {config['distance_to_exit']:g} m)"
-        )
-    if config["simulation_frequency"] % config["policy_frequency"]:
-        raise ValueError(
-            "config key 'policy_frequency' must divide 'simulation_frequency' "
-            f"(got {config['policy_frequency']} and {config['simulation_frequency']})"
-        )
-    for name in ("observation", "action"):  # fixed dicts: a typo inside one would otherwise be ignored
-        check_names(config[name], {"type": ALL_KEYS[name]}, f"config {name!r}")
-    if config["observation"].get("type") != "LaneChangeObservation":
-        raise ValueError("config key 'observation' is fixed to {'type': 'LaneChangeObservation'}")
-    if config["action"].get("type") != "LaneChangeAction":
-        raise ValueError("config key 'action' is fixed to {'type': 'LaneChangeAction'}")
-    if config["manual_control"]:
-        raise ValueError("config key 'manual_control' is not supported by this environment")
-    centering = plain_value(config["centering_position"])
-    if len(centering) != 2 or not all(
-        isinstance(c, (int, float)) and not isinstance(c, bool) and 0.0 <= c <= 1.0
-        for c in centering  # NaN fails too
-    ):
-        raise ValueError(
-            f"config key 'centering_position' must be a pair [x, y] of numbers in [0, 1], got {centering!r}"
-        )
-
-
-def validate_config(config: dict, extra_keys: dict[str, Key] | None = None) -> None:
-    """Raise ``ValueError`` naming the first unknown key or invalid value.
-
-    :param config: a full configuration (defaults merged with overrides)
-    :param extra_keys: keys a subclass adds to the schema
-    """
-    keys = {**ALL_KEYS, **(extra_keys or {})}
-    check_names(config, keys)
-    check_values(config, keys)
-    _cross_checks(config)
-
-
-def backend_keys(backend: str = "highway-env") -> dict[str, Key]:
-    """The keys a backend adds to the schema: its env class's ``EXTRA_CONFIG_KEYS``.
-
-    :param backend: ``highway-env`` or ``sumo`` (imports the env's module, not SUMO)
-    :raises ValueError: unknown backend
-    """
-    from highway_lc.envs.registration import env_class_for  # lazy: the env modules import this one
-
-    return dict(env_class_for(backend).EXTRA_CONFIG_KEYS)
-
-
-def validate_overrides(overrides: Any, backend: str = "highway-env") -> dict:
-    """Check config overrides as the backend's env would at ``gym.make``, without building one.
-
-    :param overrides: the overrides (e.g. a ``--config`` file's mapping)
-    :param backend: ``highway-env``, ``sumo`` or ``batched``
-    :return: the overrides with numpy scalars as Python numbers
-    :raises ValueError: unknown backend, not a mapping, or naming the first unknown key or invalid value
-    """
-    if not isinstance(overrides, dict):
-        raise ValueError(f"config must be a dict, got {type(overrides).__name__}")
-    from highway_lc.envs.registration import env_class_for
-
-    env_class = env_class_for(backend)
-    extra_keys = dict(env_class.EXTRA_CONFIG_KEYS)
-    overrides = plain_config(overrides)
-    merged = {**default_config(extra_keys), **overrides}
-    validate_config(merged, extra_keys)
-    env_class.check_backend_config(merged)  # e.g. the batched backend's unsupported keys
-    return overrides
 
 
 def config_table_markdown() -> str:
