@@ -15,7 +15,7 @@ import yaml
 from cli_process import one_error_line, run_cli  # the tests directory is on sys.path
 
 from highway_lc import config as schema
-from highway_lc.yaml_input import MAX_DEPTH, MAX_MESSAGE, read_yaml_mapping
+from highway_lc.config.loading import MAX_DEPTH, MAX_MESSAGE, read_yaml_mapping
 
 QUICK = {"traffic_density": 10.0, "onramp_flow": 200.0, "duration": 10.0}
 

@@ -22,11 +22,11 @@ PACKAGE = Path(__file__).resolve().parents[1] / "highway_lc"
 #: A module belongs to the layer of its longest listed prefix (``highway_lc.backends.fast_road`` is below
 #: ``highway_lc.backends``). See ARCHITECTURE.md for why this order.
 LAYERS: list[tuple[str, ...]] = [
-    # the config schema and its reading; writing output files and their locks; what every command shares
-    # (the version, quick mode, interrupts, the names of optional extras): none imports anything above it
+    # the config schema and its reading; user errors; writing output files and their locks; what every command
+    # shares (the version, quick mode, interrupts, the names of optional extras): none imports anything above it
     (
         "highway_lc.config",
-        "highway_lc.yaml_input",
+        "highway_lc.errors",
         "highway_lc.outputs",
         "highway_lc.output_lock",
         "highway_lc.version",
@@ -46,25 +46,7 @@ LAYERS: list[tuple[str, ...]] = [
 ]
 
 #: Known violations, (importer, imported) -> why it is there and the step that removes it.
-ALLOWED: dict[tuple[str, str], str] = {
-    ("highway_lc.config", "highway_lc.envs.registration"): (
-        "the backend names (BACKEND_IDS) and the env classes' extra keys are looked up in the registry; "
-        "removed by the config split (schema / loading / validation: the backend-specific validation moves up)"
-    ),
-    ("highway_lc.experiments.campaigns.command", "highway_lc.cli"): (
-        "cmd_experiment raises the CLI's CliError; removed by the CLI package split (the command moves into it)"
-    ),
-    ("highway_lc.experiments.campaigns.steps", "highway_lc.cli"): (
-        "level_env_config uses the CLI's load_env_config and CliError; removed by the config split "
-        "(load_env_config moves to config loading)"
-    ),
-    ("highway_lc.experiments.analysis.paired", "highway_lc.cli"): (
-        "the paired command's CliError; removed by the CLI package split (the command moves into it)"
-    ),
-    ("highway_lc.integrations.ray_tune", "highway_lc.cli"): (
-        "load_env_config and CliError of the CLI; removed by the config split (load_env_config moves to config loading)"
-    ),
-}
+ALLOWED: dict[tuple[str, str], str] = {}
 
 #: Known cycles inside a layer, by the edge that closes each: (importer, imported) -> why and the step.
 ALLOWED_CYCLES: dict[tuple[str, str], str] = {}
