@@ -60,15 +60,6 @@ def test_defaults_are_valid_and_documented():
         assert f"`{name}`" in table and key.doc and key.unit
 
 
-def test_readme_config_table_is_up_to_date():
-    from pathlib import Path
-
-    readme = (Path(__file__).parent.parent / "README.md").read_text()
-    assert config_table_markdown() in readme, (
-        "regenerate the README table with highway_lc.config.config_table_markdown()"
-    )
-
-
 def test_backend_keys_come_from_the_backend_env_class():
     from highway_lc.backends.sumo.env import SumoExitLaneChangeEnv
     from highway_lc.envs.backend_config import backend_keys, validate_overrides

@@ -6,7 +6,6 @@ message is tested either way. libsumo runs one simulation per process, so every 
 
 from __future__ import annotations
 
-import builtins
 import json
 import subprocess
 import sys
@@ -49,22 +48,17 @@ def hand_built(env_id: str, vehicles, **overrides):
 # --- without SUMO
 @pytest.fixture
 def without_sumo(monkeypatch):
-    """Every import of SUMO's packages fails, as on a machine without the extra."""
-    real_import = builtins.__import__
-
-    def no_sumo(name, *args, **kwargs):
-        if name.split(".")[0] in ("libsumo", "sumolib", "sumo", "traci"):
-            raise ImportError(f"No module named {name!r}")
-        return real_import(name, *args, **kwargs)
-
-    monkeypatch.setattr(builtins, "__import__", no_sumo)
+    """Every import of SUMO's packages fails, as on a machine without the extra (``None`` in ``sys.modules``
+    stops ``import`` and ``importlib.import_module`` alike)."""
+    for name in ("libsumo", "sumolib", "sumo", "traci"):
+        monkeypatch.setitem(sys.modules, name, None)
 
 
 def test_missing_sumo_names_the_extra(without_sumo):
     with pytest.raises(ImportError) as error:
         gym.make(SUMO_ID)
     assert str(error.value) == MISSING_SUMO_MESSAGE
-    assert 'pip install "highway-lc[sumo]"' in str(error.value)
+    assert "pip install 'highway-lc[sumo]'" in str(error.value)
 
 
 def test_registration_does_not_import_sumo():
