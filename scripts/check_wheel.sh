@@ -20,7 +20,7 @@ clean() {  # fail if a log holds a warning or error line (the user would read it
 venv="$work/venv/bin"
 "$venv/python" -m pip install --quiet "torch==2.13.0"  # the local CPU wheel (see scripts/setup.sh)
 # Build from a copy of the tracked files: a stale build/ or stray file in the work tree must not reach the wheel.
-mkdir "$work/src" && git ls-files -z | xargs -0 cp --parents -t "$work/src"
+mkdir "$work/src" && git ls-files -z | xargs -0 cp -P --parents -t "$work/src"  # -P: the highway_lc/configs symlink as a symlink
 "$venv/python" -m pip wheel --no-deps --verbose --wheel-dir "$work/dist" "$work/src" > "$log" 2>&1 || { cat "$log"; fail "wheel build failed"; }
 grep -i "SetuptoolsDeprecationWarning" "$log" && fail "the wheel build warns (above)"
 wheel=$(ls "$work"/dist/highway_lc-*.whl)
