@@ -45,3 +45,23 @@ def short_config(tmp_path):
     path = tmp_path / "short.yaml"
     path.write_text(yaml.safe_dump({"env": {"duration": 10.0}}))
     return str(path)
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m deselects them: every slow test is checked, whatever the run selects
+def pytest_collection_modifyitems(config, items):
+    """Every slow test states why it is not in the default suite: ``@pytest.mark.slow(reason="...")``.
+
+    CI runs the default suite and ``tests/test_docs.py``'s slow checks (``.ci/run``); the other slow tests run by
+    ``bash scripts/test.sh -m slow``. The reason (what the test costs, what it covers beyond the fast ones) is
+    what tells a reader whether skipping it in CI is safe, so a slow marker without one fails the collection.
+    """
+    missing = sorted(
+        {
+            item.nodeid.split("[")[0]
+            for item in items
+            for mark in item.iter_markers("slow")
+            if not mark.kwargs.get("reason")
+        }
+    )
+    if missing:
+        raise pytest.UsageError("slow tests without @pytest.mark.slow(reason=...): " + ", ".join(missing))

@@ -294,7 +294,9 @@ def test_ctrl_c_writes_the_finished_episodes(tmp_path, quick_config, capsys, mon
     assert [e["seed"] for e in data["per_episode"]] == calls[:2]
 
 
-@pytest.mark.slow
+@pytest.mark.slow(
+    reason="a parallel evaluation in real processes, interrupted by SIGINT (about a minute); the serial Ctrl-C paths are fast tests"
+)
 def test_ctrl_c_stops_a_parallel_evaluation_promptly(tmp_path, quick_config):
     out = tmp_path / "part.json"
     command = [

@@ -367,7 +367,7 @@ def test_sb3_vec_env_terminal_observation_and_truncation():
         assert info["TimeLimit.truncated"] is True and not info["crashed"]
 
 
-@pytest.mark.slow
+@pytest.mark.slow(reason="the fidelity command's default: twenty whole episodes on two backends (minutes)")
 def test_fidelity_command_default_twenty_seeds_agree_within_a_millimetre(capsys):
     from highway_lc.backends.batched.fidelity import main
 
@@ -407,7 +407,7 @@ def test_benchmark_prints_both_backends_side_by_side(monkeypatch, capsys):
     assert "| highway-env + shield | 10 | 1 |" in out and "| batched + shield | 10 | 2 |" in out  # side by side
 
 
-@pytest.mark.slow
+@pytest.mark.slow(reason="the benchmark's default path times thousands of steps on two backends (minutes)")
 def test_benchmark_default_path(capsys):
     _bench_module().main([])
     out = capsys.readouterr().out

@@ -74,7 +74,7 @@ def test_ego_plans_round_as_the_object_model(seed):
         assert tuple(plan[0, 2:]) == expected.coefficients
 
 
-@pytest.mark.slow
+@pytest.mark.slow(reason="a whole dense episode replayed step by step on two backends (minutes)")
 def test_dense_whole_episode_stays_together_step_by_step():
     """Seed 32 at 35 veh/km/lane, inflows on, the shield's executed actions replayed without it: every
     vehicle after every simulation step (before the rounding fixes vehicle 112 parted by more than

@@ -166,13 +166,13 @@ def test_shielded_episodes_side_by_side_match():
     assert run_shielded_side_by_side([4, 5]) >= 3
 
 
-@pytest.mark.slow
+@pytest.mark.slow(reason="ten whole dense-traffic episodes with the shield on two backends (minutes)")
 def test_shielded_episodes_side_by_side_match_on_more_seeds():
     # (Whole dense-traffic episodes can part without the shield too: see the README's batched "Shield".)
     assert run_shielded_side_by_side(list(range(10, 20))) >= 10
 
 
-@pytest.mark.slow
+@pytest.mark.slow(reason="240 shield decisions scored on two backends (minutes)")
 def test_scores_equal_the_object_model_on_more_seeds():
     seen = compare_decisions({"traffic_density": 35.0}, seeds=range(40, 46), decisions=40)
     assert seen["catastrophic"] >= 20, seen

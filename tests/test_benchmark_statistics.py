@@ -12,7 +12,7 @@ from highway_lc.experiments.seeds import TUNING_SEED
 EPISODES, SEED = 100, TUNING_SEED  # the README's reference points: tuning seeds, never the final evaluations'
 
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.slow(reason="statistical checks over many whole episodes (minutes each)")
 
 
 def test_keep_lane_forever_never_succeeds():

@@ -569,7 +569,7 @@ def test_experiment_command_default_path(tmp_path, spec_file, monkeypatch, capsy
     assert "--train-jobs must be an integer in [1, 64], got 0" in capsys.readouterr().err
 
 
-@pytest.mark.slow
+@pytest.mark.slow(reason="the real commands of a campaign end to end, twice (minutes)")
 def test_a_real_tiny_experiment_runs_and_resumes(tmp_path):
     """The real commands end to end (minutes): 128 timesteps per run, 2 episodes per evaluation."""
     spec_file = tmp_path / "tiny.yaml"

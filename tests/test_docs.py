@@ -63,7 +63,7 @@ def test_config_tables_hold_every_key_with_unit_and_range(tmp_path: Path) -> Non
     assert "| `traffic_density` | `25.0` | veh/km/lane | [1, 80] |" in text
 
 
-@pytest.mark.slow
+@pytest.mark.slow(reason="the Sphinx build of the whole site (a few minutes); CI runs it (.ci/run)")
 def test_sphinx_site_builds_without_warnings(tmp_path: Path) -> None:
     out = tmp_path / "html"
     result = subprocess.run(

@@ -333,7 +333,9 @@ def test_accelerated_highway_env_equals_stock(model: str, env_id: str, monkeypat
 SLOW_CASES = [("native", seed) for seed in range(20)] + [(m, seed) for m in ("plain", "fused") for seed in range(5)]
 
 
-@pytest.mark.slow
+@pytest.mark.slow(
+    reason="300 simulation steps per seed against stock highway-env (minutes); the fast tests compare shorter runs"
+)
 @pytest.mark.parametrize("model, seed", SLOW_CASES)
 def test_our_env_fast_equals_stock_long(model: str, seed: int, monkeypatch) -> None:
     """>= 300 simulation steps (60 decisions) at the default density."""
@@ -341,7 +343,7 @@ def test_our_env_fast_equals_stock_long(model: str, seed: int, monkeypatch) -> N
     _assert_same_trace(*_ours_pair(seed, 60), exact=model == "plain")
 
 
-@pytest.mark.slow
+@pytest.mark.slow(reason="300 simulation steps per seed and env id against stock highway-env (minutes)")
 @pytest.mark.parametrize("model, seed", SLOW_CASES)
 @pytest.mark.parametrize("env_id", list(HIGHWAY_ENVS))
 def test_accelerated_highway_env_equals_stock_long(env_id: str, model: str, seed: int, monkeypatch) -> None:

@@ -151,7 +151,9 @@ def test_fast_fuzz_covered_thousands_of_decisions():
     assert DECISIONS["fast"] >= 2000
 
 
-@pytest.mark.slow
+@pytest.mark.slow(
+    reason="1,000 hypothesis examples (about 100,000 decisions, many minutes); the fast fuzz test runs fewer"
+)
 @settings(
     max_examples=1000,
     deadline=None,
@@ -163,7 +165,7 @@ def test_random_valid_configs_and_actions_at_scale(config, actions, seed, shield
     DECISIONS["slow"] += run_fuzz_case(config, actions, seed, shield)
 
 
-@pytest.mark.slow
+@pytest.mark.slow(reason="reads the counter of the 1,000-example fuzz run above")
 def test_slow_fuzz_covered_a_hundred_thousand_decisions():
     if DECISIONS["slow"] == 0:
         pytest.skip("run with test_random_valid_configs_and_actions_at_scale")

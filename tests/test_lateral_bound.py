@@ -145,7 +145,7 @@ def test_random_actions_keep_the_bound_on_sumo():
     _assert_bound("sumo", [29000], SHORT)
 
 
-@pytest.mark.slow
+@pytest.mark.slow(reason="six whole episodes from standstill and six from the default start per backend (minutes)")
 @pytest.mark.parametrize("backend", ["highway-env", "batched", pytest.param("sumo", marks=needs_sumo)])
 def test_random_actions_keep_the_bound_full_episodes(backend):
     """The issue's check: 6 full episodes from standstill and 6 from the default start (seeds 93000+)."""

@@ -198,13 +198,13 @@ def _random_decisions_worst_heading(env_id: str, decisions: int, seed: int) -> t
     return worst, slow, episodes
 
 
-@pytest.mark.slow
+@pytest.mark.slow(reason="10,000 random decisions on the highway-env backend (minutes)")
 def test_heading_bounded_over_10k_random_decisions_highway_env():
     worst, slow, episodes = _random_decisions_worst_heading("highway_lc:exit-lane-change-v0", 10_000, seed=18)
     assert worst <= BOUND + 1e-12 and slow > 0 and episodes >= 10
 
 
-@pytest.mark.slow
+@pytest.mark.slow(reason="10,000 random decisions on SUMO (minutes)")
 def test_heading_bounded_over_10k_random_decisions_sumo():
     pytest.importorskip("libsumo", reason='needs the sumo extra: pip install "highway-lc[sumo]"')
     worst, slow, episodes = _random_decisions_worst_heading("highway_lc:exit-lane-change-sumo-v0", 10_000, seed=18)

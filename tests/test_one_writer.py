@@ -48,7 +48,9 @@ def quick_config(tmp_path) -> str:
 
 
 # --- one writer per output
-@pytest.mark.slow
+@pytest.mark.slow(
+    reason="two real trainings racing for one --out (minutes); the fast tests race real evaluate processes"
+)
 def test_two_trains_into_one_out(tmp_path):
     config = tmp_path / "tiny.yaml"
     config.write_text(yaml.safe_dump(TINY))

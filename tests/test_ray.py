@@ -163,7 +163,7 @@ def test_tune_input_errors_are_one_line_before_ray(tmp_path, capsys):
         assert words in err and len(err.strip().splitlines()) == 1, err
 
 
-@pytest.mark.slow
+@pytest.mark.slow(reason="two sequential Ray Tune trials and a real Ctrl-C (Ray's start-up alone takes about a minute)")
 def test_tune_resumes_after_an_interrupt(tmp_path):
     """Ctrl-C during the second of two sequential trials, then --resume: the first trial is kept, the second completes."""
     import signal

@@ -76,7 +76,9 @@ def test_readme_block_runs(language: str, code: str, tmp_path: Path) -> None:
     check(language, code, tmp_path)
 
 
-@pytest.mark.slow
+@pytest.mark.slow(
+    reason="every docs page's code blocks, some of them trainings in quick mode (minutes); CI runs them (.ci/run)"
+)
 @pytest.mark.parametrize(("language", "code"), cases(readme=False))
 def test_docs_block_runs(language: str, code: str, tmp_path: Path) -> None:
     check(language, code, tmp_path)

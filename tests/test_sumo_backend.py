@@ -424,7 +424,7 @@ def test_cli_without_sumo_names_the_extra(without_sumo, capsys):
 
 
 @needs_sumo
-@pytest.mark.slow
+@pytest.mark.slow(reason="five whole SUMO episodes (minutes); the fast tests run short SUMO episodes")
 def test_keep_lane_never_succeeds_full_episodes():
     """Five default episodes to their end (the exit or the time limit): lane keeping never succeeds."""
     env = gym.make(SUMO_ID)

@@ -196,7 +196,7 @@ def test_ramp_vehicles_start_able_to_stop_at_the_lane_end():
             env.traffic.step(0.1, env.vehicle)
 
 
-@pytest.mark.slow
+@pytest.mark.slow(reason="a statistical bound over 300 whole episodes (about ten minutes)")
 def test_traffic_collisions_at_most_one_per_100_episodes():
     """300 episodes of a lane-keeping ego (seeds no evaluation uses): at most 3 traffic-traffic collisions.
 

@@ -390,7 +390,7 @@ def test_training_on_the_sumo_backend(tmp_path):
     assert [e["backend"] for e in metrics["evaluations"]] == ["sumo", "sumo"]  # at step 0 and at step 128
 
 
-@pytest.mark.slow
+@pytest.mark.slow(reason="a statistical check: a short training must beat the untrained policy (minutes)")
 def test_training_improves_success_over_untrained(tmp_path):
     """A short run on the light scenario beats the untrained policy (evaluation at step 0)."""
     env = {"terminate_on_success": True, "traffic_density": 10.0, "onramp_flow": 200.0}

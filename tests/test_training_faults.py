@@ -413,7 +413,7 @@ def test_kill_during_a_checkpoint_write_then_resume(tmp_path):
     assert_run_consistent(out, FAULT_RUN["total_timesteps"])
 
 
-@pytest.mark.slow
+@pytest.mark.slow(reason="twelve trainings killed at random points and resumed (many minutes)")
 def test_kill_at_random_points_then_resume(tmp_path):
     """Twelve faults at seeded random points (file writes, rollout steps; SIGKILL or SIGTERM), each then resumed."""
     rng = random.Random(16)
@@ -422,7 +422,7 @@ def test_kill_at_random_points_then_resume(tmp_path):
     assert_run_consistent(out, FAULT_RUN["total_timesteps"])
 
 
-@pytest.mark.slow
+@pytest.mark.slow(reason="a training stopped by SIGTERM once its first checkpoint exists, then resumed (minutes)")
 def test_sigterm_by_timing_then_resume(tmp_path):
     """SIGTERM from outside, as `timeout` sends it, once the first checkpoint exists: exit 143, then resume."""
     import time

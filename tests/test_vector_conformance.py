@@ -192,7 +192,9 @@ def _approx_equal(a: dict, b: dict) -> None:
             assert a[key] == value, key
 
 
-@pytest.mark.slow
+@pytest.mark.slow(
+    reason="10,000 steps x 64 envs against SyncVectorEnv, four ways (about half an hour); the fast tests run 600 steps"
+)
 @pytest.mark.parametrize("shield", [False, True])
 @pytest.mark.parametrize("actions", ["random", "policy"])
 def test_10000_steps_of_64_envs_equal_sync_vector_env_on_shadowed_envs(shield, actions):

@@ -168,7 +168,9 @@ def test_zoo_optimize_runs_trials(tmp_path):
     assert list((tmp_path / "logs" / "ppo").glob("report_exit-lane-change-v0_2-trials-64-random-none_*.csv"))
 
 
-@pytest.mark.slow
+@pytest.mark.slow(
+    reason="rl-zoo3 training on the batched backend, compiling its kernels in a fresh process (about two minutes)"
+)
 def test_zoo_trains_on_the_batched_backend(tmp_path):
     # Slow: the batched kernels compile on their first step in a fresh install (about 2 minutes).
     output = zoo(
