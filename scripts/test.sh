@@ -4,4 +4,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh --test
 . .venv/bin/activate
-python -m pytest -q "$@"
+# One pytest worker per core (pytest-xdist): the suite is CPU-bound, and its tests are independent (each uses its
+# own tmp_path and seeds). PYTEST_WORKERS=1 runs it in one process.
+python -m pytest -q -n "${PYTEST_WORKERS:-auto}" "$@"
