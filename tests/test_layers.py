@@ -204,6 +204,27 @@ def test_allowed_cycles_still_exist():
     assert not stale, "ALLOWED_CYCLES lists edges that close no cycle any more (delete them):\n" + "\n".join(stale)
 
 
+#: The limit on a module's length in lines (ARCHITECTURE.md, "Module size"): beyond it, split where the concepts part.
+MAX_MODULE_LINES = 450
+
+
+def long_modules(limit: int = MAX_MODULE_LINES) -> dict[str, int]:
+    """The modules of highway_lc/ longer than ``limit`` lines, by path relative to the package's parent."""
+    lengths = {path: len(path.read_text().splitlines()) for path in sorted(PACKAGE.rglob("*.py"))}
+    return {str(path.relative_to(PACKAGE.parent)): n for path, n in lengths.items() if n > limit}
+
+
+def test_no_module_is_over_450_lines():
+    found = long_modules()
+    assert not found, f"modules over {MAX_MODULE_LINES} lines (split them where the concepts part): {found}"
+
+
+def test_the_line_count_finds_a_long_module():
+    # The check can fail: with a limit below the longest module's length it names that module.
+    longest = max(len(path.read_text().splitlines()) for path in PACKAGE.rglob("*.py"))
+    assert longest in long_modules(longest - 1).values()
+
+
 @pytest.mark.parametrize("package", ["", ".evaluation", ".analysis", ".comparisons", ".rendering", ".campaigns"])
 def test_experiments_packages_import_none_of_their_modules(package):
     # A package __init__ that re-exports its children is imported by each of them: the cycle it made.

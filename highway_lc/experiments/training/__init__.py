@@ -33,12 +33,12 @@ from highway_lc.experiments.training.callback import REWARD_COMPONENTS, evaluate
 from highway_lc.experiments.training.loop import (
     TrainingInterrupted,
     make_vec_env,
-    resolve_run_config,
     train,
     training_seed,
     write_outputs,
 )
 from highway_lc.experiments.training.plots import plot_training
+from highway_lc.experiments.training.run_config import resolve_run_config
 from highway_lc.experiments.training.run_files import (
     CHECKPOINT_DIR,
     EPISODES_FILE,
