@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> dict:
         pair = [("baseline", baseline), ("this tree", ours)]
         for name, tree in pair if r % 2 == 0 else pair[::-1]:  # alternate who goes first
             runs[name].append(run_once(tree, args.density, args.num_envs, args.decisions, args.parallel))
-    ratios = [b["cpu_s"] / t["cpu_s"] for b, t in zip(runs["baseline"], runs["this tree"])]
+    ratios = [b["cpu_s"] / t["cpu_s"] for b, t in zip(runs["baseline"], runs["this tree"], strict=True)]
     same = len({run["state"] for rs in runs.values() for run in rs}) == 1
     print(
         f"density {args.density:g}, {args.num_envs} envs, {args.decisions} decisions x {args.repeats} pairs, "

@@ -90,7 +90,8 @@ def markdown(results: list[Result]) -> str:
         for r in results
     ]
     return markdown_table(
-        "traffic density (veh/km/lane) | vehicles (highway-env / SUMO mirror) | highway-env sim steps/s | SUMO sim steps/s "
+        "traffic density (veh/km/lane) | vehicles (highway-env / SUMO mirror) | highway-env sim steps/s | SUMO sim "
+        "steps/s "
         "| highway-env policy steps/s | SUMO policy steps/s | SUMO / highway-env",
         rows,
     )

@@ -3,9 +3,9 @@
 Prints a Markdown table of decisions/s (policy steps, 5 simulation steps each) and simulation steps/s
 per env, with random actions, at each traffic density, for the highway-env backend (one env) and the
 batched backend with ``num_envs`` envs in one batch, without and with the safety shield (``SafetyShield``
-on the highway-env backend, ``BatchSimulator(shield=True)`` batched: rows ``... + shield``); then the first-call compile time (a fresh Numba
-cache, then the cache warm, each in a new process), the batch's array memory and the process's peak
-memory::
+on the highway-env backend, ``BatchSimulator(shield=True)`` batched: rows ``... + shield``); then the
+first-call compile time (a fresh Numba cache, then the cache warm, each in a new process), the batch's
+array memory and the process's peak memory::
 
     python benchmarks/bench_batched.py                    # a few minutes on 2 cores
     python benchmarks/bench_batched.py --densities 25 --num-envs 1 64 --steps 10 --json bench.json
@@ -166,7 +166,8 @@ def markdown(results: list[Result]) -> str:
         for r in results
     ]
     return markdown_table(
-        "backend | density (veh/km/lane) | envs | vehicles/env | decisions/s | decisions/CPU-s | sim steps/s | reset ms/env | batch MB",
+        "backend | density (veh/km/lane) | envs | vehicles/env | decisions/s | decisions/CPU-s | sim steps/s | reset "
+        "ms/env | batch MB",
         rows,
     )
 

@@ -161,7 +161,8 @@ def markdown(results: list[Result]) -> str:
         for r in results
     ]
     return markdown_table(
-        "scenario | vehicles | stock sim steps/s | fast sim steps/s | stock policy steps/s | fast policy steps/s | speedup",
+        "scenario | vehicles | stock sim steps/s | fast sim steps/s | stock policy steps/s | fast policy steps/s | "
+        "speedup",
         rows,
     )
 

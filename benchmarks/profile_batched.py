@@ -107,7 +107,7 @@ def profile_phases(density: float, num_envs: int, decisions: int, seed: int = 0)
         seeds = [reset_ended(phased, seeds[0]), reset_ended(stepped, seeds[1])]
     per = 1e6 / (decisions * num_envs)
     return {
-        "phases_us": dict(zip(names, (seconds * per).tolist())),
+        "phases_us": dict(zip(names, (seconds * per).tolist(), strict=True)),
         "phases_total_us": float(seconds.sum() * per),
         "decide_us": decide_cpu[0] * per,
         "step_us": step_cpu * per,

@@ -44,10 +44,12 @@ for episode in range(args.episodes):
     collisions += info["crashed"]
     outcome = "success" if info["is_success"] else "collision" if info["crashed"] else "missed"
     print(
-        f"episode {episode:3d} seed {args.seed + episode}: {outcome:9s} return {total:8.2f} steps {steps:3d} shield interventions {interventions}"
+        f"episode {episode:3d} seed {args.seed + episode}: {outcome:9s} return {total:8.2f} steps {steps:3d} shield "
+        f"interventions {interventions}"
     )
 env.close()
 
 print(
-    f"success rate {successes / args.episodes:.1%}, collision rate {collisions / args.episodes:.1%} over {args.episodes} episodes"
+    f"success rate {successes / args.episodes:.1%}, collision rate {collisions / args.episodes:.1%} over "
+    f"{args.episodes} episodes"
 )

@@ -4,8 +4,8 @@
     python examples/render_gif.py --policy gap --out gap.gif --max-seconds 10
 
 Frames come from highway-env's viewer drawn off-screen (render_mode="rgb_array"); no display needed.
-Do not set SDL_VIDEODRIVER=dummy yourself: highway-env 1.12 then draws black frames (highway_lc.experiments.rendering.gif
-works around it when it is set).
+Do not set SDL_VIDEODRIVER=dummy yourself: highway-env 1.12 then draws black frames
+(highway_lc.experiments.rendering.gif works around it when it is set).
 """
 
 import argparse
@@ -34,5 +34,6 @@ policy = resolve_policy(args.policy, env_config=env_config)
 frames, summary = record_episode(policy, env_config, seed=args.seed, shield=args.shield, max_seconds=args.max_seconds)
 save_gif(frames, args.out, fps=summary["fps"])
 print(
-    f"wrote {args.out}: {summary['frames']} frames, {summary['time']:.1f} s simulated, success={summary['success']}, collision={summary['collision']}"
+    f"wrote {args.out}: {summary['frames']} frames, {summary['time']:.1f} s simulated, success={summary['success']}, "
+    f"collision={summary['collision']}"
 )

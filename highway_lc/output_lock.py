@@ -93,7 +93,8 @@ class OutputLock:
             holder = _holder(self.path)
             by = f"PID {holder[0]} on {holder[1]}" if holder else "another process"
             raise OutputError(
-                f"{self.what} {self.output} is in use by {by} (lock {self.path}): wait for it to finish, or choose another output"
+                f"{self.what} {self.output} is in use by {by} (lock {self.path}): wait for it to finish, or choose "
+                "another output"
             ) from None
         except OSError as error:  # named by the output the user gave, not by its lock file
             if isinstance(error, FileExistsError):  # mkdir under a file

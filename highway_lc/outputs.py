@@ -93,7 +93,8 @@ def check_not_symlink(file: Path, what: str = "output file") -> None:
     """
     if file.is_symlink() and not is_stream(file):  # /dev/stdout is a symlink to the command's own stdout
         raise OutputError(
-            f"{what} {file} is a symlink (to {os.readlink(file)}): outputs are never written through one; give a real path"
+            f"{what} {file} is a symlink (to {os.readlink(file)}): outputs are never written through one; give a real "
+            "path"
         )
 
 
@@ -198,7 +199,8 @@ def write_outputs(files: dict[Path, str], results: dict) -> None:
                     out.write(json_text(results))
             except OSError as second:
                 raise OutputError(
-                    f"cannot write {file} ({reason}), nor a fallback file ({second.strerror or second}): the results are lost"
+                    f"cannot write {file} ({reason}), nor a fallback file ({second.strerror or second}): the results "
+                    "are lost"
                 ) from None
             raise OutputError(f"cannot write {file} ({reason}); the results are saved in {fallback}") from None
         logger.info(f"wrote {file}")

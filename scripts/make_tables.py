@@ -63,7 +63,10 @@ def _compare_results(paths: list[Path]) -> str:
     results = data["results"]
     first = next(iter(results.values()))
     episodes, seed = first["episodes"], first["seed"]
-    head = f"{episodes:,} episodes, test seeds {seed:,}..{seed + episodes - 1:,}, {data.get('backend', 'highway-env')} backend; 95% Wilson intervals."
+    backend = data.get("backend", "highway-env")
+    head = (
+        f"{episodes:,} episodes, test seeds {seed:,}..{seed + episodes - 1:,}, {backend} backend; 95% Wilson intervals."
+    )
     return head + "\n\n" + table_markdown(_relabel(results))
 
 
@@ -141,7 +144,8 @@ TABLES: tuple[Table, ...] = (
         "Cross-simulator: SUMO's traffic against the batched backend (300 episodes)",
         (f"{REF}/sim_to_sim_sumo/sim_to_sim.json",),
         _sim_to_sim,
-        "highway-lc evaluate --policy pretrained --shield --backend sumo --episodes 300 --seed 20000000 --json sumo/safe_ppo_shield.json\n"
+        "highway-lc evaluate --policy pretrained --shield --backend sumo --episodes 300 --seed 20000000 "
+        "--json sumo/safe_ppo_shield.json\n"
         "highway-lc sim-to-sim --sumo sumo/*.json --batched batched/*.json --out sim_to_sim_sumo",
         "The policy was trained on the batched backend only; SUMO's traffic is another simulator.",
     ),
@@ -150,7 +154,8 @@ TABLES: tuple[Table, ...] = (
         "Every training seed's final model on 1,000 test episodes (batched)",
         (f"{SHIPPED}/across_seeds.json",),
         _across_seeds,
-        "highway-lc experiment --spec configs/experiments/default_curriculum.yaml --out results/default_curriculum --train-jobs 2",
+        "highway-lc experiment --spec configs/experiments/default_curriculum.yaml --out results/default_curriculum "
+        "--train-jobs 2",
         "IQM: interquartile mean over the runs; intervals: rliable's stratified bootstrap.",
     ),
     Table(
@@ -158,7 +163,8 @@ TABLES: tuple[Table, ...] = (
         "Simulation speed: the batched backend against highway-env (2 cores, idle)",
         ("results/bench/batched_idle_session8.json",),
         _bench_batched,
-        "python benchmarks/bench_batched.py --densities 25 --num-envs 1 64 256 --steps 20 --seeds 3 --shield both --json bench.json",
+        "python benchmarks/bench_batched.py --densities 25 --num-envs 1 64 256 --steps 20 --seeds 3 --shield both "
+        "--json bench.json",
         "Machine: the project's 2-core machine without a GPU, every other job stopped; Numba's threads over both "
         "cores (workqueue layer), one torch thread.",
     ),
@@ -167,7 +173,8 @@ TABLES: tuple[Table, ...] = (
         "The first shipped model (30k steps), 500 episodes",
         ("results/table2/results.json",),
         _compare_results,
-        "highway-lc compare --policies results/history_30k/safe_ppo_30k.zip+shield ttc:2 gap:5 --episodes 500 --seed 20000000 --out table2",
+        "highway-lc compare --policies results/history_30k/safe_ppo_30k.zip+shield ttc:2 gap:5 --episodes 500 --seed "
+        "20000000 --out table2",
     ),
 )
 

@@ -6,6 +6,7 @@ evaluations of before, and ``render --find policy-abort``.
 from __future__ import annotations
 
 import json
+from itertools import pairwise
 from pathlib import Path
 
 import gymnasium as gym
@@ -145,7 +146,7 @@ def test_highway_env_and_batched_report_the_same_statistics(policy, shield):
     kwargs = {"episodes": 4, "seed": 20_000_000, "shield": shield}
     reference = evaluate_policy(policy, SHORT, **kwargs)
     batched = evaluate_policy(policy, SHORT, backend="batched", **kwargs)
-    for h, b in zip(reference["per_episode"], batched["per_episode"]):
+    for h, b in zip(reference["per_episode"], batched["per_episode"], strict=True):
         assert (h["success"], h["collision"], h["decisions"]) == (b["success"], b["collision"], b["decisions"])
         for key in FIELDS:
             assert h[key] == pytest.approx(b[key], abs=1e-6), (key, h["seed"])
@@ -281,7 +282,7 @@ def test_render_find_policy_abort_default_path(tmp_path, short_config, capsys):
         assert not any(e["policy_aborts"] for e in earlier["per_episode"])
     frames = [np.asarray(f)[..., :3].astype(int) for f in imageio.mimread(gif, memtest=False)]
     assert len(frames) >= 5 * summary["steps"] and all(f.std() > 10 for f in frames)  # 10 Hz (identical frames merge)
-    assert any(np.any(a != b) for a, b in zip(frames, frames[1:]))
+    assert any(np.any(a != b) for a, b in pairwise(frames))
 
 
 @pytest.mark.parametrize(

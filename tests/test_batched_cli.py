@@ -7,6 +7,7 @@ compile with tests/test_batched.py. The default-sized runs use 64 envs, i.e. the
 from __future__ import annotations
 
 import json
+from itertools import pairwise
 
 import imageio.v2 as imageio
 import numpy as np
@@ -58,7 +59,7 @@ def test_batched_episodes_agree_with_the_highway_env_backend():
     assert any(e["aborts"] for e in reference["per_episode"]) and not all(
         e["success"] for e in reference["per_episode"]
     )
-    for b, h in zip(batched["per_episode"], reference["per_episode"]):
+    for b, h in zip(batched["per_episode"], reference["per_episode"], strict=True):
         for key in ("seed", "success", "collision", "decisions", "interventions", "aborts", "episode_time"):
             assert b[key] == h[key], (key, b["seed"])
         assert b["episode_return"] == pytest.approx(h["episode_return"], abs=1e-6)
@@ -116,7 +117,7 @@ def test_evaluate_with_the_batched_shield_agrees_with_safety_shield(tmp_path, ca
     batched = evaluate_policy("change", SHORT, episodes=4, seed=20_000_000, shield=True, backend="batched")
     reference = evaluate_policy("change", SHORT, episodes=4, seed=20_000_000, shield=True)
     assert reference["shield_interventions"] > 0
-    for b, h in zip(batched["per_episode"], reference["per_episode"]):
+    for b, h in zip(batched["per_episode"], reference["per_episode"], strict=True):
         for key in ("success", "collision", "decisions", "interventions", "aborts"):
             assert b[key] == h[key], (key, b["seed"])
         assert b["episode_return"] == pytest.approx(h["episode_return"], abs=1e-6)
@@ -191,9 +192,9 @@ def test_render_default_path_draws_the_batch_like_the_highway_env_backend(tmp_pa
     }
     batched, reference = frames["batched"], frames["highway-env"]
     assert len(batched) == len(reference) >= 20 and all(f.std() > 10 for f in batched)
-    assert any(np.any(a != b) for a, b in zip(batched, batched[1:]))  # it moves
+    assert any(np.any(a != b) for a, b in pairwise(batched))  # it moves
     # The same picture: the same renderer on the same positions (up to the kernels' 1e-6 m).
-    assert max(np.abs(a - b).mean() for a, b in zip(batched, reference)) < 0.5
+    assert max(np.abs(a - b).mean() for a, b in zip(batched, reference, strict=True)) < 0.5
 
 
 def test_mirrored_vehicles_are_the_batchs():

@@ -52,7 +52,7 @@ def test_phased_decision_is_the_decision(density):
         actions = rng.integers(0, 6, 3)
         profile_batched.phased_step(phased, actions)
         stepped.step(actions)
-        for a, b in zip(_state(phased), _state(stepped)):
+        for a, b in zip(_state(phased), _state(stepped), strict=True):
             np.testing.assert_array_equal(a, b)
         changes += int((stepped.state.lane != stepped.state.target_lane).sum())
         seeds = [profile_batched.reset_ended(phased, seeds[0]), profile_batched.reset_ended(stepped, seeds[1])]

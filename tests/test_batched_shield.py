@@ -144,7 +144,7 @@ def run_shielded_side_by_side(seeds, config: dict | None = None) -> int:
     sim = BatchSimulator(len(seeds), config, shield=True)
     sim.reset_envs(range(len(seeds)), seeds)
     envs = [SafetyShield(ExitLaneChangeEnv(config=dict(config))) for _ in seeds]
-    for env, seed in zip(envs, seeds):
+    for env, seed in zip(envs, seeds, strict=True):
         env.reset(seed=seed)
     rngs = [np.random.default_rng(seed) for seed in seeds]
     running = np.ones(len(seeds), dtype=bool)

@@ -322,7 +322,8 @@ def test_whole_run_then_every_step_is_skipped_and_an_interrupted_run_resumes(tmp
         assert (out / "hard" / name).is_file(), name
     paired = json.loads((out / "hard" / "paired_highway-env.json").read_text())["rows"]
     assert [(r["policy"], r["against"]) for r in paired] == [
-        ("safe_ppo.zip+shield", "ttc(3)"), ("safe_ppo.zip+shield", "gap(5)"), ("safe_ppo.zip", "ttc(3)"), ("safe_ppo.zip", "gap(5)")
+        ("safe_ppo.zip+shield", "ttc(3)"), ("safe_ppo.zip+shield", "gap(5)"),
+        ("safe_ppo.zip", "ttc(3)"), ("safe_ppo.zip", "gap(5)"),
     ]  # fmt: skip
     assert (out / "commands.sh").read_text().count("highway-lc ") == len(fake.calls)
 
@@ -418,9 +419,9 @@ def test_trainings_run_side_by_side_and_a_stage_waits_for_its_source(tmp_path, s
     assert len(events) == 10 and events[:2] == [("start", "runs/shield_seed0"), ("start", "runs/shield_seed1")]
     for seed in (0, 1):  # each stage run starts after its own source run ended
         assert events.index(("end", f"runs/shield_seed{seed}")) < events.index(("start", f"runs/stage_seed{seed}"))
-    trains = [env for call, env in zip(fake.calls, fake.envs) if call[0] == "train"]
+    trains = [env for call, env in zip(fake.calls, fake.envs, strict=True) if call[0] == "train"]
     assert trains and all(env == steps.train_job_threads(2) for env in trains)
-    evaluations = [env for call, env in zip(fake.calls, fake.envs) if call[0] == "evaluate"]
+    evaluations = [env for call, env in zip(fake.calls, fake.envs, strict=True) if call[0] == "evaluate"]
     assert all(env == {} for env in evaluations)  # the evaluations run one at a time, with every thread
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from itertools import pairwise
 
 import imageio.v2 as imageio
 import numpy as np
@@ -302,7 +303,7 @@ def test_render_gif(tmp_path, quick_config, capsys):
     assert summary["steps"] == 3 and summary["fps"] == 10
     frames = [np.asarray(f)[..., :3] for f in imageio.mimread(out)]
     assert len(frames) >= 10 and all(f.std() > 10 for f in frames)
-    assert any(np.any(a != b) for a, b in zip(frames, frames[1:]))
+    assert any(np.any(a != b) for a, b in pairwise(frames))
 
 
 def test_cli_logging_shows_info_and_up_on_stderr_once(capsys):
@@ -359,7 +360,8 @@ def test_evaluate_shield_penalty_enters_the_returns_and_the_json(tmp_path, quick
     assert "(penalty R_p = -10 each)" in capsys.readouterr().out
     interventions = [e["interventions"] for e in default["per_episode"]]
     assert sum(interventions) > 0 and interventions == [e["interventions"] for e in asked["per_episode"]]
-    for a, b in zip(default["per_episode"], asked["per_episode"]):  # the same actions; each one costs 9 more
+    # the same actions; each one costs 9 more
+    for a, b in zip(default["per_episode"], asked["per_episode"], strict=True):
         assert b["episode_return"] - a["episode_return"] == pytest.approx(-9.0 * a["interventions"], abs=1e-6)
         assert b["rewards"]["safety"] - a["rewards"]["safety"] == pytest.approx(-9.0 * a["interventions"], abs=1e-6)
     # A training config (env keys under env:, as a run's config.yaml) gives its shield_penalty; the flag wins.

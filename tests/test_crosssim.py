@@ -29,7 +29,8 @@ def test_mcnemar_exact_p_values():
 
 
 def test_paired_interval_is_the_unpaired_one_without_correlation():
-    """phi = 0 (here: a table whose cross product is within n / 2 of 0) gives Newcombe's independent-samples interval."""
+    """phi = 0 (here: a table whose cross product is within n / 2 of 0) gives Newcombe's independent-samples
+    interval."""
     paired = PairedOutcomes(both=25, only_first=25, only_second=25, neither=25)
     p1, p2 = paired.rates
     (l1, u1), (l2, u2) = wilson_interval(50, 100), wilson_interval(50, 100)

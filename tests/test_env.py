@@ -73,7 +73,7 @@ def test_same_seed_same_episode_and_other_seed_differs(light_env):
     c, _ = _rollout(light_env, 8, actions)
     np.testing.assert_array_equal(a, b)
     assert len(positions_a) == len(positions_b)
-    for p, q in zip(positions_a, positions_b):
+    for p, q in zip(positions_a, positions_b, strict=True):
         np.testing.assert_array_equal(p, q)
     assert a.shape != c.shape or not np.array_equal(a, c)
 

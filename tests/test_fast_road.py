@@ -47,7 +47,7 @@ def test_numpy_dot_is_one_of_the_two_float_behaviours_the_references_model() -> 
     a = rng.normal(size=(3000, 2)) * rng.choice([1.0, 10.0, 1000.0], size=(3000, 1))
     b = rng.normal(size=(3000, 2))
     differ = 0
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=True):
         x0, x1, y0, y1 = map(float, (*x, *y))
         plain, fused = plain_dot2(x0, x1, y0, y1), fused_dot2(x0, x1, y0, y1)
         assert float(np.dot(x, y)) in (plain, fused, fma(x0, y0, x1 * y1))
@@ -82,14 +82,14 @@ def test_scalar_math_agrees_with_numpy_to_rounding() -> None:
         for e in (3.5, 4.0, 4.5):
             assert close(_power(abs(f), e), float(np.power(abs(v), e)))
     wrapped = ((xs + np.pi) % (2 * np.pi)) - np.pi  # the array remainder used in batch localisation
-    assert all(w == ((float(v) + np.pi) % (2 * np.pi)) - np.pi for w, v in zip(wrapped, xs))
+    assert all(w == ((float(v) + np.pi) % (2 * np.pi)) - np.pi for w, v in zip(wrapped, xs, strict=True))
 
 
 def test_plain_float_model_is_the_arithmetic_of_the_fast_paths(monkeypatch) -> None:
     """Under the ``plain`` model NumPy's scalar maths is exactly FastRoad's, whatever the CPU."""
     use_float_model(monkeypatch, "plain")
     rng = np.random.default_rng(1)
-    for x, y in zip(rng.normal(size=(500, 2)) * 100, rng.normal(size=(500, 2))):
+    for x, y in zip(rng.normal(size=(500, 2)) * 100, rng.normal(size=(500, 2)), strict=True):
         assert float(np.dot(x, y)) == float(x[0]) * float(y[0]) + float(x[1]) * float(y[1])
         assert float(np.linalg.norm(x)) == math.sqrt(x[0] * x[0] + x[1] * x[1])
         v = float(x[1] / 30)
@@ -149,7 +149,7 @@ def _assert_same_neighbours(stock: Road, fast: Road) -> None:
     def where(v, table):
         return None if v is None else table[id(v)]
 
-    for vs, vf in zip(stock.vehicles, fast.vehicles):
+    for vs, vf in zip(stock.vehicles, fast.vehicles, strict=True):
         for lane_index in [None, *_all_lane_indexes(stock)]:
             a = stock.neighbour_vehicles(vs, lane_index)
             b = fast.neighbour_vehicles(vf, lane_index)
@@ -196,7 +196,7 @@ def _assert_same_simulation(stock: Road, fast: Road, exact: bool, steps: int = 6
             road.act()
             road.step(0.1)
         assert len(stock.vehicles) == len(fast.vehicles)
-        for a, b in zip(stock.vehicles, fast.vehicles):
+        for a, b in zip(stock.vehicles, fast.vehicles, strict=True):
             assert a.crashed == b.crashed and a.lane_index == b.lane_index
             assert a.target_lane_index == b.target_lane_index
             assert (a.impact is None) == (b.impact is None)
@@ -223,7 +223,7 @@ def test_closest_lane_index_and_close_objects_match_stock() -> None:
         assert fast.closest_lane_index(position, heading) == stock.network.get_closest_lane_index(position, heading)
         assert fast.closest_lane_index(position, None) == stock.network.get_closest_lane_index(position, None)
     fast.localise(fast.vehicles)
-    for vs, vf in zip(stock.vehicles, fast.vehicles):
+    for vs, vf in zip(stock.vehicles, fast.vehicles, strict=True):
         assert vs.lane_index == vf.lane_index
         for see_behind in (True, False):
             a = stock.close_objects_to(vs, 40.0, count=6, see_behind=see_behind)
@@ -271,7 +271,7 @@ def _assert_same_trace(stock: list, fast: list, exact: bool = False) -> None:
     """Identical discrete events at every decision; continuous values bit-identical (``exact``) or
     within :data:`TOLERANCE`."""
     assert len(stock) == len(fast), "episodes end at different decisions"
-    for k, (a, b) in enumerate(zip(stock, fast)):
+    for k, (a, b) in enumerate(zip(stock, fast, strict=True)):
         assert a[1] == b[1], f"decision {k}: different vehicles, lanes, crashes or episode flags"
         for x, y in ((a[0], b[0]), (a[2], b[2]), (a[3], b[3])):
             same = np.array_equal(x, y) if exact else np.allclose(x, y, atol=TOLERANCE, rtol=0)

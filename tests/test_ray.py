@@ -165,7 +165,8 @@ def test_tune_input_errors_are_one_line_before_ray(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_tune_resumes_after_an_interrupt(tmp_path):
-    """Ctrl-C during the second of two sequential trials, then --resume: the first trial is kept, the second completes."""
+    """Ctrl-C during the second of two sequential trials, then --resume: the first trial is kept, the second
+    completes."""
     import signal
     import subprocess
     import sys

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import imageio.v2 as imageio
 import numpy as np
 import pytest
@@ -50,7 +52,7 @@ def test_frames_are_not_blank_and_move(recorded):
     for frame in frames:
         assert frame.std() > 10 and colours_count(frame) > 5
     # The camera follows the ego: traffic and lane markings shift between consecutive frames.
-    assert all(np.any(a != b) for a, b in zip(frames, frames[1:]))
+    assert all(np.any(a != b) for a, b in pairwise(frames))
 
 
 def test_hand_built_scene_shows_neighbours_labels_and_exit():
@@ -95,7 +97,7 @@ def test_gif_round_trip(tmp_path, recorded):
     decoded = [np.asarray(f)[..., :3] for f in imageio.mimread(path)]
     assert len(decoded) >= 10
     assert all(f.std() > 10 for f in decoded)
-    assert any(np.any(a != b) for a, b in zip(decoded, decoded[1:]))
+    assert any(np.any(a != b) for a, b in pairwise(decoded))
 
 
 def test_short_action_names():

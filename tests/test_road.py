@@ -1,5 +1,7 @@
 """Geometry of the exit-ramp road network."""
 
+from itertools import pairwise
+
 import numpy as np
 import pytest
 from highway_env.road.lane import CircularLane, SineLane, StraightLane
@@ -41,7 +43,7 @@ def test_distance_to_exit_and_target_lane(network_and_geometry):
 def test_main_road_is_continuous(network_and_geometry):
     net, g = network_and_geometry
     segments = g.segments()
-    for (f0, t0, _, x1), (f1, _, x0, _) in zip(segments, segments[1:]):
+    for (f0, t0, _, x1), (f1, _, x0, _) in pairwise(segments):
         assert t0 == f1 and x1 == pytest.approx(x0)
         for lane_id in range(g.lanes_count):
             end = net.get_lane((f0, t0, lane_id)).position(net.get_lane((f0, t0, lane_id)).length, 0)

@@ -62,7 +62,10 @@ def test_missing_sumo_names_the_extra(without_sumo):
 
 
 def test_registration_does_not_import_sumo():
-    code = "import sys, highway_lc, gymnasium as gym; assert 'exit-lane-change-sumo-v0' in gym.registry; print('libsumo' in sys.modules)"
+    code = (
+        "import sys, highway_lc, gymnasium as gym; assert 'exit-lane-change-sumo-v0' in gym.registry; "
+        "print('libsumo' in sys.modules)"
+    )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert result.stdout.strip() == "False"
 
@@ -117,7 +120,8 @@ def test_network_has_the_configured_geometry(tmp_path):
     assert [lane.getEdge().getID() for lane in accel.getIncoming()] == ["onramp"]
     assert accel.getOutgoing() == []
     assert lanes["onramp"][0].getShape()[-1][1] == pytest.approx(-4 * 3.75, abs=0.05)
-    # Lane-change restrictions of highway-env's road: nobody onto the acceleration lane, nobody off the deceleration lane.
+    # Lane-change restrictions of highway-env's road: nobody onto the acceleration lane, nobody off the deceleration
+    # lane.
     edges = ET.parse(tmp_path / "exit.edg.xml").getroot()
     restricted = {(e.get("id"), lane.get("index")): lane.attrib for e in edges for lane in e.findall("lane")}
     assert (

@@ -363,7 +363,8 @@ def test_interrupt_rewinds_to_the_last_complete_update(tmp_path, monkeypatch, wh
         from stable_baselines3 import PPO
 
         saved = list(PPO.load(out / state["model"], device="cpu").policy.parameters())
-        assert all(torch.equal(a, b) for a, b in zip(saved, captured["params"]))  # not the half-updated params
+        # not the half-updated params
+        assert all(torch.equal(a, b) for a, b in zip(saved, captured["params"], strict=True))
     monkeypatch.undo()
     cfg, _ = training.resolve_run_config(out, True, [])
     training.train(cfg, out, resume=True)
@@ -398,7 +399,8 @@ def _fault_run(tmp_path: Path, faults: list[tuple[str, int]]) -> tuple[Path, lis
 
 
 def _next_args(tmp_path: Path, out: Path) -> list[str]:
-    """--resume when a checkpoint survived, else start again (--overwrite: a kill may leave outputs but no checkpoint)."""
+    """--resume when a checkpoint survived, else start again (--overwrite: a kill may leave outputs but no
+    checkpoint)."""
     if training.checkpoint_exists(out):
         return ["--out", str(out), "--resume"]
     return ["--out", str(out), "--config", str(tmp_path / "train.yaml"), "--overwrite"]

@@ -52,7 +52,7 @@ def assert_info_equal(got: dict, expected: dict, where: str = "info") -> None:
         assert got[key].dtype == value.dtype and got[key].shape == value.shape, name
         if key == "final_obs":
             assert [o is None for o in got[key]] == [o is None for o in value], name
-            for a, b in zip(got[key], value):
+            for a, b in zip(got[key], value, strict=True):
                 if b is not None:
                     np.testing.assert_allclose(a, b, rtol=0, atol=ATOL, err_msg=name)
         elif value.dtype.kind == "f":
@@ -169,7 +169,7 @@ def test_sb3_vec_env_equals_dummy_vec_env_over_single_envs(shield):
         np.testing.assert_allclose(rewards, expected[1], rtol=0, atol=ATOL)
         assert rewards.dtype == expected[1].dtype
         np.testing.assert_array_equal(dones, expected[2])
-        for info, other in zip(infos, expected[3]):
+        for info, other in zip(infos, expected[3], strict=True):
             assert sorted(info) == sorted(other)
             if "terminal_observation" in other:
                 np.testing.assert_allclose(info.pop("terminal_observation"), other.pop("terminal_observation"))

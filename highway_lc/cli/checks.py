@@ -18,7 +18,8 @@ logger = logging.getLogger(__name__)
 
 
 def make_env(config: dict, render_mode: str | None = None, backend: str = "highway-env"):
-    """The scenario with ``config`` overrides on a backend; config errors and a missing SUMO become :class:`UserError`."""
+    """The scenario with ``config`` overrides on a backend; config errors and a missing SUMO become
+    :class:`UserError`."""
     from highway_lc.experiments.env_factory import make_env as make_scenario
 
     try:
@@ -45,7 +46,8 @@ def episodes(args: argparse.Namespace) -> int:
 
 
 def check_batched(args: argparse.Namespace) -> None:
-    """``--num-envs`` with ``--backend``, ``--jobs`` and ``--executor`` (when the command has it), checked before anything runs."""
+    """``--num-envs`` with ``--backend``, ``--jobs`` and ``--executor`` (when the command has it), checked before
+    anything runs."""
     from highway_lc.experiments.evaluation.rollouts import check_batched_options
 
     try:

@@ -52,7 +52,8 @@ def add_episodes(p: argparse.ArgumentParser, episodes: bool = True) -> None:
         "--seed",
         type=int,
         default=FINAL_EVAL_SEED,
-        help=f"seed of the first episode (then seed+1, ...); default {FINAL_EVAL_SEED:,}: seeds >= it are never used in training",
+        help=f"seed of the first episode (then seed+1, ...); default {FINAL_EVAL_SEED:,}: seeds >= it are never used "
+        "in training",
     )
     if episodes:
         p.add_argument("--episodes", type=int, default=50, help="number of episodes (default 50, as the paper)")
@@ -104,7 +105,8 @@ def add_executor(p: argparse.ArgumentParser) -> None:
         "--executor",
         choices=EXECUTORS,
         default="process",
-        help='process: --jobs worker processes here (default); ray: Ray tasks over the cluster\'s CPUs (pip install "highway-lc[ray]")',
+        help="process: --jobs worker processes here (default); ray: Ray tasks over the cluster's CPUs "
+        '(pip install "highway-lc[ray]")',
     )
     p.add_argument(
         "--address",

@@ -132,7 +132,8 @@ SCENARIO_KEYS: dict[str, Key] = {
         None,
         Number,
         "m/s",
-        "ego speed at reset, capped by the speed from which it can still stop behind its leader (a feasible scene); null: the equilibrium speed of its gap",
+        "ego speed at reset, capped by the speed from which it can still stop behind its leader (a feasible scene); "
+        "null: the equilibrium speed of its gap",
         low=0.0,
         high=45.0,
         nullable=True,
@@ -158,7 +159,9 @@ SCENARIO_KEYS: dict[str, Key] = {
         0.3,
         Number,
         "rad",
-        "bound on the heading of the ego (lateral speed <= speed x tan(max_heading): a slow change takes longer, none moves sideways at standstill; a 4 s change is unaffected above 5.7 m/s) and of the steering command of highway-env's traffic",
+        "bound on the heading of the ego (lateral speed <= speed x tan(max_heading): a slow change takes longer, "
+        "none moves sideways at standstill; a 4 s change is unaffected above 5.7 m/s) and of the steering command "
+        "of highway-env's traffic",
         low=0.05,
         high=0.6,
     ),
@@ -172,7 +175,8 @@ SCENARIO_KEYS: dict[str, Key] = {
         False,
         bool,
         "-",
-        "end the episode when the change into the target lane completes (a training speed-up: afterwards no action changes anything laterally)",
+        "end the episode when the change into the target lane completes (a training speed-up: afterwards no action "
+        "changes anything laterally)",
     ),
     "fast_simulation": Key(True, bool, "-", "use the fast road (same results, many times faster)"),
     # --- reward

@@ -61,15 +61,18 @@ class ExitLaneChangeEnv(AbstractEnv):
 
     @classmethod
     def check_simulator(cls) -> None:
-        """Raise ``ImportError``, naming what to install, when this backend's simulator is missing (highway-env's never is)."""
+        """Raise ``ImportError``, naming what to install, when this backend's simulator is missing (highway-env's never
+        is)."""
 
     @classmethod
     def check_backend_config(cls, config: dict) -> None:
-        """Raise ``ValueError`` for a full config this backend cannot honour beyond the schema (every value is fine here)."""
+        """Raise ``ValueError`` for a full config this backend cannot honour beyond the schema (every value is fine
+        here)."""
 
     @classmethod
     def default_config(cls) -> dict:
-        """Every key with its default (and those of :attr:`EXTRA_CONFIG_KEYS`); see :mod:`highway_lc.config` for units and ranges."""
+        """Every key with its default (and those of :attr:`EXTRA_CONFIG_KEYS`); see :mod:`highway_lc.config` for units
+        and ranges."""
         return config_schema.default_config(cls.EXTRA_CONFIG_KEYS)
 
     def configure(self, config: dict | None) -> None:

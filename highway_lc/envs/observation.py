@@ -78,7 +78,7 @@ class LaneChangeObservation(ObservationType):
         ]
         lanes = (ego.origin_lane, ego.target_lane, ego.origin_lane, ego.target_lane)
         ahead = (1.0, 1.0, -1.0, -1.0)
-        for vehicle, lane_id, sign in zip(s.as_tuple(), lanes, ahead):
+        for vehicle, lane_id, sign in zip(s.as_tuple(), lanes, ahead, strict=True):
             if vehicle is None:
                 features += [sign * ego.perception_distance, ego.speed, 0.0, y_target - g.lane_center(lane_id)]
             else:

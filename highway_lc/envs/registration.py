@@ -50,7 +50,8 @@ def env_id_for(backend: str) -> str:
 def env_class_for(backend: str) -> type[ExitLaneChangeEnv]:
     """The env class of a backend, imported from its entry point (the class's module, not its simulator).
 
-    Its ``EXTRA_CONFIG_KEYS`` are the backend's own config keys (see :func:`highway_lc.envs.backend_config.validate_overrides`).
+    Its ``EXTRA_CONFIG_KEYS`` are the backend's own config keys (see
+    :func:`highway_lc.envs.backend_config.validate_overrides`).
 
     :param backend: ``highway-env``, ``sumo`` or ``batched``
     :raises ValueError: unknown backend

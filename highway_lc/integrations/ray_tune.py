@@ -72,7 +72,9 @@ def resolve_base(overrides: list[dict]):
 def check_grid(overrides: list[dict], seeds: list[int], grid: dict[str, list]) -> None:
     """Validate every trial's configuration before Ray starts (a bad key fails here, in one line)."""
     for values in itertools.product(seeds, *grid.values()):
-        resolve_base([*overrides, {"seed": values[0]}, *(_override(k, v) for k, v in zip(grid, values[1:]))])
+        resolve_base(
+            [*overrides, {"seed": values[0]}, *(_override(k, v) for k, v in zip(grid, values[1:], strict=True))]
+        )
 
 
 def run_trial(params: dict, overrides: list[dict], grid_keys: list[str]) -> None:
@@ -153,7 +155,8 @@ def tune_training(
     if resume:
         if not tune.Tuner.can_restore(str(out)):
             raise ValueError(
-                f"cannot resume {out}: Tune saved no experiment state there (interrupted before the first trial started?); remove it and start again"
+                f"cannot resume {out}: Tune saved no experiment state there (interrupted before the first trial "
+                "started?); remove it and start again"
             )
         tuner = tune.Tuner.restore(str(out), trainable, resume_errored=True)
     else:
@@ -230,7 +233,8 @@ def summary_markdown(summary: dict) -> str:
         lines.append(
             f"| {r['trial']} | {r['seed']} | "
             + "".join(f"{r[k]} | " for k in keys)
-            + f"{_fmt(r['success_rate'], True)} | {_fmt(r['collision_rate'], True)} | {_fmt(r['average_return'])} | {_fmt(r['timesteps'])} | {_fmt(r['wall_time_s'])} | {r['error'] or ''} |"
+            + f"{_fmt(r['success_rate'], True)} | {_fmt(r['collision_rate'], True)} | {_fmt(r['average_return'])} | "
+            + f"{_fmt(r['timesteps'])} | {_fmt(r['wall_time_s'])} | {r['error'] or ''} |"
         )
     lines += [
         "",

@@ -3,7 +3,8 @@
 ``python -m rl_zoo3.train --conf-file`` takes a YAML file or a Python module with a ``hyperparams``
 dict; both work::
 
-    python -m rl_zoo3.train --algo ppo --env exit-lane-change-v0 --gym-packages highway_lc --conf-file highway_lc.integrations.zoo
+    python -m rl_zoo3.train --algo ppo --env exit-lane-change-v0 --gym-packages highway_lc \\
+        --conf-file highway_lc.integrations.zoo
     python -m rl_zoo3.train ... --conf-file "$(python -m highway_lc.integrations.zoo)"   # prints the YAML's path
 """
 

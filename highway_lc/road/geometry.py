@@ -17,7 +17,7 @@ leader across a node.
 
 The off-ramp: right after the exit point a deceleration lane opens beside the target lane (reachable
 only from it), then curves away as a circular arc. The ego's episode ends at the exit point.
-"""
+"""  # noqa: E501 (the diagram of the nodes stays whole)
 
 from __future__ import annotations
 

@@ -272,7 +272,7 @@ class TrafficModel:
         total = sum(lengths) - 30.0  # keep clear of the acceleration lane's end
         placed = []
         for s in self._spacings(total, density):
-            for index, length in zip(chain, lengths):
+            for index, length in zip(chain, lengths, strict=True):
                 if s < length:
                     placed.append((index, s))
                     break

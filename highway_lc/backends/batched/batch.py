@@ -220,7 +220,7 @@ class BatchSimulator(EpisodeStatus):
         if len(seeds) != len(envs):
             raise ValueError(f"got {len(seeds)} seeds for {len(envs)} envs")
         s = self.state
-        for e, seed in zip(envs, seeds):
+        for e, seed in zip(envs, seeds, strict=True):
             if seed is not None:
                 self.rngs[e] = seeding.np_random(int(seed))[0]
             elif not self._seeded[e]:
@@ -292,7 +292,7 @@ class BatchSimulator(EpisodeStatus):
         :param seeds: one seed per env
         """
         template = self.template
-        for e, seed in zip(envs, seeds):
+        for e, seed in zip(envs, seeds, strict=True):
             template.reset(seed=int(seed))
             self.load_scene(int(e), template)
 

@@ -117,7 +117,7 @@ def _first_difference(reference: list, batch: list) -> tuple[str | None, int, fl
     if len(reference) != len(batch):
         return "count", -1, np.inf
     worst, event, vehicle = 0.0, None, -1
-    for n, (a, b) in enumerate(zip(reference, batch)):
+    for n, (a, b) in enumerate(zip(reference, batch, strict=True)):
         position = max(abs(a[0] - b[0]), abs(a[1] - b[1]))
         worst = max(worst, position)
         if event is not None:
@@ -301,7 +301,8 @@ def main(argv: list[str] | None = None) -> None:
     print("|---:|---:|---:|---|")
     for r in results:
         print(
-            f"| {r.seed} | {r.max_position_error:.2e} | {'-' if r.first_divergence is None else r.first_divergence} | {r.same_vehicles} |"
+            f"| {r.seed} | {r.max_position_error:.2e} | {'-' if r.first_divergence is None else r.first_divergence} | "
+            f"{r.same_vehicles} |"
         )
     agree = sum(r.first_divergence is None for r in results)
     print(f"\n{agree} of {len(results)} seeds agree within {args.tolerance:g} m over {args.decisions / 2:g} s")
@@ -316,7 +317,8 @@ def episodes_table(densities, seeds, tolerance: float, shielded: bool = True) ->
     :param shielded: replay :func:`shielded_actions` (else uniform random actions)
     """
     print(
-        "| density | seed | decisions | parted at decision | first difference (decision, step) | event | vehicle | max position error before (m) |"
+        "| density | seed | decisions | parted at decision | first difference (decision, step) | event | vehicle | "
+        "max position error before (m) |"
     )
     print("|---:|---:|---:|---:|---|---|---:|---:|")
     results = []

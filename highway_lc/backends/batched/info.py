@@ -38,7 +38,7 @@ def info_columns(sim: Any, envs: np.ndarray | None = None) -> dict[str, Any]:
         "speed": s.speed[envs, q],
         "crashed": s.crashed[envs, q],
         "action": actions,
-        "rewards": dict(zip(REWARD_KEYS, rewards)),
+        "rewards": dict(zip(REWARD_KEYS, rewards, strict=True)),
         "is_success": sim.success()[envs],
         "distance_to_exit": sim.geometry.x_exit - s.x[envs, q],
         "lane_change_mode": _MODE_NAMES[s.mode[envs]],

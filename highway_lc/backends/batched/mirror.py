@@ -41,7 +41,7 @@ def restore(sim: BatchSimulator, saved: dict) -> None:
     """Put the batch back into the state of a :func:`snapshot` (which stays usable)."""
     for name, value in saved.items():
         if name == "rngs":
-            for rng, state in zip(sim.rngs, value):
+            for rng, state in zip(sim.rngs, value, strict=True):
                 rng.bit_generator.state = state
         else:
             setattr(sim, name, copy.deepcopy(value))
@@ -102,7 +102,8 @@ class BatchedMirror:
         return (*result, info)
 
     def sync(self) -> None:
-        """Copy env 0 of the batch into the board's road: every vehicle's pose, speed, lane and crash, the ego's mode."""
+        """Copy env 0 of the batch into the board's road: every vehicle's pose, speed, lane and crash, the ego's
+        mode."""
         s, e, board = self.sim.state, 0, self.board
         ego, road, table = board.vehicle, board.road, self.sim.table
         by_slot: dict[int, Vehicle] = {}

@@ -113,7 +113,7 @@ class FastRoad(GeometryCacheRoad):
         best = np.argmin(distances, axis=1).tolist()
         get_lane = network.get_lane
         record = self.record_history
-        for v, k in zip(vehicles, best):
+        for v, k in zip(vehicles, best, strict=True):
             v.lane_index = indexes[k]
             v.lane = get_lane(v.lane_index)
             if record:
@@ -169,7 +169,7 @@ class FastRoad(GeometryCacheRoad):
             vl = lane.VEHICLE_LENGTH
             on = (np.abs(r) <= geom[9] / 2 + 1) & (-vl <= s) & (s < geom[8] + vl) & ~landmark
             idx = np.flatnonzero(on)
-            pairs = sorted(zip(s[idx].tolist(), idx.tolist()))
+            pairs = sorted(zip(s[idx].tolist(), idx.tolist(), strict=True))
         else:
             box = self._aabb(lane)
             pairs = []

@@ -63,7 +63,8 @@ SUMO_KEYS: dict[str, config_schema.Key] = {
         high=5.0,
     ),
 }
-#: Lateral speed above which a mirrored vehicle counts as changing lanes [m/s] (SL2015 also drifts slowly within its lane).
+#: Lateral speed above which a mirrored vehicle counts as changing lanes [m/s] (SL2015 also drifts slowly within its
+#: lane).
 CHANGING_LATERAL_SPEED = 0.1
 
 

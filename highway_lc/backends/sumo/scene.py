@@ -201,7 +201,7 @@ class SceneWriter:
             else:
                 routes, lane = (THROUGH_ROUTE, EXIT_ROUTE), str(g.lanes_count - 1 - int(name[len("lane") :]))
             # Independent Poisson flows of rates (1-f) r and f r add up to one of rate r with a fraction f exiting.
-            for route, share in zip(routes, (1.0 - fraction, fraction)):
+            for route, share in zip(routes, (1.0 - fraction, fraction), strict=True):
                 if share * rate <= 0:
                     continue
                 flow = ET.SubElement(

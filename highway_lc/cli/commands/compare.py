@@ -19,13 +19,15 @@ def add_parser(sub) -> None:
         "--policies",
         nargs="+",
         metavar="ENTRY",
-        help="NAME[:THRESHOLD][+shield], e.g. gap:10 ttc:3 pretrained+shield model.zip (default: none; this or --from-json)",
+        help="NAME[:THRESHOLD][+shield], e.g. gap:10 ttc:3 pretrained+shield model.zip (default: none; this or "
+        "--from-json)",
     )
     sources.add_argument(
         "--from-json",
         nargs="+",
         metavar="FILE",
-        help="build the table from saved `evaluate --json` files of the same episodes instead of running them (default: none)",
+        help="build the table from saved `evaluate --json` files of the same episodes instead of running them "
+        "(default: none)",
     )
     compare.add_argument(
         "--shield-for",

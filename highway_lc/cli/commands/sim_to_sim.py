@@ -67,7 +67,7 @@ def cmd_sim_to_sim(args: argparse.Namespace) -> int:
     try:
         backends = [backend or results_backend(paths) for backend, paths in sources]
         (first_config, first), (second_config, second) = (
-            merge_results(paths, backend) for backend, (_, paths) in zip(backends, sources)
+            merge_results(paths, backend) for backend, (_, paths) in zip(backends, sources, strict=True)
         )
         if backends[0] == backends[1]:
             raise ValueError(f"both runs are {backends[0]} runs: sim-to-sim compares two backends")
@@ -84,6 +84,6 @@ def cmd_sim_to_sim(args: argparse.Namespace) -> int:
     markdown = sim_to_sim_markdown(rows)
     print(markdown)
     if out is not None:
-        data = {**{backend_key(b): paths for b, (_, paths) in zip(backends, sources)}, "rows": rows}
+        data = {**{backend_key(b): paths for b, (_, paths) in zip(backends, sources, strict=True)}, "rows": rows}
         write_outputs({out / "sim_to_sim.md": markdown + "\n", out / "sim_to_sim.json": json_text(data)}, data)
     return 0

@@ -50,7 +50,8 @@ def add_parser(sub) -> None:
     train.add_argument(
         "--algo",
         choices=tuple(ALGORITHMS),
-        help="ppo (default: the shield replaces catastrophic actions) or maskable-ppo (sb3-contrib: the shield's masks remove them)",
+        help="ppo (default: the shield replaces catastrophic actions) or maskable-ppo (sb3-contrib: the shield's "
+        "masks remove them)",
     )
     train.add_argument(
         "--init-model",

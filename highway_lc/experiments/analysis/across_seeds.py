@@ -128,10 +128,12 @@ def aggregate_markdown(aggregates: dict, labels: dict[str, list[str]] | None = N
 
         for group, a in groups.items():
             names = (labels or {}).get(group) or [str(i) for i in range(a["runs"])]
-            per_run = ", ".join(f"{n}: {f(v)}" for n, v in zip(names, a["values"]))
+            per_run = ", ".join(f"{n}: {f(v)}" for n, v in zip(names, a["values"], strict=True))
             lines.append(
-                f"| {score}{' (%)' if pct else ''} | {group} | {a['runs']} | {f(a['iqm'])} [{f(a['iqm_ci95'][0])}, {f(a['iqm_ci95'][1])}] "
-                f"| {f(a['mean'])} [{f(a['mean_ci95'][0])}, {f(a['mean_ci95'][1])}] | {f(a['min'])} / {f(a['max'])} | {per_run} |"
+                f"| {score}{' (%)' if pct else ''} | {group} | {a['runs']} | {f(a['iqm'])} [{f(a['iqm_ci95'][0])}, "
+                f"{f(a['iqm_ci95'][1])}] "
+                f"| {f(a['mean'])} [{f(a['mean_ci95'][0])}, {f(a['mean_ci95'][1])}] | {f(a['min'])} / {f(a['max'])} | "
+                f"{per_run} |"
             )
     return "\n".join(lines)
 
@@ -208,7 +210,7 @@ def plot_curves(curves: dict, plot_dir: str | Path) -> list[Path]:
         ("training.png", ("loss", "success_rate", "collision_rate"), (1, 3)),
     ):
         fig, axes = plt.subplots(*shape, figsize=(5 * shape[1], 3.5 * shape[0]))
-        for ax, name in zip(np.ravel(axes), names):
+        for ax, name in zip(np.ravel(axes), names, strict=True):
             for i, (group, group_curves) in enumerate(curves.items()):
                 curve = group_curves.get(name)
                 if curve is None:

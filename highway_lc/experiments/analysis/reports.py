@@ -64,7 +64,8 @@ def format_summary(name: str, metrics: dict) -> str:
 
 
 def _action_summary(stats: dict | None) -> list[tuple[str, str]]:
-    """The summary's rows of :func:`~highway_lc.experiments.evaluation.statistics.action_statistics` (none if not recorded)."""
+    """The summary's rows of :func:`~highway_lc.experiments.evaluation.statistics.action_statistics` (none if not
+    recorded)."""
     if stats is None:
         return []
     shares = ", ".join(f"{name} {100 * v:.1f}%" for name, v in stats["action_shares"].items() if v > 0)
@@ -72,14 +73,19 @@ def _action_summary(stats: dict | None) -> list[tuple[str, str]]:
         ("policy's actions", shares),
         (
             "aborts started (policy / shield)",
-            f"{stats['mean_policy_aborts']:.2f} / {stats['mean_shield_aborts']:.2f} per episode; in "
-            f"{100 * stats['policy_abort_episode_rate']:.1f}% / {100 * stats['shield_abort_episode_rate']:.1f}% of episodes",
+            (
+                f"{stats['mean_policy_aborts']:.2f} / {stats['mean_shield_aborts']:.2f} per episode; in "
+                f"{100 * stats['policy_abort_episode_rate']:.1f}% / {100 * stats['shield_abort_episode_rate']:.1f}% of "
+                "episodes"
+            ),
         ),
         (
             "first change started",
-            f"{_format_optional(stats['mean_first_change_time'])} s, "
-            f"{_format_optional(stats['mean_first_change_distance'])} m before the exit (mean of "
-            f"{stats['episodes_with_change']} episodes)",
+            (
+                f"{_format_optional(stats['mean_first_change_time'])} s, "
+                f"{_format_optional(stats['mean_first_change_distance'])} m before the exit (mean of "
+                f"{stats['episodes_with_change']} episodes)"
+            ),
         ),
     ]
 
@@ -120,7 +126,10 @@ def table_markdown(results: dict[str, dict]) -> str:
     """The paper's Table II as Markdown: average return (full episodes, and to the completed change as the
     paper's episodes end), collision rate (%), success rate (%) with CIs."""
     lines = [
-        "| policy | average return | average return to the change (paper's episode) | collision rate (%) [95% CI] | success rate (%) [95% CI] | episodes |",
+        (
+            "| policy | average return | average return to the change (paper's episode) "
+            "| collision rate (%) [95% CI] | success rate (%) [95% CI] | episodes |"
+        ),
         "|---|---:|---:|---:|---:|---:|",
     ]
     for label, m in results.items():

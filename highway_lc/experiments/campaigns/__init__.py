@@ -19,7 +19,8 @@ seeds), the budget and the evaluations. For each level, in ``OUT/LEVEL/``:
 5. ``reference/BACKEND/``: the chosen model with and without the shield at test and the tuned rules, on
    the same test seeds of each reference backend;
 6. the reports: ``table2_BACKEND.md`` (Table II), ``actions_BACKEND.md`` (the actions taken and the aborts
-   started by the policy and by the shield), ``paired_BACKEND.md`` (Safe PPO minus each tuned rule, paired by seed), ``across_seeds.md`` (IQM over the runs' test scores) and ``curves/`` (Figs. 5, 6 over seeds);
+   started by the policy and by the shield), ``paired_BACKEND.md`` (Safe PPO minus each tuned rule, paired by seed),
+   ``across_seeds.md`` (IQM over the runs' test scores) and ``curves/`` (Figs. 5, 6 over seeds);
 
 and ``OUT/summary.md`` with every level's tables. Every step is a ``highway-lc`` command run in a
 subprocess, in ``OUT/LEVEL`` (so labels are short relative paths), logged to ``OUT/LEVEL/logs/`` and

@@ -93,11 +93,17 @@ def level_report(
     across_seeds.plot_curves(curves, directory / "curves")
     test = spec.test
     section += [
-        f"### Across training seeds: every final model on {test.episodes} test episodes ({test.backend}, seeds {test.seed}+)",
+        (
+            f"### Across training seeds: every final model on {test.episodes} test episodes ({test.backend}, seeds "
+            f"{test.seed}+)"
+        ),
         "",
         seeds_md,
         "",
-        f"Learning curves (mean, shaded min..max over the runs): `{level}/curves/rewards.png`, `{level}/curves/training.png`.",
+        (
+            f"Learning curves (mean, shaded min..max over the runs): `{level}/curves/rewards.png`, "
+            f"`{level}/curves/training.png`."
+        ),
         "",
     ]
     (directory / "summary.json").write_text(json_text(summary))
@@ -114,7 +120,8 @@ def summary_head(spec: Spec) -> list[str]:
         + (f", {' '.join(spec.train_set)}" if spec.train_set else "")
         + "); groups "
         + ", ".join(f"{g} ({_group_text(v)})" for g, v in spec.groups.items())
-        + f". Validation: {spec.validation.episodes} episodes on {spec.validation.backend} (seeds {spec.validation.seed}+).",
+        + f". Validation: {spec.validation.episodes} episodes on {spec.validation.backend} (seeds "
+        + f"{spec.validation.seed}+).",
         "",
     ]
 

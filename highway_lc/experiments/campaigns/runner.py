@@ -290,7 +290,8 @@ class Experiment:
                 threshold = thresholds.get(policy)
                 files[evaluation.backend][stem] = self._evaluate(
                     level, f"reference {evaluation.backend} {stem}", policy, shield, evaluation,
-                    f"reference/{evaluation.backend}/{stem}.json", threshold, model=model if threshold is None else None,
+                    f"reference/{evaluation.backend}/{stem}.json", threshold,
+                    model=model if threshold is None else None,
                 )  # fmt: skip
         return files
 

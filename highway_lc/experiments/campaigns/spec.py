@@ -202,7 +202,8 @@ def load_spec(path: str | Path) -> Spec:
     if "train_backend" in data:
         if data["train_backend"] not in BACKEND_IDS:
             raise ExperimentError(
-                f"{path}: train_backend {data['train_backend']!r} is not a backend of this version (choose {', '.join(BACKEND_IDS)})"
+                f"{path}: train_backend {data['train_backend']!r} is not a backend of this version (choose "
+                f"{', '.join(BACKEND_IDS)})"
             )
         spec.train_backend = data["train_backend"]
     if "timesteps" in data:
@@ -225,7 +226,8 @@ def load_spec(path: str | Path) -> Spec:
             *RULES,
         }:
             raise ExperimentError(
-                f"{path}: tuning must have exactly episodes, seed, ttc and gap (threshold lists), and optionally backend"
+                f"{path}: tuning must have exactly episodes, seed, ttc and gap (threshold lists), and optionally "
+                "backend"
             )
         backend = tuning.get("backend", "highway-env")
         if backend not in BACKEND_IDS:

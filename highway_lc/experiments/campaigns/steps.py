@@ -99,7 +99,8 @@ def sweep_complete(path: Path, tuning: dict, rule: str, config: dict) -> bool:
 
 
 def jobs_option(jobs: int, backend: str) -> list[str]:
-    """``--jobs`` of an evaluation step: none on the batched backend (one process, which refuses --jobs other than 1)."""
+    """``--jobs`` of an evaluation step: none on the batched backend (one process, which refuses --jobs other than
+    1)."""
     return ["--jobs", str(jobs)] if backend != "batched" else []
 
 

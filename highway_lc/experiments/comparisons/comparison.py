@@ -113,7 +113,8 @@ def run_comparison(
         except EvaluationInterrupted as stop:
             results[label] = stop.metrics
             logger.warning(
-                f"interrupted in {label} after {stop.metrics['episodes']} of {episodes} episodes: writing the finished ones"
+                f"interrupted in {label} after {stop.metrics['episodes']} of {episodes} episodes: writing the "
+                "finished ones"
             )
             return results, True
     return results, False
@@ -156,7 +157,8 @@ def table_two(
     results: dict, out_dir: Path, episodes: int, seed: int, backend: str, interrupted: bool = False
 ) -> tuple[str, dict[Path, str]]:
     """The paper's Table II as Markdown, and the texts of ``table2.md`` (saying which episodes) and ``table2.csv``,
-    and of the action table next to it (``actions.md``, ``actions.csv``: :func:`~highway_lc.experiments.analysis.reports.action_rows`).
+    and of the action table next to it (``actions.md``, ``actions.csv``:
+    :func:`~highway_lc.experiments.analysis.reports.action_rows`).
 
     :return: the Markdown table and ``{path in out_dir: text}`` (written by the caller)
     """

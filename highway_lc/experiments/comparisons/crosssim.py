@@ -1,9 +1,9 @@
 """Cross-simulator comparison: the same policies on the same seeds, on two backends (highway-env, SUMO, batched).
 
 Every backend starts episode ``seed`` from the same scene (:mod:`highway_lc.backends.sumo.env`,
-:mod:`highway_lc.backends.batched.batch`), so two evaluations are *paired* by seed: the sim-to-sim gap of a rate is estimated on the seeds both runs
-share, with Newcombe's interval for a difference of paired proportions and the exact McNemar test on
-the seeds whose outcome differs between the backends.
+:mod:`highway_lc.backends.batched.batch`), so two evaluations are *paired* by seed: the sim-to-sim gap of a
+rate is estimated on the seeds both runs share, with Newcombe's interval for a difference of paired
+proportions and the exact McNemar test on the seeds whose outcome differs between the backends.
 
 >>> from highway_lc.experiments.analysis.paired_outcomes import PairedOutcomes
 >>> paired = PairedOutcomes(both=90, only_first=4, only_second=1, neither=5)
@@ -107,7 +107,7 @@ def sim_to_sim_rows(
                 f"only_{backend_key(backends[1])}": paired.only_second,
                 "mcnemar_p": paired.mcnemar_p,
             }
-        for backend, episodes in zip(backends, (first, second)):
+        for backend, episodes in zip(backends, (first, second), strict=True):
             decisions = sum(e["decisions"] for e in episodes)
             row[backend] = {
                 "average_return": _mean(e["episode_return"] for e in episodes),
@@ -128,12 +128,19 @@ def sim_to_sim_markdown(rows: list[dict]) -> str:
     first, second = rows[0]["backends"] if rows else ("highway-env", "sumo")
     a, b = BACKEND_NAMES.get(first, first), BACKEND_NAMES.get(second, second)
     rates = [
-        f"| policy | episodes | success % {a} | success % {b} | success gap (pp) [95% CI] | collision % {a} | collision % {b} | collision gap (pp) [95% CI] |",
+        (
+            f"| policy | episodes | success % {a} | success % {b} | success gap (pp) [95% CI] | collision % {a} | "
+            f"collision % {b} | collision gap (pp) [95% CI] |"
+        ),
         "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     behaviour = [
-        f"| policy | seeds: success only on {a} / only on {b} (McNemar p) | seeds: collision only on {a} / only on {b} (McNemar p) "
-        f"| mean episode time (s) {a} / {b} | average return {a} / {b} | shield interventions (% of decisions) {a} / {b} | episodes with an abort {a} / {b} |",
+        (
+            f"| policy | seeds: success only on {a} / only on {b} (McNemar p) "
+            f"| seeds: collision only on {a} / only on {b} (McNemar p) "
+            f"| mean episode time (s) {a} / {b} | average return {a} / {b} "
+            f"| shield interventions (% of decisions) {a} / {b} | episodes with an abort {a} / {b} |"
+        ),
         "|---|---:|---:|---:|---:|---:|---:|",
     ]
     only_first, only_second = f"only_{backend_key(first)}", f"only_{backend_key(second)}"
@@ -142,13 +149,16 @@ def sim_to_sim_markdown(rows: list[dict]) -> str:
         rates.append(
             f"| {row['policy']} | {row['episodes']} | {100 * s[first]:.1f} | {100 * s[second]:.1f} "
             f"| {_pp(s['gap'])} [{_pp(s['gap_ci95'][0])}, {_pp(s['gap_ci95'][1])}] "
-            f"| {100 * c[first]:.1f} | {100 * c[second]:.1f} | {_pp(c['gap'])} [{_pp(c['gap_ci95'][0])}, {_pp(c['gap_ci95'][1])}] |"
+            f"| {100 * c[first]:.1f} | {100 * c[second]:.1f} | {_pp(c['gap'])} [{_pp(c['gap_ci95'][0])}, "
+            f"{_pp(c['gap_ci95'][1])}] |"
         )
         h, m = row[first], row[second]
         behaviour.append(
             f"| {row['policy']} | {s[only_first]} / {s[only_second]} ({s['mcnemar_p']:.2g}) "
             f"| {c[only_first]} / {c[only_second]} ({c['mcnemar_p']:.2g}) "
-            f"| {h['mean_episode_time']:.1f} / {m['mean_episode_time']:.1f} | {h['average_return']:.2f} / {m['average_return']:.2f} "
-            f"| {100 * h['intervention_rate']:.2f} / {100 * m['intervention_rate']:.2f} | {h['episodes_with_abort']} / {m['episodes_with_abort']} |"
+            f"| {h['mean_episode_time']:.1f} / {m['mean_episode_time']:.1f} | {h['average_return']:.2f} / "
+            f"{m['average_return']:.2f} "
+            f"| {100 * h['intervention_rate']:.2f} / {100 * m['intervention_rate']:.2f} | {h['episodes_with_abort']} "
+            f"/ {m['episodes_with_abort']} |"
         )
     return "\n".join(rates) + "\n\n" + "\n".join(behaviour)

@@ -179,7 +179,8 @@ def main(argv: list[str] | None = None) -> None:
             w = worst_excess(backend, config, seeds)
             print(
                 f"{backend:12s} {start:10s} worst excess {w.excess * 1000:8.2f} mm  (dy {w.dy:+.4f} m at "
-                f"{w.speeds[0]:.2f} -> {w.speeds[1]:.2f} m/s, {w.mode}, crashed={w.crashed}, seed {w.seed} step {w.step})"
+                f"{w.speeds[0]:.2f} -> {w.speeds[1]:.2f} m/s, {w.mode}, crashed={w.crashed}, seed {w.seed} step "
+                f"{w.step})"
             )
 
 

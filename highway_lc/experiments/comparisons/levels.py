@@ -86,7 +86,10 @@ def _cell(shares: dict) -> str:
 def ladder_markdown(summaries: dict[str, dict]) -> str:
     """The README's ladder table: per level, success / collision / missed exit (%), average return."""
     lines = [
-        "| level | episodes | keep | change at once | change + shield | TTC, tuned | gap, tuned | seeds solved by a rule / by any policy (%) |",
+        (
+            "| level | episodes | keep | change at once | change + shield | TTC, tuned | gap, tuned "
+            "| seeds solved by a rule / by any policy (%) |"
+        ),
         "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for level, s in summaries.items():

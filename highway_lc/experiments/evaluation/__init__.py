@@ -5,8 +5,8 @@ with the same seed meet the same initial traffic (the traffic then reacts to eac
 Models act deterministically (``deterministic=True``).
 
 A *policy* is anything with Stable-Baselines3's ``predict(observation, deterministic=True)``: a
-:mod:`highway_lc.policies.baselines` policy or an SB3 model. :func:`~highway_lc.policies.loading.resolve_policy` builds one from a name
-(``keep``, ``change``, ``gap``, ``ttc``, ``pretrained``) or a model file.
+:mod:`highway_lc.policies.baselines` policy or an SB3 model. :func:`~highway_lc.policies.loading.resolve_policy`
+builds one from a name (``keep``, ``change``, ``gap``, ``ttc``, ``pretrained``) or a model file.
 
 SB3 model files are pickles: loading one runs code from it, so load only files you trust.
 

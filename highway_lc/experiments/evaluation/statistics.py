@@ -92,7 +92,8 @@ class EpisodeAccumulator:
         return self.total if self.to_change is None else self.to_change
 
     def add(self, action: int, reward: float, info: dict) -> None:
-        """One decision: the policy's ``action``, the step's ``reward`` and ``info`` (``info["shield"]`` if shielded)."""
+        """One decision: the policy's ``action``, the step's ``reward`` and ``info`` (``info["shield"]`` if
+        shielded)."""
         shield = info.get("shield")
         proposed, executed = (shield["proposed_action"], shield["executed_action"]) if shield else (action, action)
         self.actions[ACTION_NAMES[proposed]] += 1

@@ -79,7 +79,8 @@ def sweep_baseline(
 
 
 def sweep_table(sweep: dict) -> str:
-    """A threshold sweep (:func:`~highway_lc.experiments.evaluation.sweeps.sweep_baseline`) as Markdown and its choice."""
+    """A threshold sweep (:func:`~highway_lc.experiments.evaluation.sweeps.sweep_baseline`) as Markdown and its
+    choice."""
     unit = "m" if sweep["policy"] == "gap" else "s"
     lines = [
         f"| {sweep['policy']} threshold ({unit}) | success rate (%) | collision rate (%) | average return |",
@@ -88,7 +89,8 @@ def sweep_table(sweep: dict) -> str:
     for threshold, m in sweep["thresholds"].items():
         best = " (best)" if threshold == sweep["best_threshold"] else ""
         lines.append(
-            f"| {threshold:g}{best} | {100 * m['success_rate']:.1f} | {100 * m['collision_rate']:.1f} | {m['average_return']:.2f} |"
+            f"| {threshold:g}{best} | {100 * m['success_rate']:.1f} | {100 * m['collision_rate']:.1f} | "
+            f"{m['average_return']:.2f} |"
         )
     lines.append(f"best threshold: {sweep['best_threshold']:g} {unit} ({sweep['rule']})")
     return "\n".join(lines)

@@ -48,7 +48,8 @@ BANNER_BACKGROUND = (30, 30, 30)
 TEXT_COLOUR = (235, 235, 235)
 ALERT_COLOUR = (255, 70, 70)
 SHORT_LONGITUDINAL = ("follow C0", "follow C1")
-#: The manoeuvre counts of :class:`~highway_lc.experiments.evaluation.statistics.EpisodeResult` that ``render`` prints with its summary.
+#: The manoeuvre counts of :class:`~highway_lc.experiments.evaluation.statistics.EpisodeResult` that ``render`` prints
+#: with its summary.
 RENDER_SUMMARY_STARTS = ("policy_changes", "shield_changes", "policy_aborts", "shield_aborts")
 #: What ``render --find`` looks for in an episode: a test of its ``per_episode`` row (or ``render``'s summary).
 FIND_EPISODES = {
@@ -127,7 +128,7 @@ class EpisodeRecorder:
         ego = self.base.vehicle
         marks = {}
         surroundings = ego.surroundings or ego.observe_surroundings()
-        for label, vehicle in zip(NEIGHBOUR_COLOURS, surroundings.as_tuple()):
+        for label, vehicle in zip(NEIGHBOUR_COLOURS, surroundings.as_tuple(), strict=True):
             if vehicle is not None and vehicle not in marks:  # in the exit lane C1 is C0 and C3 is C2
                 marks[vehicle] = (label, NEIGHBOUR_COLOURS[label])
         marks[ego] = ("ego", EGO_COLOUR)

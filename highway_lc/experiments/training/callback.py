@@ -19,7 +19,8 @@ logger = logging.getLogger(__name__)
 
 # ---------------------------------------------------------------------------------------- evaluation
 def evaluate(policy, cfg: TrainConfig) -> dict:
-    """Periodic evaluation: :func:`highway_lc.experiments.evaluation.rollouts.evaluate_policy` on the fixed evaluation seeds.
+    """Periodic evaluation: :func:`highway_lc.experiments.evaluation.rollouts.evaluate_policy` on the fixed evaluation
+    seeds.
 
     With the shield when training uses it (the paper's training curves are those of the shielded agent).
     The per-episode rows are left out (the training history keeps only the aggregates).
@@ -107,7 +108,8 @@ def _callback_class():
             level = logging.INFO if self.verbose else logging.DEBUG
             logger.log(
                 level,
-                f"[eval @ {self.num_timesteps}] success {result['success_rate']:.2f} collision {result['collision_rate']:.2f}",
+                f"[eval @ {self.num_timesteps}] success {result['success_rate']:.2f} collision "
+                f"{result['collision_rate']:.2f}",
             )
             return row
 

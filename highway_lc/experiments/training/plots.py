@@ -34,7 +34,9 @@ def plot_training(state: TrainingState, plot_dir: Path) -> list[Path]:
     window = max(1, len(episodes) // 50)
     fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
     for ax, (key, title) in zip(
-        axes.flat, [("return", "total"), ("comfort", "comfort"), ("efficiency", "efficiency"), ("safety", "safety")]
+        axes.flat,
+        [("return", "total"), ("comfort", "comfort"), ("efficiency", "efficiency"), ("safety", "safety")],
+        strict=True,
     ):
         y = np.array([e[key] for e in episodes], dtype=float)
         if len(y):

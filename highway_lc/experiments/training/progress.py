@@ -4,7 +4,7 @@ SB3's own bar shows the steps only; this one adds the success rate, collision ra
 the last :data:`WINDOW` finished training episodes (behind the shield when training uses it), e.g.::
 
     train:  31%|███       | 163k/524k [01:02<02:18, 2.61kstep/s, last 100 episodes: success 0.41, collision 0.02, return 21.3]
-"""
+"""  # noqa: E501 (a whole line of the bar)
 
 from __future__ import annotations
 

@@ -67,13 +67,15 @@ def _resolve_run_config(
         fixed = [k for k in changed if k in RESUME_FIXED]
         if fixed:
             raise TrainConfigError(
-                f"--resume cannot change {', '.join(fixed)} (saved run: {', '.join(f'{k}={getattr(saved, k)!r}' for k in fixed)})"
+                f"--resume cannot change {', '.join(fixed)} (saved run: "
+                f"{', '.join(f'{k}={getattr(saved, k)!r}' for k in fixed)})"
             )
         return cfg, changed
     if not overwrite:
         if checkpoint_exists(out):
             raise TrainConfigError(
-                f"{out} already holds a training run; use --resume to continue it, --overwrite to replace it, or another --out"
+                f"{out} already holds a training run; use --resume to continue it, --overwrite to replace it, or "
+                "another --out"
             )
         found = existing_outputs(out)
         if found:

@@ -294,7 +294,8 @@ def check_run_outputs(out_dir: str | Path, inputs: dict[str, str | None]) -> Non
         for option, value in inputs.items():
             if value and value != "pretrained" and Path(value).resolve().is_relative_to((out / name).resolve()):
                 raise OutputError(
-                    f"{option} {value} is an output of the run in {out_dir} (training would overwrite it); copy it elsewhere"
+                    f"{option} {value} is an output of the run in {out_dir} (training would overwrite it); copy it "
+                    "elsewhere"
                 )
 
 

@@ -183,14 +183,16 @@ def _check_net_arch(value: Any) -> dict:
             raise TrainConfigError(str(error)) from None
     if not isinstance(value, dict) or set(value) != {"pi", "vf"}:
         raise TrainConfigError(
-            f"training config key 'net_arch' must be a list of layer sizes or {{pi: [...], vf: [...]}}, got {env_schema.short_text(repr(value), 80)}"
+            f"training config key 'net_arch' must be a list of layer sizes or {{pi: [...], vf: [...]}}, got "
+            f"{env_schema.short_text(repr(value), 80)}"
         )
     for part, layers in value.items():
         if not isinstance(layers, (list, tuple)) or not all(
             isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 4096 for n in layers
         ):
             raise TrainConfigError(
-                f"training config key 'net_arch.{part}' must be a list of layer sizes in [1, 4096], got {env_schema.short_text(repr(layers), 80)}"
+                f"training config key 'net_arch.{part}' must be a list of layer sizes in [1, 4096], got "
+                f"{env_schema.short_text(repr(layers), 80)}"
             )
     return {"pi": list(value["pi"]), "vf": list(value["vf"])}
 
@@ -228,7 +230,8 @@ def validate_train_config(cfg: TrainConfig) -> TrainConfig:
     cfg.net_arch = _check_net_arch(cfg.net_arch)
     if cfg.algo in MASKING and not cfg.shield:
         raise TrainConfigError(
-            f"training config key 'algo' = {cfg.algo!r} takes its action masks from the shield; it cannot run with shield: false"
+            f"training config key 'algo' = {cfg.algo!r} takes its action masks from the shield; it cannot run with "
+            "shield: false"
         )
     if cfg.init_model is not None and not cfg.init_model.strip():
         raise TrainConfigError("training config key 'init_model' must be the path of a saved model (.zip) or null")
@@ -245,11 +248,13 @@ def validate_train_config(cfg: TrainConfig) -> TrainConfig:
         raise TrainConfigError(f"n_envs = {n_envs} (os.cpu_count()) exceeds {SEGMENT_STRIDE}; set 'n_envs' explicitly")
     if cfg.n_steps * n_envs > MAX_ROLLOUT_SAMPLES:
         raise TrainConfigError(
-            f"training config keys 'n_steps' * 'n_envs' = {cfg.n_steps * n_envs} samples per rollout exceed {MAX_ROLLOUT_SAMPLES} (its buffers would not fit in memory)"
+            f"training config keys 'n_steps' * 'n_envs' = {cfg.n_steps * n_envs} samples per rollout exceed "
+            f"{MAX_ROLLOUT_SAMPLES} (its buffers would not fit in memory)"
         )
     if cfg.n_steps * n_envs < cfg.batch_size:
         raise TrainConfigError(
-            f"training config key 'batch_size' = {cfg.batch_size} exceeds a rollout of n_steps * n_envs = {cfg.n_steps * n_envs} samples"
+            f"training config key 'batch_size' = {cfg.batch_size} exceeds a rollout of n_steps * n_envs = "
+            f"{cfg.n_steps * n_envs} samples"
         )
     return cfg
 
