@@ -107,6 +107,73 @@ def _bench_batched(paths: list[Path]) -> str:
     return head + "\n\n" + markdown([Result(**row) for row in data["results"]])
 
 
+def _tracked_markdown(paths: list[Path]) -> str:
+    """A table as its command wrote it (a tracked ``.md``), unchanged."""
+    return "\n\n".join(path.read_text().strip() for path in paths)
+
+
+def _bench_training(paths: list[Path]) -> str:
+    """``benchmarks/bench_training.py`` runs: one rollout + update each, its wall and CPU time split."""
+    lines = [
+        "| file | settings | env steps | wall s | env steps/s | CPU s | env steps/CPU-s "
+        "| collection / updates (CPU s) | load average |",
+        "|---|---|---:|---:|---:|---:|---:|---|---:|",
+    ]
+    for path in paths:
+        d = json.loads(path.read_text())
+        settings = ", ".join(f"{k} {v}" for k, v in d["settings"].items())
+        lines.append(
+            f"| `{path.name}` | {settings} | {d['env_steps']:,} | {d['collect_s'] + d['update_s']:.1f} "
+            f"| {d['steps_per_s']:,.0f} | {d['collect_cpu_s'] + d['update_cpu_s']:.1f} | {d['steps_per_cpu_s']:,.0f} "
+            f"| {d['collect_cpu_s']:.1f} / {d['update_cpu_s']:.1f} | {d['load_average']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def _bench_history(paths: list[Path]) -> str:
+    """The idle ``bench_batched.py`` runs side by side: decisions/s at 25 veh/km/lane, compile times, load."""
+    lines = [
+        "| file | load average | decisions/s, 1 / 64 / 256 envs | + shield, 1 / 64 / 256 envs "
+        "| highway-env (+ shield) | first call cold / warm (s) |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for path in paths:
+        d = json.loads(path.read_text())
+        rate = {(r["backend"], r["num_envs"]): r["decisions_per_s"] for r in d["results"] if r["density"] == 25}
+
+        def row(backend: str, rate: dict = rate) -> str:
+            return " / ".join(f"{rate[(backend, n)]:,.0f}" if (backend, n) in rate else "-" for n in (1, 64, 256))
+
+        reference = f"{rate[('highway-env', 1)]:.0f} ({rate.get(('highway-env + shield', 1), float('nan')):.0f})"
+        lines.append(
+            f"| `{path.name}` | {d['load_average']:.1f} | {row('batched')} | {row('batched + shield')} | {reference} "
+            f"| {d['first_call_cold_s']:.1f} / {d['first_call_warm_s']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def _ab(paths: list[Path]) -> str:
+    """``benchmarks/ab_batched.py`` runs: CPU time of the baseline over this tree's, per pair of processes."""
+    import statistics
+
+    lines = [
+        "| file | envs | decisions | pairs | CPU ratio, median [range] | CPU-µs per decision, baseline -> tree "
+        "| final states identical |",
+        "|---|---:|---:|---:|---:|---:|---|",
+    ]
+    for path in paths:
+        d = json.loads(path.read_text())
+        a, ratios = d["args"], d["ratios"]
+        per = 1e6 / (a["decisions"] * a["num_envs"])
+        cpu = {name: statistics.median(r["cpu_s"] for r in runs) * per for name, runs in d["runs"].items()}
+        lines.append(
+            f"| `{path.name}` | {a['num_envs']} | {a['decisions']} | {len(ratios)} | {statistics.median(ratios):.3f} "
+            f"[{min(ratios):.3f}, {max(ratios):.3f}] | {cpu['baseline']:.1f} -> {cpu['this tree']:.1f} "
+            f"| {'yes' if d['same_state'] else 'no'} |"
+        )
+    return "\n".join(lines)
+
+
 REF = f"{SHIPPED}/reference"
 TABLES: tuple[Table, ...] = (
     Table(
@@ -167,6 +234,71 @@ TABLES: tuple[Table, ...] = (
         "--json bench.json",
         "Machine: the project's 2-core machine without a GPU, every other job stopped; Numba's threads over both "
         "cores (workqueue layer), one torch thread.",
+    ),
+    Table(
+        "batched_cli",
+        "The command line on both backends: 20 whole episodes of the default scenario",
+        ("results/batched_cli/sim_to_sim.md",),
+        _tracked_markdown,
+        "highway-lc compare --policies ttc:2 gap:5 change+shield --episodes 20 --seed 20000000 "
+        "--out results/batched_cli/highway_env\n"
+        "highway-lc compare --policies ttc:2 gap:5 change+shield --episodes 20 --seed 20000000 "
+        "--out results/batched_cli/batched --backend batched\n"
+        "highway-lc sim-to-sim --highway-env results/batched_cli/highway_env/results.json "
+        "--batched results/batched_cli/batched/results.json --out results/batched_cli",
+    ),
+    Table(
+        "crossbackend_300",
+        "The first shipped model (30k steps) and the references on both backends, 300 test seeds",
+        ("results/crossbackend/sim_to_sim.md",),
+        _tracked_markdown,
+        'the commands above the table (docs/envs_batched.md, "Cross-backend table")',
+    ),
+    Table(
+        "bench_batched_all",
+        "Simulation speed at three densities (2 cores, idle)",
+        ("results/bench/batched_idle_all.json",),
+        _bench_batched,
+        "python benchmarks/bench_batched.py --densities 10 25 35 --num-envs 1 16 64 256 --shield both "
+        "--json results/bench/batched_idle_all.json",
+    ),
+    Table(
+        "bench_history",
+        "The idle benchmark runs, oldest first (25 veh/km/lane)",
+        tuple(
+            f"results/bench/{name}.json"
+            for name in ("batched_idle_speed", "batched_idle_session7", "batched_idle_session8")
+        )
+        + ("results/bench/batched_idle_session8_256_rerun.json",),
+        _bench_history,
+        "python benchmarks/bench_batched.py --densities 25 --num-envs 1 64 256 --shield both --json FILE "
+        "(the rerun: --num-envs 256)",
+        "Each run measured the code of its time; the spread between two runs of the same code is part of the table.",
+    ),
+    Table(
+        "ab_main",
+        "The third speed follow-up against main, side by side (serial kernel, 25 veh/km/lane)",
+        ("results/bench/ab_session8_main_64.json", "results/bench/ab_session8_main_256.json"),
+        _ab,
+        "git archive main highway_lc | tar -x -C /tmp/base\n"
+        "NUMBA_NUM_THREADS=1 python benchmarks/ab_batched.py --baseline /tmp/base --repeats 5 --num-envs 64 "
+        "--json ab_64.json   # and --num-envs 256",
+    ),
+    Table(
+        "bench_training_loaded",
+        "One rollout + PPO update on the batched backend, paper settings, under load",
+        tuple(f"results/bench/training_paper_64{s}.json" for s in ("", "_b256", "_shield")),
+        _bench_training,
+        "nice -n 10 python benchmarks/bench_training.py --rollouts 1 --set n_envs=64 "
+        "[--set batch_size=256 | --set shield=true]",
+        "Under load, wall-clock rates are lower bounds; the CPU seconds say what the code costs.",
+    ),
+    Table(
+        "bench_training_idle",
+        "Two rollouts + PPO updates on the batched backend, paper settings, idle",
+        tuple(f"results/bench/training_idle_n_envs_64{s}.json" for s in ("", "_shield_true", "_batch_size_256")),
+        _bench_training,
+        "python benchmarks/bench_training.py --rollouts 2 --set n_envs=64 [--set shield=true | --set batch_size=256]",
     ),
     Table(
         "first_model",
