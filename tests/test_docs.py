@@ -79,3 +79,14 @@ def test_sphinx_site_builds_without_warnings(tmp_path: Path) -> None:
     for page in ("getting_started", "envs_highway_env", "model_card", "cli", "api", "results"):
         assert (out / f"{page}.html").is_file(), page
     assert "--timesteps" in (out / "cli.html").read_text()  # sphinx-argparse rendered the parser
+
+
+def test_every_generated_include_is_written_and_reads_tracked_files() -> None:
+    tables = make_tables()
+    written = {table.name for table in tables.TABLES} | set(tables.config_tables())
+    pages = sorted((ROOT / "docs").glob("*.md"))
+    included = {m.group(1) for p in pages for m in re.finditer(r"\{include\} _generated/(\w+)\.md", p.read_text())}
+    assert included and included <= written, f"pages include tables make_tables.py does not write: {included - written}"
+    tracked = set(subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split())
+    untracked = [p for table in tables.TABLES for p in table.inputs if p not in tracked]
+    assert not untracked, f"tables generated from files git does not track: {untracked}"
