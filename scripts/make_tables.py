@@ -301,6 +301,30 @@ TABLES: tuple[Table, ...] = (
         "python benchmarks/bench_training.py --rollouts 2 --set n_envs=64 [--set shield=true | --set batch_size=256]",
     ),
     Table(
+        "maskable",
+        "PPO (the shield replaces) and MaskablePPO (the shield masks), 4,096 steps each, with and without the "
+        "shield at test",
+        tuple(
+            f"results/maskable/{name}.json"
+            for name in ("ppo_4k_shield", "maskable_ppo_4k_shield", "ppo_4k_noshield", "maskable_ppo_4k_noshield")
+        ),
+        _table_two,
+        "the commands above (docs/training.md, MaskablePPO); without the shield at test: the same evaluate "
+        "commands without --shield, --json results/maskable/ppo_4k_noshield.json and maskable_ppo_4k_noshield.json",
+    ),
+    Table(
+        "experiment_small",
+        "The small experiment, Table II and the paired table per level (highway-env, 10 test episodes)",
+        tuple(
+            f"results/experiment_small/{level}/{name}.md"
+            for level in ("default", "hard")
+            for name in ("table2_highway-env", "paired_highway-env")
+        ),
+        _tracked_markdown,
+        "highway-lc experiment --spec configs/experiments/small.yaml --out results/experiment_small",
+        "In order: default level's Table II and paired table, then the hard level's.",
+    ),
+    Table(
         "first_model",
         "The first shipped model (30k steps), 500 episodes",
         ("results/table2/results.json",),
