@@ -112,6 +112,14 @@ def _tracked_markdown(paths: list[Path]) -> str:
     return "\n\n".join(path.read_text().strip() for path in paths)
 
 
+def _tracked_output(paths: list[Path]) -> str:
+    """A command's tracked printed output (its tables), without the lines that name the files it wrote."""
+    return "\n\n".join(
+        "\n".join(line for line in path.read_text().strip().splitlines() if not line.startswith("wrote "))
+        for path in paths
+    )
+
+
 def _bench_training(paths: list[Path]) -> str:
     """``benchmarks/bench_training.py`` runs: one rollout + update each, its wall and CPU time split."""
     lines = [
@@ -323,6 +331,51 @@ TABLES: tuple[Table, ...] = (
         _tracked_markdown,
         "highway-lc experiment --spec configs/experiments/small.yaml --out results/experiment_small",
         "In order: default level's Table II and paired table, then the hard level's.",
+    ),
+    Table(
+        "first_sweeps",
+        "The rules tuned for the first shipped model (50 episodes, seeds 30,000,000..049)",
+        ("results/sweeps/gap.txt", "results/sweeps/ttc.txt"),
+        _tracked_output,
+        "highway-lc sweep-baseline gap --thresholds 5 10 15 20 30 --episodes 50 --seed 30000000 "
+        "--json results/sweeps/gap.json\n"
+        "highway-lc sweep-baseline ttc --thresholds 2 3 4 --episodes 50 --seed 30000000 --json results/sweeps/ttc.json",
+    ),
+    Table(
+        "first_model_before_fixes",
+        "The first shipped model's Table II before the low-speed and traffic fixes",
+        ("results/history_before_issue18/table2/table2.md",),
+        _tracked_markdown,
+        "superseded code: git show 111699e:results/history_before_issue18/table2/table2.md",
+    ),
+    Table(
+        "first_model_shield_ablation",
+        "The first shipped model and the ablation trained without the shield, 100 episodes",
+        tuple(
+            f"results/eval/{name}.json"
+            for name in (
+                "safe_ppo_noshield_at_test_100",
+                "ppo_trained_noshield_100",
+                "ppo_trained_noshield_shield_at_test_100",
+            )
+        ),
+        _table_two,
+        "highway-lc evaluate --policy results/history_30k/safe_ppo_30k.zip --episodes 100 --seed 20000000 "
+        "--json results/eval/safe_ppo_noshield_at_test_100.json\n"
+        "highway-lc evaluate --policy results/ablation/ppo_noshield.zip --episodes 100 --seed 20000000 "
+        "--json results/eval/ppo_trained_noshield_100.json\n"
+        "highway-lc evaluate --policy results/ablation/ppo_noshield.zip --shield --episodes 100 --seed 20000000 "
+        "--json results/eval/ppo_trained_noshield_shield_at_test_100.json",
+    ),
+    Table(
+        "references_300",
+        "Reference policies on the 300 test seeds 20,000,000..299 (highway-env)",
+        tuple(f"results/eval/{name}_300.json" for name in ("keep", "change", "change_shield")),
+        _table_two,
+        "highway-lc evaluate --policy keep --episodes 300 --seed 20000000 --json results/eval/keep_300.json\n"
+        "highway-lc evaluate --policy change --episodes 300 --seed 20000000 --json results/eval/change_300.json\n"
+        "highway-lc evaluate --policy change --shield --episodes 300 --seed 20000000 "
+        "--json results/eval/change_shield_300.json",
     ),
     Table(
         "first_model",
