@@ -378,6 +378,27 @@ TABLES: tuple[Table, ...] = (
         "--json results/eval/change_shield_300.json",
     ),
     Table(
+        "issue17_sweep",
+        "The training-settings sweep (training seed 0, 2 M steps; 200 validation seeds, batched)",
+        ("results/issue17/sweep/sweep.md",),
+        _tracked_markdown,
+        "bash scripts/issue17_sweep.sh",
+    ),
+    Table(
+        "issue17_default_stage1",
+        "Stage 1 of the default level: the chosen model (training seed 4) and the tuned rules, 1,000 test seeds",
+        ("results/issue17/default/table2_batched.md",),
+        _tracked_markdown,
+        "highway-lc experiment --spec configs/experiments/paper_batched.yaml --out results/issue17",
+    ),
+    Table(
+        "ladder",
+        "The difficulty ladder (300 tuning seeds per level, batched)",
+        ("results/levels/ladder.md",),
+        _tracked_markdown,
+        "bash scripts/levels.sh 300",
+    ),
+    Table(
         "first_model",
         "The first shipped model (30k steps), 500 episodes",
         ("results/table2/results.json",),
