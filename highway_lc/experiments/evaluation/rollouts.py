@@ -98,7 +98,7 @@ def run_constant_action(env, action: int, seed: int) -> dict:
     """One episode of ``env`` (reset with ``seed``) taking ``action`` at every decision (``highway-lc run``).
 
     :return: ``seed``, ``action``, ``steps``, ``return``, ``is_success``, ``crashed``, ``distance_to_exit``,
-    ``episode_time``
+        ``episode_time``
     """
     obs, info = env.reset(seed=seed)
     total, steps = 0.0, 0
