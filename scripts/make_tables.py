@@ -63,7 +63,10 @@ def _compare_results(paths: list[Path]) -> str:
     results = data["results"]
     first = next(iter(results.values()))
     episodes, seed = first["episodes"], first["seed"]
-    head = f"{episodes:,} episodes, test seeds {seed:,}..{seed + episodes - 1:,}, {data.get('backend', 'highway-env')} backend; 95% Wilson intervals."
+    backend = data.get("backend", "highway-env")
+    head = (
+        f"{episodes:,} episodes, test seeds {seed:,}..{seed + episodes - 1:,}, {backend} backend; 95% Wilson intervals."
+    )
     return head + "\n\n" + table_markdown(_relabel(results))
 
 
@@ -104,6 +107,81 @@ def _bench_batched(paths: list[Path]) -> str:
     return head + "\n\n" + markdown([Result(**row) for row in data["results"]])
 
 
+def _tracked_markdown(paths: list[Path]) -> str:
+    """A table as its command wrote it (a tracked ``.md``), unchanged."""
+    return "\n\n".join(path.read_text().strip() for path in paths)
+
+
+def _tracked_output(paths: list[Path]) -> str:
+    """A command's tracked printed output (its tables), without the lines that name the files it wrote."""
+    return "\n\n".join(
+        "\n".join(line for line in path.read_text().strip().splitlines() if not line.startswith("wrote "))
+        for path in paths
+    )
+
+
+def _bench_training(paths: list[Path]) -> str:
+    """``benchmarks/bench_training.py`` runs: one rollout + update each, its wall and CPU time split."""
+    lines = [
+        "| file | settings | env steps | wall s | env steps/s | CPU s | env steps/CPU-s "
+        "| collection / updates (CPU s) | load average |",
+        "|---|---|---:|---:|---:|---:|---:|---|---:|",
+    ]
+    for path in paths:
+        d = json.loads(path.read_text())
+        settings = ", ".join(f"{k} {v}" for k, v in d["settings"].items())
+        lines.append(
+            f"| `{path.name}` | {settings} | {d['env_steps']:,} | {d['collect_s'] + d['update_s']:.1f} "
+            f"| {d['steps_per_s']:,.0f} | {d['collect_cpu_s'] + d['update_cpu_s']:.1f} | {d['steps_per_cpu_s']:,.0f} "
+            f"| {d['collect_cpu_s']:.1f} / {d['update_cpu_s']:.1f} | {d['load_average']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def _bench_history(paths: list[Path]) -> str:
+    """The idle ``bench_batched.py`` runs side by side: decisions/s at 25 veh/km/lane, compile times, load."""
+    lines = [
+        "| file | load average | decisions/s, 1 / 64 / 256 envs | + shield, 1 / 64 / 256 envs "
+        "| highway-env (+ shield) | first call cold / warm (s) |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for path in paths:
+        d = json.loads(path.read_text())
+        rate = {(r["backend"], r["num_envs"]): r["decisions_per_s"] for r in d["results"] if r["density"] == 25}
+
+        def row(backend: str, rate: dict = rate) -> str:
+            return " / ".join(f"{rate[(backend, n)]:,.0f}" if (backend, n) in rate else "-" for n in (1, 64, 256))
+
+        reference = f"{rate[('highway-env', 1)]:.0f} ({rate.get(('highway-env + shield', 1), float('nan')):.0f})"
+        lines.append(
+            f"| `{path.name}` | {d['load_average']:.1f} | {row('batched')} | {row('batched + shield')} | {reference} "
+            f"| {d['first_call_cold_s']:.1f} / {d['first_call_warm_s']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def _ab(paths: list[Path]) -> str:
+    """``benchmarks/ab_batched.py`` runs: CPU time of the baseline over this tree's, per pair of processes."""
+    import statistics
+
+    lines = [
+        "| file | envs | decisions | pairs | CPU ratio, median [range] | CPU-µs per decision, baseline -> tree "
+        "| final states identical |",
+        "|---|---:|---:|---:|---:|---:|---|",
+    ]
+    for path in paths:
+        d = json.loads(path.read_text())
+        a, ratios = d["args"], d["ratios"]
+        per = 1e6 / (a["decisions"] * a["num_envs"])
+        cpu = {name: statistics.median(r["cpu_s"] for r in runs) * per for name, runs in d["runs"].items()}
+        lines.append(
+            f"| `{path.name}` | {a['num_envs']} | {a['decisions']} | {len(ratios)} | {statistics.median(ratios):.3f} "
+            f"[{min(ratios):.3f}, {max(ratios):.3f}] | {cpu['baseline']:.1f} -> {cpu['this tree']:.1f} "
+            f"| {'yes' if d['same_state'] else 'no'} |"
+        )
+    return "\n".join(lines)
+
+
 REF = f"{SHIPPED}/reference"
 TABLES: tuple[Table, ...] = (
     Table(
@@ -141,7 +219,8 @@ TABLES: tuple[Table, ...] = (
         "Cross-simulator: SUMO's traffic against the batched backend (300 episodes)",
         (f"{REF}/sim_to_sim_sumo/sim_to_sim.json",),
         _sim_to_sim,
-        "highway-lc evaluate --policy pretrained --shield --backend sumo --episodes 300 --seed 20000000 --json sumo/safe_ppo_shield.json\n"
+        "highway-lc evaluate --policy pretrained --shield --backend sumo --episodes 300 --seed 20000000 "
+        "--json sumo/safe_ppo_shield.json\n"
         "highway-lc sim-to-sim --sumo sumo/*.json --batched batched/*.json --out sim_to_sim_sumo",
         "The policy was trained on the batched backend only; SUMO's traffic is another simulator.",
     ),
@@ -150,7 +229,8 @@ TABLES: tuple[Table, ...] = (
         "Every training seed's final model on 1,000 test episodes (batched)",
         (f"{SHIPPED}/across_seeds.json",),
         _across_seeds,
-        "highway-lc experiment --spec configs/experiments/default_curriculum.yaml --out results/default_curriculum --train-jobs 2",
+        "highway-lc experiment --spec configs/experiments/default_curriculum.yaml --out results/default_curriculum "
+        "--train-jobs 2",
         "IQM: interquartile mean over the runs; intervals: rliable's stratified bootstrap.",
     ),
     Table(
@@ -158,16 +238,173 @@ TABLES: tuple[Table, ...] = (
         "Simulation speed: the batched backend against highway-env (2 cores, idle)",
         ("results/bench/batched_idle_session8.json",),
         _bench_batched,
-        "python benchmarks/bench_batched.py --densities 25 --num-envs 1 64 256 --steps 20 --seeds 3 --shield both --json bench.json",
+        "python benchmarks/bench_batched.py --densities 25 --num-envs 1 64 256 --steps 20 --seeds 3 --shield both "
+        "--json bench.json",
         "Machine: the project's 2-core machine without a GPU, every other job stopped; Numba's threads over both "
         "cores (workqueue layer), one torch thread.",
+    ),
+    Table(
+        "batched_cli",
+        "The command line on both backends: 20 whole episodes of the default scenario",
+        ("results/batched_cli/sim_to_sim.md",),
+        _tracked_markdown,
+        "highway-lc compare --policies ttc:2 gap:5 change+shield --episodes 20 --seed 20000000 "
+        "--out results/batched_cli/highway_env\n"
+        "highway-lc compare --policies ttc:2 gap:5 change+shield --episodes 20 --seed 20000000 "
+        "--out results/batched_cli/batched --backend batched\n"
+        "highway-lc sim-to-sim --highway-env results/batched_cli/highway_env/results.json "
+        "--batched results/batched_cli/batched/results.json --out results/batched_cli",
+    ),
+    Table(
+        "crossbackend_300",
+        "The first shipped model (30k steps) and the references on both backends, 300 test seeds",
+        ("results/crossbackend/sim_to_sim.md",),
+        _tracked_markdown,
+        'the commands above the table (docs/envs_batched.md, "Cross-backend table")',
+    ),
+    Table(
+        "bench_batched_all",
+        "Simulation speed at three densities (2 cores, idle)",
+        ("results/bench/batched_idle_all.json",),
+        _bench_batched,
+        "python benchmarks/bench_batched.py --densities 10 25 35 --num-envs 1 16 64 256 --shield both "
+        "--json results/bench/batched_idle_all.json",
+    ),
+    Table(
+        "bench_history",
+        "The idle benchmark runs, oldest first (25 veh/km/lane)",
+        tuple(
+            f"results/bench/{name}.json"
+            for name in ("batched_idle_speed", "batched_idle_session7", "batched_idle_session8")
+        )
+        + ("results/bench/batched_idle_session8_256_rerun.json",),
+        _bench_history,
+        "python benchmarks/bench_batched.py --densities 25 --num-envs 1 64 256 --shield both --json FILE "
+        "(the rerun: --num-envs 256)",
+        "Each run measured the code of its time; the spread between two runs of the same code is part of the table.",
+    ),
+    Table(
+        "ab_main",
+        "The third speed follow-up against main, side by side (serial kernel, 25 veh/km/lane)",
+        ("results/bench/ab_session8_main_64.json", "results/bench/ab_session8_main_256.json"),
+        _ab,
+        "git archive main highway_lc | tar -x -C /tmp/base\n"
+        "NUMBA_NUM_THREADS=1 python benchmarks/ab_batched.py --baseline /tmp/base --repeats 5 --num-envs 64 "
+        "--json ab_64.json   # and --num-envs 256",
+    ),
+    Table(
+        "bench_training_loaded",
+        "One rollout + PPO update on the batched backend, paper settings, under load",
+        tuple(f"results/bench/training_paper_64{s}.json" for s in ("", "_b256", "_shield")),
+        _bench_training,
+        "nice -n 10 python benchmarks/bench_training.py --rollouts 1 --set n_envs=64 "
+        "[--set batch_size=256 | --set shield=true]",
+        "Under load, wall-clock rates are lower bounds; the CPU seconds say what the code costs.",
+    ),
+    Table(
+        "bench_training_idle",
+        "Two rollouts + PPO updates on the batched backend, paper settings, idle",
+        tuple(f"results/bench/training_idle_n_envs_64{s}.json" for s in ("", "_shield_true", "_batch_size_256")),
+        _bench_training,
+        "python benchmarks/bench_training.py --rollouts 2 --set n_envs=64 [--set shield=true | --set batch_size=256]",
+    ),
+    Table(
+        "maskable",
+        "PPO (the shield replaces) and MaskablePPO (the shield masks), 4,096 steps each, with and without the "
+        "shield at test",
+        tuple(
+            f"results/maskable/{name}.json"
+            for name in ("ppo_4k_shield", "maskable_ppo_4k_shield", "ppo_4k_noshield", "maskable_ppo_4k_noshield")
+        ),
+        _table_two,
+        "the commands above (docs/training.md, MaskablePPO); without the shield at test: the same evaluate "
+        "commands without --shield, --json results/maskable/ppo_4k_noshield.json and maskable_ppo_4k_noshield.json",
+    ),
+    Table(
+        "experiment_small",
+        "The small experiment, Table II and the paired table per level (highway-env, 10 test episodes)",
+        tuple(
+            f"results/experiment_small/{level}/{name}.md"
+            for level in ("default", "hard")
+            for name in ("table2_highway-env", "paired_highway-env")
+        ),
+        _tracked_markdown,
+        "highway-lc experiment --spec configs/experiments/small.yaml --out results/experiment_small",
+        "In order: default level's Table II and paired table, then the hard level's.",
+    ),
+    Table(
+        "first_sweeps",
+        "The rules tuned for the first shipped model (50 episodes, seeds 30,000,000..049)",
+        ("results/sweeps/gap.txt", "results/sweeps/ttc.txt"),
+        _tracked_output,
+        "highway-lc sweep-baseline gap --thresholds 5 10 15 20 30 --episodes 50 --seed 30000000 "
+        "--json results/sweeps/gap.json\n"
+        "highway-lc sweep-baseline ttc --thresholds 2 3 4 --episodes 50 --seed 30000000 --json results/sweeps/ttc.json",
+    ),
+    Table(
+        "first_model_before_fixes",
+        "The first shipped model's Table II before the low-speed and traffic fixes",
+        ("results/history_before_issue18/table2/table2.md",),
+        _tracked_markdown,
+        "superseded code: git show 111699e:results/history_before_issue18/table2/table2.md",
+    ),
+    Table(
+        "first_model_shield_ablation",
+        "The first shipped model and the ablation trained without the shield, 100 episodes",
+        tuple(
+            f"results/eval/{name}.json"
+            for name in (
+                "safe_ppo_noshield_at_test_100",
+                "ppo_trained_noshield_100",
+                "ppo_trained_noshield_shield_at_test_100",
+            )
+        ),
+        _table_two,
+        "highway-lc evaluate --policy results/history_30k/safe_ppo_30k.zip --episodes 100 --seed 20000000 "
+        "--json results/eval/safe_ppo_noshield_at_test_100.json\n"
+        "highway-lc evaluate --policy results/ablation/ppo_noshield.zip --episodes 100 --seed 20000000 "
+        "--json results/eval/ppo_trained_noshield_100.json\n"
+        "highway-lc evaluate --policy results/ablation/ppo_noshield.zip --shield --episodes 100 --seed 20000000 "
+        "--json results/eval/ppo_trained_noshield_shield_at_test_100.json",
+    ),
+    Table(
+        "references_300",
+        "Reference policies on the 300 test seeds 20,000,000..299 (highway-env)",
+        tuple(f"results/eval/{name}_300.json" for name in ("keep", "change", "change_shield")),
+        _table_two,
+        "highway-lc evaluate --policy keep --episodes 300 --seed 20000000 --json results/eval/keep_300.json\n"
+        "highway-lc evaluate --policy change --episodes 300 --seed 20000000 --json results/eval/change_300.json\n"
+        "highway-lc evaluate --policy change --shield --episodes 300 --seed 20000000 "
+        "--json results/eval/change_shield_300.json",
+    ),
+    Table(
+        "issue17_sweep",
+        "The training-settings sweep (training seed 0, 2 M steps; 200 validation seeds, batched)",
+        ("results/issue17/sweep/sweep.md",),
+        _tracked_markdown,
+        "bash scripts/issue17_sweep.sh",
+    ),
+    Table(
+        "issue17_default_stage1",
+        "Stage 1 of the default level: the chosen model (training seed 4) and the tuned rules, 1,000 test seeds",
+        ("results/issue17/default/table2_batched.md",),
+        _tracked_markdown,
+        "highway-lc experiment --spec configs/experiments/paper_batched.yaml --out results/issue17",
+    ),
+    Table(
+        "ladder",
+        "The difficulty ladder (300 tuning seeds per level, batched)",
+        ("results/levels/ladder.md",),
+        _tracked_markdown,
+        "bash scripts/levels.sh 300",
     ),
     Table(
         "first_model",
         "The first shipped model (30k steps), 500 episodes",
         ("results/table2/results.json",),
         _compare_results,
-        "highway-lc compare --policies results/history_30k/safe_ppo_30k.zip+shield ttc:2 gap:5 --episodes 500 --seed 20000000 --out table2",
+        "highway-lc compare --policies results/history_30k/safe_ppo_30k.zip+shield ttc:2 gap:5 --episodes 500 --seed "
+        "20000000 --out table2",
     ),
 )
 
