@@ -7,7 +7,8 @@ no intervention, no penalty at a reset). The keys and types are the highway-env 
 (:meth:`~highway_lc.envs.env.ExitLaneChangeEnv._info`, :class:`~highway_lc.policies.shield.SafetyShield`).
 
 :func:`info_columns` gives the columns, :func:`env_info` one env's ``info`` from them (Python scalars, as
-a ``gym.Env`` returns them) and :func:`vector_info` the ``info`` a gymnasium ``VectorEnv`` returns
+a ``gym.Env`` returns them), :func:`env_infos` every env's (each column converted once: an SB3 step
+builds one dict per env) and :func:`vector_info` the ``info`` a gymnasium ``VectorEnv`` returns
 (``key`` and its mask ``_key``), equal to what ``_add_info`` builds env by env.
 """
 
@@ -39,7 +40,7 @@ def info_columns(sim: Any, envs: np.ndarray | None = None) -> dict[str, Any]:
         "crashed": s.crashed[envs, q],
         "action": actions,
         "rewards": dict(zip(REWARD_KEYS, rewards)),
-        "is_success": sim.success()[envs],
+        "is_success": sim.success(envs),
         "distance_to_exit": sim.geometry.x_exit - s.x[envs, q],
         "lane_change_mode": _MODE_NAMES[s.mode[envs]],
         "current_lane": origin,
@@ -67,6 +68,24 @@ def env_info(columns: dict[str, Any], e: int) -> dict[str, Any]:
     :param e: the env's position in the columns
     """
     return {key: env_info(value, e) if isinstance(value, dict) else _scalar(value[e]) for key, value in columns.items()}
+
+
+def env_infos(columns: dict[str, Any]) -> list[dict[str, Any]]:
+    """Every env's ``info`` from :func:`info_columns`, as :func:`env_info` gives each (the same Python types).
+
+    :param columns: the columns
+    """
+    # ``tolist`` makes a column's Python scalars in one call; ``item`` entry by entry cost ~20x more.
+    lists = _lists(columns)
+    return [_pick(lists, e) for e in range(len(lists["action"]))]
+
+
+def _lists(columns: dict[str, Any]) -> dict[str, Any]:
+    return {key: _lists(value) if isinstance(value, dict) else value.tolist() for key, value in columns.items()}
+
+
+def _pick(lists: dict[str, Any], e: int) -> dict[str, Any]:
+    return {key: _pick(value, e) if isinstance(value, dict) else value[e] for key, value in lists.items()}
 
 
 def _scalar(value: Any) -> Any:

@@ -10,7 +10,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from highway_lc.backends.batched.batch import BatchSimulator
 from highway_lc.backends.batched.envs import _batch_actions, _masks, _observation_space, _seeds
-from highway_lc.backends.batched.info import env_info, info_columns
+from highway_lc.backends.batched.info import env_info, env_infos, info_columns
 from highway_lc.envs.action import ACTIONS_COUNT
 
 
@@ -25,6 +25,7 @@ class BatchedSB3VecEnv(VecEnv):
     :param shield: put the batched safety shield in front of every env (``env_method("action_masks")``
         gives its masks, as ``MaskablePPO`` asks a ``VecEnv`` for them)
     :param shield_penalty: its R_p (<= 0)
+    :param num_threads: Numba threads of the step, 1 to ``NUMBA_NUM_THREADS`` (default: all); results do not depend on it
     """
 
     def __init__(
@@ -34,8 +35,11 @@ class BatchedSB3VecEnv(VecEnv):
         seed: int | None = None,
         shield: bool = False,
         shield_penalty: float = -1.0,
+        num_threads: int | None = None,
     ) -> None:
-        self.sim = BatchSimulator(num_envs, config, shield=shield, shield_penalty=shield_penalty)
+        self.sim = BatchSimulator(
+            num_envs, config, shield=shield, shield_penalty=shield_penalty, num_threads=num_threads
+        )
         self.render_mode = None
         super().__init__(self.sim.num_envs, _observation_space(), spaces.Discrete(ACTIONS_COUNT))
         self._first_seed = seed
@@ -46,8 +50,7 @@ class BatchedSB3VecEnv(VecEnv):
         self._first_seed = None
         self.sim.reset_envs(range(self.num_envs), seeds)
         self._reset_seeds()
-        columns = info_columns(self.sim)
-        self.reset_infos = [env_info(columns, e) for e in range(self.num_envs)]
+        self.reset_infos = env_infos(info_columns(self.sim))
         return self.sim.observations()
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -60,8 +63,7 @@ class BatchedSB3VecEnv(VecEnv):
         rewards = sim.reward().astype(np.float32)
         terminated, truncated = sim.terminated(), sim.truncated()
         dones = terminated | truncated
-        columns = info_columns(sim)
-        infos = [env_info(columns, e) for e in range(self.num_envs)]
+        infos = env_infos(info_columns(sim))
         for e, info in enumerate(infos):
             info["TimeLimit.truncated"] = bool(truncated[e] and not terminated[e])
         done = np.flatnonzero(dones)

@@ -28,12 +28,16 @@ class EpisodeStatus:
     proposed_actions: np.ndarray
     last_actions: np.ndarray
 
-    def crashed(self) -> np.ndarray:
+    def crashed(self, envs: np.ndarray | None = None) -> np.ndarray:
+        """The ego crashed, per env (of ``envs``, default all)."""
         s = self.state
-        return s.crashed[np.arange(self.num_envs), s.ego_slot]
+        envs = np.arange(self.num_envs) if envs is None else envs
+        return s.crashed[envs, s.ego_slot[envs]]
 
-    def success(self) -> np.ndarray:
-        return (self.episode[:, simulation.E_REACHED] > 0) & ~self.crashed()
+    def success(self, envs: np.ndarray | None = None) -> np.ndarray:
+        """The target lane reached before the exit, no crash, per env (of ``envs``, default all)."""
+        reached = self.episode[:, simulation.E_REACHED] if envs is None else self.episode[envs, simulation.E_REACHED]
+        return (reached > 0) & ~self.crashed(envs)
 
     def past_exit(self) -> np.ndarray:
         """The ego has reached the exit point (its x), per env."""
@@ -60,7 +64,7 @@ class EpisodeStatus:
         """``ExitLaneChangeEnv``'s info dict of env ``e`` (:mod:`.info`: every key at every step; ``action``
         the executed action, -1 after a reset); with the shield, ``info["shield"]`` as
         :class:`~highway_lc.policies.shield.SafetyShield` has it."""
-        return batch_info.env_info(batch_info.info_columns(self, np.array([e])), 0)
+        return batch_info.env_infos(batch_info.info_columns(self, np.array([e])))[0]
 
     def observations(self) -> np.ndarray:
         """The normalised observations, float32 as the other backends'."""
