@@ -19,15 +19,20 @@ from highway_lc.backends.batched.batch import BatchSimulator
 FIRST_RESET_SEED = 10_000
 
 
-def new_batch(density: float, num_envs: int, parallel: bool | None = None, shield: bool = False) -> BatchSimulator:
+def new_batch(
+    density: float, num_envs: int, parallel: bool | None = None, shield: bool = False, num_threads: int | None = None
+) -> BatchSimulator:
     """A batch at ``density`` veh/km/lane reset with seeds 0..num_envs-1.
 
     :param density: traffic density [veh/km/lane]
     :param num_envs: envs in the batch
     :param parallel: the parallel kernel (None: ``BatchSimulator``'s default for ``num_envs``)
     :param shield: the batched safety shield
+    :param num_threads: threads of the parallel batch (None: all)
     """
-    sim = BatchSimulator(num_envs, {"traffic_density": density}, parallel=parallel, shield=shield)
+    sim = BatchSimulator(
+        num_envs, {"traffic_density": density}, parallel=parallel, shield=shield, num_threads=num_threads
+    )
     sim.reset_envs(range(num_envs), range(num_envs))
     return sim
 

@@ -7,7 +7,7 @@ Four measurements, each printed with its median over ``--repeats`` and the load 
     python benchmarks/bench_speed.py --train-timesteps 32768 --json results/bench/speed.json
 
 1. **Threads**: ``--num-envs`` envs (default 256) at ``--density``, random actions, the parallel
-   kernel with 1 and with 2 of Numba's threads (``numba.set_num_threads``), in alternating order in
+   batch with 1 and with 2 threads (``BatchSimulator(num_threads=...)``), in alternating order in
    this process, each repetition on a new batch reset with the same seeds (the workload of
    :mod:`batched_runs`). Wall decisions/s of each, their ratio per repetition (median), and the CPU
    seconds per decision of each: on a loaded machine the wall ratio says what the other processes
@@ -51,13 +51,8 @@ COLD_START = (
 
 
 def threads_run(density: float, num_envs: int, decisions: int, threads: int) -> dict:
-    """Random-action decisions of a new batch on ``threads`` of Numba's threads: wall and CPU seconds."""
-    sim = new_batch(density, num_envs, parallel=True)
-    numba.set_num_threads(threads)
-    try:
-        run = timed_decisions(sim, decisions)
-    finally:
-        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    """Random-action decisions of a new parallel batch on ``threads`` threads: wall and CPU seconds."""
+    run = timed_decisions(new_batch(density, num_envs, parallel=True, num_threads=threads), decisions)
     n = decisions * num_envs
     return {"decisions_per_s": n / run.wall_s, "cpu_us_per_decision": run.cpu_s / n * 1e6}
 

@@ -8,6 +8,7 @@ scene on both backends; the env's random generator then drives the compiled infl
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from gymnasium.utils import seeding
 from numba import typed
@@ -18,6 +19,7 @@ from highway_lc.backends.batched import shield as batched_shield
 from highway_lc.backends.batched.geometry import lane_table, road_arrays
 from highway_lc.backends.batched.state import BatchState, parameters
 from highway_lc.backends.batched.status import EpisodeStatus
+from highway_lc.backends.batched.threads import EnvChunks
 from highway_lc.envs.action import ACTIONS_COUNT
 from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.envs.observation import OBSERVATION_SIZE
@@ -74,16 +76,31 @@ def _check_actions(actions, num_envs: int) -> np.ndarray:
     return actions
 
 
+def check_num_threads(num_threads: int | None) -> int:
+    """``num_threads`` checked against Numba's thread pool (None: the whole pool).
+
+    :raises ValueError: not an integer in 1..``NUMBA_NUM_THREADS``
+    """
+    pool = numba.config.NUMBA_NUM_THREADS
+    if num_threads is None:
+        return pool
+    if not isinstance(num_threads, (int, np.integer)) or isinstance(num_threads, bool) or not 1 <= num_threads <= pool:
+        raise ValueError(f"num_threads must be an integer in 1..{pool} (NUMBA_NUM_THREADS), got {num_threads!r}")
+    return int(num_threads)
+
+
 class BatchSimulator(EpisodeStatus):
     """The scenario for ``num_envs`` envs at once (no autoreset: see the vector envs for that).
 
     :param num_envs: number of envs, 1 to :attr:`MAX_NUM_ENVS` (16,384: memory, see there)
     :param config: config overrides (same schema as the other backends)
-    :param parallel: spread the envs over Numba's threads (``NUMBA_NUM_THREADS``, default one per core);
-        default: from 16 envs on (the parallel kernel compiles once, in about a minute)
+    :param parallel: spread the envs over threads (:mod:`.threads`; the shield over Numba's); default:
+        from 16 envs on
     :param shield: replace catastrophic actions before simulating them, as
         :class:`~highway_lc.policies.shield.SafetyShield` does (:mod:`.shield`: the same predictor, compiled)
     :param shield_penalty: R_p, added to the reward and its safety term when the shield intervenes (<= 0)
+    :param num_threads: threads of a parallel batch, 1 to ``NUMBA_NUM_THREADS`` (default: all of them, one
+        per core unless ``NUMBA_NUM_THREADS`` says otherwise); results do not depend on it
     """
 
     PARALLEL_FROM = 16
@@ -99,7 +116,9 @@ class BatchSimulator(EpisodeStatus):
         parallel: bool | None = None,
         shield: bool = False,
         shield_penalty: float = -1.0,
+        num_threads: int | None = None,
     ) -> None:
+        self.num_threads = check_num_threads(num_threads)
         if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if num_envs > self.MAX_NUM_ENVS:
@@ -115,6 +134,7 @@ class BatchSimulator(EpisodeStatus):
         self.num_envs = int(num_envs)
         self.parallel = self.num_envs >= self.PARALLEL_FROM if parallel is None else bool(parallel)
         self._kernels = f"{'parallel' if self.parallel else 'serial'}-{'shield' if self.shield else 'plain'}"
+        self.chunks = EnvChunks(self.num_envs, self.num_threads if self.parallel else 1)
         kernel_cache.announce_cold_compile(self._kernels)  # the first reset and decision compile them
         self.config = batched_config(config)
         self.template = ExitLaneChangeEnv(config=dict(self.config))
@@ -336,26 +356,29 @@ class BatchSimulator(EpisodeStatus):
             executed = np.where(active, self.last_actions, -1)
             self._run_shield(executed)  # replaces in place
             self.last_actions = np.where(active, executed, self.proposed_actions)
-        decide = simulation.decide_parallel if self.parallel else simulation.decide
-        decide(
-            self.cfg,
-            self.weights,
-            self.road,
-            self.ids,
-            self.state.vehicles(),
-            self.state.ego(),
-            self.state.traffic(),
-            self.rates,
-            self.rngs,
-            self.scratch,
-            self.episode,
-            self.scales,
-            self.last_actions,
-            active,
-            self.frames,
-            self.obs_si,
-            self.obs,
-            self.rewards,
+        self.chunks.run(
+            simulation.decide,
+            (
+                self.cfg,
+                self.weights,
+                self.road,
+                self.ids,
+                self.state.vehicles(),
+                self.state.ego(),
+                self.state.traffic(),
+                self.rates,
+                self.rngs,
+                self.scratch,
+                self.episode,
+                self.scales,
+                self.last_actions,
+                active,
+                self.frames,
+                self.obs_si,
+                self.obs,
+                self.rewards,
+            ),
+            13,  # the active mask's position
         )
         if self.config["missed_exit_reward"]:
             # On the efficiency term and as its own term, as reward.reward_components has it.
@@ -374,6 +397,15 @@ class BatchSimulator(EpisodeStatus):
             kernel_cache.mark_warm(self._kernels)
             self._kernels = ""
 
+    def _threaded(self, kernel, *args) -> None:
+        """``kernel(*args)`` on :attr:`num_threads` of Numba's threads (a setting of the calling thread)."""
+        previous = numba.get_num_threads()
+        numba.set_num_threads(self.num_threads)
+        try:
+            kernel(*args)
+        finally:
+            numba.set_num_threads(previous)
+
     # --- the shield
     def _run_shield(self, actions: np.ndarray) -> None:
         """Scores of the stale envs; each ``actions[e] >= 0`` replaced in place by the shield's choice."""
@@ -381,7 +413,8 @@ class BatchSimulator(EpisodeStatus):
         mode, plan, longitudinal = self._ego_scratch
         ego_scratch = (ego[0], ego[1], mode, ego[3], plan, longitudinal, *ego[6:])
         run = batched_shield.shield_all_parallel if self.parallel else batched_shield.shield_all
-        run(
+        self._threaded(
+            run,
             self.cfg,
             self.road,
             self.ids,

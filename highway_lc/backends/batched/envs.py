@@ -85,6 +85,7 @@ class BatchedVectorEnv(VectorEnv):
     :param shield: put the batched safety shield in front of every env
     :param shield_penalty: its R_p (<= 0)
     :param render_mode: not supported (None)
+    :param num_threads: Numba threads of the step, 1 to ``NUMBA_NUM_THREADS`` (default: all); results do not depend on it
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -96,6 +97,7 @@ class BatchedVectorEnv(VectorEnv):
         shield: bool = False,
         render_mode: str | None = None,
         shield_penalty: float = -1.0,
+        num_threads: int | None = None,
         **kwargs: Any,
     ) -> None:
         if render_mode is not None:
@@ -104,7 +106,9 @@ class BatchedVectorEnv(VectorEnv):
             raise ValueError("max_episode_steps is not supported: the episode length is config key 'duration'")
         if kwargs:
             raise ValueError(f"unknown argument(s) of the batched env: {', '.join(map(repr, kwargs))}")
-        self.sim = BatchSimulator(num_envs, config, shield=shield, shield_penalty=shield_penalty)
+        self.sim = BatchSimulator(
+            num_envs, config, shield=shield, shield_penalty=shield_penalty, num_threads=num_threads
+        )
         self.num_envs = self.sim.num_envs
         self.render_mode = None
         self.single_observation_space = _observation_space()

@@ -11,7 +11,7 @@ kernels it calls run without it (see ``geometry.kernel``).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from highway_lc.backends.batched.collisions import collisions
 from highway_lc.backends.batched.ego import command, ego_act, ego_step, observe_surroundings, target_lane_id
@@ -229,7 +229,7 @@ def decide_env(
     end_decision(cfg, weights, ids, veh, ego_state, episode, scales, e, actions[e], si, normalised, rewards)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def decide(
     cfg,
     weights,
@@ -250,55 +250,9 @@ def decide(
     normalised,
     rewards,
 ) -> None:
-    """One decision of every active env, one after the other."""
+    """One decision of every active env, one after the other (without the GIL: :mod:`.threads` runs
+    chunks of envs on several threads at once, each env's rows written by one only)."""
     for e in range(actions.shape[0]):
-        if active[e]:
-            decide_env(
-                cfg,
-                weights,
-                road,
-                ids,
-                veh,
-                ego_state,
-                traffic,
-                rates,
-                rngs,
-                scratch,
-                episode,
-                scales,
-                actions,
-                frames,
-                si,
-                normalised,
-                rewards,
-                e,
-            )
-
-
-@njit(cache=True, parallel=True)
-def decide_parallel(
-    cfg,
-    weights,
-    road,
-    ids,
-    veh,
-    ego_state,
-    traffic,
-    rates,
-    rngs,
-    scratch,
-    episode,
-    scales,
-    actions,
-    active,
-    frames: int,
-    si,
-    normalised,
-    rewards,
-) -> None:
-    """:func:`decide` with the envs spread over Numba's threads (every env writes only its own rows)."""
-    for j in prange(actions.shape[0]):
-        e = np.int64(j)  # (prange counts in uint64)
         if active[e]:
             decide_env(
                 cfg,
