@@ -11,6 +11,7 @@ from pathlib import Path
 from highway_lc import quick
 from highway_lc.cli.commands import (
     compare,
+    compile_kernels,
     evaluate,
     experiment,
     paired,
@@ -28,7 +29,19 @@ from highway_lc.output_lock import hold_outputs
 from highway_lc.outputs import OutputError, os_error_line
 
 #: The subcommands, in the order of ``highway-lc --help``: each module's ``add_parser`` defines one.
-COMMANDS = (run, evaluate, compare, sweep_baseline, sim_to_sim, render, train, tune, paired, experiment)
+COMMANDS = (
+    run,
+    evaluate,
+    compare,
+    sweep_baseline,
+    sim_to_sim,
+    render,
+    train,
+    tune,
+    paired,
+    experiment,
+    compile_kernels,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
