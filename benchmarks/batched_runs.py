@@ -30,9 +30,9 @@ def new_batch(
     :param shield: the batched safety shield
     :param num_threads: threads of the parallel batch (None: all)
     """
-    sim = BatchSimulator(
-        num_envs, {"traffic_density": density}, parallel=parallel, shield=shield, num_threads=num_threads
-    )
+    # (num_threads only when given: ab_batched runs this against trees from before the option)
+    threads = {} if num_threads is None else {"num_threads": num_threads}
+    sim = BatchSimulator(num_envs, {"traffic_density": density}, parallel=parallel, shield=shield, **threads)
     sim.reset_envs(range(num_envs), range(num_envs))
     return sim
 
