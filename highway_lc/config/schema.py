@@ -206,6 +206,70 @@ SCENARIO_KEYS: dict[str, Key] = {
     ),
 }
 
+# Stress-test perturbations (``highway-lc stress``, docs/stress.md). Every default is the nominal scenario:
+# at it the perturbation draws no random number and changes nothing, so a nominal episode is unchanged.
+STRESS_KEYS: dict[str, Key] = {
+    "traffic_reaction_delay": Key(
+        0.0,
+        Number,
+        "s",
+        "traffic drivers apply the IDM/MOBIL acceleration they computed this long ago (rounded to simulation steps)",
+        low=0.0,
+        high=2.0,
+    ),
+    "brake_check_rate": Key(
+        0.0, Number, "1/s", "rate of each traffic vehicle's brake checks (a Poisson process)", low=0.0, high=1.0
+    ),
+    "brake_check_decel": Key(
+        6.0, Number, "m/s^2", "a brake check's deceleration: the acceleration is min(IDM, -this)", low=0.5, high=10.0
+    ),
+    "brake_check_duration": Key(1.5, Number, "s", "how long a brake check lasts", low=0.1, high=10.0),
+    "traffic_politeness": Key(
+        0.0,
+        Number,
+        "-",
+        "MOBIL politeness of traffic (0: highway-env's, a change ignores the braking it imposes on others)",
+        low=0.0,
+        high=1.0,
+    ),
+    "idm_spread": Key(
+        0.0,
+        Number,
+        "-",
+        "sigma of each traffic vehicle's lognormal factors on its IDM time headway and maximum acceleration",
+        low=0.0,
+        high=1.0,
+    ),
+    "observation_noise": Key(
+        0.0,
+        Number,
+        "-",
+        "Gaussian noise on the ego's 21 features, std = this x a per-feature scale (envs.wrappers; applied by make_env)",
+        low=0.0,
+        high=10.0,
+    ),
+    "ego_action_delay": Key(
+        0,
+        int,
+        "decisions",
+        "the ego executes the action chosen this many decisions ago (envs.wrappers; applied by make_env)",
+        low=0,
+        high=20,
+    ),
+}
+
+
+def active_stress_keys(config: dict) -> list[str]:
+    """The stress keys of a full config that change the scenario (a brake check's depth and duration only with a rate).
+
+    :param config: a full configuration
+    """
+    active = [name for name, key in STRESS_KEYS.items() if config.get(name, key.default) != key.default]
+    if config.get("brake_check_rate", 0.0) == 0.0:
+        active = [name for name in active if name not in ("brake_check_decel", "brake_check_duration")]
+    return active
+
+
 # highway-env's own keys that our env understands (rendering and simulation rates).
 HIGHWAY_ENV_KEYS: dict[str, Key] = {
     "simulation_frequency": Key(10, int, "Hz", "simulation rate (SUMO's default step is 0.1 s)", low=1, high=100),
@@ -235,7 +299,7 @@ HIGHWAY_ENV_KEYS: dict[str, Key] = {
     ),  # the old path: highway_lc._moved
 }
 
-ALL_KEYS: dict[str, Key] = {**SCENARIO_KEYS, **HIGHWAY_ENV_KEYS}
+ALL_KEYS: dict[str, Key] = {**SCENARIO_KEYS, **STRESS_KEYS, **HIGHWAY_ENV_KEYS}
 
 
 def default_config(extra_keys: dict[str, Key] | None = None) -> dict:

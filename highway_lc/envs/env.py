@@ -83,6 +83,7 @@ class ExitLaneChangeEnv(AbstractEnv):
             config = config_schema.plain_config(config)  # numpy scalars are accepted, stored as Python numbers
             merged = {**self.config, **config}
             config_schema.validate_config(merged, self.EXTRA_CONFIG_KEYS)
+            self.check_backend_config(merged)  # e.g. SUMO refuses the highway-env traffic's perturbations
         super().configure(config)
 
     def define_spaces(self) -> None:

@@ -19,7 +19,9 @@ def make_env(
     render_mode: str | None = None,
     monitor: bool = False,
 ) -> gym.Env:
-    """``gym.make(env_id_for(backend), config=config)``, then :class:`~highway_lc.SafetyShield`, then ``Monitor``.
+    """``gym.make(env_id_for(backend), config=config)``, then the ego's stress wrappers (config keys
+    ``ego_action_delay``, ``observation_noise``: :mod:`highway_lc.envs.wrappers`), then
+    :class:`~highway_lc.SafetyShield`, then ``Monitor``.
 
     :param backend: ``highway-env``, ``sumo`` or ``batched`` (one env of the batch, as a ``gym.Env``)
     :param config: env config overrides (validated by the env: a bad key or value raises ``ValueError``)
@@ -34,6 +36,15 @@ def make_env(
     batch_shield = {"shield": shield, "shield_penalty": shield_penalty} if backend == "batched" else {}
     env = gym.make(env_id_for(backend), config=dict(config or {}), render_mode=render_mode, **batch_shield)
     shield = shield and not batch_shield
+    overrides = config or {}
+    if overrides.get("ego_action_delay", 0):  # validated by the env (the batched one refuses it)
+        from highway_lc.envs.wrappers import ActionDelay
+
+        env = ActionDelay(env, overrides["ego_action_delay"])
+    if overrides.get("observation_noise", 0.0):
+        from highway_lc.envs.wrappers import ObservationNoise
+
+        env = ObservationNoise(env, overrides["observation_noise"])
     if shield:
         from highway_lc.policies.shield import SafetyShield
 

@@ -35,6 +35,7 @@ from highway_env.vehicle.objects import Obstacle
 
 from highway_lc.backends.fast_road import steering_angle
 from highway_lc.road.geometry import ExitRampGeometry
+from highway_lc.road.perturbations import DriverPerturbation, TrafficPerturbations
 
 #: Jam spacing, centre to centre, of the initial placement [m] (vehicle length 5 m + 2 m).
 MIN_SPACING = 7.0
@@ -61,6 +62,10 @@ class TrafficVehicle(IDMVehicle):
 
     geometry: ExitRampGeometry | None = None
     wants_exit: bool = False
+    #: The driver's latency and brake checks (``None``: nominal; :mod:`highway_lc.road.perturbations`).
+    perturbation: DriverPerturbation | None = None
+    #: The acceleration the driver's IDM/MOBIL commanded at the last step, before any perturbation [m/s^2].
+    commanded_acceleration: float = 0.0
 
     def configure_behaviour(self, geometry: ExitRampGeometry, config: dict) -> None:
         """Set the scenario the vehicle drives in, its acceleration and heading limits, the simulation step.
@@ -82,6 +87,11 @@ class TrafficVehicle(IDMVehicle):
         (highway-env only clips *after* a speed went below ``MIN_SPEED``: braking at 4.5 m/s^2 from
         0.2 m/s gave -0.25 m/s for a step, and the vehicle rolled backwards.)
         """
+        # Here, not in ``act``: both roads (the stock and the fast one) step every vehicle through this method
+        # once a simulation step, after its command is set.
+        self.commanded_acceleration = float(self.action["acceleration"])
+        if self.perturbation is not None and not self.crashed:
+            self.action["acceleration"] = self.perturbation.apply(self.commanded_acceleration)
         super().clip_actions()
         stop = -self.speed / self.dt
         if self.action["acceleration"] < stop:
@@ -202,6 +212,7 @@ class TrafficModel:
     def __init__(self, road: Road, geometry: ExitRampGeometry, config: dict, rng: np.random.Generator):
         self.road, self.geometry, self.config, self.rng = road, geometry, config, rng
         self.stats = TrafficStats()
+        self.perturbations = TrafficPerturbations(config, rng)
         lanes = geometry.lanes_count
         flow = config["upstream_flow"]
         if flow is None:
@@ -234,6 +245,7 @@ class TrafficModel:
             self.road, lane.position(longitudinal, 0.0), lane.heading_at(longitudinal), speed, target_speed=desired
         )
         vehicle.configure_behaviour(self.geometry, cfg)
+        self.perturbations.configure(vehicle)
         vehicle.wants_exit = wants_exit
         return vehicle
 

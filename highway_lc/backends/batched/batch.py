@@ -57,6 +57,11 @@ def check_supported(config: dict) -> None:
     for key, reason in UNSUPPORTED.items():
         if config[key] != config_schema.ALL_KEYS[key].default:
             raise ValueError(f"config key {key!r} = {config[key]!r} is not supported by the batched backend: {reason}")
+    for key in config_schema.active_stress_keys(config):
+        raise ValueError(
+            f"config key {key!r} = {config[key]!r} is not supported by the batched backend: its kernels run the "
+            "nominal traffic and ego only (stress perturbations need --backend highway-env)"
+        )
 
 
 def _check_actions(actions, num_envs: int) -> np.ndarray:

@@ -62,6 +62,13 @@ SUMO_KEYS: dict[str, config_schema.Key] = {
         low=0.1,
         high=5.0,
     ),
+    "sumo_car_follow_model": config_schema.Key(
+        "IDM",
+        str,
+        "-",
+        "SUMO's car-following model of the traffic (the ego's stays IDM); Krauss and EIDM for the stress suite",
+        choices=("IDM", "Krauss", "EIDM"),
+    ),
 }
 #: Lateral speed above which a mirrored vehicle counts as changing lanes [m/s] (SL2015 also drifts slowly within its lane).
 CHANGING_LATERAL_SPEED = 0.1
@@ -166,6 +173,20 @@ class SumoExitLaneChangeEnv(ExitLaneChangeEnv):
     def check_simulator(cls) -> None:
         """Raise ``ImportError`` naming the ``sumo`` extra when SUMO's Python packages are missing."""
         require_sumo()
+
+    @classmethod
+    def check_backend_config(cls, config: dict) -> None:
+        """Refuse the highway-env traffic's stress perturbations: SUMO's traffic is SUMO's (its own stress key:
+        ``sumo_car_follow_model``).
+
+        :raises ValueError: naming the first active perturbation key
+        """
+        for key in config_schema.active_stress_keys(config):
+            if key not in ("observation_noise", "ego_action_delay"):  # the ego's wrappers work on any env
+                raise ValueError(
+                    f"config key {key!r} = {config[key]!r} is not supported by the sumo backend: it perturbs the "
+                    "highway-env traffic's drivers (on SUMO, set sumo_car_follow_model)"
+                )
 
     def __init__(self, config: dict | None = None, render_mode: str | None = None) -> None:
         self.check_simulator()  # the clear message, before anything else
