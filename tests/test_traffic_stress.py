@@ -62,7 +62,9 @@ def test_defaults_reproduce_the_nominal_episode(fast):
 
 
 @pytest.mark.parametrize("fast", ROADS)
-@pytest.mark.parametrize("key, value", [("traffic_reaction_delay", 0.6), ("brake_check_rate", 0.1), ("idm_spread", 0.3)])
+@pytest.mark.parametrize(
+    "key, value", [("traffic_reaction_delay", 0.6), ("brake_check_rate", 0.1), ("idm_spread", 0.3)]
+)
 def test_each_perturbation_changes_the_episode_deterministically(fast, key, value):
     config = {"fast_simulation": fast, key: value}
     perturbed = observations(config)

@@ -17,6 +17,7 @@ from highway_lc.cli.commands import (
     render,
     run,
     sim_to_sim,
+    stress,
     sweep_baseline,
     train,
     tune,
@@ -28,7 +29,7 @@ from highway_lc.output_lock import hold_outputs
 from highway_lc.outputs import OutputError, os_error_line
 
 #: The subcommands, in the order of ``highway-lc --help``: each module's ``add_parser`` defines one.
-COMMANDS = (run, evaluate, compare, sweep_baseline, sim_to_sim, render, train, tune, paired, experiment)
+COMMANDS = (run, evaluate, compare, sweep_baseline, stress, sim_to_sim, render, train, tune, paired, experiment)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -66,8 +66,8 @@ SUMO_KEYS: dict[str, config_schema.Key] = {
         "IDM",
         str,
         "-",
-        "SUMO's car-following model of the traffic (the ego's stays IDM); Krauss and EIDM for the stress suite",
-        choices=("IDM", "Krauss", "EIDM"),
+        "SUMO's car-following model of the traffic (the ego's stays IDM); the others for the stress suite",
+        choices=("IDM", "EIDM", "Krauss", "W99"),
     ),
 }
 #: Lateral speed above which a mirrored vehicle counts as changing lanes [m/s] (SL2015 also drifts slowly within its lane).

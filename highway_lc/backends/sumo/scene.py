@@ -164,10 +164,10 @@ class SceneWriter:
         # (SUMO redraws outside the bounds where highway-env clips to them).
         mean, std = cfg["desired_speed_mean"] / limit, max(cfg["desired_speed_std"], 1e-6) / limit
         speed_factor = f"normc({mean:.5f},{std:.5f},{min(5.0 / limit, 1.0):.5f},1.0)"
-        # The stress suite's other car-following models; Krauss has no IDM exponent (SUMO warns on it).
+        # The stress suite's other car-following models; only the IDM family has the exponent delta.
         model = cfg.get("sumo_car_follow_model", "IDM")
         traffic = {**common, "carFollowModel": model}
-        if model == "Krauss":
+        if model not in ("IDM", "EIDM"):
             del traffic["delta"]
         ET.SubElement(
             root,
