@@ -214,7 +214,11 @@ def config_tables() -> dict[str, str]:
     from highway_lc import config
     from highway_lc.envs.backend_config import backend_keys
 
-    tables = {"config_scenario": config.SCENARIO_KEYS, "config_highway_env": config.HIGHWAY_ENV_KEYS}
+    tables = {
+        "config_scenario": config.SCENARIO_KEYS,
+        "config_stress": config.STRESS_KEYS,
+        "config_highway_env": config.HIGHWAY_ENV_KEYS,
+    }
     for backend in ("sumo", "batched"):
         tables[f"config_{backend}"] = backend_keys(backend)
     return {
@@ -230,6 +234,11 @@ def write_tables(out: Path = OUT) -> list[Path]:
         path = out / f"{name}.md"
         path.write_text(text)
         files.append(path)
+    from highway_lc.experiments.stress.ladders import ladder_table_markdown
+
+    path = out / "stress_ladders.md"  # the stress suite's axes and levels, from the ladders' data
+    path.write_text(ladder_table_markdown() + "\n")
+    files.append(path)
     for table in TABLES:
         path = out / f"{table.name}.md"
         path.write_text(render(table))

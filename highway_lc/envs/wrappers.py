@@ -9,6 +9,7 @@ part of the stress).
 from __future__ import annotations
 
 from collections import deque
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -47,7 +48,8 @@ class ObservationNoise(gym.ObservationWrapper):
         return super().reset(seed=seed, options=options)
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
-        std = self.level * NOISE_SCALE / self.env.unwrapped.observation_type.scales()
+        scenario: Any = self.env.unwrapped  # an ExitLaneChangeEnv (gymnasium types it as Env)
+        std = self.level * NOISE_SCALE / scenario.observation_type.scales()
         noisy = observation + self.rng.normal(0.0, std)
         return np.clip(noisy, -CLIP, CLIP).astype(np.float32)
 
