@@ -44,8 +44,10 @@ def test_stress_end_to_end_and_resume(tmp_path, short_config, capsys, monkeypatc
     out = tmp_path / "stress"
     argv = ["stress", "--policies", "ttc", "--axes", "actuation_delay", "obs_noise", "--levels", "0", "2"]
     argv += ["--config", short_config, "--out", str(out), "--no-progress"]
-    assert main(argv) == 0
-    assert "ran 6 episodes" in capsys.readouterr().out  # 2 episodes x (nominal once + 2 levels)
+    assert main([*argv, "--episodes", "1"]) == 0
+    assert "ran 3 episodes" in capsys.readouterr().out  # the nominal cell once for both axes, + 2 levels
+    assert main(argv) == 0  # 2 episodes (quick mode's cap): each cell keeps its first and runs the second
+    assert "ran 3 episodes" in capsys.readouterr().out
     for name in ("results.json", "stress.md", "stress.png"):
         assert (out / name).stat().st_size > 0
     table = (out / "stress.md").read_text()

@@ -89,7 +89,6 @@ def cmd_stress(args: argparse.Namespace) -> int:
     from highway_lc.experiments.stress import report, runner
     from highway_lc.outputs import check_not_symlink, check_output_dir, write_atomic, write_outputs
 
-    out = check_output_dir(args.out, report.STRESS_FILES, command_inputs(args))
     episodes = checks.episodes(args)
     axes, levels = _axes_and_levels(args)
     try:
@@ -100,6 +99,7 @@ def cmd_stress(args: argparse.Namespace) -> int:
         names = [parse_policy_entry(entry)[0] for entry in entries]
     except ValueError as error:  # EvaluationError: a bad entry or policy
         raise UserError(f"--{error}" if str(error).startswith("seed ") else str(error)) from None
+    out = check_output_dir(args.out, report.STRESS_FILES, command_inputs(args))
     shielded = [label for label, (_, shield) in planned.items() if shield]
     shield_penalty = checks.shield_penalty(args, bool(shielded), shielded)
     stress_run = runner.StressRun(

@@ -2,11 +2,12 @@
 with its own resumable episode log, so an interrupted suite resumes where it stopped and a finished cell is
 never run again.
 
-A cell's files, under the output folder: ``cells/AXIS/LLEVEL/POLICY.json`` once finished (level 0, the
-nominal scenario of every axis: ``cells/nominal/L0/POLICY.json``) (its identity, its
-metrics and its episodes), ``POLICY.json.partial.jsonl`` while it runs
+A cell's files, under the output folder: ``cells/AXIS/LLEVEL/POLICY.json`` once finished (its identity, its
+seeds, its metrics and its episodes; level 0, the nominal scenario of every axis, is one cell:
+``cells/nominal/L0/POLICY.json``), ``POLICY.json.partial.jsonl`` while it runs
 (:class:`~highway_lc.experiments.evaluation.episode_log.EpisodeLog`). A cell whose identity changed (another
-config, model, R_p, backend, number of episodes or seed) is run again.
+config, model, R_p, backend or version) is run again from scratch; one asked for other seeds (``--seed``,
+``--episodes``) keeps the episodes it has of them and runs the others.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from typing import Any
 
 from highway_lc.experiments.evaluation.episode_log import EpisodeLog
 from highway_lc.experiments.evaluation.rollouts import EvaluationInterrupted, evaluate_policy
-from highway_lc.experiments.evaluation.statistics import wilson_interval
+from highway_lc.experiments.evaluation.statistics import EpisodeResult, wilson_interval
 from highway_lc.experiments.seeds import EVAL_SEED, FINAL_EVAL_SEED
 from highway_lc.experiments.stress.ladders import AXES, Axis
 from highway_lc.outputs import file_sha256, json_text, write_atomic
@@ -137,7 +138,8 @@ class StressRun:
         self.ran_episodes = 0  # episodes this run simulated (not those of finished cells or logs)
 
     def identity(self, config: dict, label: str) -> dict:
-        """What makes a cell's episodes: compared as JSON, so tuples and lists agree."""
+        """What makes a cell's episodes, compared as JSON (so tuples and lists agree). Not the seeds: the episode
+        log keys every episode by its own, so a cell run again with more episodes keeps those it has."""
         from highway_lc import __version__
 
         _, shield, digest = self.planned[label]
@@ -148,8 +150,6 @@ class StressRun:
             "config": config,
             "shield_penalty": self.shield_penalty if shield else None,
             "backend": self.backend,
-            "seed": self.seed,
-            "episodes": self.episodes,
         }
         return json.loads(json.dumps(identity, sort_keys=True))
 
@@ -162,12 +162,18 @@ class StressRun:
         identity = self.identity(config, label)
         file = cell_file(self.out, axis, level, label)
         saved = _read_json(file)
-        if saved is not None and saved.get("identity") == identity:
+        seeds = {"seed": self.seed, "episodes": self.episodes}
+        if saved is not None and saved.get("identity") == identity and saved.get("seeds") == seeds:
             return saved["metrics"]
         policy, shield, _ = self.planned[label]
         file.parent.mkdir(parents=True, exist_ok=True)
         log = EpisodeLog.next_to(file, identity)
         finished = log.open()
+        if saved is not None and saved.get("identity") == identity:  # the same cell, other seeds: keep its episodes
+            for record in saved.get("per_episode", []):
+                if record["seed"] not in finished:
+                    finished[record["seed"]] = EpisodeResult(**record)
+                    log.append(finished[record["seed"]])
         start = time.perf_counter()
         try:
             metrics = evaluate_policy(
@@ -194,7 +200,10 @@ class StressRun:
             "seconds_per_episode": seconds / ran if ran else None,  # of this run's episodes, at --jobs
         }
         write_atomic(
-            file, json_text({"identity": identity, "metrics": result, "per_episode": metrics["per_episode"]}).encode()
+            file,
+            json_text(
+                {"identity": identity, "seeds": seeds, "metrics": result, "per_episode": metrics["per_episode"]}
+            ).encode(),
         )
         log.remove()
         return result
