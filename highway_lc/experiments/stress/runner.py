@@ -17,6 +17,7 @@ import logging
 import re
 import time
 from collections.abc import Callable
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -193,17 +194,20 @@ class StressRun:
         finally:
             log.close()
         seconds = time.perf_counter() - start
-        ran = self.episodes - len(finished)
+        ran = sum(s not in finished for s in range(self.seed, self.seed + self.episodes))
         self.ran_episodes += ran
+        # Every episode known of the cell is kept (also those of seeds not asked for now): a rerun with other
+        # seeds reuses them. The metrics are of the seeds asked for.
+        known = {record["seed"]: record for record in (asdict(r) for r in finished.values())}
+        known.update({record["seed"]: record for record in metrics["per_episode"]})
+        kept = [known[seed] for seed in sorted(known)]
         result = {
             **cell_metrics(metrics),
             "seconds_per_episode": seconds / ran if ran else None,  # of this run's episodes, at --jobs
         }
         write_atomic(
             file,
-            json_text(
-                {"identity": identity, "seeds": seeds, "metrics": result, "per_episode": metrics["per_episode"]}
-            ).encode(),
+            json_text({"identity": identity, "seeds": seeds, "metrics": result, "per_episode": kept}).encode(),
         )
         log.remove()
         return result
