@@ -141,7 +141,7 @@ class StressRun:
     def identity(self, config: dict, label: str) -> dict:
         """What makes a cell's episodes, compared as JSON (so tuples and lists agree). Not the seeds: the episode
         log keys every episode by its own, so a cell run again with more episodes keeps those it has."""
-        from highway_lc import __version__
+        from highway_lc.version import __version__
 
         _, shield, digest = self.planned[label]
         identity = {
