@@ -112,7 +112,9 @@ def main(argv: list[str] | None = None) -> dict:
         "decisions_per_s_1_thread": median([r["decisions_per_s"] for r in one]),
         "decisions_per_s_2_threads": median([r["decisions_per_s"] for r in two]),
         "decisions_per_s_highway_env": median([r["decisions_per_s"] for r in hw]),
-        "ratio_2_over_1_threads": median([b["decisions_per_s"] / a["decisions_per_s"] for a, b in zip(one, two, strict=True)]),
+        "ratio_2_over_1_threads": median(
+            [b["decisions_per_s"] / a["decisions_per_s"] for a, b in zip(one, two, strict=True)]
+        ),
         "cpu_ratio_1_over_2_threads": median(
             [a["cpu_us_per_decision"] / b["cpu_us_per_decision"] for a, b in zip(one, two, strict=True)]
         ),

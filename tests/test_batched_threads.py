@@ -3,6 +3,8 @@ read-outs of one env and of every env are the same dicts."""
 
 from __future__ import annotations
 
+import itertools
+
 import gymnasium as gym
 import numba
 import numpy as np
@@ -31,7 +33,7 @@ def test_one_and_two_threads_give_identical_episodes():
     # results are the same bits whichever thread runs it.
     one, two = _rollout(1, 64, 200), _rollout(2, 64, 200)
     assert len(one) == len(two)
-    for a, b in zip(one, two):
+    for a, b in zip(one, two, strict=True):
         np.testing.assert_array_equal(a, b)
     ended = sum(int(np.sum(t)) for t in one[3::5])
     assert ended > 0  # autoresets happened within the compared steps
@@ -69,7 +71,7 @@ def test_env_chunks_cover_every_env_once_and_pass_only_active_ones():
 
     chunks = EnvChunks(37, 2)
     assert len(chunks.bounds) > 2 * 2 and chunks.bounds[0][0] == 0 and chunks.bounds[-1][1] == 37
-    assert all(a[1] == b[0] for a, b in zip(chunks.bounds, chunks.bounds[1:]))
+    assert all(a[1] == b[0] for a, b in itertools.pairwise(chunks.bounds))
     seen = np.zeros(37, dtype=np.int64)
 
     def kernel(tag, active):  # the pool's threads write disjoint entries

@@ -85,7 +85,8 @@ class BatchedVectorEnv(VectorEnv):
     :param shield: put the batched safety shield in front of every env
     :param shield_penalty: its R_p (<= 0)
     :param render_mode: not supported (None)
-    :param num_threads: Numba threads of the step, 1 to ``NUMBA_NUM_THREADS`` (default: all); results do not depend on it
+    :param num_threads: Numba threads of the step, 1 to ``NUMBA_NUM_THREADS`` (default: all); results do not
+        depend on it
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}

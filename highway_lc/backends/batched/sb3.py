@@ -25,7 +25,8 @@ class BatchedSB3VecEnv(VecEnv):
     :param shield: put the batched safety shield in front of every env (``env_method("action_masks")``
         gives its masks, as ``MaskablePPO`` asks a ``VecEnv`` for them)
     :param shield_penalty: its R_p (<= 0)
-    :param num_threads: Numba threads of the step, 1 to ``NUMBA_NUM_THREADS`` (default: all); results do not depend on it
+    :param num_threads: Numba threads of the step, 1 to ``NUMBA_NUM_THREADS`` (default: all); results do not
+        depend on it
     """
 
     def __init__(
