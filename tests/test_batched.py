@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from highway_lc.backends.batched.batch import BatchSimulator, batched_config
+from highway_lc.backends.batched.accepts import batched_config
+from highway_lc.backends.batched.batch import BatchSimulator
 from highway_lc.envs.env import ExitLaneChangeEnv
 from tests.conftest import EMPTY_ROAD
 

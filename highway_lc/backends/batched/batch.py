@@ -13,9 +13,9 @@ import numpy as np
 from gymnasium.utils import seeding
 from numba import typed
 
-from highway_lc import config as config_schema
 from highway_lc.backends.batched import kernel_cache, scene, simulation
 from highway_lc.backends.batched import shield as batched_shield
+from highway_lc.backends.batched.accepts import batched_config, check_actions, check_num_threads
 from highway_lc.backends.batched.geometry import lane_table, road_arrays
 from highway_lc.backends.batched.state import BatchState, parameters
 from highway_lc.backends.batched.status import EpisodeStatus
@@ -26,72 +26,11 @@ from highway_lc.envs.observation import OBSERVATION_SIZE
 from highway_lc.policies.shield import TrajectoryPredictor
 from highway_lc.road.traffic import MIN_SPACING
 
-#: Keys whose non-default values the kernels do not implement, with the reason.
-UNSUPPORTED = {
-    "show_trajectories": "the batched backend records no vehicle history",
-    "neighbour_vehicles_connected_lanes": "the kernels implement the connected-lane neighbour search only",
-}
 #: Columns of the reward terms that ``step`` writes after the kernel (see ``simulation.REWARD_KEYS``).
 _MISSED_EXIT = simulation.REWARD_KEYS.index("missed_exit")
 _SHIELD_PENALTY = simulation.REWARD_KEYS.index("shield_penalty")
 #: Vehicle slots per env beyond the initial scene (arrivals; the batch grows when they fill up).
 SPARE_SLOTS = 48
-
-
-def batched_config(config: dict | None) -> dict:
-    """The full config of the batched backend: defaults merged with ``config``, validated.
-
-    :raises ValueError: an unknown key, an invalid value, or a key the batched backend cannot honour
-    """
-    if config is not None and not isinstance(config, dict):
-        raise ValueError(f"config must be a dict, got {type(config).__name__}")
-    merged = {**config_schema.default_config(), **(config or {})}
-    config_schema.validate_config(merged)
-    check_supported(merged)
-    return merged
-
-
-def check_supported(config: dict) -> None:
-    """Refuse the keys of a full config whose values the kernels do not implement.
-
-    :raises ValueError: naming the key and why
-    """
-    for key, reason in UNSUPPORTED.items():
-        if config[key] != config_schema.ALL_KEYS[key].default:
-            raise ValueError(f"config key {key!r} = {config[key]!r} is not supported by the batched backend: {reason}")
-    for key in config_schema.active_stress_keys(config):
-        raise ValueError(
-            f"config key {key!r} = {config[key]!r} is not supported by the batched backend: its kernels run the "
-            "nominal traffic and ego only (stress perturbations need --backend highway-env)"
-        )
-
-
-def _check_actions(actions, num_envs: int) -> np.ndarray:
-    """``actions`` as an array of ``num_envs`` integers in 0..5.
-
-    :raises ValueError: a bad action array
-    """
-    actions = np.asarray(actions)
-    if actions.shape != (num_envs,) or not np.issubdtype(actions.dtype, np.integer):
-        raise ValueError(
-            f"actions must be {num_envs} integers in 0..5, got shape {actions.shape} dtype {actions.dtype}"
-        )
-    if actions.size and (actions.min() < 0 or actions.max() > 5):
-        raise ValueError(f"actions must be integers in 0..5, got {actions.min()}..{actions.max()}")
-    return actions
-
-
-def check_num_threads(num_threads: int | None) -> int:
-    """``num_threads`` checked against Numba's thread pool (None: the whole pool).
-
-    :raises ValueError: not an integer in 1..``NUMBA_NUM_THREADS``
-    """
-    pool = numba.config.NUMBA_NUM_THREADS
-    if num_threads is None:
-        return pool
-    if not isinstance(num_threads, (int, np.integer)) or isinstance(num_threads, bool) or not 1 <= num_threads <= pool:
-        raise ValueError(f"num_threads must be an integer in 1..{pool} (NUMBA_NUM_THREADS), got {num_threads!r}")
-    return int(num_threads)
 
 
 class BatchSimulator(EpisodeStatus):
@@ -350,7 +289,7 @@ class BatchSimulator(EpisodeStatus):
         :param active: envs to step (default: all)
         :raises ValueError: a bad action array
         """
-        actions = _check_actions(actions, self.num_envs)
+        actions = check_actions(actions, self.num_envs)
         active = np.ones(self.num_envs, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
         # At most one arrival per source and step enters: room for one decision's arrivals.
         while int(self.state.count.max()) + 1 + self.frames * len(self.source_names) > self.state.capacity:
@@ -447,7 +386,7 @@ class BatchSimulator(EpisodeStatus):
         """
         if not self.shield:
             raise RuntimeError("replacements() needs a BatchSimulator with shield=True")
-        executed = _check_actions(actions, self.num_envs).astype(np.int64)
+        executed = check_actions(actions, self.num_envs).astype(np.int64)
         self._run_shield(executed)
         return executed
 

@@ -23,7 +23,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from highway_lc.backends.batched.batch import BatchSimulator, check_supported
+from highway_lc.backends.batched.accepts import check_supported
+from highway_lc.backends.batched.batch import BatchSimulator
 from highway_lc.backends.batched.info import info_columns, vector_info
 from highway_lc.envs.action import ACTIONS_COUNT, split_action
 from highway_lc.envs.observation import CLIP, OBSERVATION_SIZE
@@ -188,7 +189,7 @@ class BatchedExitLaneChangeEnv(gym.Env):
 
     @classmethod
     def check_backend_config(cls, config: dict) -> None:
-        """Refuse, by name, a key of a full config the kernels cannot honour (:data:`batch.UNSUPPORTED`)."""
+        """Refuse, by name, a key of a full config the kernels cannot honour (:data:`accepts.UNSUPPORTED`)."""
         check_supported(config)
 
     def __init__(
