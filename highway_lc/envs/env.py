@@ -8,7 +8,8 @@ exit point. Actions: :mod:`highway_lc.envs.action`; observation: :mod:`highway_l
 
 Episode end: *terminated* on a collision of the ego or when it passes the exit point; *truncated* at
 ``duration`` seconds. ``info["is_success"]``: the ego completed its change into the target lane before
-the exit point and never collided.
+the exit point and never collided. ``info["ego_at_fault"]``: the ego collided on this step and the
+collision responsibility rule (:mod:`highway_lc.envs.responsibility`) blames it (False at a reset).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from highway_lc import config as config_schema
 from highway_lc.backends.fast_road import FastRoad
 from highway_lc.envs.action import LaneChangeAction, split_action
 from highway_lc.envs.observation import LaneChangeObservation
+from highway_lc.envs.responsibility import collision_partner, ego_at_fault, ego_party, vehicle_party
 from highway_lc.envs.reward import REWARD_COMPONENTS, JerkAccumulator, reward_components
 from highway_lc.road.geometry import ExitRampGeometry, build_network, geometry_from_config
 from highway_lc.road.traffic import TrafficModel, equilibrium_speed
@@ -106,6 +108,7 @@ class ExitLaneChangeEnv(AbstractEnv):
         self._last_rewards: dict[str, float] | None = None  # the last decision's reward terms, computed once
         self._reached_target = False
         self._command = (0, 0)  # (lateral, longitudinal) of the last step: keep, follow the current-lane leader
+        self._ego_at_fault = False  # the responsibility rule's verdict on a collision of the ego this step
 
     def _make_road(self) -> Road:
         network = build_network(self.geometry, self.config["speed_limit"])
@@ -183,6 +186,7 @@ class ExitLaneChangeEnv(AbstractEnv):
         self._command = split_action(action)  # once per step; a bad action fails here, before anything is simulated
         self._jerks = JerkAccumulator()
         self._last_rewards = None
+        self._ego_at_fault = False
         return super().step(action)
 
     def _simulate(self, action=None) -> None:
@@ -191,9 +195,12 @@ class ExitLaneChangeEnv(AbstractEnv):
         for frame in range(frames):
             if action is not None and self.steps % frames == 0:
                 self.action_type.command(*self._command)
+            ego = self.vehicle
+            was_crashed = ego.crashed
             self._advance(dt)
             self.steps += 1
-            ego = self.vehicle
+            if ego.crashed and not was_crashed:
+                self._ego_at_fault = self._judge_collision(dt)
             self._jerks.add(ego.lateral_jerk, ego.longitudinal_jerk)
             if ego.in_exit_lane and ego.position[0] <= self.geometry.x_exit and not ego.crashed:
                 self._reached_target = True
@@ -206,6 +213,17 @@ class ExitLaneChangeEnv(AbstractEnv):
         self.road.act()
         self.road.step(dt)
         self.traffic.step(dt, self.vehicle)
+
+    def _judge_collision(self, dt: float) -> bool:
+        """The responsibility rule's verdict on the ego's collision of this step
+        (:mod:`highway_lc.envs.responsibility`); the other party found by the footprint test."""
+        ego = self.vehicle
+        found = collision_partner(ego, self.road.vehicles, self.road.objects, dt)
+        if found is None:
+            return ego_at_fault(ego_party(ego), None)
+        other, static = found
+        # Traffic records no manoeuvre age: its cut-ins are seen by lane change and lateral speed.
+        return ego_at_fault(ego_party(ego), vehicle_party(other, static))
 
     # --- MDP hooks
     def _rewards(self, action) -> dict[str, float]:
@@ -239,6 +257,7 @@ class ExitLaneChangeEnv(AbstractEnv):
                 "rewards": {key: float(value) for key, value in info["rewards"].items()},
                 "is_success": self._is_success(),
                 "crashed": bool(ego.crashed),
+                "ego_at_fault": bool(self._ego_at_fault),
                 "distance_to_exit": float(self.geometry.x_exit - ego.position[0]),
                 "lane_change_mode": ego.mode,
                 "current_lane": int(ego.origin_lane),
