@@ -180,6 +180,28 @@ def test_collision_of_the_ego_with_a_stopped_car(empty_sim):
     empty_sim.load_scene(0, env)
     run_both(env, empty_sim, [0])
     assert empty_sim.crashed()[0] and empty_sim.terminated()[0]
+    assert empty_sim.info(0)["ego_at_fault"] is True  # it ran into a standing car
+
+
+def test_batched_ego_at_fault_counts_every_collision_of_the_ego(empty_sim):
+    """The batch does not judge (its state is read after the crash's frame): an upper bound, documented."""
+    env = hand_built(ego_initial_speed=5.0)
+    env.vehicle.target_speed = 5.0
+    env.add_vehicle(env.vehicle.origin_lane, -14.0, 30.0)
+    empty_sim.load_scene(0, env)
+    # Each backend on its own, up to its crash: their crash kinematics part at the impact (not compared here).
+    for _ in range(5):
+        _, _, terminated, _, info = env.step(0)
+        if terminated:
+            break
+    for _ in range(5):
+        empty_sim.step(np.zeros(1, dtype=np.int64), np.ones(1, dtype=bool))
+        if empty_sim.terminated()[0]:
+            break
+    batch_info = empty_sim.info(0)
+    assert info["crashed"] and batch_info["crashed"]
+    assert info["ego_at_fault"] is False  # the highway-env backend judges: the follower's fault
+    assert batch_info["ego_at_fault"] is True
 
 
 def test_culling_behind_the_ego_and_inflow_draws(empty_sim):

@@ -46,8 +46,11 @@ def episodes(args: argparse.Namespace) -> int:
 
 def check_batched(args: argparse.Namespace) -> None:
     """``--num-envs`` with ``--backend``, ``--jobs`` and ``--executor`` (when the command has it), checked before anything runs."""
+    from highway_lc.experiments.env_factory import WORST_CASE_BATCHED
     from highway_lc.experiments.evaluation.rollouts import check_batched_options
 
+    if getattr(args, "shield", False) == "worst-case" and args.backend == "batched":
+        raise UserError(WORST_CASE_BATCHED)
     try:
         check_batched_options(
             args.backend, args.num_envs, args.jobs, getattr(args, "executor", "process"), args.episodes
@@ -97,7 +100,7 @@ def validated_config(path: str | None, backend: str = "highway-env") -> dict:
         raise UserError(str(error)) from None
 
 
-def shield_penalty(args: argparse.Namespace, shielded: bool, models: list[str] = ()) -> float:
+def shield_penalty(args: argparse.Namespace, shielded: bool | str, models: list[str] = ()) -> float:
     """R_p of the shield at test: ``--shield-penalty``, else the ``--config`` file's ``shield_penalty`` (a
     training config such as a run's ``config.yaml``), else ``train``'s default.
 

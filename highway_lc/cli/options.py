@@ -41,7 +41,16 @@ def add_config(p: argparse.ArgumentParser) -> None:
 def add_policy(p: argparse.ArgumentParser) -> None:
     """``--policy``, ``--shield`` and ``--threshold``: the policy a command runs."""
     p.add_argument("--policy", required=True, help=POLICY_HELP)
-    p.add_argument("--shield", action="store_true", help="wrap the env in the safety shield")
+    p.add_argument(
+        "--shield",
+        nargs="?",
+        const="model",
+        default=False,
+        choices=("model", "worst-case"),
+        metavar="MODE",
+        help="wrap the env in the safety shield; MODE model (the default: traffic predicted by its own models) "
+        "or worst-case (every behaviour within the traffic's bounds; not on --backend batched)",
+    )
     p.add_argument("--threshold", type=float, help="threshold of gap [m] / ttc [s] (defaults 10 m / 3 s)")
 
 

@@ -154,7 +154,7 @@ def vehicle_party(vehicle, static: bool = False, manoeuvre_age: float = math.inf
     """The :class:`Party` of a highway-env road object (a traffic vehicle, a SUMO mirror, an obstacle).
 
     Duck-typed: ``position``, ``heading``, ``speed``, ``LENGTH``, ``WIDTH`` and, when present,
-    ``lane_index``, ``lane`` (for the lane's direction) and ``target_lane_index``.
+    ``lane_index`` and ``target_lane_index``.
 
     :param vehicle: the object
     :param static: it never moves (an obstacle)
@@ -164,17 +164,14 @@ def vehicle_party(vehicle, static: bool = False, manoeuvre_age: float = math.inf
     lane = int(lane_index[2]) if lane_index is not None else -1
     target = getattr(vehicle, "target_lane_index", None)
     destination = int(target[2]) if target is not None else lane
-    lane_heading = 0.0
-    lane_object = getattr(vehicle, "lane", None)
-    if lane_object is not None and hasattr(lane_object, "heading_at"):
-        lane_heading = float(lane_object.heading_at(lane_object.local_coordinates(vehicle.position)[0]))
-    relative = float(vehicle.heading) - lane_heading
-    speed = float(vehicle.speed)
+    # Velocity in the world frame: where the ego drives, every lane (main lanes, acceleration and
+    # deceleration lanes) runs along x, so its y component is the lateral speed.
+    speed, heading = float(vehicle.speed), float(vehicle.heading)
     return Party(
         x=float(vehicle.position[0]),
         y=float(vehicle.position[1]),
-        speed=0.0 if static else speed * math.cos(relative),
-        lateral_speed=0.0 if static else speed * math.sin(relative),
+        speed=0.0 if static else speed * math.cos(heading),
+        lateral_speed=0.0 if static else speed * math.sin(heading),
         lane=lane,
         destination_lane=destination,
         manoeuvre_age=manoeuvre_age,
@@ -184,27 +181,37 @@ def vehicle_party(vehicle, static: bool = False, manoeuvre_age: float = math.inf
     )
 
 
-def ego_party(ego) -> Party:
-    """The :class:`Party` of a :class:`~highway_lc.vehicle.ego.LaneChangeVehicle`.
+def ego_manoeuvre(mode: str, origin_lane: int, target_lane: int, clock: float, plan_start: float) -> tuple[int, float]:
+    """The ego's destination lane and manoeuvre age (every backend's ego state has these).
 
-    Its destination is the target lane while changing, the origin lane while aborting or idle; the
-    manoeuvre's age is the plan's own clock since the change or abort started (plan time: it runs slower
-    where low speed slows the lateral motion, so it measures how far the manoeuvre got).
+    The destination is the target lane while changing, the origin lane while aborting or idle; the age
+    is the plan's own clock since the change or abort started (plan time: slower where low speed slows the
+    lateral motion, so it measures how far the manoeuvre got), inf when idle.
+
+    :param mode: ``"idle"``, ``"changing"`` or ``"aborting"``
+    :param origin_lane: the ego's origin lane id
+    :param target_lane: its target lane id
+    :param clock: the plan's clock [s]
+    :param plan_start: the current plan's start on that clock [s]
+    """
+    destination = target_lane if mode == CHANGING else origin_lane
+    age = float(clock - plan_start) if mode in (CHANGING, ABORTING) else math.inf
+    return int(destination), age
+
+
+def ego_party(ego) -> Party:
+    """The :class:`Party` of a :class:`~highway_lc.vehicle.ego.LaneChangeVehicle` (see :func:`ego_manoeuvre`).
 
     :param ego: the ego vehicle
     """
-    if ego.mode == CHANGING:
-        destination = ego.target_lane
-    else:
-        destination = ego.origin_lane
-    age = float(ego.clock - ego.plan.t0) if ego.mode in (CHANGING, ABORTING) else math.inf
+    destination, age = ego_manoeuvre(ego.mode, ego.origin_lane, ego.target_lane, ego.clock, ego.plan.t0)
     return Party(
         x=float(ego.position[0]),
         y=float(ego.position[1]),
         speed=float(ego.speed),
         lateral_speed=float(ego.lateral_speed),
         lane=int(ego.lane_index[2]),
-        destination_lane=int(destination),
+        destination_lane=destination,
         manoeuvre_age=age,
         length=float(ego.LENGTH),
         width=float(ego.WIDTH),

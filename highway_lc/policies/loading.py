@@ -112,7 +112,7 @@ def resolve_policy(spec: str, threshold: float | None = None, env_config: dict |
     )
 
 
-def policy_label(spec: str, threshold: float | None = None, shield: bool = False) -> str:
-    """Display name of an evaluated policy, e.g. ``gap(15)+shield``."""
+def policy_label(spec: str, threshold: float | None = None, shield: bool | str = False) -> str:
+    """Display name of an evaluated policy, e.g. ``gap(15)+shield`` (``+shield(worst-case)`` in that mode)."""
     label = spec if threshold is None or spec not in ("gap", "ttc") else f"{spec}({threshold:g})"
-    return label + ("+shield" if shield else "")
+    return label + ("+shield" if shield else "") + ("(worst-case)" if shield == "worst-case" else "")

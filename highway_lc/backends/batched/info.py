@@ -37,6 +37,7 @@ def info_columns(sim: Any, envs: np.ndarray | None = None) -> dict[str, Any]:
     columns: dict[str, Any] = {
         "speed": s.speed[envs, q],
         "crashed": s.crashed[envs, q],
+        "ego_at_fault": ego_at_fault_column(sim, envs),
         "action": actions,
         "rewards": dict(zip(REWARD_KEYS, rewards)),
         "is_success": sim.success()[envs],
@@ -58,6 +59,22 @@ def info_columns(sim: Any, envs: np.ndarray | None = None) -> dict[str, Any]:
             "penalty": np.where(intervened, sim.shield_penalty, 0.0),
         }
     return columns
+
+
+def ego_at_fault_column(sim: Any, envs: np.ndarray) -> np.ndarray:
+    """``info["ego_at_fault"]`` of envs: here every collision of the ego, an upper bound of the rule's count.
+
+    The responsibility rule (:mod:`highway_lc.envs.responsibility`) judges the state at the collision's
+    simulation frame; the batch's frames run compiled and its state is read at the decision's end, when
+    the crashed vehicles have slid on (seen: a follower that hit the ego 10 m ahead of it a second later,
+    which the rule would read as the ego running into it). So the batch does not judge: a crashed ego is
+    counted at fault, and ``ego_at_fault`` equals ``crashed`` (a crash ends the episode: on its last step).
+
+    :param sim: the batch simulator
+    :param envs: env numbers
+    """
+    s = sim.state
+    return s.crashed[envs, s.ego_slot[envs]].copy()
 
 
 def env_info(columns: dict[str, Any], e: int) -> dict[str, Any]:

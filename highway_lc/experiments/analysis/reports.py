@@ -25,6 +25,13 @@ def read_evaluation_json(path: str | Path) -> Any:
         raise EvaluationError(f"cannot read evaluation file {path}: {error}") from None
 
 
+def _format_fault(rate: float | None, ci: list[float] | None) -> str:
+    """The ego-at-fault collision rate with its interval; "not recorded" for evaluations saved before it."""
+    if rate is None or ci is None:
+        return "not recorded"
+    return f"{100 * rate:.1f}%  [95% CI {100 * ci[0]:.1f}, {100 * ci[1]:.1f}]"
+
+
 def format_summary(name: str, metrics: dict) -> str:
     """A short human-readable table of one evaluation."""
     s_lo, s_hi = metrics["success_rate_ci95"]
@@ -40,6 +47,7 @@ def format_summary(name: str, metrics: dict) -> str:
         ),
         ("success rate", f"{100 * metrics['success_rate']:.1f}%  [95% CI {100 * s_lo:.1f}, {100 * s_hi:.1f}]"),
         ("collision rate", f"{100 * metrics['collision_rate']:.1f}%  [95% CI {100 * c_lo:.1f}, {100 * c_hi:.1f}]"),
+        ("  the ego at fault", _format_fault(metrics.get("ego_at_fault_rate"), metrics.get("ego_at_fault_rate_ci95"))),
         ("average return", f"{metrics['average_return']:.2f}  (std {metrics['return_std']:.2f})"),
         ("  to the change (paper's episode)", _format_optional(metrics.get("average_return_to_change"))),
         (

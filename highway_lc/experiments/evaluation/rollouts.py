@@ -12,7 +12,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from highway_lc.experiments.env_factory import make_env
+from highway_lc.experiments.env_factory import WORST_CASE_BATCHED, make_env, shield_mode
 from highway_lc.experiments.evaluation.statistics import EpisodeAccumulator, EpisodeResult, summarize
 from highway_lc.policies.loading import EvaluationError, _is_sb3_model, load_model, resolve_policy
 
@@ -51,7 +51,7 @@ class EpisodeExecutor(Protocol):
         policy: Any,
         env_config: dict | None,
         seeds: list[int],
-        shield: bool,
+        shield: bool | str,
         shield_penalty: float,
         on_episode: Callable[[EpisodeResult], None] | None = None,
         backend: str = "highway-env",
@@ -97,7 +97,8 @@ def run_episode(env, policy: Any, seed: int) -> EpisodeResult:
 def run_constant_action(env, action: int, seed: int) -> dict:
     """One episode of ``env`` (reset with ``seed``) taking ``action`` at every decision (``highway-lc run``).
 
-    :return: ``seed``, ``action``, ``steps``, ``return``, ``is_success``, ``crashed``, ``distance_to_exit``, ``episode_time``
+    :return: ``seed``, ``action``, ``steps``, ``return``, ``is_success``, ``crashed``, ``ego_at_fault`` (the
+        responsibility rule blames the ego's collision), ``distance_to_exit``, ``episode_time``
     """
     obs, info = env.reset(seed=seed)
     total, steps = 0.0, 0
@@ -113,6 +114,7 @@ def run_constant_action(env, action: int, seed: int) -> dict:
         "return": round(total, 3),
         "is_success": info["is_success"],
         "crashed": info["crashed"],
+        "ego_at_fault": bool(info["ego_at_fault"]),
         "distance_to_exit": round(info["distance_to_exit"], 2),
         "episode_time": round(env.unwrapped.time, 2),
     }
@@ -122,7 +124,7 @@ def _run_episodes(
     policy: Any,
     env_config: dict | None,
     seeds: list[int],
-    shield: bool,
+    shield: bool | str,
     shield_penalty: float,
     on_episode=None,
     backend: str = "highway-env",
@@ -146,7 +148,7 @@ def _run_episodes(
     return results
 
 
-def _run_batched(policy: Any, sim, seeds: list[int], shield: bool, on_episode=None) -> list[EpisodeResult]:
+def _run_batched(policy: Any, sim, seeds: list[int], shield: bool | str, on_episode=None) -> list[EpisodeResult]:
     """The episodes of ``seeds`` in one :class:`~highway_lc.backends.batched.batch.BatchSimulator` (``sim``).
 
     Every env starts the next unassigned seed when its episode ends, and every episode is reset with its
@@ -213,7 +215,7 @@ _worker_state: dict = {}
 
 
 def _worker_episode(
-    policy: Any, env_config: dict | None, shield: bool, shield_penalty: float, backend: str, seed: int
+    policy: Any, env_config: dict | None, shield: bool | str, shield_penalty: float, backend: str, seed: int
 ) -> EpisodeResult:
     """One episode in a worker process, in the env (and with the model) of the worker's previous one."""
     import json
@@ -239,7 +241,7 @@ def _run_parallel(
     policy: Any,
     env_config,
     seeds: list[int],
-    shield: bool,
+    shield: bool | str,
     shield_penalty: float,
     jobs: int,
     on_episode=None,
@@ -287,7 +289,7 @@ def evaluate_policy(
     env_config: dict | None = None,
     episodes: int = 50,
     seed: int = 0,
-    shield: bool = False,
+    shield: bool | str = False,
     shield_penalty: float = -1.0,
     progress: bool = False,
     description: str = "evaluate",
@@ -304,7 +306,8 @@ def evaluate_policy(
     :param env_config: config overrides of the scenario
     :param episodes: number of episodes (>= 1)
     :param seed: seed of the first episode
-    :param shield: wrap the env in :class:`highway_lc.SafetyShield`
+    :param shield: wrap the env in :class:`highway_lc.SafetyShield`: True or ``"model"``, or ``"worst-case"``
+        (its worst-case mode; not on the batched backend)
     :param shield_penalty: the shield's penalty R_p
     :param progress: show a progress bar on stderr
     :param description: progress bar label
@@ -331,6 +334,8 @@ def evaluate_policy(
         raise ValueError(f"executor must be 'process' or an EpisodeExecutor (e.g. a RayExecutor), got {executor!r}")
     executor_name = executor if isinstance(executor, str) else executor.name
     num_envs = check_batched_options(backend, num_envs, jobs, executor_name, episodes)
+    if shield == "worst-case" and backend == "batched":
+        raise ValueError(WORST_CASE_BATCHED)
     if isinstance(policy, (str, Path)):
         policy = resolve_policy(str(policy), env_config=env_config)
     if getattr(policy, "uses_action_masks", False) and not shield:
@@ -347,6 +352,7 @@ def evaluate_policy(
     head = {
         "seed": int(seed),
         "shield": bool(shield),
+        "shield_mode": shield_mode(shield) if shield else None,
         "shield_penalty": float(shield_penalty) if shield else None,  # R_p: in the returns only when shielded
         "backend": backend,
     }

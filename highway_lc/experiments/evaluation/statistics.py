@@ -49,6 +49,9 @@ class EpisodeResult:
     shield_aborts: int | None = None
     first_change_time: float | None = None  # decision time of the first change started [s] (None: none started)
     first_change_distance: float | None = None  # the ego's distance to the exit then [m]
+    # The collision responsibility rule blamed the ego (highway_lc.envs.responsibility; False without a
+    # collision). None: not recorded (evaluations saved before this field): unknown, neither at fault nor not.
+    ego_at_fault: bool | None = None
 
 
 def started_manoeuvre(before: dict, after: dict) -> str | None:
@@ -142,6 +145,7 @@ class EpisodeAccumulator:
             shield_aborts=self.starts["shield", "abort"],
             first_change_time=first_time,
             first_change_distance=first_distance,
+            ego_at_fault=bool(info["ego_at_fault"]),
         )
 
 
@@ -176,6 +180,7 @@ def summarize(results: list[EpisodeResult]) -> dict:
         "success_rate_ci95": list(wilson_interval(successes, n)),
         "collision_rate": collisions / n if n else 0.0,
         "collision_rate_ci95": list(wilson_interval(collisions, n)),
+        **ego_at_fault_rate(results),
         "average_return": float(returns.mean()) if n else 0.0,
         "return_std": float(returns.std()) if n else 0.0,
         # None unless every episode recorded it (a mean over a subset would not be the same episodes').
@@ -191,6 +196,17 @@ def summarize(results: list[EpisodeResult]) -> dict:
         },
         "per_episode": [asdict(r) for r in results],
     }
+
+
+def ego_at_fault_rate(results: list[EpisodeResult]) -> dict:
+    """``ego_at_fault_rate`` and its 95% Wilson interval: the share of episodes whose collision the
+    responsibility rule blames on the ego. None (both) unless every episode recorded it: an episode saved
+    before the field is unknown, and a rate over a subset would not be the collision rate's episodes.
+    """
+    if not results or any(r.ego_at_fault is None for r in results):
+        return {"ego_at_fault_rate": None, "ego_at_fault_rate_ci95": None}
+    n, blamed = len(results), sum(bool(r.ego_at_fault) for r in results)
+    return {"ego_at_fault_rate": blamed / n, "ego_at_fault_rate_ci95": list(wilson_interval(blamed, n))}
 
 
 def action_statistics(results: list[EpisodeResult]) -> dict | None:
