@@ -10,7 +10,6 @@ import gymnasium as gym
 
 from highway_lc.envs.registration import env_id_for
 
-
 #: The batched backend compiles the model shield only.
 WORST_CASE_BATCHED = (
     "the worst-case shield runs on --backend highway-env or sumo, not batched (its compiled shield is the model mode)"

@@ -1,0 +1,93 @@
+"""The shield's worst-case mode: stricter than the model where a neighbour's bounds allow a collision, equal
+where they do not; its mode's validation; the command line's ``--shield [MODE]``."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from conftest import make_empty_env
+
+from highway_lc import SafetyShield
+from highway_lc.cli.main import build_parser
+from highway_lc.policies.worst_case import WorstCasePredictor, rss_distance
+
+CHANGES = [2, 3]  # change, following either leader
+
+
+def _masks(env, mode: str) -> np.ndarray:
+    return SafetyShield(env, mode=mode).action_masks()
+
+
+def test_a_close_faster_follower_in_the_target_lane_is_allowed_by_the_model_and_refused_by_the_worst_case():
+    env = make_empty_env(ego_initial_speed=20.0)
+    # The model's follower brakes by IDM once the ego is in its lane, in time; accelerating for 0.6 s more
+    # and braking no harder than the ego, it would not.
+    env.add_vehicle(env.geometry.target_lane, x=-20.0, speed=24.0, target_speed=24.0)
+    assert _masks(env, "model")[CHANGES].all()
+    assert not _masks(env, "worst-case")[CHANGES].any()
+    assert _masks(env, "worst-case")[[0, 1]].all()  # lane keeping stays allowed: the fallback
+
+
+def test_a_far_follower_and_a_far_leader_are_allowed_by_both():
+    env = make_empty_env(ego_initial_speed=20.0)
+    env.add_vehicle(env.geometry.target_lane, x=-90.0, speed=20.0)
+    env.add_vehicle(env.geometry.target_lane, x=40.0, speed=20.0)
+    assert _masks(env, "model").all()
+    assert _masks(env, "worst-case").all()
+
+
+def test_worst_case_replaces_the_change_by_lane_keeping():
+    env = make_empty_env(ego_initial_speed=20.0)
+    env.add_vehicle(env.geometry.target_lane, x=-20.0, speed=24.0, target_speed=24.0)
+    shield = SafetyShield(env, mode="worst-case")
+    assert shield.replacement(2) in (0, 1)
+    assert SafetyShield(env, mode="model").replacement(2) == 2
+
+
+def test_worst_case_is_at_least_as_strict_as_the_model_in_traffic():
+    env = gym.make("highway_lc:exit-lane-change-v0")
+    env.reset(seed=5)
+    base = env.unwrapped
+    model, worst = SafetyShield(env, mode="model"), SafetyShield(env, mode="worst-case")
+    for _ in range(8):
+        m, w = model.predictor.clearances(base), worst.predictor.clearances(base)
+        assert np.all(w <= m)
+        env.step(0)
+    env.close()
+
+
+def test_rss_distance():
+    # equal speeds and braking, no response time: no distance needed; a 1 s response at 20 m/s: 20 m
+    assert rss_distance(20.0, 20.0, 0.0, 0.0, 4.5, 4.5) == 0.0
+    assert rss_distance(20.0, 20.0, 1.0, 0.0, 4.5, 4.5) == pytest.approx(20.0)
+    assert rss_distance(10.0, 30.0, 0.0, 0.0, 4.5, 4.5) == 0.0  # a faster leader
+
+
+def test_bad_mode_is_refused_by_name():
+    env = make_empty_env()
+    with pytest.raises(ValueError, match="'optimistic'"):
+        SafetyShield(env, mode="optimistic")
+    with pytest.raises(ValueError, match="reaction_delay"):
+        WorstCasePredictor(reaction_delay=-1.0)
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        ([], False),
+        (["--shield"], "model"),
+        (["--shield", "worst-case"], "worst-case"),
+        (["--shield", "model"], "model"),
+    ],
+)
+def test_cli_shield_option_parses(argv, expected):
+    args = build_parser().parse_args(["evaluate", "--policy", "keep", *argv, "--episodes", "1"])
+    assert args.shield == expected
+
+
+def test_cli_refuses_worst_case_on_the_batched_backend(capsys):
+    from highway_lc.cli import main
+
+    code = main(["evaluate", "--policy", "keep", "--shield", "worst-case", "--backend", "batched", "--episodes", "1"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "worst-case" in err and "batched" in err and len(err.strip().splitlines()) == 1
