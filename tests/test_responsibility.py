@@ -124,3 +124,26 @@ def _party(x=0.0, y=0.0, speed=20.0, vy=0.0, lane=1, to=None, age=math.inf, stat
 def test_rule_on_records(ego, other, verdict):
     v = responsibility(ego, other)
     assert (v.ego, v.other, v.case) == verdict
+
+
+# --- the episode results
+def test_summary_reports_the_ego_at_fault_rate_and_unknown_for_old_results():
+    from highway_lc.envs.reward import REWARD_COMPONENTS
+    from highway_lc.experiments.analysis.reports import format_summary
+    from highway_lc.experiments.evaluation.statistics import EpisodeResult, summarize
+
+    def result(seed, crashed, fault):
+        rewards = dict.fromkeys(REWARD_COMPONENTS, 0.0)
+        return EpisodeResult(seed, 0.0, not crashed, crashed, 10.0, 10, 0, rewards=rewards, ego_at_fault=fault)
+
+    m = summarize([result(0, True, True), result(1, True, False), result(2, False, False), result(3, False, False)])
+    assert m["collision_rate"] == 0.5 and m["ego_at_fault_rate"] == 0.25
+    assert m["ego_at_fault_rate_ci95"][0] < 0.25 < m["ego_at_fault_rate_ci95"][1]
+    # A row saved before the field loads with it unknown: the rate is None, neither 0 nor the collision rate.
+    old = {"seed": 4, "episode_return": 0.0, "success": False, "collision": True, "episode_time": 3.0}
+    old_result = EpisodeResult(**old, decisions=3, interventions=0, rewards=dict.fromkeys(REWARD_COMPONENTS, 0.0))
+    assert old_result.ego_at_fault is None
+    m = summarize([result(0, True, True), old_result])
+    assert m["ego_at_fault_rate"] is None and m["ego_at_fault_rate_ci95"] is None
+    text = format_summary("x", {**m, "seed": 0, "episodes_planned": 2})
+    assert "the ego at fault" in text and "not recorded" in text
