@@ -447,9 +447,11 @@ def config_table(keys: dict) -> str:
 
 
 def config_tables() -> dict[str, str]:
-    """``{file name: Markdown}`` of the env's schema: scenario keys, highway-env's keys, each backend's own."""
+    """``{file name: Markdown}`` of the code's own data: the env's schema (scenario keys, highway-env's keys,
+    each backend's own) and the stress suite's axes and levels (its ladders)."""
     from highway_lc import config
     from highway_lc.envs.backend_config import backend_keys
+    from highway_lc.experiments.stress.ladders import ladder_table_markdown
 
     tables = {
         "config_scenario": config.SCENARIO_KEYS,
@@ -458,9 +460,10 @@ def config_tables() -> dict[str, str]:
     }
     for backend in ("sumo", "batched"):
         tables[f"config_{backend}"] = backend_keys(backend)
-    return {
+    generated = {
         name: config_table(keys) if keys else "This backend adds no key of its own.\n" for name, keys in tables.items()
     }
+    return {**generated, "stress_ladders": ladder_table_markdown() + "\n"}
 
 
 def write_tables(out: Path = OUT) -> list[Path]:
@@ -471,11 +474,6 @@ def write_tables(out: Path = OUT) -> list[Path]:
         path = out / f"{name}.md"
         path.write_text(text)
         files.append(path)
-    from highway_lc.experiments.stress.ladders import ladder_table_markdown
-
-    path = out / "stress_ladders.md"  # the stress suite's axes and levels, from the ladders' data
-    path.write_text(ladder_table_markdown() + "\n")
-    files.append(path)
     for table in TABLES:
         path = out / f"{table.name}.md"
         path.write_text(render(table))

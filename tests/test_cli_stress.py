@@ -68,7 +68,6 @@ def test_stress_end_to_end_and_resume(tmp_path, short_config, capsys, monkeypatc
     [
         (["--levels", "9"], "--levels 9: axis actuation_delay has levels 0 to 3"),
         (["--seed", "5"], "training seed"),
-        (["--policies", "pretrained+worst-case"], "worst-case shield"),
         (["--axes", "sumo_car_follow"], "runs on --backend sumo"),
         (["--policies", "nosuchpolicy"], "nosuchpolicy"),
     ],
@@ -78,3 +77,17 @@ def test_bad_input_is_one_line(extra, message, tmp_path, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
+
+
+@pytest.mark.parametrize(
+    "entry, parsed",
+    [
+        ("pretrained+worst-case", ("pretrained", None, "worst-case")),
+        ("ttc:3+shield", ("ttc", 3.0, True)),
+        ("gap:5", ("gap", 5.0, False)),
+    ],
+)
+def test_policy_entries_name_their_shield(entry, parsed):
+    from highway_lc.experiments.comparisons.comparison import parse_policy_entry
+
+    assert parse_policy_entry(entry) == parsed

@@ -14,7 +14,17 @@ from highway_lc.envs.wrappers import NOISE_SCALE, ActionDelay, ObservationNoise
 from highway_lc.experiments.env_factory import make_env
 from highway_lc.road.perturbations import DriverPerturbation
 
-ROADS = [True, False]  # fast_simulation: the fast road and highway-env's own
+#: fast_simulation: the fast road (the default) and highway-env's own road, whose episodes cost ~10x more.
+ROADS = [
+    True,
+    pytest.param(
+        False,
+        marks=pytest.mark.slow(
+            reason="highway-env's own road (fast_simulation: false), about 30 s an episode; the perturbations hook "
+            "into TrafficVehicle.clip_actions, which both roads call, and the fast road's variants run by default"
+        ),
+    ),
+]
 
 
 def observations(config: dict, seed: int = 3, steps: int = 6, action: int = 0) -> np.ndarray:

@@ -19,8 +19,8 @@ def add_parser(sub) -> None:
         "--policies",
         nargs="+",
         metavar="ENTRY",
-        help="NAME[:THRESHOLD][+shield], e.g. gap:10 ttc:3 pretrained+shield model.zip (default: none; this or "
-        "--from-json)",
+        help="NAME[:THRESHOLD][+shield|+worst-case], e.g. gap:10 ttc:3 pretrained+shield model.zip "
+        "(default: none; this or --from-json)",
     )
     sources.add_argument(
         "--from-json",

@@ -26,7 +26,9 @@ def add_parser(sub) -> None:
         nargs="+",
         metavar="ENTRY",
         default=list(DEFAULT_POLICIES),
-        help="NAME[:THRESHOLD][+shield] entries, as compare's (default: " + " ".join(DEFAULT_POLICIES) + ")",
+        help="NAME[:THRESHOLD][+shield|+worst-case] entries, as compare's (default: "
+        + " ".join(DEFAULT_POLICIES)
+        + ")",
     )
     stress.add_argument(
         "--axes",
@@ -94,7 +96,7 @@ def cmd_stress(args: argparse.Namespace) -> int:
     try:
         seed = runner.check_seed(args.seed)
         config = checks.validated_config(args.config, args.backend)
-        entries = runner.check_entries(args.policies)
+        entries = args.policies
         planned = plan_comparison(entries, config)
         names = [parse_policy_entry(entry)[0] for entry in entries]
     except ValueError as error:  # EvaluationError: a bad entry or policy

@@ -36,13 +36,20 @@ ACTIONS_NOTE = (
 )
 
 
-def parse_policy_entry(entry: str) -> tuple[str, float | None, bool]:
-    """``NAME[:THRESHOLD][+shield]`` -> (name, threshold, shield); e.g. ``gap:15``, ``pretrained+shield``.
+#: An entry's shield suffix and the shield it asks for (``evaluate_policy``'s ``shield``).
+SHIELD_SUFFIXES = {"+shield": True, "+worst-case": "worst-case"}
+
+
+def parse_policy_entry(entry: str) -> tuple[str, float | None, bool | str]:
+    """``NAME[:THRESHOLD][+shield|+worst-case]`` -> (name, threshold, shield); e.g. ``gap:15``,
+    ``pretrained+shield`` (the model shield), ``pretrained+worst-case`` (``shield="worst-case"``).
 
     :raises EvaluationError: an empty name or a threshold that is not a number
     """
-    shield = entry.endswith("+shield")
-    name = entry[: -len("+shield")] if shield else entry
+    name, shield = entry, False
+    for suffix, mode in SHIELD_SUFFIXES.items():
+        if entry.endswith(suffix):
+            name, shield = entry[: -len(suffix)], mode
     threshold = None
     head, sep, tail = name.rpartition(":")
     if sep and head in ("gap", "ttc"):
@@ -59,7 +66,7 @@ def parse_policy_entry(entry: str) -> tuple[str, float | None, bool]:
 def plan_comparison(entries: list[str], env_config: dict, shield_for: set[str] = frozenset()) -> dict:
     """``{label: (policy, shield)}`` of policy entries, every model loaded before the first episode runs.
 
-    :param entries: ``NAME[:THRESHOLD][+shield]`` entries
+    :param entries: ``NAME[:THRESHOLD][+shield|+worst-case]`` entries
     :param env_config: the evaluation env's config overrides (rule-based agents de-normalise with it)
     :param shield_for: names that run with the shield even without ``+shield``
     :raises EvaluationError: a bad entry or policy, or a policy listed twice

@@ -27,7 +27,7 @@ from highway_lc.experiments.evaluation.statistics import EpisodeResult, wilson_i
 from highway_lc.experiments.seeds import EVAL_SEED, FINAL_EVAL_SEED
 from highway_lc.experiments.stress.ladders import AXES, Axis
 from highway_lc.outputs import file_sha256, json_text, write_atomic
-from highway_lc.policies.loading import EvaluationError, model_file
+from highway_lc.policies.loading import model_file
 
 logger = logging.getLogger(__name__)
 
@@ -37,31 +37,18 @@ logger = logging.getLogger(__name__)
 STRESS_SEED = FINAL_EVAL_SEED + 5_000_000
 #: Episodes per cell by default: a rate's 95% Wilson interval is then at most +-5.6 points wide.
 STRESS_EPISODES = 300
-#: Policy entries' shield suffixes: ``NAME+shield``; ``NAME+worst-case`` once the worst-case shield is merged.
-WORST_CASE_SUFFIX = "+worst-case"
 
 
 def ego_at_fault(record: dict) -> bool:
     """Whether an episode record's collision is the ego's fault.
 
-    Until the responsibility rule records ``ego_at_fault``, every collision counts as the ego's (conservative).
+    An episode recorded without the responsibility rule's verdict (``ego_at_fault`` missing or None: an episode log
+    from before the rule) counts its collision as the ego's (conservative).
 
     :param record: one of :func:`~highway_lc.experiments.evaluation.statistics.summarize`'s ``per_episode``
     """
-    return bool(record.get("ego_at_fault", record["collision"]))
-
-
-def check_entries(entries: list[str]) -> list[str]:
-    """The policy entries, ``+worst-case`` refused while the evaluation knows no worst-case shield mode.
-
-    :raises EvaluationError: naming the entry
-    """
-    for entry in entries:
-        if entry.endswith(WORST_CASE_SUFFIX):
-            raise EvaluationError(
-                f"policy entry {entry!r}: the worst-case shield is not in this version (use NAME+shield)"
-            )
-    return entries
+    verdict = record.get("ego_at_fault")
+    return bool(record["collision"]) if verdict is None else bool(verdict)
 
 
 def check_seed(seed: int) -> int:
