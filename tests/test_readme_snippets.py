@@ -47,6 +47,8 @@ NOT_RUN = {
         "rl-zoo3's own command line, which quick mode cannot shrink: tests/test_zoo.py runs it with small budgets",
     ("docs/training.md", "highway-lc tune --config configs/ppo_paper.yaml"):
         "a Ray cluster (--address): tests/test_ray.py runs tune and the ray executor on a local Ray",
+    ("docs/stress.md", "highway-lc stress --out results/stress --jobs 0"):
+        "the whole suite: over 200 episodes even in quick mode (the page's next block runs a part of it)",
 }  # fmt: skip
 #: The install commands (they change the environment the suite runs in): listed, never run.
 SETUP = "pip install torch==2.13.0\npip install -e .\n"
