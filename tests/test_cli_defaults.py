@@ -136,9 +136,10 @@ def _interrupted_as(error: type[BaseException]):
 @pytest.mark.parametrize("error", [KeyboardInterrupt, RuntimeError])
 def test_ctrl_c_is_one_line_and_exit_130_whatever_it_surfaces_as(monkeypatch, capsys, error):
     monkeypatch.setattr(run_command, "cmd_run", _interrupted_as(error))
+    before = signal.getsignal(signal.SIGINT)  # Python's default; SIG_IGN in a pytest-xdist worker
     assert main(["run"]) == 130
     assert capsys.readouterr().err == "highway-lc: interrupted\n"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    assert signal.getsignal(signal.SIGINT) is before  # restored
 
 
 def test_a_real_error_is_not_taken_for_an_interrupt():
