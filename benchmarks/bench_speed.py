@@ -40,7 +40,7 @@ from pathlib import Path
 import numba
 from batched_runs import new_batch, timed_decisions, write_json  # the batched benchmarks' workload
 from bench_batched import measure_highway  # the highway-env backend's timing loop
-from bench_train_defaults import train  # one `highway-lc train` run, its rates from metrics.json
+from bench_train_defaults import WARM_UP, train  # one `highway-lc train` run, its rates from metrics.json
 
 #: The cold start's child: seconds from before the import to after the first step.
 COLD_START = (
@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> dict:
         )
     if args.train_timesteps:
         with tempfile.TemporaryDirectory() as work:
-            train(Path(work) / "warm", 512, ["--set", "n_steps=8", "--set", "eval_episodes=1"])  # compiles: not counted
+            train(Path(work) / "warm", 512, WARM_UP)  # compiles: not counted
             result["train"] = train(Path(work) / "run", args.train_timesteps, [])
         t = result["train"]
         print(

@@ -25,6 +25,11 @@ from pathlib import Path
 HIGHWAY_LC = Path(sys.executable).parent / "highway-lc"
 
 
+#: The warm-up run's settings: it only compiles (or loads) the kernels, so the smallest rollout and minibatch
+#: (batch_size 8 <= n_steps 8 x any n_envs, quick mode's 2 included) and one evaluation episode.
+WARM_UP = ["--set", "n_steps=8", "--set", "batch_size=8", "--set", "eval_episodes=1"]
+
+
 def train(out: Path, timesteps: int, backend: list[str]) -> dict:
     """One ``highway-lc train`` run: its rates, stderr's warning lines and the wall time."""
     argv = [str(HIGHWAY_LC), "train", "--out", str(out), "--timesteps", str(timesteps), *backend]
@@ -61,7 +66,7 @@ def main() -> None:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as work:
         # Compiles (or loads) the kernels of training (64 envs) and of its evaluations: not counted.
-        warm = train(Path(work) / "warm", 512, ["--set", "n_steps=8", "--set", "eval_episodes=1"])
+        warm = train(Path(work) / "warm", 512, WARM_UP)
         default = train(Path(work) / "default", args.timesteps, [])
         highway_env = train(Path(work) / "highway_env", args.highway_env_timesteps, ["--backend", "highway-env"])
     result = {
