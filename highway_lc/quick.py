@@ -2,7 +2,9 @@
 
 The documentation's code blocks and the example scripts are run by the test suite exactly as printed; their
 budgets (timesteps, episodes, experiment sizes) are those a reader would use, and quick mode shrinks them
-at the place the command line reads them. It is off unless the variable is set to a non-empty value other
+at the place the command line reads them. It also shortens the scenario's default episode (:data:`ENV_DEFAULTS`:
+every backend's env reads it, in :func:`highway_lc.config.schema.default_config`), since the episodes' simulated
+seconds are most of a documented command's time. It is off unless the variable is set to a non-empty value other
 than ``0``, and it says so in one line on stderr whenever it changes a number.
 """
 
@@ -26,11 +28,19 @@ CAPS: dict[str, int] = {
 }
 #: Training-config values quick mode sets unless the command sets them itself (``--set KEY=VALUE``).
 TRAIN_SETS: dict[str, int] = {"n_steps": 128, "batch_size": 64, "eval_freq": 256, "eval_episodes": 1}
+#: Scenario defaults quick mode lowers; a key that a config or ``--set`` gives keeps its value. An episode of 20 s
+#: instead of 100 (truncated): the ego starts its change in the first seconds but seldom reaches the exit.
+ENV_DEFAULTS: dict[str, float] = {"duration": 20.0}
 
 
 def enabled() -> bool:
     """Whether ``HIGHWAY_LC_QUICK`` asks for quick mode."""
     return os.environ.get(ENV_VAR, "") not in ("", "0")
+
+
+def env_defaults() -> dict[str, float]:
+    """The scenario defaults quick mode sets (:data:`ENV_DEFAULTS`), or ``{}`` when it is off."""
+    return dict(ENV_DEFAULTS) if enabled() else {}
 
 
 def cap(name: str, value: Any, changes: list[str] | None = None) -> Any:
@@ -71,6 +81,7 @@ def apply(args: Any) -> Any:
     if getattr(args, "command", None) == "train":
         args.n_envs = cap("n_envs", args.n_envs, changes)
         args.set = _with_train_sets(args.set or [], changes)
+    changes.extend(f"env {key} default -> {value:g}" for key, value in ENV_DEFAULTS.items())
     _say(changes)
     return args
 

@@ -44,8 +44,12 @@ def test_stress_end_to_end_and_resume(tmp_path, short_config, capsys, monkeypatc
     out = tmp_path / "stress"
     argv = ["stress", "--policies", "ttc", "--axes", "actuation_delay", "obs_noise", "--levels", "0", "2"]
     argv += ["--config", short_config, "--out", str(out), "--no-progress"]
+    assert main([*argv, "--episodes", "1", "--dry-run"]) == 0  # the plan, and nothing run
+    assert "3 cells" in capsys.readouterr().out and not (out / "cells").exists()
     assert main([*argv, "--episodes", "1"]) == 0
-    assert "ran 3 episodes" in capsys.readouterr().out  # the nominal cell once for both axes, + 2 levels
+    captured = capsys.readouterr()
+    assert "ran 3 episodes" in captured.out  # the nominal cell once for both axes, + 2 levels
+    assert "3 cells" in captured.err and "0 finished, up to 3 episodes to run" in captured.err
     assert main(argv) == 0  # 2 episodes (quick mode's cap): each cell keeps its first and runs the second
     assert "ran 3 episodes" in capsys.readouterr().out
     for name in ("results.json", "stress.md", "stress.png"):
@@ -58,6 +62,8 @@ def test_stress_end_to_end_and_resume(tmp_path, short_config, capsys, monkeypatc
     cells = sorted((out / "cells").rglob("*.json"))
     assert len(cells) == 3 and not list((out / "cells").rglob("*.partial.jsonl"))
     mtimes = [path.stat().st_mtime_ns for path in cells]
+    assert main([*argv, "--dry-run"]) == 0
+    assert "3 finished, up to 0 episodes" in capsys.readouterr().out
     assert main(argv) == 0  # finished cells are read, not run again
     assert "ran 0 episodes" in capsys.readouterr().out
     assert [path.stat().st_mtime_ns for path in cells] == mtimes

@@ -51,3 +51,20 @@ def test_on_shrinks_an_experiment_spec(monkeypatch) -> None:
 def test_enabled_only_when_set(monkeypatch, value: str) -> None:
     monkeypatch.setenv(quick.ENV_VAR, value)
     assert not quick.enabled()
+
+
+def test_on_shortens_the_default_episode_only(monkeypatch, capsys) -> None:
+    from highway_lc.config import default_config
+    from highway_lc.envs.env import ExitLaneChangeEnv
+
+    nominal = default_config()["duration"]
+    monkeypatch.setenv(quick.ENV_VAR, "1")
+    assert default_config()["duration"] == quick.ENV_DEFAULTS["duration"] < nominal
+    env = ExitLaneChangeEnv()
+    assert env.config["duration"] == quick.ENV_DEFAULTS["duration"]
+    env.configure({"duration": 50.0})  # a config that gives the key keeps its value
+    assert env.config["duration"] == 50.0
+    quick.apply(parse("evaluate", "--policy", "ttc"))
+    assert "env duration default -> 20" in capsys.readouterr().err
+    monkeypatch.setenv(quick.ENV_VAR, "0")
+    assert default_config()["duration"] == nominal

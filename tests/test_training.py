@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -183,16 +184,26 @@ def finished_run(tmp_path_factory):
     config = write_config(tmp, TINY)
     out = tmp / "run"
     logged = io.StringIO()  # the CLI's log handler writes to the current sys.stderr
-    with contextlib.redirect_stderr(logged):
-        assert main(["train", "--config", str(config), "--out", str(out), "--seed", "3"]) == 0
-        first = json.loads((out / "metrics.json").read_text())
-        assert main(["train", "--resume", "--out", str(out), "--timesteps", "384"]) == 0
+    system_tmp, tempfile.tempdir = tempfile.tempdir, str(tmp / "system_tmp")
+    (tmp / "system_tmp").mkdir()
+    try:
+        with contextlib.redirect_stderr(logged):
+            assert main(["train", "--config", str(config), "--out", str(out), "--seed", "3"]) == 0
+            first = json.loads((out / "metrics.json").read_text())
+            assert main(["train", "--resume", "--out", str(out), "--timesteps", "384"]) == 0
+    finally:
+        tempfile.tempdir = system_tmp
     FINISHED_RUN_LOG.append(logged.getvalue())
     return out, first, json.loads((out / "metrics.json").read_text())
 
 
 #: What the CLI showed of the finished_run fixture's two runs on stderr.
 FINISHED_RUN_LOG: list[str] = []
+
+
+def test_a_run_leaves_nothing_in_the_temporary_directory(finished_run):
+    # (SB3 alone leaves an empty SB3-<date> folder there for each run without TensorBoard.)
+    assert list((finished_run[0].parent / "system_tmp").glob("SB3-*")) == []
 
 
 def test_train_shows_its_progress_messages_through_logging(finished_run):

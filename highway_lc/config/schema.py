@@ -314,7 +314,10 @@ def default_config(extra_keys: dict[str, Key] | None = None) -> dict:
     """
     import copy
 
-    return {name: copy.deepcopy(key.default) for name, key in {**ALL_KEYS, **(extra_keys or {})}.items()}
+    from highway_lc import quick
+
+    defaults = {name: copy.deepcopy(key.default) for name, key in {**ALL_KEYS, **(extra_keys or {})}.items()}
+    return {**defaults, **quick.env_defaults()}  # quick mode's shorter episodes (HIGHWAY_LC_QUICK)
 
 
 def plain_value(value: Any) -> Any:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from highway_lc.cli import checks
 from highway_lc.cli.files import command_inputs
@@ -64,6 +65,9 @@ def add_parser(sub) -> None:
     )
     add_config(stress)
     add_shield_penalty(stress)
+    stress.add_argument(
+        "--dry-run", action="store_true", help="print the cells and episodes the command would run, run nothing"
+    )
     stress.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     stress.set_defaults(func=cmd_stress)
 
@@ -118,6 +122,11 @@ def cmd_stress(args: argparse.Namespace) -> int:
         shield_penalty=shield_penalty,
         progress=not args.no_progress,
     )
+    plan = stress_run.plan(axes, levels)
+    if args.dry_run:
+        print(plan)
+        return 0
+    print(f"highway-lc stress: {plan}", file=sys.stderr)
     try:
         results, interrupted = stress_run.run(axes, levels)
     except ValueError as error:  # what a backend refuses when a level's env is built

@@ -199,6 +199,39 @@ class StressRun:
         log.remove()
         return result
 
+    def cells(self, axes: list[str], levels: list[int] | None) -> list[tuple[Axis, int, str]]:
+        """The ``(axis, level, label)`` cells that :meth:`run` runs, in its order (level 0 once: it is shared)."""
+        cells, files = [], set()
+        for name in axes:
+            axis = AXES[name]
+            for level in levels if levels is not None else range(len(axis.levels)):
+                for label in self.planned:
+                    file = cell_file(self.out, axis, level, label)
+                    if file not in files:
+                        files.add(file)
+                        cells.append((axis, level, label))
+        return cells
+
+    def finished(self, axis: Axis, level: int, label: str) -> bool:
+        """Whether a cell is finished with this run's identity and seeds (it will be read, not run)."""
+        saved = _read_json(cell_file(self.out, axis, level, label))
+        config = {**self.base_config, **axis.levels[level]}
+        seeds = {"seed": self.seed, "episodes": self.episodes}
+        return (
+            saved is not None and saved.get("identity") == self.identity(config, label) and saved.get("seeds") == seeds
+        )
+
+    def plan(self, axes: list[str], levels: list[int] | None) -> str:
+        """One line: the cells and episodes :meth:`run` has to simulate, and how many are finished already."""
+        cells = self.cells(axes, levels)
+        done = sum(self.finished(*cell) for cell in cells)
+        todo = (len(cells) - done) * self.episodes
+        return (
+            f"{len(cells)} cells ({len(axes)} axes x levels x {len(self.planned)} policies; level 0 shared) of "
+            f"{self.episodes} episodes: {done} finished, up to {todo:,} episodes to run with --jobs {self.jobs} "
+            "(cut it with --axes, --levels, --policies or --episodes)"
+        )
+
     def run(
         self, axes: list[str], levels: list[int] | None, on_cell: Callable[[str, int, str, dict], None] | None = None
     ) -> tuple[dict, bool]:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import io
 import logging
 import signal
+import sys
 import threading
 from functools import partial
 from pathlib import Path
@@ -109,6 +110,14 @@ def _ppo_kwargs(cfg: TrainConfig, out_dir: Path) -> dict:
         "tensorboard_log": _tensorboard_dir(cfg, out_dir),
         "verbose": cfg.verbose,
     }
+
+
+def _console_logger(verbose: int):
+    """SB3's logger without files: left to itself, SB3 makes an empty ``SB3-<date>`` folder in the system's
+    temporary directory for every run without TensorBoard, and leaves it there."""
+    from stable_baselines3.common.logger import HumanOutputFormat, Logger
+
+    return Logger(folder=None, output_formats=[HumanOutputFormat(sys.stdout)] if verbose else [])
 
 
 def _tensorboard_dir(cfg: TrainConfig, out_dir: Path) -> str | None:
@@ -237,6 +246,8 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, overwrite
                 raise
             write_json_atomic(out / INIT_MODEL_FILE, source)
             logger.info(f"starting from the networks of {cfg.init_model} (sha256 {source['sha256'][:12]})")
+    if kwargs["tensorboard_log"] is None:
+        model.set_logger(_console_logger(cfg.verbose))
     # Only now: envs that cannot be built or an init_model that cannot be loaded leave no config.yaml behind
     # (a fresh run would refuse the directory it is in).
     _write_atomic(out / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False).encode())
