@@ -10,7 +10,7 @@ import yaml
 from highway_lc import config as schema
 from highway_lc.cli import main
 from highway_lc.envs.backend_config import validate_overrides
-from highway_lc.experiments.stress.ladders import AXES, ladder_table_markdown
+from highway_lc.experiments.stress.ladders import AXES, default_axes, ladder_table_markdown
 from highway_lc.experiments.stress.runner import ego_at_fault
 
 SHORT = {"traffic_density": 10.0, "onramp_flow": 200.0, "duration": 10.0}
@@ -97,3 +97,20 @@ def test_policy_entries_name_their_shield(entry, parsed):
     from highway_lc.experiments.comparisons.comparison import parse_policy_entry
 
     assert parse_policy_entry(entry) == parsed
+
+
+def test_stress_on_the_batched_backend_runs_its_axes_only(tmp_path, short_config, capsys, monkeypatch):
+    monkeypatch.setenv("HIGHWAY_LC_QUICK", "1")
+    out = tmp_path / "stress"
+    argv = ["stress", "--backend", "batched", "--policies", "ttc", "pretrained+shield", "--levels", "0", "3"]
+    argv += ["--config", short_config, "--out", str(out), "--no-progress", "--episodes", "2"]
+    assert main(argv) == 0
+    data = json.loads((out / "results.json").read_text())
+    assert data["backend"] == "batched" and set(data["results"]) == set(default_axes("batched"))
+    assert {"density", "speed_spread"} <= set(data["results"])
+    cell = data["results"]["density"][1]["policies"]["ttc(3)"]
+    assert cell["episodes"] == 2 and data["results"]["density"][1]["value"] == 43.75
+    assert "every collision counts (an upper bound)" in (out / "stress.md").read_text()
+    capsys.readouterr()
+    assert main([*argv[:-2], "--axes", "obs_noise", "--out", str(tmp_path / "x")]) == 2
+    assert "runs on --backend highway-env or sumo, not batched" in capsys.readouterr().err

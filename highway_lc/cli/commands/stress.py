@@ -59,9 +59,10 @@ def add_parser(sub) -> None:
     stress.add_argument("--out", required=True, help="directory for results.json, stress.md, stress.png and cells/")
     stress.add_argument(
         "--backend",
-        choices=("highway-env", "sumo"),
+        choices=("highway-env", "sumo", "batched"),
         default="highway-env",
-        help="simulation backend (default highway-env; the batched one runs no perturbation)",
+        help="simulation backend (default highway-env; batched: the axes its kernels implement, every collision "
+        "counted as the ego's fault)",
     )
     add_config(stress)
     add_shield_penalty(stress)

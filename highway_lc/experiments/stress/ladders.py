@@ -39,6 +39,8 @@ def _ladder(key: str, values: tuple, **fixed) -> tuple[dict, ...]:
 
 #: The ego's wrappers work on any env built by make_env.
 EGO_BACKENDS = ("highway-env", "sumo")
+#: Scenario keys the batched kernels implement too (the scene's traffic model: density, speeds).
+SCENE_BACKENDS = ("highway-env", "batched")
 
 # Why these values:
 # - reaction latency: 0.6 s was measured before (96.7 % success behind the shield); human drivers' brake
@@ -91,6 +93,7 @@ AXES: dict[str, Axis] = {
             "veh/km/lane",
             (25.0, 31.25, 37.5, 43.75),
             _ladder("traffic_density", (25.0, 31.25, 37.5, 43.75)),
+            backends=SCENE_BACKENDS,
         ),
         Axis(
             "speed_spread",
@@ -99,6 +102,7 @@ AXES: dict[str, Axis] = {
             "m/s",
             (3.0, 4.5, 6.0, 9.0),
             _ladder("desired_speed_std", (3.0, 4.5, 6.0, 9.0)),
+            backends=SCENE_BACKENDS,
         ),
         Axis(
             "idm_spread",

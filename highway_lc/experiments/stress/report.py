@@ -33,7 +33,12 @@ def stress_markdown(results: dict, episodes: int, seed: int, backend: str, inter
         f"{episodes} episodes per cell, seeds {seed:,} to {seed + episodes - 1:,} (the same at every level and for "
         f"every policy), backend {backend}. Success and ego-at-fault collision rates in %, with 95% Wilson "
         "intervals. At fault: by the collision responsibility rule (docs: shield); an episode recorded without "
-        "its verdict counts a collision as the ego's.",
+        "its verdict counts a collision as the ego's."
+        + (
+            " The batched backend has no responsibility rule: every collision counts (an upper bound)."
+            if backend == "batched"
+            else ""
+        ),
     ]
     if interrupted:
         lines += ["", "**Interrupted**: the cells below finished; the same command runs the others."]

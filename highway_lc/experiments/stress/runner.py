@@ -103,7 +103,7 @@ class StressRun:
     :param episodes: episodes per cell
     :param seed: first seed
     :param jobs: worker processes of each cell's evaluation
-    :param backend: ``highway-env`` or ``sumo``
+    :param backend: ``highway-env``, ``sumo`` or ``batched`` (whose episodes record every collision as at fault)
     :param shield_penalty: R_p of the shielded policies
     :param progress: progress bars on stderr
     """
