@@ -145,12 +145,14 @@ def test_action_delay_executes_the_action_of_k_decisions_ago():
     assert executed == [0, 0, 1, 3]
 
 
-@pytest.mark.parametrize("backend", ["batched", "sumo"])
-def test_other_backends_refuse_traffic_perturbations_in_one_line(backend):
+@pytest.mark.parametrize(
+    ("backend", "key"), [("batched", "traffic_politeness"), ("sumo", "traffic_reaction_delay")]
+)  # (the batched kernels run the latency, brake checks and IDM spread: tests/test_batched_drivers.py)
+def test_other_backends_refuse_traffic_perturbations_in_one_line(backend, key):
     with pytest.raises(ValueError) as error:
-        validate_overrides({"traffic_reaction_delay": 0.3}, backend)
+        validate_overrides({key: 0.3}, backend)
     message = str(error.value)
-    assert "traffic_reaction_delay" in message and f"{backend} backend" in message and "\n" not in message
+    assert key in message and f"{backend} backend" in message and "\n" not in message
     validate_overrides({"brake_check_decel": 8.0}, backend)  # without a rate, nominal: accepted
 
 

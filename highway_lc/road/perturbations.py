@@ -35,6 +35,20 @@ def independent_stream(rng: np.random.Generator) -> np.random.Generator:
     return np.random.default_rng(bits.seed_seq.spawn(1)[0])  # SFC64: a child of its seed sequence
 
 
+def driver_parameters(config: dict) -> tuple[int, float, float, int, float]:
+    """The perturbations of a config in simulation steps: (latency steps, a brake check's probability a step,
+    its deceleration [m/s^2], its steps, the IDM spread's sigma) (one computation for every backend).
+
+    :param config: a (validated) full config
+    """
+    dt = 1.0 / config["simulation_frequency"]
+    delay_steps = int(round(float(config["traffic_reaction_delay"]) / dt))
+    rate = float(config["brake_check_rate"])
+    probability = -math.expm1(-rate * dt) if rate > 0 else 0.0
+    brake_check_steps = max(int(round(float(config["brake_check_duration"]) / dt)), 1)
+    return delay_steps, probability, float(config["brake_check_decel"]), brake_check_steps, float(config["idm_spread"])
+
+
 class DriverPerturbation:
     """The latency and brake checks of one traffic driver's longitudinal command.
 
@@ -89,13 +103,13 @@ class TrafficPerturbations:
     """
 
     def __init__(self, config: dict, rng: np.random.Generator) -> None:
-        dt = 1.0 / config["simulation_frequency"]
-        self.delay_steps = int(round(float(config["traffic_reaction_delay"]) / dt))
-        rate = float(config["brake_check_rate"])
-        self.brake_check_probability = -math.expm1(-rate * dt) if rate > 0 else 0.0
-        self.brake_check_decel = float(config["brake_check_decel"])
-        self.brake_check_steps = max(int(round(float(config["brake_check_duration"]) / dt)), 1)
-        self.idm_spread = float(config["idm_spread"])
+        (
+            self.delay_steps,
+            self.brake_check_probability,
+            self.brake_check_decel,
+            self.brake_check_steps,
+            self.idm_spread,
+        ) = driver_parameters(config)
         self.politeness = float(config["traffic_politeness"])
         self.nominal_driver = self.delay_steps == 0 and self.brake_check_probability == 0.0
         needs_rng = not self.nominal_driver or self.idm_spread > 0

@@ -7,11 +7,13 @@ import numba
 import numpy as np
 
 from highway_lc import config as config_schema
+from highway_lc.backends.batched.drivers import LEVEL_KEYS
 
 #: Keys whose non-default values the kernels do not implement, with the reason.
 UNSUPPORTED = {
     "show_trajectories": "the batched backend records no vehicle history",
     "neighbour_vehicles_connected_lanes": "the kernels implement the connected-lane neighbour search only",
+    "traffic_politeness": "the kernels' MOBIL has no politeness term (highway-env's default 0, the nominal traffic's)",
 }
 
 
@@ -37,10 +39,11 @@ def check_supported(config: dict) -> None:
         if config[key] != config_schema.ALL_KEYS[key].default:
             raise ValueError(f"config key {key!r} = {config[key]!r} is not supported by the batched backend: {reason}")
     for key in config_schema.active_stress_keys(config):
-        raise ValueError(
-            f"config key {key!r} = {config[key]!r} is not supported by the batched backend: its kernels run the "
-            "nominal traffic and ego only (stress perturbations need --backend highway-env)"
-        )
+        if key not in LEVEL_KEYS:  # (a stress key the kernels do not implement)
+            raise ValueError(
+                f"config key {key!r} = {config[key]!r} is not supported by the batched backend: its kernels run "
+                f"the traffic perturbations {', '.join(LEVEL_KEYS)} only (the others need --backend highway-env)"
+            )
 
 
 def check_actions(actions, num_envs: int) -> np.ndarray:

@@ -13,7 +13,7 @@ import numpy as np
 from gymnasium.utils import seeding
 from numba import typed
 
-from highway_lc.backends.batched import kernel_cache, scene, simulation
+from highway_lc.backends.batched import drivers, kernel_cache, scene, simulation
 from highway_lc.backends.batched import shield as batched_shield
 from highway_lc.backends.batched.accepts import batched_config, check_actions, check_num_threads
 from highway_lc.backends.batched.geometry import lane_table, road_arrays
@@ -24,6 +24,7 @@ from highway_lc.envs.action import ACTIONS_COUNT
 from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.envs.observation import OBSERVATION_SIZE
 from highway_lc.policies.shield import TrajectoryPredictor
+from highway_lc.road.perturbations import independent_stream
 from highway_lc.road.traffic import MIN_SPACING
 
 #: Columns of the reward terms that ``step`` writes after the kernel (see ``simulation.REWARD_KEYS``).
@@ -45,6 +46,8 @@ class BatchSimulator(EpisodeStatus):
     :param shield_penalty: R_p, added to the reward and its safety term when the shield intervenes (<= 0)
     :param num_threads: threads of a parallel batch, 1 to ``NUMBA_NUM_THREADS`` (default: all of them, one
         per core unless ``NUMBA_NUM_THREADS`` says otherwise); results do not depend on it
+    :param levels: the traffic drivers' perturbations per env (domain randomisation): stress overrides of
+        ``config`` (:data:`.drivers.LEVEL_KEYS`), env ``e`` gets ``levels[e % len(levels)]``; None: ``config``'s
     """
 
     PARALLEL_FROM = 16
@@ -61,6 +64,7 @@ class BatchSimulator(EpisodeStatus):
         shield: bool = False,
         shield_penalty: float = -1.0,
         num_threads: int | None = None,
+        levels: list[dict] | None = None,
     ) -> None:
         self.num_threads = check_num_threads(num_threads)
         if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool) or num_envs < 1:
@@ -81,6 +85,16 @@ class BatchSimulator(EpisodeStatus):
         self.chunks = EnvChunks(self.num_envs, self.num_threads if self.parallel else 1)
         kernel_cache.announce_cold_compile(self._kernels)  # the first reset and decision compile them
         self.config = batched_config(config)
+        self.env_configs = drivers.level_configs(self.config, levels, self.num_envs)
+        for env_config in self.env_configs:
+            batched_config(env_config)  # (a level's values, checked as the batch's)
+        self.driver_params = drivers.level_parameters(self.env_configs)
+        self._driver_draws = drivers.draws(self.driver_params)
+        if self.shield and (self.driver_params[:, drivers.D_SPREAD] > 0).any():
+            raise ValueError(
+                "config key 'idm_spread' > 0 is not supported with the batched shield: its compiled predictor "
+                "takes every vehicle's IDM acceleration as the nominal one (run the shield on --backend highway-env)"
+            )
         self.template = ExitLaneChangeEnv(config=dict(self.config))
         self.template.reset(seed=0)
         network = self.template.road.network
@@ -103,10 +117,16 @@ class BatchSimulator(EpisodeStatus):
         self.spacing_buffer = np.zeros(int((self.geometry.x_end - self.geometry.x_start) / MIN_SPACING) + 8)
         self.scales = self.template.observation_type.scales()
         self.state = BatchState(
-            self.num_envs, len(self.template.road.vehicles) + 1 + SPARE_SLOTS, len(self.source_names)
+            self.num_envs,
+            len(self.template.road.vehicles) + 1 + SPARE_SLOTS,
+            len(self.source_names),
+            int(self.driver_params[:, drivers.D_DELAY].max()) + 1,
         )
+        self.state.driver_params[:] = self.driver_params
         self._scratch()
         self.rngs = typed.List([np.random.default_rng(0) for _ in range(self.num_envs)])
+        # The drivers' perturbations' generators (only drawn from at a level that draws).
+        self.driver_rngs = typed.List([np.random.default_rng(0) for _ in range(self.num_envs)])
         self._seeded = np.zeros(self.num_envs, dtype=bool)
         self.episode = np.zeros((self.num_envs, simulation.EPISODE_SIZE))
         self.obs_si = np.zeros((self.num_envs, OBSERVATION_SIZE))
@@ -159,8 +179,8 @@ class BatchSimulator(EpisodeStatus):
     def _grow(self) -> None:
         """Double the vehicle slots of every env (keeps the state)."""
         old, cap = self.state, self.state.capacity
-        new = BatchState(self.num_envs, 2 * cap, old.sources)
-        slot_fields = BatchState.FLOAT_FIELDS + BatchState.INT_FIELDS + BatchState.BOOL_FIELDS + ("order",)
+        new = BatchState(self.num_envs, 2 * cap, old.sources, old.delay_capacity)
+        slot_fields = BatchState.FLOAT_FIELDS + BatchState.INT_FIELDS + BatchState.BOOL_FIELDS + ("order", "commands")
         for name, value in vars(old).items():
             if name in slot_fields:
                 getattr(new, name)[:, :cap] = value
@@ -191,6 +211,8 @@ class BatchSimulator(EpisodeStatus):
                 self.rngs[e] = np.random.default_rng()
             self._seeded[e] = True
             rng = self.rngs[e]
+            if self._driver_draws[e]:  # as TrafficPerturbations at the highway-env backend's reset
+                self.driver_rngs[e] = independent_stream(rng)
             before = rng.bit_generator.state
             while True:
                 s = self.state
@@ -225,6 +247,7 @@ class BatchSimulator(EpisodeStatus):
                 rng.bit_generator.state = before  # redo the draws in a bigger batch
                 self._grow()
             s.ego_slot[e] = s.order[e, s.count[e] - 1]
+            drivers.configure_scene(self.cfg, s.vehicles(), s.drivers(), self.driver_rngs[e], e)
             self._new_scene(e)
         self._observe(envs)
 
@@ -277,6 +300,11 @@ class BatchSimulator(EpisodeStatus):
         rng = np.random.default_rng()
         rng.bit_generator.state = env.np_random.bit_generator.state
         self.rngs[e] = rng
+        perturbations = env.traffic.perturbations.rng
+        if perturbations is not None:
+            copied = np.random.default_rng()
+            copied.bit_generator.state = perturbations.bit_generator.state
+            self.driver_rngs[e] = copied
         self._seeded[e] = True
         self.episode[e, simulation.E_TIME] = env.time
         self.episode[e, simulation.E_REACHED] = float(env._reached_target)
@@ -312,6 +340,8 @@ class BatchSimulator(EpisodeStatus):
                 self.state.traffic(),
                 self.rates,
                 self.rngs,
+                self.state.drivers(),
+                self.driver_rngs,
                 self.scratch,
                 self.episode,
                 self.scales,
@@ -322,7 +352,7 @@ class BatchSimulator(EpisodeStatus):
                 self.obs,
                 self.rewards,
             ),
-            13,  # the active mask's position
+            15,  # the active mask's position
         )
         if self.config["missed_exit_reward"]:
             # On the efficiency term and as its own term, as reward.reward_components has it.

@@ -88,6 +88,8 @@ class BatchedVectorEnv(VectorEnv):
     :param render_mode: not supported (None)
     :param num_threads: Numba threads of the step, 1 to ``NUMBA_NUM_THREADS`` (default: all); results do not
         depend on it
+    :param levels: the traffic drivers' perturbations per env (``BatchSimulator``'s: env i gets
+        ``levels[i % len(levels)]``, stress overrides of ``config``)
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -100,6 +102,7 @@ class BatchedVectorEnv(VectorEnv):
         render_mode: str | None = None,
         shield_penalty: float = -1.0,
         num_threads: int | None = None,
+        levels: list[dict] | None = None,
         **kwargs: Any,
     ) -> None:
         if render_mode is not None:
@@ -109,7 +112,7 @@ class BatchedVectorEnv(VectorEnv):
         if kwargs:
             raise ValueError(f"unknown argument(s) of the batched env: {', '.join(map(repr, kwargs))}")
         self.sim = BatchSimulator(
-            num_envs, config, shield=shield, shield_penalty=shield_penalty, num_threads=num_threads
+            num_envs, config, shield=shield, shield_penalty=shield_penalty, num_threads=num_threads, levels=levels
         )
         self.num_envs = self.sim.num_envs
         self.render_mode = None

@@ -184,6 +184,8 @@ def batch_decision(sim: BatchSimulator, action: int, on_step) -> None:
             s.traffic(),
             sim.rates,
             sim.rngs[0],
+            s.drivers(),
+            sim.driver_rngs[0],
             sim.scratch,
             sim.episode,
             0,

@@ -34,14 +34,15 @@ def snapshot(sim: BatchSimulator) -> dict:
         ):
             saved[name] = copy.deepcopy(value)
     saved["rngs"] = [rng.bit_generator.state for rng in sim.rngs]
+    saved["driver_rngs"] = [rng.bit_generator.state for rng in sim.driver_rngs]
     return saved
 
 
 def restore(sim: BatchSimulator, saved: dict) -> None:
     """Put the batch back into the state of a :func:`snapshot` (which stays usable)."""
     for name, value in saved.items():
-        if name == "rngs":
-            for rng, state in zip(sim.rngs, value, strict=True):
+        if name in ("rngs", "driver_rngs"):
+            for rng, state in zip(getattr(sim, name), value, strict=True):
                 rng.bit_generator.state = state
         else:
             setattr(sim, name, copy.deepcopy(value))

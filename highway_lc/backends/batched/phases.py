@@ -12,20 +12,20 @@ from __future__ import annotations
 
 from numba import njit
 
-from highway_lc.backends.batched import collisions, ego, inflows, neighbours, simulation, traffic
+from highway_lc.backends.batched import collisions, drivers, ego, inflows, neighbours, simulation, traffic
 from highway_lc.backends.batched.geometry import kernel
 from highway_lc.backends.batched.state import EGO
 
 #: The phases of a simulation step, in :func:`.simulation.frame`'s order (``frame_phase``'s ``phase``).
 FRAME_PHASES = (
-    "ego command",  # the ego's plan for the decision's action (first step of a decision only)
+    "ego command",  # the drivers' brake checks, the ego's plan for the decision's action (first step only)
     "sort + lane membership",  # prepare_scene: x order, every item's lanes and coordinates
     "act: traffic IDM + MOBIL",  # road.act(): traffic_act (neighbour queries, MOBIL, steering, IDM)
     "act: ego",  # road.act(): the ego's controller
     "kinematics",  # road.step(): every vehicle's bicycle model and closest lane
     "collisions",  # road.step()'s pair tests (sorts by x again)
     "culling",  # traffic.step(): removal
-    "inflows",  # traffic.step(): Poisson arrivals and insertions
+    "inflows",  # traffic.step(): Poisson arrivals and insertions (and their drivers)
     "accounting",  # the jerk accumulator and the success flag
 )
 #: The phases after a decision's simulation steps (``end_phase``'s ``phase``).
@@ -60,6 +60,8 @@ def frame_phase(
     traffic_state,
     rates,
     rngs,
+    driver_state,
+    driver_rngs,
     scratch,
     episode,
     actions,
@@ -76,6 +78,7 @@ def frame_phase(
         if not active[e]:
             continue
         if phase == 0:
+            drivers.draw_brake_checks(veh, driver_state, driver_rngs[e], e)
             if first:
                 simulation.begin_decision(episode, e)
                 if actions[e] >= 0:
@@ -95,13 +98,15 @@ def frame_phase(
                 if kind[e, i] == EGO:
                     ego.ego_step(cfg, road, ids, veh, ego_state, e)
                 else:
-                    traffic.traffic_step(road, veh, e, i, dt)
+                    traffic.traffic_step(road, veh, driver_state, e, i, dt)
         elif phase == 5:
             collisions.collisions(veh, scratch, e, dt)
         elif phase == 6:
             inflows.remove_vehicles(cfg, road, ids, veh, traffic_state, e, ego_state[0][e])
         elif phase == 7:
+            arrived = count[e]
             inflows.inflow(cfg, road, ids, veh, traffic_state, rates, rngs[e], e, ego_state[0][e])
+            drivers.configure_arrivals(cfg, veh, driver_state, driver_rngs[e], e, arrived)
         else:
             simulation.account(cfg, ids, veh, ego_state, episode, e)
 

@@ -27,6 +27,8 @@ class BatchedSB3VecEnv(VecEnv):
     :param shield_penalty: its R_p (<= 0)
     :param num_threads: Numba threads of the step, 1 to ``NUMBA_NUM_THREADS`` (default: all); results do not
         depend on it
+    :param levels: the traffic drivers' perturbations per env (``BatchSimulator``'s: env i gets
+        ``levels[i % len(levels)]``, stress overrides of ``config``)
     """
 
     def __init__(
@@ -37,9 +39,10 @@ class BatchedSB3VecEnv(VecEnv):
         shield: bool = False,
         shield_penalty: float = -1.0,
         num_threads: int | None = None,
+        levels: list[dict] | None = None,
     ) -> None:
         self.sim = BatchSimulator(
-            num_envs, config, shield=shield, shield_penalty=shield_penalty, num_threads=num_threads
+            num_envs, config, shield=shield, shield_penalty=shield_penalty, num_threads=num_threads, levels=levels
         )
         self.render_mode = None
         super().__init__(self.sim.num_envs, _observation_space(), spaces.Discrete(ACTIONS_COUNT))

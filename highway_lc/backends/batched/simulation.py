@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 
 from highway_lc.backends.batched.collisions import collisions
+from highway_lc.backends.batched.drivers import configure_arrivals, draw_brake_checks
 from highway_lc.backends.batched.ego import command, ego_act, ego_step, observe_surroundings, target_lane_id
 from highway_lc.backends.batched.geometry import kernel
 from highway_lc.backends.batched.inflows import inflow, remove_vehicles
@@ -57,7 +58,7 @@ REWARD_KEYS = (
 
 
 @kernel
-def move(cfg, road, ids, veh, ego_state, scratch, e: int, action: int) -> None:
+def move(cfg, road, ids, veh, ego_state, drivers, scratch, e: int, action: int) -> None:
     """The ego's command (``action`` >= 0), ``road.act()``, ``road.step(dt)`` and its collisions, in env ``e``."""
     kind, order, count = veh[15], veh[21], veh[22]
     dt = cfg[C_DT]
@@ -75,7 +76,7 @@ def move(cfg, road, ids, veh, ego_state, scratch, e: int, action: int) -> None:
         if kind[e, i] == EGO:
             ego_step(cfg, road, ids, veh, ego_state, e)
         else:
-            traffic_step(road, veh, e, i, dt)
+            traffic_step(road, veh, drivers, e, i, dt)
     collisions(veh, scratch, e, dt)
 
 
@@ -180,13 +181,18 @@ def begin_decision(episode, e: int) -> None:
 
 
 @njit(cache=True)
-def frame(cfg, road, ids, veh, ego_state, traffic, rates, rng, scratch, episode, e: int, action: int) -> None:
+def frame(
+    cfg, road, ids, veh, ego_state, traffic, rates, rng, drivers, driver_rng, scratch, episode, e: int, action: int
+) -> None:
     """One simulation step of env ``e`` (``ExitLaneChangeEnv._simulate``'s loop body; ``action`` >= 0 on
-    a decision's first step, else -1)."""
+    a decision's first step, else -1; ``driver_rng``: the drivers' perturbations' generator)."""
     q = ego_state[0][e]
-    move(cfg, road, ids, veh, ego_state, scratch, e, action)
+    draw_brake_checks(veh, drivers, driver_rng, e)
+    move(cfg, road, ids, veh, ego_state, drivers, scratch, e, action)
     remove_vehicles(cfg, road, ids, veh, traffic, e, q)
+    first = veh[22][e]
     inflow(cfg, road, ids, veh, traffic, rates, rng, e, q)
+    configure_arrivals(cfg, veh, drivers, driver_rng, e, first)
     account(cfg, ids, veh, ego_state, episode, e)
 
 
@@ -211,6 +217,8 @@ def decide_env(
     traffic,
     rates,
     rngs,
+    drivers,
+    driver_rngs,
     scratch,
     episode,
     scales,
@@ -223,9 +231,10 @@ def decide_env(
 ) -> None:
     """One decision of env ``e``: ``frames`` simulation steps, then its observation and reward terms."""
     begin_decision(episode, e)
-    rng = rngs[e]
+    rng, driver_rng = rngs[e], driver_rngs[e]
     for k in range(frames):
-        frame(cfg, road, ids, veh, ego_state, traffic, rates, rng, scratch, episode, e, actions[e] if k == 0 else -1)
+        action = actions[e] if k == 0 else -1
+        frame(cfg, road, ids, veh, ego_state, traffic, rates, rng, drivers, driver_rng, scratch, episode, e, action)
     end_decision(cfg, weights, ids, veh, ego_state, episode, scales, e, actions[e], si, normalised, rewards)
 
 
@@ -240,6 +249,8 @@ def decide(
     traffic,
     rates,
     rngs,
+    drivers,
+    driver_rngs,
     scratch,
     episode,
     scales,
@@ -264,6 +275,8 @@ def decide(
                 traffic,
                 rates,
                 rngs,
+                drivers,
+                driver_rngs,
                 scratch,
                 episode,
                 scales,

@@ -74,6 +74,8 @@ class BatchState:
     :param num_envs: number of envs
     :param capacity: vehicle slots per env (slot 0 is the obstacle)
     :param sources: inflow sources per env (main lanes, then the on-ramp)
+    :param delay_capacity: length of each vehicle's ring of commanded accelerations (the batch's largest
+        latency in steps, plus one)
     """
 
     FLOAT_FIELDS = (
@@ -90,12 +92,14 @@ class BatchState:
         "length",
         "width",
         "lateral_speed",
+        "time_wanted",  # the IDM's time headway of the vehicle as a driver (TIME_WANTED, or spread: drivers.py)
+        "comfort_acc",  # its IDM maximum acceleration (max_acceleration, or spread)
     )
-    INT_FIELDS = ("lane", "target_lane", "kind", "serial")
+    INT_FIELDS = ("lane", "target_lane", "kind", "serial", "brake_left", "command_next")
     BOOL_FIELDS = ("alive", "wants_exit", "crashed", "has_impact")
 
-    def __init__(self, num_envs: int, capacity: int, sources: int) -> None:
-        self.num_envs, self.capacity, self.sources = num_envs, capacity, sources
+    def __init__(self, num_envs: int, capacity: int, sources: int, delay_capacity: int = 1) -> None:
+        self.num_envs, self.capacity, self.sources, self.delay_capacity = num_envs, capacity, sources, delay_capacity
         shape = (num_envs, capacity)
         for name in self.FLOAT_FIELDS:
             setattr(self, name, np.zeros(shape))
@@ -103,6 +107,11 @@ class BatchState:
             setattr(self, name, np.zeros(shape, dtype=np.int64))
         for name in self.BOOL_FIELDS:
             setattr(self, name, np.zeros(shape, dtype=np.bool_))
+        # the drivers' perturbations (drivers.py): per env its level, per slot the ring of commands (brake_left:
+        # steps of the running brake check; command_next: 1 + the ring's next write position, 0 before the first step)
+        self.commands = np.zeros((*shape, delay_capacity))
+        self.driver_params = np.zeros((num_envs, 5))
+        self.brake_checks = np.zeros(num_envs, dtype=np.int64)  # started in the episode (statistics, tests)
         self.order = np.zeros(shape, dtype=np.int64)
         self.count = np.zeros(num_envs, dtype=np.int64)
         self.next_serial = np.zeros(num_envs, dtype=np.int64)
@@ -156,7 +165,13 @@ class BatchState:
             self.order,
             self.count,
             self.next_serial,
+            self.time_wanted,
+            self.comfort_acc,
         )
+
+    def drivers(self) -> tuple:
+        """The drivers' perturbation arrays, in the order the kernels unpack them (:mod:`.drivers`)."""
+        return (self.driver_params, self.brake_left, self.command_next, self.commands, self.brake_checks)
 
     def ego(self) -> tuple:
         """The per-env ego arrays, in the order the kernels unpack them."""
@@ -193,7 +208,7 @@ class BatchState:
         """Empty env ``e`` (every slot free, counters zero)."""
         for name in self.FLOAT_FIELDS + self.INT_FIELDS + self.BOOL_FIELDS:
             getattr(self, name)[e] = 0
-        self.count[e] = self.next_serial[e] = 0
+        self.count[e] = self.next_serial[e] = self.brake_checks[e] = 0
         for name in ("pending", "arrivals", "inserted"):
             getattr(self, name)[e] = 0
         for name in ("removed_behind", "removed_downstream", "traffic_collisions", "overflow"):
@@ -216,9 +231,24 @@ class BatchState:
         self.target_speed[e, slot] = float(obj.target_speed)
         action = obj.action
         self.steering[e, slot], self.acceleration[e, slot] = float(action["steering"]), float(action["acceleration"])
+        self.time_wanted[e, slot] = float(getattr(obj, "TIME_WANTED", TIME_WANTED))
+        self.comfort_acc[e, slot] = float(getattr(obj, "COMFORT_ACC_MAX", 0.0))
         if kind == TRAFFIC:
             self.timer[e, slot] = float(obj.timer)
             self.wants_exit[e, slot] = bool(obj.wants_exit)
+            self._set_driver(e, slot, getattr(obj, "perturbation", None))
+
+    def _set_driver(self, e: int, slot: int, perturbation) -> None:
+        """A traffic driver's latency ring and running brake check from its ``DriverPerturbation`` (None: nominal)."""
+        self.brake_left[e, slot] = self.command_next[e, slot] = 0
+        if perturbation is None:
+            return
+        self.brake_left[e, slot] = perturbation.brake_check_left
+        if perturbation.commands:  # after its first step: oldest first, the next write overwrites the oldest
+            if len(perturbation.commands) > self.delay_capacity:
+                raise ValueError(f"a driver's latency of {len(perturbation.commands) - 1} steps exceeds the batch's")
+            self.commands[e, slot, : len(perturbation.commands)] = list(perturbation.commands)
+            self.command_next[e, slot] = 1
 
     def load_env(self, e: int, env, table: LaneTable) -> None:
         """Copy the scene of a highway-env backend env (``ExitLaneChangeEnv``, after reset) into env ``e``.

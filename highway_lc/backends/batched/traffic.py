@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from highway_lc.backends.batched.drivers import perturb_command
 from highway_lc.backends.batched.geometry import (
     P_LENGTH,
     closest_lane,
@@ -25,7 +26,6 @@ from highway_lc.backends.batched.geometry import (
 )
 from highway_lc.backends.batched.neighbours import front_neighbour, neighbours, rear_neighbour
 from highway_lc.backends.batched.state import (
-    C_ACC,
     C_BRAKE,
     C_DISCRETIONARY,
     C_MAX_HEADING,
@@ -46,7 +46,6 @@ from highway_lc.backends.batched.state import (
     MAX_STEERING_ANGLE,
     OBSTACLE,
     TAU_PURSUIT,
-    TIME_WANTED,
     TRAFFIC,
 )
 
@@ -96,29 +95,32 @@ def acting_velocity(veh, scratch, e: int, i: int):
 
 
 @kernel
-def desired_gap(cfg, veh, scratch, e: int, i: int, j: int) -> float:
-    """``IDMVehicle.desired_gap(i, j)`` (projected relative velocity), while the vehicles act."""
-    speed = veh[3]
-    ab = cfg[C_ACC] * cfg[C_BRAKE]
+def desired_gap(cfg, veh, scratch, e: int, i: int, j: int, o: int) -> float:
+    """``o.desired_gap(i, j)`` (projected relative velocity) with driver o's IDM values, while the vehicles act."""
+    speed, time_wanted, comfort_acc = veh[3], veh[24], veh[25]
+    ab = comfort_acc[e, o] * cfg[C_BRAKE]
     ex, ey = acting_velocity(veh, scratch, e, i)
     fx, fy = acting_velocity(veh, scratch, e, j)
     dv = (ex - fx) * scratch[8][e, i] + (ey - fy) * scratch[9][e, i]
-    return DISTANCE_WANTED + speed[e, i] * TIME_WANTED + speed[e, i] * dv / (2 * math.sqrt(ab))
+    return DISTANCE_WANTED + speed[e, i] * time_wanted[e, o] + speed[e, i] * dv / (2 * math.sqrt(ab))
 
 
 @kernel
-def idm(cfg, road, veh, scratch, e: int, i: int, j: int) -> float:
-    """``IDMVehicle.acceleration(ego_vehicle=i, front_vehicle=j)`` of the traffic's IDM (-1: none), while
-    the vehicles act (after ``prepare_scene``)."""
+def idm(cfg, road, veh, scratch, e: int, i: int, j: int, o: int = -1) -> float:
+    """``o.acceleration(ego_vehicle=i, front_vehicle=j)`` of the traffic's IDM (-1: none) with driver o's IDM
+    values (the object model's ``self``: the vehicle that acts; default i), while the vehicles act (after
+    ``prepare_scene``)."""
     speed, target_speed, kind = veh[3], veh[4], veh[15]
     if i < 0 or kind[e, i] == OBSTACLE:
         return 0.0
-    a = cfg[C_ACC]
+    if o < 0:
+        o = i
+    a = veh[25][e, o]
     target = clip(target_speed[e, i], 0.0, cfg[C_SPEED_LIMIT])
     acceleration = a * (1 - (max(speed[e, i], 0.0) / abs(not_zero(target))) ** DELTA)
     if j >= 0:
         d = lane_distance_to(road, veh, e, i, j)
-        ratio = desired_gap(cfg, veh, scratch, e, i, j) / not_zero(d)
+        ratio = desired_gap(cfg, veh, scratch, e, i, j, o) / not_zero(d)
         acceleration -= a * (ratio * ratio)  # a * power(ratio, 2), as the object model rounds it
     return acceleration
 
@@ -159,9 +161,9 @@ def _allowed(ids, seg: int, lid: int, side: int, preferred: int) -> bool:
 def _is_safe_change(cfg, road, veh, scratch, n, e: int, i: int, k: int) -> bool:
     """``TrafficVehicle._is_safe_change``: MOBIL's safety criterion for the new follower and for i."""
     front, rear = neighbours(road, veh, scratch, n, e, i, k)
-    if rear >= 0 and idm(cfg, road, veh, scratch, e, rear, i) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
+    if rear >= 0 and idm(cfg, road, veh, scratch, e, rear, i, i) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
         return False
-    if front >= 0 and idm(cfg, road, veh, scratch, e, i, front) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
+    if front >= 0 and idm(cfg, road, veh, scratch, e, i, front, i) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
         return False
     return True
 
@@ -173,10 +175,10 @@ def _mobil(cfg, road, veh, scratch, n, e: int, i: int, k: int, current: float) -
     :param current: i's IDM acceleration behind its current lane's front vehicle (the old lane's term)
     """
     new_rear = rear_neighbour(road, veh, scratch, n, e, i, k)
-    if idm(cfg, road, veh, scratch, e, new_rear, i) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
+    if idm(cfg, road, veh, scratch, e, new_rear, i, i) < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
         return False
     new_front = front_neighbour(road, veh, scratch, n, e, i, k)  # (only needed once the new follower is safe)
-    gain = idm(cfg, road, veh, scratch, e, i, new_front) - current
+    gain = idm(cfg, road, veh, scratch, e, i, new_front, i) - current
     return not gain < LANE_CHANGE_MIN_ACC_GAIN  # as the stock test: a NaN gain passes
 
 
@@ -203,7 +205,7 @@ def change_lane_policy(cfg, road, ids, veh, scratch, n, e: int, i: int, current:
             if kind[e, v] != TRAFFIC and kind[e, v] != EGO:
                 continue
             d = lane_distance_to(road, veh, e, i, v)
-            if 0 < d < desired_gap(cfg, veh, scratch, e, i, v):
+            if 0 < d < desired_gap(cfg, veh, scratch, e, i, v, i):
                 target_lane[e, i] = lane[e, i]
                 return
         return
@@ -265,13 +267,13 @@ def traffic_act(cfg, road, ids, veh, scratch, n, e: int, i: int) -> None:
         )
     # The current lane's front and IDM term, once: MOBIL's old-lane term (per side) and the IDM below are
     # this value (while vehicles act nothing they read moves, and the current lane is fixed until they step).
-    current = idm(cfg, road, veh, scratch, e, i, front_neighbour(road, veh, scratch, n, e, i, lane[e, i]))
+    current = idm(cfg, road, veh, scratch, e, i, front_neighbour(road, veh, scratch, n, e, i, lane[e, i]), i)
     change_lane_policy(cfg, road, ids, veh, scratch, n, e, i, current)  # (inlined: no call to pay for)
     steering[e, i] = steering_control(road, veh, e, i, target_lane[e, i], cfg[C_MAX_HEADING])
     a = current
     if lane[e, i] != target_lane[e, i]:
         front = front_neighbour(road, veh, scratch, n, e, i, target_lane[e, i])
-        a = min(a, idm(cfg, road, veh, scratch, e, i, front))
+        a = min(a, idm(cfg, road, veh, scratch, e, i, front, i))
     acceleration[e, i] = clip(a, -cfg[C_BRAKE], cfg[C_BRAKE])
 
 
@@ -314,8 +316,10 @@ def kinematics_step(road, veh, e: int, i: int, dt: float, min_speed: float, stop
 
 
 @kernel
-def traffic_step(road, veh, e: int, i: int, dt: float) -> None:
-    """``IDMVehicle.step`` (timer, then kinematics) with the traffic's no-reversing rules."""
+def traffic_step(road, veh, drivers, e: int, i: int, dt: float) -> None:
+    """``IDMVehicle.step`` (timer, then kinematics) with the traffic's no-reversing rules and its driver's
+    perturbations (``TrafficVehicle.clip_actions``)."""
     timer = veh[5]
     timer[e, i] += dt
+    perturb_command(veh, drivers, e, i)
     kinematics_step(road, veh, e, i, dt, TRAFFIC_MIN_SPEED, True)
