@@ -71,7 +71,13 @@ def make_vec_env(cfg: TrainConfig, segment: int = 0):
         from highway_lc.backends.batched.sb3 import BatchedSB3VecEnv
 
         try:
-            batch = BatchedSB3VecEnv(n_envs, cfg.env, shield=cfg.shield, shield_penalty=cfg.shield_penalty)
+            batch = BatchedSB3VecEnv(
+                n_envs,
+                cfg.env,
+                shield=cfg.shield,
+                shield_penalty=cfg.shield_penalty,
+                levels=cfg.domain_randomization or None,
+            )
         except ValueError as error:  # a key the kernels cannot honour
             raise TrainConfigError(f"--backend batched: {error}") from None
         batch.seed(training_seed(cfg.seed, segment))  # env i gets the seed + i, as SubprocVecEnv's worker i

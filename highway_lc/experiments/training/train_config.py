@@ -90,6 +90,9 @@ class TrainConfig:
     verbose: int = 0
     # --- env config overrides (validated by the env's schema, see highway_lc.config)
     env: dict = field(default_factory=dict)
+    # Domain randomisation (batched backend): stress overrides of ``env`` per training env, env i gets item
+    # i % len (round-robin; ``{}``: the nominal level). The periodic evaluation stays on ``env``.
+    domain_randomization: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -121,6 +124,7 @@ RESUME_FIXED = (
     "shield",
     "shield_penalty",
     "env",
+    "domain_randomization",
     "eval_seed",
     "eval_episodes",
 )
@@ -164,6 +168,7 @@ _TRAIN_RULES: list[tuple[str, type | tuple, dict[str, Any]]] = [
     ("tensorboard", bool, {}),
     ("verbose", int, dict(low=0, high=2)),
     ("env", dict, {}),
+    ("domain_randomization", list, {}),
 ]
 #: The schema of the training keys (the defaults are :class:`TrainConfig`'s), checked as the env's keys are.
 TRAIN_KEYS: dict[str, env_schema.Key] = {
@@ -212,6 +217,30 @@ def validate_env_overrides(env: Any, backend: str = "highway-env") -> dict:
         raise TrainConfigError(f"env: {error}") from None
 
 
+def _check_domain_randomization(cfg: TrainConfig) -> list:
+    """``domain_randomization`` checked as the batch that gets it checks it (after ``env``).
+
+    :raises TrainConfigError: not the batched backend, or a level the batch refuses (the message names the key)
+    """
+    levels = cfg.domain_randomization
+    if not levels:
+        return []
+    if cfg.backend != "batched":
+        raise TrainConfigError(
+            "training config key 'domain_randomization' needs backend: batched (one batch holds envs at different "
+            f"levels), got backend: {cfg.backend}"
+        )
+    from highway_lc.backends.batched.accepts import batched_config  # (the batched backend's Numba kernels)
+    from highway_lc.backends.batched.drivers import level_configs
+
+    try:
+        for full in level_configs(batched_config(cfg.env), levels, len(levels)):
+            batched_config(full)
+    except ValueError as error:
+        raise TrainConfigError(f"domain_randomization: {error}") from None
+    return [{name: env_schema.plain_value(value) for name, value in level.items()} for level in levels]
+
+
 def validate_train_config(cfg: TrainConfig) -> TrainConfig:
     """Check every value (and normalise ``net_arch``); returns ``cfg``.
 
@@ -243,6 +272,7 @@ def validate_train_config(cfg: TrainConfig) -> TrainConfig:
             f"{FINAL_EVAL_SEED} (seeds from there on are reserved for final evaluations)"
         )
     cfg.env = validate_env_overrides(cfg.env, cfg.backend)
+    cfg.domain_randomization = _check_domain_randomization(cfg)
     n_envs = cfg.resolved_n_envs
     if n_envs > SEGMENT_STRIDE:
         raise TrainConfigError(f"n_envs = {n_envs} (os.cpu_count()) exceeds {SEGMENT_STRIDE}; set 'n_envs' explicitly")
