@@ -9,7 +9,7 @@
 total_timesteps: 2000000
 n_envs: 64
 backend: batched
-shield: false                 # the target is the robust model without any shield (and the batched shield has no IDM spread)
+shield: false                 # the target: the robust model without any shield
 n_steps: 64
 batch_size: 256
 learning_rate: 4.0e-4

@@ -16,6 +16,7 @@ from highway_lc.backends.batched.fidelity import NO_INFLOW, batch_decision, comp
 from highway_lc.backends.batched.state import TIME_WANTED, TRAFFIC
 from highway_lc.envs.env import ExitLaneChangeEnv
 from tests.conftest import EMPTY_ROAD
+from tests.test_batched_shield import compare_decisions
 
 DATA = Path(__file__).with_name("data")
 LATENCY = {"traffic_reaction_delay": 0.6}
@@ -193,9 +194,14 @@ def test_grown_batch_keeps_the_drivers_state():
         ({"levels": [{"traffic_density": 30.0}]}, "'traffic_density' cannot differ between the envs"),
         ({"levels": [{"idm_spread": -1.0}]}, "idm_spread"),
         ({"levels": [0.3]}, "level 0 of the envs must be a mapping"),
-        ({"levels": [SPREAD], "shield": True}, "'idm_spread' > 0 is not supported with the batched shield"),
     ],
 )
 def test_bad_levels_and_unimplemented_keys_are_refused_by_name(kwargs, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(")):
         BatchSimulator(1, **kwargs)
+
+
+def test_shield_scores_with_idm_spread_equal_the_object_models():
+    # The predictor takes each vehicle's own maximum acceleration (``COMFORT_ACC_MAX``), spread or not.
+    seen = compare_decisions({"idm_spread": 0.3}, [0, 1], 12)
+    assert seen["catastrophic"] > 0 and seen["decisions"] >= 20

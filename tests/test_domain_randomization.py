@@ -64,10 +64,10 @@ def test_bad_domain_randomization_is_refused_by_name(data, message):
         config_from_dict(data)
 
 
-def test_the_shield_with_idm_spread_is_refused_when_the_batch_is_made():
+def test_shielded_training_batch_takes_the_levels_too():
     cfg = config_from_dict({"n_envs": 2, "shield": True, "domain_randomization": [{}, {"idm_spread": 0.1}]})
-    with pytest.raises(TrainConfigError, match="--backend batched: .*'idm_spread' > 0 is not supported"):
-        make_vec_env(cfg)
+    sim = make_vec_env(cfg).venv.sim
+    assert sim.shield and list(sim.state.driver_params[:, drivers.D_SPREAD]) == [0.0, 0.1]
 
 
 def test_no_randomization_by_default():

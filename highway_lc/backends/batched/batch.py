@@ -90,11 +90,6 @@ class BatchSimulator(EpisodeStatus):
             batched_config(env_config)  # (a level's values, checked as the batch's)
         self.driver_params = drivers.level_parameters(self.env_configs)
         self._driver_draws = drivers.draws(self.driver_params)
-        if self.shield and (self.driver_params[:, drivers.D_SPREAD] > 0).any():
-            raise ValueError(
-                "config key 'idm_spread' > 0 is not supported with the batched shield: its compiled predictor "
-                "takes every vehicle's IDM acceleration as the nominal one (run the shield on --backend highway-env)"
-            )
         self.template = ExitLaneChangeEnv(config=dict(self.config))
         self.template.reset(seed=0)
         network = self.template.road.network

@@ -30,8 +30,8 @@ from highway_lc.vehicle.neighbours import PHYSICAL_CORRIDOR
 
 #: Columns of the shield's traffic buffer: initial x, y, longitudinal and lateral speed, target-lane
 #: centre, desired speed; the rollout's x, y, speed; this step's acceleration, lateral-motion flag.
-F_X0, F_Y0, F_V0, F_VY, F_GOAL, F_DESIRED, F_X, F_Y, F_V, F_ACC, F_MOVING = range(11)
-F_SIZE = 11
+F_X0, F_Y0, F_V0, F_VY, F_GOAL, F_DESIRED, F_X, F_Y, F_V, F_ACC, F_MOVING, F_A_MAX = range(12)
+F_SIZE = 12
 #: Columns of the per-action keys: the plan (t0, duration, c0..c5), the chosen leader, the score.
 K_PLAN, K_CHOSEN, K_SCORE = 0, 8, 9
 K_SIZE = 10
@@ -88,6 +88,7 @@ def _select_traffic(road, params, veh, e: int, q: int, fbuf, sel) -> int:
         s, _ = local_coordinates(kind_lane, p, k, x[e, i], y[e, i])
         fbuf[e, n, F_GOAL] = position(kind_lane, p, k, s, 0.0)[1]
         fbuf[e, n, F_DESIRED] = target_speed[e, i]
+        fbuf[e, n, F_A_MAX] = veh[25][e, i]  # its own COMFORT_ACC_MAX (the IDM spread's, if any)
         n += 1
     return n
 
@@ -146,9 +147,9 @@ def _rollout(cfg, params, veh, ego_state, ego_plan, e: int, q: int, chosen: int,
             if i == n:
                 ego_gap, ego_front_v = gap, front_v
                 continue
-            v = fbuf[e, i, F_V]
-            acc = _idm(v, fbuf[e, i, F_DESIRED], gap if gap < np.inf else 1e9, front_v, a_max, b_max)
-            fbuf[e, i, F_ACC] = min(max(acc, -b_max), a_max)
+            v, a_i = fbuf[e, i, F_V], fbuf[e, i, F_A_MAX]
+            acc = _idm(v, fbuf[e, i, F_DESIRED], gap if gap < np.inf else 1e9, front_v, a_i, b_max)
+            fbuf[e, i, F_ACC] = min(max(acc, -b_max), a_i)
         # The ego: modified IDM, chosen leader and physical leader.
         acc_ego = _idm(ev, ego_desired, None, 0.0, a_max, b_max)
         if chosen >= 0:
