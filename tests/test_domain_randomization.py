@@ -74,3 +74,19 @@ def test_no_randomization_by_default():
     assert TrainConfig().domain_randomization == []
     sim = make_vec_env(config_from_dict({"n_envs": 2})).venv.sim
     assert not sim.state.driver_params[:, [drivers.D_DELAY, drivers.D_BRAKE_PROBABILITY, drivers.D_SPREAD]].any()
+
+
+def test_robust_config_trains_resumes_and_keeps_its_levels(tmp_path, capsys):
+    from highway_lc.cli import main
+
+    out = tmp_path / "run"
+    tiny = ["--no-progress", "--set", "n_steps=8", "--set", "batch_size=64", "--set", "eval_episodes=2"]
+    tiny += ["--set", "env.duration=20", "--set", "eval_freq=0", "--set", "checkpoint_freq=0"]
+    assert main(["train", "--config", str(ROBUST), "--out", str(out), "--timesteps", "512", *tiny]) == 0
+    saved = load_config_file(out / "config.yaml")
+    assert saved["domain_randomization"] == config_from_dict(load_config_file(ROBUST)).domain_randomization
+    assert main(["train", "--out", str(out), "--resume", "--timesteps", "1024", "--no-progress"]) == 0
+    capsys.readouterr()
+    changed = ["--set", "domain_randomization=[{}]"]
+    assert main(["train", "--out", str(out), "--resume", "--timesteps", "2048", "--no-progress", *changed]) == 2
+    assert "--resume cannot change domain_randomization" in capsys.readouterr().err
