@@ -39,7 +39,8 @@ def _ladder(key: str, values: tuple, **fixed) -> tuple[dict, ...]:
 
 #: The ego's wrappers work on any env built by make_env.
 EGO_BACKENDS = ("highway-env", "sumo")
-#: Scenario keys the batched kernels implement too (the scene's traffic model: density, speeds).
+#: Keys the batched kernels implement too (the scene's traffic model: density, speeds; the traffic drivers'
+#: latency, brake checks and IDM spread: backends/batched/drivers.py).
 SCENE_BACKENDS = ("highway-env", "batched")
 
 # Why these values:
@@ -69,6 +70,7 @@ AXES: dict[str, Axis] = {
             "s",
             (0.0, 0.3, 0.6, 0.9, 1.2),
             _ladder("traffic_reaction_delay", (0.0, 0.3, 0.6, 0.9, 1.2)),
+            backends=SCENE_BACKENDS,
         ),
         Axis(
             "brake_checks",
@@ -77,6 +79,7 @@ AXES: dict[str, Axis] = {
             "1/s",
             (0.0, 0.02, 0.05, 0.1),
             _ladder("brake_check_rate", (0.0, 0.02, 0.05, 0.1), brake_check_decel=6.0, brake_check_duration=1.5),
+            backends=SCENE_BACKENDS,
         ),
         Axis(
             "politeness",
@@ -111,6 +114,7 @@ AXES: dict[str, Axis] = {
             "-",
             (0.0, 0.1, 0.2, 0.3),
             _ladder("idm_spread", (0.0, 0.1, 0.2, 0.3)),
+            backends=SCENE_BACKENDS,
         ),
         Axis(
             "obs_noise",
