@@ -112,6 +112,15 @@ def _tracked_markdown(paths: list[Path]) -> str:
     return "\n\n".join(path.read_text().strip() for path in paths)
 
 
+def _stress(paths: list[Path]) -> str:
+    """The stress suite's tables (``stress.md`` without its title), rendered from its ``results.json``."""
+    from highway_lc.experiments.stress.report import stress_markdown
+
+    data = json.loads(paths[0].read_text())
+    text = stress_markdown(data["results"], data["episodes"], data["seed"], data["backend"], data["interrupted"])
+    return text.split("\n", 2)[2].strip().replace("\n## ", "\n### ")  # a section of the docs page
+
+
 def _tracked_output(paths: list[Path]) -> str:
     """A command's tracked printed output (its tables), without the lines that name the files it wrote."""
     return "\n\n".join(
@@ -390,6 +399,14 @@ TABLES: tuple[Table, ...] = (
         ("results/issue17/default/table2_batched.md",),
         _tracked_markdown,
         "highway-lc experiment --spec configs/experiments/paper_batched.yaml --out results/issue17",
+    ),
+    Table(
+        "stress_worst_case",
+        "The shipped policy behind the worst-case shield (highway-env backend)",
+        ("results/stress/worst_case/results.json",),
+        _stress,
+        "highway-lc stress --policies pretrained+worst-case --axes reaction_latency brake_checks --levels 2 "
+        "--episodes 68 --out results/stress/worst_case",
     ),
     Table(
         "ladder",
