@@ -24,7 +24,9 @@ BRAKE_CHECKS = {"brake_check_rate": 0.1, "brake_check_decel": 6.0, "brake_check_
 SPREAD = {"idm_spread": 0.2}
 
 
-def test_nominal_run_ends_in_the_recorded_state_bit_for_bit():
+def test_nominal_run_ends_in_the_recorded_state():
+    # Recorded with the kernels before the perturbations (tests/data/make_batched_nominal.py). Discrete state
+    # exactly; floats within 1e-9 (not bit for bit: another machine's libm may round a last bit differently).
     sys.path.insert(0, str(DATA))
     try:
         from make_batched_nominal import run
@@ -34,7 +36,10 @@ def test_nominal_run_ends_in_the_recorded_state_bit_for_bit():
     final = run()
     assert not recorded["active"].all()  # an episode ended on the way (the run covers a reset's arrays too)
     for name in recorded.files:
-        assert np.array_equal(final[name], recorded[name]), name
+        if np.issubdtype(recorded[name].dtype, np.floating):
+            np.testing.assert_allclose(final[name], recorded[name], rtol=0, atol=1e-9, err_msg=name)
+        else:
+            assert np.array_equal(final[name], recorded[name]), name
 
 
 @pytest.mark.parametrize("level", [LATENCY, BRAKE_CHECKS, SPREAD, {**LATENCY, **BRAKE_CHECKS, **SPREAD}])
