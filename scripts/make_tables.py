@@ -401,6 +401,13 @@ TABLES: tuple[Table, ...] = (
         "highway-lc experiment --spec configs/experiments/paper_batched.yaml --out results/issue17",
     ),
     Table(
+        "stress_batched",
+        "The stress suite on the batched backend: the shipped policy with and without the shield, and the tuned rules",
+        ("results/stress/batched/results.json",),
+        _stress,
+        "highway-lc stress --backend batched --episodes 100 --out results/stress/batched",
+    ),
+    Table(
         "stress_worst_case",
         "The shipped policy behind the worst-case shield (highway-env backend)",
         ("results/stress/worst_case/results.json",),
