@@ -151,7 +151,8 @@ class StressRun:
         file = cell_file(self.out, axis, level, label)
         saved = _read_json(file)
         seeds = {"seed": self.seed, "episodes": self.episodes}
-        if saved is not None and saved.get("identity") == identity and saved.get("seeds") == seeds:
+        if self._is_finished(saved, identity):
+            assert saved is not None
             return saved["metrics"]
         policy, shield, _ = self.planned[label]
         file.parent.mkdir(parents=True, exist_ok=True)
@@ -212,14 +213,15 @@ class StressRun:
                         cells.append((axis, level, label))
         return cells
 
+    def _is_finished(self, saved: dict | None, identity: dict) -> bool:
+        """Whether a cell's saved file is of this run's identity and seeds (then it is read, not run)."""
+        seeds = {"seed": self.seed, "episodes": self.episodes}
+        return saved is not None and saved.get("identity") == identity and saved.get("seeds") == seeds
+
     def finished(self, axis: Axis, level: int, label: str) -> bool:
         """Whether a cell is finished with this run's identity and seeds (it will be read, not run)."""
-        saved = _read_json(cell_file(self.out, axis, level, label))
-        config = {**self.base_config, **axis.levels[level]}
-        seeds = {"seed": self.seed, "episodes": self.episodes}
-        return (
-            saved is not None and saved.get("identity") == self.identity(config, label) and saved.get("seeds") == seeds
-        )
+        identity = self.identity({**self.base_config, **axis.levels[level]}, label)
+        return self._is_finished(_read_json(cell_file(self.out, axis, level, label)), identity)
 
     def plan(self, axes: list[str], levels: list[int] | None) -> str:
         """One line: the cells and episodes :meth:`run` has to simulate, and how many are finished already."""
