@@ -9,7 +9,9 @@ import pytest
 
 from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.experiments.env_factory import make_env
+from highway_lc.policies.prediction import TrajectoryPredictor
 from highway_lc.policies.shield import SafetyShield
+from highway_lc.policies.worst_case import WorstCasePredictor
 
 LIGHT = {"traffic_density": 5.0, "onramp_flow": 0.0}
 
@@ -34,6 +36,25 @@ def test_shield_then_monitor_outermost():
         env.reset(seed=1)
         _, _, _, _, info = env.step(0)
         assert "shield" in info
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize(
+    ("shield", "mode", "predictor"),
+    [
+        (True, "model", TrajectoryPredictor),
+        ("model", "model", TrajectoryPredictor),
+        ("worst-case", "worst-case", WorstCasePredictor),
+    ],
+)
+def test_the_shield_argument_selects_the_mode_and_its_predictor(shield, mode, predictor):
+    # A regression: ``shield and not {}`` once turned "worst-case" into True, so every worst-case run
+    # (evaluate, stress, render) ran the model shield under the worst-case label.
+    env = make_env("highway-env", LIGHT, shield=shield)
+    try:
+        assert isinstance(env, SafetyShield) and env.mode == mode
+        assert type(env.predictor) is predictor
     finally:
         env.close()
 

@@ -48,7 +48,8 @@ def make_env(
     # The batched shield is part of the compiled batch (SafetyShield needs highway-env's road).
     batch_shield = {"shield": shield, "shield_penalty": shield_penalty} if backend == "batched" else {}
     env = gym.make(env_id_for(backend), config=dict(config or {}), render_mode=render_mode, **batch_shield)
-    shield = shield and not batch_shield
+    if batch_shield:  # the batch shields itself (``shield and not {}`` would turn "worst-case" into True)
+        shield = False
     overrides = config or {}
     if overrides.get("ego_action_delay", 0):  # validated by the env (the batched one refuses it)
         from highway_lc.envs.wrappers import ActionDelay
