@@ -8,7 +8,8 @@ from conftest import make_empty_env
 
 from highway_lc import SafetyShield
 from highway_lc.cli.main import build_parser
-from highway_lc.policies.worst_case import WorstCasePredictor, rss_distance
+from highway_lc.policies.worst_case import WorstCasePredictor, hardest_braking, rss_distance
+from highway_lc.road.perturbations import DriverPerturbation
 
 CHANGES = [2, 3]  # change, following either leader
 
@@ -53,6 +54,21 @@ def test_worst_case_is_at_least_as_strict_as_the_model_in_traffic():
         assert np.all(w <= m)
         env.step(0)
     env.close()
+
+
+def test_a_leader_that_brake_checks_needs_a_longer_gap_than_its_comfort_braking():
+    # A brake check (6 m/s^2) overrides the IDM's 4.5 m/s^2 limit: RSS's gap to a leader in the target lane
+    # grows from ~7 m to ~18 m at 20 m/s, so a change behind one 22 m ahead is refused only if it brake-checks.
+    masks = {}
+    for checks in (False, True):
+        env = make_empty_env(ego_initial_speed=20.0)
+        leader = env.add_vehicle(env.geometry.target_lane, x=22.0, speed=20.0)
+        if checks:
+            leader.perturbation = DriverPerturbation(0, 0.05, 6.0, 15, np.random.default_rng(0))
+        env.vehicle.observe_surroundings()
+        assert hardest_braking(leader) == (6.0 if checks else 4.5)
+        masks[checks] = _masks(env, "worst-case")
+    assert masks[False][3] and not masks[True][3]  # change, following the target lane's leader
 
 
 def test_rss_distance():

@@ -6,7 +6,8 @@ check of reachable sets (Shalev-Shwartz et al., 2017) along the model predictor'
 
 - longitudinal acceleration anywhere in ``[-b_max, a_max]`` (each vehicle's ``COMFORT_ACC_MIN`` and
   ``COMFORT_ACC_MAX``: -4.5 and 2.5 m/s^2 by default), speed in ``[0, speed_limit]`` (or its current
-  speed, if higher);
+  speed, if higher); a driver that brake-checks (:mod:`highway_lc.road.perturbations`) brakes up to its
+  check's ``brake_check_decel`` instead, when that is harder (:func:`hardest_braking`);
 - a vehicle behind the ego reacts to it once the ego overlaps its lateral extent, after a reaction
   delay of at most ``reaction_delay`` (0.6 s) during which it may still accelerate at ``a_max``, and then
   brakes at least ``follower_braking`` (default: its ``b_max``);
@@ -25,12 +26,12 @@ and then brakes ``b_r``:
 - for a neighbour whose lateral occupancy the ego's footprint starts to overlap during the plan (it
   enters the lane of one, or one's change reaches it), at time ``t``: one *ahead* of the ego now must be
   far enough *now* for the ego to stop behind it if it brakes hardest from now (its worst case: braking
-  ``b_max`` at once), the ego braking too after ``ego_response``: bumper gap > ``margin + d_RSS(ego, it,
-  ego_response, ego a_max, ego b_max, b_max)`` (the ego may brake during its change, so it need not wait
-  for ``t``); one *behind* the ego at ``t`` is taken at its most forward reachable state then (``a_max``
-  since now, up to the speed limit: the traffic's IDM does not react to the ego before it overlaps its
-  lane), and the gap must exceed ``margin + d_RSS(it, ego, reaction_delay, a_max, follower_braking, ego
-  b_max)``; a neighbour level with the ego has a negative gap: unsafe;
+  at its :func:`hardest_braking` at once), the ego braking too after ``ego_response``: bumper gap >
+  ``margin + d_RSS(ego, it, ego_response, ego a_max, ego b_max, its hardest braking)`` (the ego may brake
+  during its change, so it need not wait for ``t``); one *behind* the ego at ``t`` is taken at its most
+  forward reachable state then (``a_max`` since now, up to the speed limit: the traffic's IDM does not
+  react to the ego before it overlaps its lane), and the gap must exceed ``margin + d_RSS(it, ego,
+  reaction_delay, a_max, follower_braking, ego b_max)``; a neighbour level with the ego has a negative gap: unsafe;
 - at every step where the ego overlaps a neighbour ahead: the gap must exceed ``margin + d_RSS`` of its
   predicted state, so that the ego can still brake behind it if it starts braking hardest then (the plan's
   *safe exit*, at the horizon's end included).
@@ -77,6 +78,20 @@ def rss_distance(v_rear, v_front, response, acceleration, braking_rear, braking_
     return np.maximum(d - np.asarray(v_front) ** 2 / (2 * braking_front), 0.0)
 
 
+def hardest_braking(vehicle) -> float:
+    """The hardest braking ``vehicle`` can do [m/s^2, > 0]: its IDM's limit, or its brake checks' if harder.
+
+    A brake check overrides the IDM's command (``min(IDM, -brake_check_decel)``), past the IDM's clip: a
+    bound of the comfort limit alone is broken by every check deeper than it (6 against 4.5 m/s^2 in the
+    stress suite), and RSS's distance to a leader depends on the leader's hardest braking.
+    """
+    braking = -float(getattr(vehicle, "COMFORT_ACC_MIN", -4.5))
+    perturbation = getattr(vehicle, "perturbation", None)
+    if perturbation is not None and perturbation.brake_check_probability > 0.0:
+        braking = max(braking, float(perturbation.brake_check_decel))
+    return braking
+
+
 def _accelerating_from_now(x0, v0, acceleration, v_cap, t):
     """Position and speed at times ``t`` (rows) of vehicles (columns) accelerating at ``acceleration`` up to
     ``v_cap``."""
@@ -110,12 +125,19 @@ class WorstCasePredictor(TrajectoryPredictor):
         self.reaction_delay, self.ego_response = float(reaction_delay), float(ego_response)
         self.follower_braking, self.lateral_speed = follower_braking, float(lateral_speed)
         self._speed_cap, self._max_heading = np.inf, 0.3
+        self._hardest = np.empty(0)  # each predicted vehicle's hardest braking, set with the traffic state
 
     def clearances(self, env) -> np.ndarray:
         """Score of each action: the smaller of the model's and of the worst case's (negative: catastrophic)."""
         self._speed_cap = float(env.config["speed_limit"])
         self._max_heading = float(env.config["max_heading"])
         return super().clearances(env)
+
+    def _traffic_state(self, env):
+        state = super()._traffic_state(env)
+        # Aligned with the state's vehicles; a leader's worst case, not the IDM's b of the model rollout.
+        self._hardest = np.array([hardest_braking(v) for v in state[0]], dtype=float)
+        return state
 
     def _rollout(self, ego, plan, chosen, state, lane_width: float, record: list | None = None) -> float:
         steps: list = []
@@ -153,7 +175,7 @@ class WorstCasePredictor(TrajectoryPredictor):
         scores = [np.inf]
         # The safe exit: behind every vehicle ahead it overlaps, the ego can stop if that one brakes hardest now.
         gap = x_nominal - ex - half_lengths
-        need = self.margin + rss_distance(ev, v_nominal, self.ego_response, a_ego, b_ego, b_max)
+        need = self.margin + rss_distance(ev, v_nominal, self.ego_response, a_ego, b_ego, self._hardest)
         mask = overlap & ahead
         if mask.any():
             scores.append(float(np.min((gap - need)[mask])))
@@ -162,7 +184,7 @@ class WorstCasePredictor(TrajectoryPredictor):
         mask = onset & (x0 > float(ego.position[0]))
         if mask.any():
             gap0 = x0 - float(ego.position[0]) - float(box_half_extents(ego.heading)[0]) - LENGTH / 2
-            need0 = self.margin + rss_distance(float(ego.speed), v0, self.ego_response, a_ego, b_ego, b_max)
+            need0 = self.margin + rss_distance(float(ego.speed), v0, self.ego_response, a_ego, b_ego, self._hardest)
             scores.append(float(np.min(np.broadcast_to(gap0 - need0, mask.shape)[mask])))
         # ...and a vehicle behind at its most forward reachable state (a_max since now: it has no reason to
         # react before), then reacting after its delay.
