@@ -409,11 +409,11 @@ TABLES: tuple[Table, ...] = (
     ),
     Table(
         "stress_worst_case",
-        "The shipped policy behind the worst-case shield (highway-env backend)",
+        "The shipped policy behind the model and the worst-case shield (highway-env backend)",
         ("results/stress/worst_case/results.json",),
         _stress,
-        "highway-lc stress --policies pretrained+worst-case --axes reaction_latency brake_checks --levels 2 "
-        "--episodes 68 --out results/stress/worst_case",
+        "highway-lc stress --policies pretrained+shield pretrained+worst-case --axes reaction_latency brake_checks "
+        "--levels 0 2 --episodes 68 --out results/stress/worst_case",
     ),
     Table(
         "ladder",
