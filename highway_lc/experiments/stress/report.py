@@ -94,10 +94,11 @@ def stress_plot(results: dict) -> bytes:
         panel.grid(alpha=0.3)
     handles, legend_labels = panels.flat[0].get_legend_handles_labels()
     if handles:
-        figure.legend(handles, legend_labels, loc="lower center", ncol=min(len(handles), 4), fontsize="small")
-    figure.tight_layout(rect=(0, 0.04 + 0.03 * ((len(handles) + 3) // 4), 1, 1))
+        # Two columns: a policy's success and at-fault entries side by side (long labels overflow four).
+        figure.legend(handles, legend_labels, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=2, fontsize="small")
+    figure.tight_layout()
     buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=100)
+    figure.savefig(buffer, format="png", dpi=100, bbox_inches="tight")  # "tight" takes the legend below in
     plt.close(figure)
     return buffer.getvalue()
 
