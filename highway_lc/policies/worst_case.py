@@ -42,8 +42,8 @@ neighbour whose overlap starts during the plan can hit the ego without breaking 
 react, and the ego does not run into one ahead. **Not guaranteed**: vehicles already overlapping the ego
 when the decision is taken (a follower already behind it is responsible for its distance; the model check
 still covers it), lane changes not yet under way, vehicles beyond ``window``, behaviour outside the bounds
-(e.g. a SUMO driver's own braking limits, a perturbed traffic), and the ego's own IDM, which brakes
-smoothly rather than as RSS's proper response. It is a filter on the prediction, not a proof over the
+(e.g. a SUMO driver's own braking limits, a reaction delay above ``reaction_delay``), and the ego's own IDM,
+which brakes smoothly rather than as RSS's proper response. It is a filter on the prediction, not a proof over the
 simulator.
 """
 
