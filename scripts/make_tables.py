@@ -416,6 +416,13 @@ TABLES: tuple[Table, ...] = (
         "--levels 0 2 --episodes 68 --out results/stress/worst_case",
     ),
     Table(
+        "worst_case_refusals",
+        "Which worst-case check refuses the shipped policy's changes (nominal traffic, highway-env)",
+        ("results/stress/worst_case/refusals.md",),
+        _tracked_markdown,
+        "python -m highway_lc.experiments.stress.refusals --episodes 10 > results/stress/worst_case/refusals.md",
+    ),
+    Table(
         "ladder",
         "The difficulty ladder (300 tuning seeds per level, batched)",
         ("results/levels/ladder.md",),

@@ -8,7 +8,7 @@ from conftest import make_empty_env
 
 from highway_lc import SafetyShield
 from highway_lc.cli.main import build_parser
-from highway_lc.policies.worst_case import WorstCasePredictor, hardest_braking, rss_distance
+from highway_lc.policies.worst_case import CHECKS, WorstCasePredictor, hardest_braking, rss_distance
 from highway_lc.road.perturbations import DriverPerturbation
 
 CHANGES = [2, 3]  # change, following either leader
@@ -69,6 +69,19 @@ def test_a_leader_that_brake_checks_needs_a_longer_gap_than_its_comfort_braking(
         assert hardest_braking(leader) == (6.0 if checks else 4.5)
         masks[checks] = _masks(env, "worst-case")
     assert masks[False][3] and not masks[True][3]  # change, following the target lane's leader
+    checks = SafetyShield(env, mode="worst-case").predictor.check_scores(env)
+    assert checks["leader_now"][3] < 0 <= checks["model"][3]  # what refuses it: the leader, now
+
+
+def test_check_scores_name_the_check_that_refuses_and_make_the_score():
+    env = make_empty_env(ego_initial_speed=20.0)
+    env.add_vehicle(env.geometry.target_lane, x=-20.0, speed=24.0, target_speed=24.0)  # a close faster follower
+    predictor = WorstCasePredictor()
+    checks = predictor.check_scores(env)
+    assert set(checks) == set(CHECKS)
+    assert (checks["follower"][CHANGES] < 0).all() and (checks["model"][CHANGES] >= 0).all()
+    assert np.isinf(checks["follower"][[0, 1]]).all()  # lane keeping never starts to overlap it
+    np.testing.assert_array_equal(np.min(np.stack(list(checks.values())), axis=0), predictor.clearances(env))
 
 
 def test_rss_distance():
@@ -107,3 +120,15 @@ def test_cli_refuses_worst_case_on_the_batched_backend(capsys):
     assert code == 2
     err = capsys.readouterr().err
     assert "worst-case" in err and "batched" in err and len(err.strip().splitlines()) == 1
+
+
+def test_refusals_count_the_binding_check_of_each_refused_proposal():
+    from highway_lc.experiments.stress.refusals import refusals, refusals_markdown
+    from highway_lc.policies.baselines import make_policy
+
+    seeds = [25_000_001]  # dense traffic: the change the rule proposes at once is refused (a follower)
+    counts, proposed, successes = refusals(make_policy("change"), {"duration": 10.0}, seeds)
+    assert proposed > 0 and 0 < sum(counts.values()) <= proposed and set(counts) <= set(CHECKS)
+    assert successes == 0
+    table = refusals_markdown(counts, proposed, successes, seeds)
+    assert f"proposed {proposed} changes" in table and "| follower |" in table

@@ -122,6 +122,7 @@ class TrajectoryPredictor:
         s = ego.surroundings or ego.observe_surroundings()
         scores = np.empty(ACTIONS_COUNT)
         done: dict[tuple, float] = {}
+        self._action_keys: list[tuple] = []  # each action's rollout key (the worst case explains its scores by it)
         for action in range(ACTIONS_COUNT):
             lateral, longitudinal = split_action(action)
             shadow = copy.copy(ego)  # the ego's own command logic, on a copy: its plan is what it will do
@@ -129,6 +130,7 @@ class TrajectoryPredictor:
             chosen = leaders.get(id(s.current_leader if longitudinal == FOLLOW_CURRENT else s.target_leader))
             # Actions that lead to the same plan and leader (e.g. keep and abort when idle) share a rollout.
             key = (shadow.plan, chosen)
+            self._action_keys.append(key)
             if key not in done:
                 done[key] = self._rollout(ego, shadow.plan, chosen, state, env.geometry.lane_width)
             scores[action] = done[key]

@@ -61,6 +61,9 @@ REACTION_DELAY = 0.6
 EGO_RESPONSE = 0.2
 #: Lateral speed above which a neighbour counts as changing lanes [m/s] (lane keeping stays below 0.2).
 LATERAL_SPEED = 0.3
+#: The checks of an action's score (:meth:`WorstCasePredictor.check_scores`): the model predictor's, the safe
+#: exit behind a leader it overlaps, a leader ahead now that it starts to overlap, a follower it starts to overlap.
+CHECKS = ("model", "safe_exit", "leader_now", "follower")
 
 
 def rss_distance(v_rear, v_front, response, acceleration, braking_rear, braking_front):
@@ -126,12 +129,21 @@ class WorstCasePredictor(TrajectoryPredictor):
         self.follower_braking, self.lateral_speed = follower_braking, float(lateral_speed)
         self._speed_cap, self._max_heading = np.inf, 0.3
         self._hardest = np.empty(0)  # each predicted vehicle's hardest braking, set with the traffic state
+        self._checks: dict[tuple, dict[str, float]] = {}  # each rollout's score per check, by rollout key
 
     def clearances(self, env) -> np.ndarray:
         """Score of each action: the smaller of the model's and of the worst case's (negative: catastrophic)."""
         self._speed_cap = float(env.config["speed_limit"])
         self._max_heading = float(env.config["max_heading"])
+        self._checks = {}
         return super().clearances(env)
+
+    def check_scores(self, env) -> dict[str, np.ndarray]:
+        """Each action's score per check of :data:`CHECKS` (inf: the check does not apply); an action's
+        :meth:`clearances` score is the smallest of its row, so a negative entry names what refuses it."""
+        self.clearances(env)
+        rows = [self._checks[key] for key in self._action_keys]
+        return {check: np.array([row[check] for row in rows]) for check in CHECKS}
 
     def _traffic_state(self, env):
         state = super()._traffic_state(env)
@@ -145,11 +157,14 @@ class WorstCasePredictor(TrajectoryPredictor):
         if record is not None:
             record.extend(steps)
         others, x0, y0, v0, vy0, y_goal, _, a_max, b_max = state
-        if len(others) == 0:
-            return nominal
-        return min(nominal, self._worst_case(ego, steps, x0, y0, v0, vy0, y_goal, a_max, b_max))
+        checks = dict.fromkeys(CHECKS, np.inf)
+        checks["model"] = nominal
+        if len(others):
+            checks.update(self._worst_case(ego, steps, x0, y0, v0, vy0, y_goal, a_max, b_max))
+        self._checks[(plan, chosen)] = checks
+        return min(checks.values())
 
-    def _worst_case(self, ego, steps: list, x0, y0, v0, vy0, y_goal, a_max, b_max) -> float:
+    def _worst_case(self, ego, steps: list, x0, y0, v0, vy0, y_goal, a_max, b_max) -> dict[str, float]:
         ex = np.array([s[0] for s in steps])[:, None]
         ey = np.array([float(ego.position[1])] + [s[1] for s in steps])
         ev = np.array([s[2] for s in steps])[:, None]
@@ -172,20 +187,20 @@ class WorstCasePredictor(TrajectoryPredictor):
         half_lengths = ego_hx + LENGTH / 2
         a_ego, b_ego = float(ego.max_acceleration), float(ego.max_braking)
         ahead = x_nominal > ex
-        scores = [np.inf]
+        scores = dict.fromkeys(CHECKS[1:], np.inf)
         # The safe exit: behind every vehicle ahead it overlaps, the ego can stop if that one brakes hardest now.
         gap = x_nominal - ex - half_lengths
         need = self.margin + rss_distance(ev, v_nominal, self.ego_response, a_ego, b_ego, self._hardest)
         mask = overlap & ahead
         if mask.any():
-            scores.append(float(np.min((gap - need)[mask])))
+            scores["safe_exit"] = float(np.min((gap - need)[mask]))
         # Onsets: a vehicle ahead now must be far enough for the ego to stop behind it if both brake hardest
         # from now (the ego may brake during its change: RSS's distance at the decision)...
         mask = onset & (x0 > float(ego.position[0]))
         if mask.any():
             gap0 = x0 - float(ego.position[0]) - float(box_half_extents(ego.heading)[0]) - LENGTH / 2
             need0 = self.margin + rss_distance(float(ego.speed), v0, self.ego_response, a_ego, b_ego, self._hardest)
-            scores.append(float(np.min(np.broadcast_to(gap0 - need0, mask.shape)[mask])))
+            scores["leader_now"] = float(np.min(np.broadcast_to(gap0 - need0, mask.shape)[mask]))
         # ...and a vehicle behind at its most forward reachable state (a_max since now: it has no reason to
         # react before), then reacting after its delay.
         mask = onset & ~ahead
@@ -194,5 +209,5 @@ class WorstCasePredictor(TrajectoryPredictor):
             braking = b_max if self.follower_braking is None else self.follower_braking
             gap = ex - x_high - half_lengths
             need = self.margin + rss_distance(v_high, ev, self.reaction_delay, a_max, braking, b_ego)
-            scores.append(float(np.min((gap - need)[mask])))
-        return min(scores)
+            scores["follower"] = float(np.min((gap - need)[mask]))
+        return scores
