@@ -25,6 +25,8 @@ SHIPPED = "results/issue17/default_curriculum"
 LABELS = {
     "safe_ppo.zip+shield": "Safe PPO (shipped) + shield",
     "safe_ppo.zip": "Safe PPO (shipped), no shield",
+    "pretrained+shield": "Safe PPO (shipped) + shield",  # the same model, evaluated by name (issue 29's rerun)
+    "pretrained": "Safe PPO (shipped), no shield",
     "masked-change+shield": "masked-change + shield",
 }
 

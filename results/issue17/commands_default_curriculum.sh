@@ -87,5 +87,14 @@
 (cd results/issue17/default_curriculum/reference && highway-lc sim-to-sim --batched batched/safe_ppo_shield.json batched/safe_ppo.json batched/ttc.json batched/gap.json --sumo sumo/safe_ppo_shield.json sumo/safe_ppo.json sumo/ttc.json sumo/gap.json --out sim_to_sim_sumo)
 (cd results/issue17/default_curriculum/reference && highway-lc paired --policy sumo/safe_ppo_shield.json --against sumo/ttc.json sumo/gap.json --out sumo/paired --bootstrap-reps 50000)
 (cd results/issue17/default_curriculum/reference && highway-lc paired --policy sumo/safe_ppo.json --against sumo/ttc.json sumo/gap.json --out sumo/paired_noshield --bootstrap-reps 50000)
+# Rerun after the SUMO lateral fix (daf378f, issue 29), on f6098c8's code, from the repository root: every SUMO and
+# batched reference file again (the shipped model by name, `pretrained`; the rules as above), then the three
+# commands above. Outcomes were the same on every seed of all eight files; returns moved by <= 0.13 (SUMO gap(10)).
+for b in sumo batched; do
+  highway-lc evaluate --policy pretrained --shield --config highway_lc/configs/levels/default.yaml --episodes 300 --seed 20000000 --backend $b --jobs 1 --no-progress --json results/issue17/default_curriculum/reference/$b/safe_ppo_shield.json
+  highway-lc evaluate --policy pretrained --config highway_lc/configs/levels/default.yaml --episodes 300 --seed 20000000 --backend $b --jobs 1 --no-progress --json results/issue17/default_curriculum/reference/$b/safe_ppo.json
+  highway-lc evaluate --policy ttc --threshold 3 --config highway_lc/configs/levels/default.yaml --episodes 300 --seed 20000000 --backend $b --jobs 1 --no-progress --json results/issue17/default_curriculum/reference/$b/ttc.json
+  highway-lc evaluate --policy gap --threshold 10 --config highway_lc/configs/levels/default.yaml --episodes 300 --seed 20000000 --backend $b --jobs 1 --no-progress --json results/issue17/default_curriculum/reference/$b/gap.json
+done
 # the one SUMO-only collision (seed 20,000,284, with the shield), rendered:
 highway-lc render --policy pretrained --shield --backend sumo --seed 20000284 --max-seconds 7.5 --out results/issue17/default_curriculum/reference/sumo/collision_seed20000284_shield.gif
