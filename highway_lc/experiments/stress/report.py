@@ -98,7 +98,7 @@ def stress_plot(results: dict) -> bytes:
         figure.legend(handles, legend_labels, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=2, fontsize="small")
     figure.tight_layout()
     buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=100, bbox_inches="tight")  # "tight" takes the legend below in
+    figure.savefig(buffer, format="png", dpi=100, bbox_inches="tight")  # "tight": the image holds the legend too
     plt.close(figure)
     return buffer.getvalue()
 
