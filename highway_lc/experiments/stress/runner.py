@@ -150,7 +150,6 @@ class StressRun:
         identity = self.identity(config, label)
         file = cell_file(self.out, axis, level, label)
         saved = _read_json(file)
-        seeds = {"seed": self.seed, "episodes": self.episodes}
         if self._is_finished(saved, identity):
             assert saved is not None
             return saved["metrics"]
@@ -195,7 +194,7 @@ class StressRun:
         }
         write_atomic(
             file,
-            json_text({"identity": identity, "seeds": seeds, "metrics": result, "per_episode": kept}).encode(),
+            json_text({"identity": identity, "seeds": self._seeds, "metrics": result, "per_episode": kept}).encode(),
         )
         log.remove()
         return result
@@ -213,10 +212,14 @@ class StressRun:
                         cells.append((axis, level, label))
         return cells
 
+    @property
+    def _seeds(self) -> dict:
+        """The seeds of every cell of this run, as its saved files record them."""
+        return {"seed": self.seed, "episodes": self.episodes}
+
     def _is_finished(self, saved: dict | None, identity: dict) -> bool:
         """Whether a cell's saved file is of this run's identity and seeds (then it is read, not run)."""
-        seeds = {"seed": self.seed, "episodes": self.episodes}
-        return saved is not None and saved.get("identity") == identity and saved.get("seeds") == seeds
+        return saved is not None and saved.get("identity") == identity and saved.get("seeds") == self._seeds
 
     def finished(self, axis: Axis, level: int, label: str) -> bool:
         """Whether a cell is finished with this run's identity and seeds (it will be read, not run)."""
