@@ -14,7 +14,7 @@ from conftest import EMPTY_ROAD, make_empty_env
 from highway_lc import SafetyShield
 from highway_lc.backends.batched.batch import BatchSimulator
 from highway_lc.envs.env import ExitLaneChangeEnv
-from highway_lc.policies.shield import TrajectoryPredictor
+from highway_lc.policies.shield import TrajectoryPredictor, WorstCasePredictor
 from highway_lc.vehicle.ego import ABORTING, CHANGING
 from tests.test_batched import assert_same
 
@@ -30,11 +30,12 @@ def assert_scores_equal(batched: np.ndarray, expected: np.ndarray) -> None:
     np.testing.assert_allclose(batched[finite], expected[finite], rtol=0, atol=TOLERANCE)
 
 
-def compare_decisions(config: dict, seeds, decisions: int) -> dict:
+def compare_decisions(config: dict, seeds, decisions: int, mode: str = "model") -> dict:
     """Random-action episodes on the highway-env backend; at every decision its scene is loaded into the
-    batch and the scores, masks and all six replacements compared. Returns what the decisions covered."""
-    sim = BatchSimulator(1, config, shield=True)
-    predictor = TrajectoryPredictor()
+    batch and the scores, masks and all six replacements compared (the shield in ``mode``). Returns what the
+    decisions covered."""
+    sim = BatchSimulator(1, config, shield=mode)
+    predictor = WorstCasePredictor() if mode == "worst-case" else TrajectoryPredictor()
     seen = {"decisions": 0, "changing": 0, "aborting": 0, "slow": 0, "catastrophic": 0, "replaced": 0, "inf": 0}
     for seed in seeds:
         env = ExitLaneChangeEnv(config=dict(config))
@@ -44,7 +45,7 @@ def compare_decisions(config: dict, seeds, decisions: int) -> dict:
             sim.load_scene(0, env)
             expected = predictor.clearances(env)
             assert_scores_equal(sim.shield_scores()[0], expected)
-            shield = SafetyShield(env)
+            shield = SafetyShield(env, mode=mode)
             np.testing.assert_array_equal(sim.action_masks()[0], shield.action_masks())
             for action in range(6):
                 assert sim.replacements(np.array([action]))[0] == shield.replacement(action)
@@ -71,6 +72,23 @@ def test_scores_equal_the_object_model_in_dense_traffic_with_a_slow_ego():
     config = {"traffic_density": 35.0, "ego_initial_speed": 3.0}
     seen = compare_decisions(config, seeds=[4, 6], decisions=25)
     assert seen["slow"] >= 5 and seen["catastrophic"] >= 5 and seen["replaced"] >= 5, seen
+
+
+@pytest.mark.parametrize(
+    "config",
+    [{}, {"brake_check_rate": 0.05, "brake_check_decel": 6.0}, {"traffic_density": 35.0, "ego_initial_speed": 3.0}],
+    ids=["nominal", "brake-checks", "dense-slow"],
+)
+def test_worst_case_scores_masks_and_replacements_equal_the_object_model(config):
+    """The compiled worst-case mode against ``WorstCasePredictor`` (its checks refuse some changes the model
+    allows: the decisions must include such refusals for the comparison to mean anything)."""
+    seen = compare_decisions(config, seeds=[0, 3], decisions=20, mode="worst-case")
+    assert seen["changing"] >= 3 and seen["catastrophic"] >= 5 and seen["replaced"] >= 5, seen
+
+
+def test_a_bad_shield_mode_is_refused():
+    with pytest.raises(ValueError, match="shield must be"):
+        BatchSimulator(1, {}, shield="robust")
 
 
 def test_scores_of_a_stopped_ego_on_an_empty_road_and_behind_a_stopped_car():

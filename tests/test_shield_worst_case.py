@@ -113,13 +113,24 @@ def test_cli_shield_option_parses(argv, expected):
     assert args.shield == expected
 
 
-def test_cli_refuses_worst_case_on_the_batched_backend(capsys):
-    from highway_lc.cli import main
+def test_the_worst_case_shield_evaluates_on_the_batched_backend_as_on_highway_env():
+    """The compiled worst-case shield (``--shield worst-case --backend batched``) against ``SafetyShield``'s on the
+    same seeds: the same outcomes and returns (the scores' equality is tests/test_batched_shield.py's)."""
+    from highway_lc.experiments.evaluation.rollouts import evaluate_policy
 
-    code = main(["evaluate", "--policy", "keep", "--shield", "worst-case", "--backend", "batched", "--episodes", "1"])
-    assert code == 2
-    err = capsys.readouterr().err
-    assert "worst-case" in err and "batched" in err and len(err.strip().splitlines()) == 1
+    runs = {
+        backend: evaluate_policy(
+            "change", {"duration": 15.0}, episodes=2, seed=25_000_000, shield="worst-case", backend=backend
+        )
+        for backend in ("highway-env", "batched")
+    }
+    for backend, run in runs.items():
+        assert run["shield_mode"] == "worst-case", backend
+    a, b = (runs[k]["per_episode"] for k in ("highway-env", "batched"))
+    assert [e["success"] for e in a] == [e["success"] for e in b]
+    np.testing.assert_allclose([e["episode_return"] for e in a], [e["episode_return"] for e in b], atol=1e-6)
+    assert [e["interventions"] for e in a] == [e["interventions"] for e in b]
+    assert runs["batched"]["shield_interventions"] > 0  # the shield did refuse changes the rule proposed
 
 
 def test_refusals_count_the_binding_check_of_each_refused_proposal():

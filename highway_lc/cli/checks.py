@@ -48,11 +48,8 @@ def episodes(args: argparse.Namespace) -> int:
 def check_batched(args: argparse.Namespace) -> None:
     """``--num-envs`` with ``--backend``, ``--jobs`` and ``--executor`` (when the command has it), checked before
     anything runs."""
-    from highway_lc.experiments.env_factory import WORST_CASE_BATCHED
     from highway_lc.experiments.evaluation.rollouts import check_batched_options
 
-    if getattr(args, "shield", False) == "worst-case" and args.backend == "batched":
-        raise UserError(WORST_CASE_BATCHED)
     try:
         check_batched_options(
             args.backend, args.num_envs, args.jobs, getattr(args, "executor", "process"), args.episodes

@@ -49,7 +49,7 @@ def add_policy(p: argparse.ArgumentParser) -> None:
         choices=("model", "worst-case"),
         metavar="MODE",
         help="wrap the env in the safety shield; MODE model (the default: traffic predicted by its own models) "
-        "or worst-case (every behaviour within the traffic's bounds; not on --backend batched)",
+        "or worst-case (every behaviour within the traffic's bounds)",
     )
     p.add_argument("--threshold", type=float, help="threshold of gap [m] / ttc [s] (defaults 10 m / 3 s)")
 

@@ -10,11 +10,6 @@ import gymnasium as gym
 
 from highway_lc.envs.registration import env_id_for
 
-#: The batched backend compiles the model shield only.
-WORST_CASE_BATCHED = (
-    "the worst-case shield runs on --backend highway-env or sumo, not batched (its compiled shield is the model mode)"
-)
-
 
 def shield_mode(shield: bool | str) -> str:
     """The :class:`~highway_lc.SafetyShield` mode of a ``shield`` argument (True: ``"model"``)."""
@@ -36,15 +31,13 @@ def make_env(
     :param backend: ``highway-env``, ``sumo`` or ``batched`` (one env of the batch, as a ``gym.Env``)
     :param config: env config overrides (validated by the env: a bad key or value raises ``ValueError``)
     :param shield: wrap in :class:`highway_lc.SafetyShield` (batched: the batch's own shield): True or
-        ``"model"`` for its model mode, ``"worst-case"`` for its worst-case mode (not batched)
+        ``"model"`` for its model mode, ``"worst-case"`` for its worst-case mode
     :param shield_penalty: the shield's penalty R_p
     :param render_mode: gymnasium's render mode (``rgb_array`` for GIFs; the batched env does not render, see
         :mod:`highway_lc.experiments.rendering.gif`)
     :param monitor: wrap in SB3's ``Monitor`` (episode return and length, ``is_success``, ``crashed``)
     :raises ValueError: unknown backend or bad config; ``ImportError``: the SUMO extra is not installed
     """
-    if shield == "worst-case" and backend == "batched":
-        raise ValueError(WORST_CASE_BATCHED)
     # The batched shield is part of the compiled batch (SafetyShield needs highway-env's road).
     batch_shield = {"shield": shield, "shield_penalty": shield_penalty} if backend == "batched" else {}
     env = gym.make(env_id_for(backend), config=dict(config or {}), render_mode=render_mode, **batch_shield)

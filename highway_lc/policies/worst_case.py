@@ -67,7 +67,8 @@ CHECKS = ("model", "safe_exit", "leader_now", "follower")
 
 
 def rss_distance(v_rear, v_front, response, acceleration, braking_rear, braking_front):
-    """RSS's safe longitudinal distance (bumper to bumper) of a rear vehicle behind a front one; works on arrays.
+    """RSS's safe longitudinal distance (bumper to bumper) of a rear vehicle behind a front one; works on arrays
+    and on floats (the batched shield compiles it).
 
     :param v_rear: the rear vehicle's speed [m/s]
     :param v_front: the front vehicle's speed [m/s]
@@ -78,7 +79,7 @@ def rss_distance(v_rear, v_front, response, acceleration, braking_rear, braking_
     """
     v_reacted = v_rear + acceleration * response
     d = v_rear * response + 0.5 * acceleration * response**2 + v_reacted**2 / (2 * braking_rear)
-    return np.maximum(d - np.asarray(v_front) ** 2 / (2 * braking_front), 0.0)
+    return np.maximum(d - v_front**2 / (2 * braking_front), 0.0)
 
 
 def hardest_braking(vehicle) -> float:
@@ -95,9 +96,9 @@ def hardest_braking(vehicle) -> float:
     return braking
 
 
-def _accelerating_from_now(x0, v0, acceleration, v_cap, t):
+def accelerating_from_now(x0, v0, acceleration, v_cap, t):
     """Position and speed at times ``t`` (rows) of vehicles (columns) accelerating at ``acceleration`` up to
-    ``v_cap``."""
+    ``v_cap``; on floats too (the batched shield compiles it)."""
     reach = np.maximum(v_cap - v0, 0.0) / acceleration
     tt = np.minimum(t, reach)
     x = x0 + v0 * tt + 0.5 * acceleration * tt**2 + np.maximum(v0 + acceleration * tt, 0.0) * (t - tt)
@@ -205,7 +206,7 @@ class WorstCasePredictor(TrajectoryPredictor):
         # react before), then reacting after its delay.
         mask = onset & ~ahead
         if mask.any():
-            x_high, v_high = _accelerating_from_now(x0, v0, a_max, max(self._speed_cap, 0.0), t)
+            x_high, v_high = accelerating_from_now(x0, v0, a_max, max(self._speed_cap, 0.0), t)
             braking = b_max if self.follower_braking is None else self.follower_braking
             gap = ex - x_high - half_lengths
             need = self.margin + rss_distance(v_high, ev, self.reaction_delay, a_max, braking, b_ego)

@@ -17,13 +17,13 @@ from highway_lc.backends.batched import drivers, kernel_cache, scene, simulation
 from highway_lc.backends.batched import shield as batched_shield
 from highway_lc.backends.batched.accepts import batched_config, check_actions, check_num_threads
 from highway_lc.backends.batched.geometry import lane_table, road_arrays
-from highway_lc.backends.batched.state import BatchState, parameters
+from highway_lc.backends.batched.state import C_BRAKE, BatchState, parameters
 from highway_lc.backends.batched.status import EpisodeStatus
 from highway_lc.backends.batched.threads import EnvChunks
 from highway_lc.envs.action import ACTIONS_COUNT
 from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.envs.observation import OBSERVATION_SIZE
-from highway_lc.policies.shield import TrajectoryPredictor
+from highway_lc.policies.shield import SHIELD_MODES, TrajectoryPredictor, WorstCasePredictor
 from highway_lc.road.perturbations import independent_stream
 from highway_lc.road.traffic import MIN_SPACING
 
@@ -42,7 +42,8 @@ class BatchSimulator(EpisodeStatus):
     :param parallel: spread the envs over threads (:mod:`.threads`; the shield over Numba's); default:
         from 16 envs on
     :param shield: replace catastrophic actions before simulating them, as
-        :class:`~highway_lc.policies.shield.SafetyShield` does (:mod:`.shield`: the same predictor, compiled)
+        :class:`~highway_lc.policies.shield.SafetyShield` does (:mod:`.shield`: the same predictor, compiled):
+        True or ``"model"`` for its default mode, ``"worst-case"`` for that one
     :param shield_penalty: R_p, added to the reward and its safety term when the shield intervenes (<= 0)
     :param num_threads: threads of a parallel batch, 1 to ``NUMBA_NUM_THREADS`` (default: all of them, one
         per core unless ``NUMBA_NUM_THREADS`` says otherwise); results do not depend on it
@@ -61,7 +62,7 @@ class BatchSimulator(EpisodeStatus):
         num_envs: int,
         config: dict | None = None,
         parallel: bool | None = None,
-        shield: bool = False,
+        shield: bool | str = False,
         shield_penalty: float = -1.0,
         num_threads: int | None = None,
         levels: list[dict] | None = None,
@@ -77,7 +78,10 @@ class BatchSimulator(EpisodeStatus):
             raise ValueError(f"shield_penalty must be a number <= 0, got {shield_penalty!r}")
         if shield_penalty > 0:
             raise ValueError(f"shield penalty must be <= 0, got {shield_penalty}")
+        if not (isinstance(shield, bool) or shield in SHIELD_MODES):
+            raise ValueError(f"shield must be True, False or one of {', '.join(SHIELD_MODES)}, got {shield!r}")
         self.shield = bool(shield)
+        self.shield_mode = shield if isinstance(shield, str) else "model"
         self.shield_penalty = float(shield_penalty)
         self.num_envs = int(num_envs)
         self.parallel = self.num_envs >= self.PARALLEL_FROM if parallel is None else bool(parallel)
@@ -134,8 +138,9 @@ class BatchSimulator(EpisodeStatus):
         # The shield: its predictor's parameters, the scores of the current scenes (``_stale``: to redo),
         # and the last decision's proposed actions (``last_actions`` are the executed ones).
         g = self.geometry
+        predictor = WorstCasePredictor() if self.shield_mode == "worst-case" else TrajectoryPredictor()
         self.predictor_params = batched_shield.predictor_parameters(
-            TrajectoryPredictor(), g.lane_center(g.ramp_lane) + g.lane_width
+            predictor, g.lane_center(g.ramp_lane) + g.lane_width, float(self.config["max_heading"])
         )
         self.scores = np.zeros((self.num_envs, ACTIONS_COUNT))
         self._stale = np.ones(self.num_envs, dtype=np.bool_)
@@ -164,11 +169,13 @@ class BatchSimulator(EpisodeStatus):
             np.zeros(shape),
             np.zeros(shape),
         )
-        # The shield's traffic buffer, selected slots and per-action keys (see :mod:`.shield`).
+        # The shield's traffic buffer, selected slots, per-action keys and each env's hardest traffic braking
+        # (see :mod:`.shield`).
         self.shield_buffers = (
             np.zeros((*shape, batched_shield.F_SIZE)),
             np.zeros(shape, dtype=np.int64),
             np.zeros((self.num_envs, ACTIONS_COUNT, batched_shield.K_SIZE)),
+            drivers.hardest_braking(self.driver_params, float(self.cfg[C_BRAKE])),
         )
 
     def _grow(self) -> None:

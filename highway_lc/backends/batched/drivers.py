@@ -68,6 +68,17 @@ def level_parameters(configs: list[dict]) -> np.ndarray:
     return np.array([driver_parameters(c) for c in configs], dtype=np.float64).reshape(len(configs), 5)
 
 
+def hardest_braking(params: np.ndarray, braking: float) -> np.ndarray:
+    """Each env's hardest braking of its traffic [m/s^2] (``worst_case.hardest_braking``): ``braking`` (the
+    IDM's limit), or the level's brake checks' deceleration where it brake-checks and that is harder.
+
+    :param params: the envs' levels (``D_*`` columns)
+    :param braking: the IDM's braking limit [m/s^2], > 0
+    """
+    checks = params[:, D_BRAKE_PROBABILITY] > 0
+    return np.where(checks, np.maximum(braking, params[:, D_BRAKE_DECEL]), braking)
+
+
 def draws(params: np.ndarray) -> np.ndarray:
     """Which envs' levels draw random numbers (their drivers need the second generator)."""
     return (params[:, D_BRAKE_PROBABILITY] > 0) | (params[:, D_SPREAD] > 0)

@@ -83,7 +83,7 @@ class BatchedVectorEnv(VectorEnv):
 
     :param num_envs: number of envs, 1 to ``BatchSimulator.MAX_NUM_ENVS`` (16,384; ValueError otherwise)
     :param config: config overrides (the schema of :mod:`highway_lc.config`)
-    :param shield: put the batched safety shield in front of every env
+    :param shield: put the batched safety shield in front of every env (True or ``"model"``, or ``"worst-case"``)
     :param shield_penalty: its R_p (<= 0)
     :param render_mode: not supported (None)
     :param num_threads: Numba threads of the step, 1 to ``NUMBA_NUM_THREADS`` (default: all); results do not
@@ -98,7 +98,7 @@ class BatchedVectorEnv(VectorEnv):
         self,
         num_envs: int = 1,
         config: dict | None = None,
-        shield: bool = False,
+        shield: bool | str = False,
         render_mode: str | None = None,
         shield_penalty: float = -1.0,
         num_threads: int | None = None,
@@ -177,7 +177,7 @@ class BatchedExitLaneChangeEnv(gym.Env):
     """One env of the batched backend as a ``gym.Env`` (same observations, rewards, info as the others).
 
     :param config: config overrides
-    :param shield: put the batched safety shield in front of the env
+    :param shield: put the batched safety shield in front of the env (True or ``"model"``, or ``"worst-case"``)
     :param render_mode: not supported (None; ``highway-lc render`` mirrors the batch into highway-env's road)
     :param shield_penalty: the shield's R_p (<= 0)
     """
@@ -198,7 +198,7 @@ class BatchedExitLaneChangeEnv(gym.Env):
     def __init__(
         self,
         config: dict | None = None,
-        shield: bool = False,
+        shield: bool | str = False,
         render_mode: str | None = None,
         shield_penalty: float = -1.0,
     ) -> None:

@@ -59,7 +59,7 @@ class BatchedMirror:
     :param shield_penalty: its penalty R_p
     """
 
-    def __init__(self, config: dict | None = None, shield: bool = False, shield_penalty: float = -1.0) -> None:
+    def __init__(self, config: dict | None = None, shield: bool | str = False, shield_penalty: float = -1.0) -> None:
         self.sim = BatchSimulator(1, config, parallel=False, shield=shield, shield_penalty=shield_penalty)
         self.board = ExitLaneChangeEnv(config=dict(config or {}), render_mode="rgb_array")
         if shield:

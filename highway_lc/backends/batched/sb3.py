@@ -22,8 +22,8 @@ class BatchedSB3VecEnv(VecEnv):
     :param num_envs: number of envs
     :param config: config overrides
     :param seed: seed of the first reset (env i gets ``seed + i``); None: unseeded
-    :param shield: put the batched safety shield in front of every env (``env_method("action_masks")``
-        gives its masks, as ``MaskablePPO`` asks a ``VecEnv`` for them)
+    :param shield: put the batched safety shield in front of every env (True or ``"model"``, or ``"worst-case"``;
+        ``env_method("action_masks")`` gives its masks, as ``MaskablePPO`` asks a ``VecEnv`` for them)
     :param shield_penalty: its R_p (<= 0)
     :param num_threads: Numba threads of the step, 1 to ``NUMBA_NUM_THREADS`` (default: all); results do not
         depend on it
@@ -36,7 +36,7 @@ class BatchedSB3VecEnv(VecEnv):
         num_envs: int,
         config: dict | None = None,
         seed: int | None = None,
-        shield: bool = False,
+        shield: bool | str = False,
         shield_penalty: float = -1.0,
         num_threads: int | None = None,
         levels: list[dict] | None = None,

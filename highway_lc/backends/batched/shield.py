@@ -1,5 +1,6 @@
-"""Compiled safety shield: :class:`~highway_lc.policies.shield.TrajectoryPredictor` and the replacement
-rule of :class:`~highway_lc.policies.shield.SafetyShield`, for every env of a batch at once.
+"""Compiled safety shield: :class:`~highway_lc.policies.shield.TrajectoryPredictor` (and, in the worst-case
+mode, :class:`~highway_lc.policies.worst_case.WorstCasePredictor`) and the replacement rule of
+:class:`~highway_lc.policies.shield.SafetyShield`, for every env of a batch at once.
 
 The prediction is the object model's, step for step: the ego's plan after each command is the batched
 ego's own :func:`~highway_lc.backends.batched.ego.command` run on a scratch copy of its lateral state
@@ -7,11 +8,14 @@ ego's own :func:`~highway_lc.backends.batched.ego.command` run on a scratch copy
 step the compiled ``lateral.time_scaled_step`` the batched ego uses, the traffic within ``window`` in the
 lanes up to the ramp lane driving IDM behind its nearest leader in its lane band (the ego's leader: its
 physical corridor), footprints from the object model's own ``box_half_extents`` /
-``footprint_half_extents`` (compiled), margin, lateral margin and the TTC term at the horizon's end.
+``footprint_half_extents`` (compiled), margin, lateral margin and the TTC term at the horizon's end. The
+worst-case mode's checks (safe exit, leader now, follower at the overlap's onset) run along the same
+rollout, step by step, with the object model's ``rss_distance`` and ``accelerating_from_now`` compiled.
 
 Buffers (no allocation in the kernels): ``fbuf[e, k, F_*]`` holds the predicted traffic of env ``e`` in
 ``road.vehicles`` order (``sel[e, k]`` its slot), ``keys[e, a]`` each action's plan, chosen leader and score
-(to share rollouts), ``ego_scratch`` the scratch lateral state the commands are tried on.
+(to share rollouts), ``ego_scratch`` the scratch lateral state the commands are tried on, ``hardest[e]`` the
+hardest braking of env ``e``'s traffic (``worst_case.hardest_braking``: its level's brake checks, if deeper).
 """
 
 from __future__ import annotations
@@ -23,45 +27,66 @@ from numba import njit, prange
 
 from highway_lc.backends.batched.ego import _time_scaled_step, command
 from highway_lc.backends.batched.geometry import kernel, kernel_calling, local_coordinates, position
-from highway_lc.backends.batched.state import C_ACC, C_BRAKE, C_EGO_SPEED, C_LANE_WIDTH, C_TAN_MAX_HEADING, CHANGING
+from highway_lc.backends.batched.state import (
+    C_ACC,
+    C_BRAKE,
+    C_EGO_SPEED,
+    C_LANE_WIDTH,
+    C_SPEED_LIMIT,
+    C_TAN_MAX_HEADING,
+    CHANGING,
+    TRAFFIC,
+)
 from highway_lc.policies import shield as object_shield
+from highway_lc.policies import worst_case as object_worst_case
 from highway_lc.vehicle.ego import ABORT, KEEP, idm_acceleration
 from highway_lc.vehicle.neighbours import PHYSICAL_CORRIDOR
 
 #: Columns of the shield's traffic buffer: initial x, y, longitudinal and lateral speed, target-lane
-#: centre, desired speed; the rollout's x, y, speed; this step's acceleration, lateral-motion flag.
+#: centre, desired speed; the rollout's x, y, speed; this step's acceleration, lateral-motion flag; its
+#: maximum acceleration; the worst case's lateral occupancy (low, high), overlap flag and hardest braking.
 F_X0, F_Y0, F_V0, F_VY, F_GOAL, F_DESIRED, F_X, F_Y, F_V, F_ACC, F_MOVING, F_A_MAX = range(12)
-F_SIZE = 12
+F_LOW, F_HIGH, F_OVERLAP, F_HARDEST = range(12, 16)
+F_SIZE = 16
 #: Columns of the per-action keys: the plan (t0, duration, c0..c5), the chosen leader, the score.
 K_PLAN, K_CHOSEN, K_SCORE = 0, 8, 9
 K_SIZE = 10
-# Indices of the predictor's parameter vector.
+# Indices of the predictor's parameter vector; the worst case's (P_WORST_CASE 0: the model mode) after them.
 P_STEPS, P_DT, P_WINDOW, P_MARGIN, P_LATERAL_MARGIN, P_MIN_TTC, P_Y_MAX, P_LANE_MARGIN = range(8)
-P_SIZE = 8
+P_WORST_CASE, P_REACTION, P_EGO_RESPONSE, P_FOLLOWER_BRAKING, P_LATERAL_SPEED, P_MAX_HEADING = range(8, 14)
+P_SIZE = 14
 ACTIONS = 6
 
 #: The object model's functions, compiled (one source for both backends).
 _idm = kernel(idm_acceleration)
 _box_half_extents = kernel(object_shield.box_half_extents)
 _footprint_half_extents = kernel_calling(object_shield.footprint_half_extents, box_half_extents=_box_half_extents)
+_rss_distance = kernel(object_worst_case.rss_distance)
+_accelerating_from_now = kernel(object_worst_case.accelerating_from_now)
 
 
-def predictor_parameters(predictor: object_shield.TrajectoryPredictor, y_max: float) -> np.ndarray:
-    """The kernels' parameter vector of a :class:`~highway_lc.policies.shield.TrajectoryPredictor`.
+def predictor_parameters(predictor: object_shield.TrajectoryPredictor, y_max: float, max_heading: float) -> np.ndarray:
+    """The kernels' parameter vector of a :class:`~highway_lc.policies.shield.TrajectoryPredictor` (a
+    :class:`~highway_lc.policies.worst_case.WorstCasePredictor`: the worst-case mode).
 
     :param predictor: the predictor whose settings to use
     :param y_max: traffic is predicted below this lateral position (the ramp lane's far edge) [m]
+    :param max_heading: the config's ``max_heading``, a changing neighbour's heading bound [rad]
     """
     p = np.zeros(P_SIZE)
     p[P_STEPS] = int(round(predictor.horizon / predictor.dt))
     p[P_DT], p[P_WINDOW], p[P_MARGIN] = predictor.dt, predictor.window, predictor.margin
     p[P_LATERAL_MARGIN], p[P_MIN_TTC] = predictor.lateral_margin, predictor.min_ttc
     p[P_Y_MAX], p[P_LANE_MARGIN] = y_max, object_shield.LANE_MARGIN
+    if isinstance(predictor, object_worst_case.WorstCasePredictor):
+        p[P_WORST_CASE], p[P_REACTION], p[P_EGO_RESPONSE] = 1.0, predictor.reaction_delay, predictor.ego_response
+        p[P_FOLLOWER_BRAKING] = predictor.follower_braking or 0.0  # 0: each follower's own b_max
+        p[P_LATERAL_SPEED], p[P_MAX_HEADING] = predictor.lateral_speed, max_heading
     return p
 
 
 @kernel
-def _select_traffic(road, params, veh, e: int, q: int, fbuf, sel) -> int:
+def _select_traffic(cfg, road, params, veh, e: int, q: int, fbuf, sel, hardest) -> int:
     """``TrajectoryPredictor._traffic_state``: the predicted traffic of env ``e`` into ``fbuf[e]``; its count."""
     kind_lane, p = road[0], road[1]
     x, y, heading, speed, target_speed, target_lane, order, count = (
@@ -89,19 +114,73 @@ def _select_traffic(road, params, veh, e: int, q: int, fbuf, sel) -> int:
         fbuf[e, n, F_GOAL] = position(kind_lane, p, k, s, 0.0)[1]
         fbuf[e, n, F_DESIRED] = target_speed[e, i]
         fbuf[e, n, F_A_MAX] = veh[25][e, i]  # its own COMFORT_ACC_MAX (the IDM spread's, if any)
+        fbuf[e, n, F_HARDEST] = hardest[e] if veh[15][e, i] == TRAFFIC else cfg[C_BRAKE]  # no brake checks
         n += 1
     return n
 
 
 @kernel
+def _start_worst_case(params, veh, e: int, q: int, n: int, fbuf) -> None:
+    """``WorstCasePredictor._worst_case``'s lateral occupancy of each predicted vehicle (``F_LOW``, ``F_HIGH``:
+    a changing one anywhere between its lane and its target lane, at the heading bound) and whether the ego's
+    footprint overlaps it now (``F_OVERLAP``: an overlap that begins during the plan is an onset)."""
+    lateral_margin = params[P_LATERAL_MARGIN]
+    _, hy_changing = _box_half_extents(params[P_MAX_HEADING])
+    ey, (_, ego_hy) = veh[1][e, q], _box_half_extents(veh[2][e, q])
+    for k in range(n):
+        y0, goal = fbuf[e, k, F_Y0], fbuf[e, k, F_GOAL]
+        changing = abs(fbuf[e, k, F_VY]) > params[P_LATERAL_SPEED] or abs(goal - y0) > 0.5
+        half_width = hy_changing if changing else object_shield.WIDTH / 2
+        low = (min(y0, goal) if changing else y0) - half_width
+        high = (max(y0, goal) if changing else y0) + half_width
+        fbuf[e, k, F_LOW], fbuf[e, k, F_HIGH] = low, high
+        overlap = ey + ego_hy + lateral_margin > low and ey - ego_hy - lateral_margin < high
+        fbuf[e, k, F_OVERLAP] = 1.0 if overlap else 0.0
+
+
+@kernel
+def _worst_case_step(cfg, params, veh, e: int, q: int, n: int, fbuf, t, ex, ey, ev, ego_hx, ego_hy) -> float:
+    """The worst case's checks at one step of the rollout (the ego at ``ex``, ``ey``, ``ev``, its box's half
+    extents ``ego_hx``, ``ego_hy``, ``t`` s into the plan): the smallest of (gap - needed gap), inf if none."""
+    margin, lateral_margin = params[P_MARGIN], params[P_LATERAL_MARGIN]
+    a_ego, b_ego, response = cfg[C_ACC], cfg[C_BRAKE], params[P_EGO_RESPONSE]
+    ex0, ev0, (ego_hx0, _) = veh[0][e, q], veh[3][e, q], _box_half_extents(veh[2][e, q])
+    half_lengths = ego_hx + object_shield.LENGTH / 2
+    worst = np.inf
+    for k in range(n):
+        overlap = ey + ego_hy + lateral_margin > fbuf[e, k, F_LOW] and ey - ego_hy - lateral_margin < fbuf[e, k, F_HIGH]
+        onset = overlap and fbuf[e, k, F_OVERLAP] == 0.0
+        fbuf[e, k, F_OVERLAP] = 1.0 if overlap else 0.0
+        x, hardest = fbuf[e, k, F_X], fbuf[e, k, F_HARDEST]
+        ahead = x > ex
+        if overlap and ahead:  # the safe exit behind it, if it brakes hardest now
+            need = margin + _rss_distance(ev, fbuf[e, k, F_V], response, a_ego, b_ego, hardest)
+            worst = min(worst, x - ex - half_lengths - need)
+        x0, v0, a_max = fbuf[e, k, F_X0], fbuf[e, k, F_V0], fbuf[e, k, F_A_MAX]
+        if onset and x0 > ex0:  # a leader now: far enough now
+            need = margin + _rss_distance(ev0, v0, response, a_ego, b_ego, hardest)
+            worst = min(worst, x0 - ex0 - ego_hx0 - object_shield.LENGTH / 2 - need)
+        if onset and not ahead:  # a follower, at its most forward reachable state, then reacting
+            x_high, v_high = _accelerating_from_now(x0, v0, a_max, max(cfg[C_SPEED_LIMIT], 0.0), t)
+            braking = params[P_FOLLOWER_BRAKING] if params[P_FOLLOWER_BRAKING] > 0 else cfg[C_BRAKE]
+            need = margin + _rss_distance(v_high, ev, params[P_REACTION], a_max, braking, b_ego)
+            worst = min(worst, ex - x_high - half_lengths - need)
+    return worst
+
+
+@kernel
 def _rollout(cfg, params, veh, ego_state, ego_plan, e: int, q: int, chosen: int, n: int, fbuf) -> float:
-    """``TrajectoryPredictor._rollout``: the clearance score of one (plan, chosen leader)."""
+    """``TrajectoryPredictor._rollout`` (with ``WorstCasePredictor``'s checks in that mode): the clearance score
+    of one (plan, chosen leader)."""
     dt, steps = params[P_DT], int(params[P_STEPS])
     margin, lateral_margin, min_ttc = params[P_MARGIN], params[P_LATERAL_MARGIN], params[P_MIN_TTC]
     a_max, b_max, ego_desired = cfg[C_ACC], cfg[C_BRAKE], cfg[C_EGO_SPEED]
     lane_band = cfg[C_LANE_WIDTH] / 2 + params[P_LANE_MARGIN]
+    worst_case = params[P_WORST_CASE] > 0
     for k in range(n):
         fbuf[e, k, F_X], fbuf[e, k, F_Y], fbuf[e, k, F_V] = fbuf[e, k, F_X0], fbuf[e, k, F_Y0], fbuf[e, k, F_V0]
+    if worst_case:
+        _start_worst_case(params, veh, e, q, n, fbuf)
     clock, evy, eay = ego_state[1][e], veh[12][e, q], ego_state[6][e]
     ex, ev = veh[0][e, q], veh[3][e, q]
     c0, c1, c2, c3, c4, c5 = (
@@ -165,6 +244,10 @@ def _rollout(cfg, params, veh, ego_state, ego_plan, e: int, q: int, chosen: int,
         ev = max(ev + acc_ego * dt, 0.0)
         # Clearance to vehicles whose footprint the ego's overlaps laterally; at the horizon's end, their TTC.
         ego_hx, ego_hy = _box_half_extents(eheading)
+        if worst_case:
+            worst = min(
+                worst, _worst_case_step(cfg, params, veh, e, q, n, fbuf, dt * (step + 1), ex, ey, ev, ego_hx, ego_hy)
+            )
         for k in range(n):
             v = fbuf[e, k, F_V]
             hx, hy = _footprint_half_extents(v, fbuf[e, k, F_VY] if fbuf[e, k, F_MOVING] > 0 else 0.0)
@@ -181,13 +264,13 @@ def _rollout(cfg, params, veh, ego_state, ego_plan, e: int, q: int, chosen: int,
 
 
 @kernel
-def clearances(cfg, road, ids, params, veh, ego_state, ego_scratch, e: int, fbuf, sel, keys, scores) -> None:
+def clearances(cfg, road, ids, params, veh, ego_state, ego_scratch, e: int, fbuf, sel, keys, hardest, scores) -> None:
     """``TrajectoryPredictor.clearances`` of env ``e`` into ``scores[e]``."""
     target_lane = veh[14]
     q, surroundings = ego_state[0][e], ego_state[12]
     mode, plan, longitudinal_command = ego_state[2], ego_state[4], ego_state[5]
     scratch_mode, scratch_plan, scratch_command = ego_scratch[2], ego_scratch[4], ego_scratch[5]
-    n = _select_traffic(road, params, veh, e, q, fbuf, sel)
+    n = _select_traffic(cfg, road, params, veh, e, q, fbuf, sel, hardest)
     own_target_lane = target_lane[e, q]
     for action in range(ACTIONS):
         lateral, longitudinal = action // 2, action % 2
@@ -254,9 +337,9 @@ def replacement(veh, ego_state, scores, e: int, proposed: int) -> int:
 @kernel
 def shield_env(cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, scores, stale, actions, e: int) -> None:
     """Env ``e``'s scores if stale; then, for ``actions[e] >= 0``, its replacement in place."""
-    fbuf, sel, keys = buffers
+    fbuf, sel, keys, hardest = buffers
     if stale[e]:
-        clearances(cfg, road, ids, params, veh, ego_state, ego_scratch, e, fbuf, sel, keys, scores)
+        clearances(cfg, road, ids, params, veh, ego_state, ego_scratch, e, fbuf, sel, keys, hardest, scores)
         stale[e] = False
     if actions[e] >= 0:
         actions[e] = replacement(veh, ego_state, scores, e, actions[e])

@@ -12,7 +12,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from highway_lc.experiments.env_factory import WORST_CASE_BATCHED, make_env, shield_mode
+from highway_lc.experiments.env_factory import make_env, shield_mode
 from highway_lc.experiments.evaluation.statistics import EpisodeAccumulator, EpisodeResult, summarize
 from highway_lc.policies.loading import EvaluationError, _is_sb3_model, load_model, resolve_policy
 
@@ -307,7 +307,7 @@ def evaluate_policy(
     :param episodes: number of episodes (>= 1)
     :param seed: seed of the first episode
     :param shield: wrap the env in :class:`highway_lc.SafetyShield`: True or ``"model"``, or ``"worst-case"``
-        (its worst-case mode; not on the batched backend)
+        (its worst-case mode)
     :param shield_penalty: the shield's penalty R_p
     :param progress: show a progress bar on stderr
     :param description: progress bar label
@@ -334,8 +334,6 @@ def evaluate_policy(
         raise ValueError(f"executor must be 'process' or an EpisodeExecutor (e.g. a RayExecutor), got {executor!r}")
     executor_name = executor if isinstance(executor, str) else executor.name
     num_envs = check_batched_options(backend, num_envs, jobs, executor_name, episodes)
-    if shield == "worst-case" and backend == "batched":
-        raise ValueError(WORST_CASE_BATCHED)
     if isinstance(policy, (str, Path)):
         policy = resolve_policy(str(policy), env_config=env_config)
     if getattr(policy, "uses_action_masks", False) and not shield:

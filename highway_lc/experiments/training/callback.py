@@ -28,7 +28,7 @@ def evaluate(policy, cfg: TrainConfig) -> dict:
     from highway_lc.experiments.evaluation.rollouts import evaluate_policy
 
     result = evaluate_policy(
-        policy, cfg.env, cfg.eval_episodes, cfg.eval_seed, cfg.shield, cfg.shield_penalty, backend=cfg.backend
+        policy, cfg.env, cfg.eval_episodes, cfg.eval_seed, cfg.shield_argument, cfg.shield_penalty, backend=cfg.backend
     )
     result.pop("per_episode", None)
     return result

@@ -74,7 +74,7 @@ def make_vec_env(cfg: TrainConfig, segment: int = 0):
             batch = BatchedSB3VecEnv(
                 n_envs,
                 cfg.env,
-                shield=cfg.shield,
+                shield=cfg.shield_argument,
                 shield_penalty=cfg.shield_penalty,
                 levels=cfg.domain_randomization or None,
             )
@@ -82,7 +82,7 @@ def make_vec_env(cfg: TrainConfig, segment: int = 0):
             raise TrainConfigError(f"--backend batched: {error}") from None
         batch.seed(training_seed(cfg.seed, segment))  # env i gets the seed + i, as SubprocVecEnv's worker i
         return VecMonitor(batch, info_keywords=("is_success", "crashed"))
-    factory = partial(make_env, cfg.backend, cfg.env, cfg.shield, cfg.shield_penalty, monitor=True)
+    factory = partial(make_env, cfg.backend, cfg.env, cfg.shield_argument, cfg.shield_penalty, monitor=True)
     if n_envs == 1 and cfg.backend != "sumo":
         vec_env = DummyVecEnv([factory])
     else:
@@ -381,6 +381,7 @@ def write_outputs(state: TrainingState, out_dir: Path, cfg: TrainConfig, interru
         "backend": cfg.backend,
         "time_split_s": _time_split(state.rollouts),
         "shield": cfg.shield,
+        "shield_mode": cfg.shield_mode if cfg.shield else None,
         "final_evaluation": final,
         "best_evaluation": state.best,
         "seeds": {

@@ -77,6 +77,7 @@ class TrainConfig:
     normalize_advantage: bool = True
     # --- safety shield (section IV-C)
     shield: bool = True
+    shield_mode: str = "model"  # SafetyShield's mode: model (the paper's) or worst-case (policies.worst_case)
     shield_penalty: float = -1.0
     # --- periodic evaluation (Fig. 6 b, c)
     eval_freq: int = 20_000  # timesteps; evaluated at the first rollout boundary past each multiple
@@ -105,6 +106,11 @@ class TrainConfig:
         return BATCHED_N_ENVS if self.backend == "batched" else max(os.cpu_count() or 1, 1)
 
     @property
+    def shield_argument(self) -> bool | str:
+        """The ``shield`` argument of the env factory and the evaluations: False, or the shield's mode."""
+        return self.shield_mode if self.shield else False
+
+    @property
     def final_timesteps(self) -> int:
         """Where the run ends: PPO collects whole rollouts of ``n_steps * n_envs`` samples, so
         ``total_timesteps`` rounded up to a multiple of one."""
@@ -122,6 +128,7 @@ RESUME_FIXED = (
     "activation",
     "init_model",
     "shield",
+    "shield_mode",
     "shield_penalty",
     "env",
     "domain_randomization",
@@ -158,6 +165,7 @@ _TRAIN_RULES: list[tuple[str, type | tuple, dict[str, Any]]] = [
     ("max_grad_norm", env_schema.Number, dict(low=0.0, high=1e6)),
     ("normalize_advantage", bool, {}),
     ("shield", bool, {}),
+    ("shield_mode", str, dict(choices=("model", "worst-case"))),
     ("shield_penalty", env_schema.Number, dict(low=-env_schema.MAX_WEIGHT, high=0.0)),
     ("eval_freq", int, dict(low=0)),  # 0: no periodic evaluation
     ("eval_episodes", int, dict(low=1, high=100_000)),
