@@ -123,6 +123,38 @@ def _stress(paths: list[Path]) -> str:
     return text.split("\n", 2)[2].strip().replace("\n## ", "\n### ")  # a section of the docs page
 
 
+def _speed(paths: list[Path]) -> str:
+    """``benchmarks/bench_speed.py``'s figures (its ``--json``) against issue 33's bars."""
+    d = json.loads(paths[0].read_text())
+    args, cold, train = d["args"], d.get("cold_start"), d.get("train")
+    rows = [
+        ("batched, 1 thread", f"{d['decisions_per_s_1_thread']:,.0f} decisions/s", ""),
+        ("batched, 2 threads", f"{d['decisions_per_s_2_threads']:,.0f} decisions/s", ""),
+        ("2 threads / 1 thread (wall)", f"{d['ratio_2_over_1_threads']:.2f}x", ">= 1.7x"),
+        ("CPU per decision, 1 thread / 2 threads", f"{d['cpu_ratio_1_over_2_threads']:.2f}", "1.0: no overhead"),
+        ("highway-env backend, 1 env", f"{d['decisions_per_s_highway_env']:,.1f} decisions/s", ""),
+        ("batched (2 threads) / highway-env", f"{d['ratio_batched_over_highway_env']:,.0f}x", ">= 450x"),
+    ]
+    if cold:
+        rows.append(
+            ("cold start (empty kernel cache: import, make_vec, reset, one step)", f"{cold['wall_s']:.1f} s", "<= 20 s")
+        )
+    if train:
+        rows.append(
+            (
+                f"`highway-lc train` defaults ({train['n_envs']} envs)",
+                f"{train['steps_per_s_training']:,.0f} env steps/s",
+                ">= 6,000",
+            )
+        )
+    head = (
+        f"{args['num_envs']} envs, {args['density']:g} veh/km/lane, random actions, medians of {args['repeats']} "
+        f"repetitions on {d['cpu_count']} cores; load average {d['load_average_end']:.1f} at the end."
+    )
+    lines = ["| figure | measured | bar |", "|---|---:|---|", *(f"| {a} | {b} | {c} |" for a, b, c in rows)]
+    return head + "\n\n" + "\n".join(lines)
+
+
 def _tracked_output(paths: list[Path]) -> str:
     """A command's tracked printed output (its tables), without the lines that name the files it wrote."""
     return "\n\n".join(
@@ -401,6 +433,14 @@ TABLES: tuple[Table, ...] = (
         ("results/issue17/default/table2_batched.md",),
         _tracked_markdown,
         "highway-lc experiment --spec configs/experiments/paper_batched.yaml --out results/issue17",
+    ),
+    Table(
+        "bench_speed",
+        "The batched backend's speed figures side by side (benchmarks/bench_speed.py, idle machine)",
+        ("results/bench/speed_idle_session10.json",),
+        _speed,
+        "python benchmarks/bench_speed.py --repeats 3 --train-timesteps 32768 "
+        "--json results/bench/speed_idle_session10.json",
     ),
     Table(
         "stress_batched",
