@@ -15,8 +15,10 @@ from highway_lc.backends.batched.batch import BatchSimulator
 from highway_lc.backends.batched.info import env_info, env_infos, info_columns
 
 
-def _rollout(num_threads: int, num_envs: int, steps: int) -> list[np.ndarray]:
-    env = gym.make_vec("highway_lc:exit-lane-change-batched-v0", num_envs=num_envs, num_threads=num_threads)
+def _rollout(num_threads: int, num_envs: int, steps: int, shield: bool | str = False) -> list[np.ndarray]:
+    env = gym.make_vec(
+        "highway_lc:exit-lane-change-batched-v0", num_envs=num_envs, num_threads=num_threads, shield=shield
+    )
     assert env.unwrapped.sim.parallel  # the threaded kernel, whatever the thread count
     obs, _ = env.reset(seed=7)
     rng = np.random.default_rng(3)
@@ -37,6 +39,14 @@ def test_one_and_two_threads_give_identical_episodes():
         np.testing.assert_array_equal(a, b)
     ended = sum(int(np.sum(t)) for t in one[3::5])
     assert ended > 0  # autoresets happened within the compared steps
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 of Numba's threads")
+def test_the_shield_on_one_and_two_threads_gives_identical_episodes():
+    # The shield's scores run on the step's chunks and threads too (each env writes its own rows).
+    one, two = _rollout(1, 32, 40, shield="worst-case"), _rollout(2, 32, 40, shield="worst-case")
+    for a, b in zip(one, two, strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_bad_thread_counts_are_refused_by_name():

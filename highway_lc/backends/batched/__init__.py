@@ -12,10 +12,11 @@ import os
 import numba
 
 # Numba's default OpenMP threading layer keeps its worker threads spinning against the OpenMP runtime
-# torch bundles: in one process with the parallel kernel, each PPO update took about 25x the CPU time
-# (15.5 CPU-s instead of 0.6 for 320 minibatches, measured). Numba's own workqueue layer does not
-# spin and runs the envs' prange as fast (4,000 against 3,200 decisions per CPU-s at 64 envs, measured).
-# A user's NUMBA_THREADING_LAYER still decides.
+# torch bundles: in one process with a parallel kernel, each PPO update took about 25x the CPU time
+# (15.5 CPU-s instead of 0.6 for 320 minibatches, measured). No kernel here is a prange any more (the
+# envs and the shield run on .threads' pool); should anything start Numba's threads (a user's parallel
+# kernel, numba.get_num_threads), the workqueue layer, which does not spin, is the default. A user's
+# NUMBA_THREADING_LAYER still decides.
 if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "workqueue"
 

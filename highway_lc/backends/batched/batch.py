@@ -8,7 +8,6 @@ scene on both backends; the env's random generator then drives the compiled infl
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from gymnasium.utils import seeding
 from numba import typed
@@ -39,7 +38,7 @@ class BatchSimulator(EpisodeStatus):
 
     :param num_envs: number of envs, 1 to :attr:`MAX_NUM_ENVS` (16,384: memory, see there)
     :param config: config overrides (same schema as the other backends)
-    :param parallel: spread the envs over threads (:mod:`.threads`; the shield over Numba's); default:
+    :param parallel: spread the envs over threads (:mod:`.threads`; the shield's too); default:
         from 16 envs on
     :param shield: replace catastrophic actions before simulating them, as
         :class:`~highway_lc.policies.shield.SafetyShield` does (:mod:`.shield`: the same predictor, compiled):
@@ -143,6 +142,7 @@ class BatchSimulator(EpisodeStatus):
             predictor, g.lane_center(g.ramp_lane) + g.lane_width, float(self.config["max_heading"])
         )
         self.scores = np.zeros((self.num_envs, ACTIONS_COUNT))
+        self._every_env = np.ones(self.num_envs, dtype=np.bool_)  # the shield's selection: the chunks cut it
         self._stale = np.ones(self.num_envs, dtype=np.bool_)
         self.proposed_actions = np.zeros(self.num_envs, dtype=np.int64)
         self._ego_scratch = (
@@ -373,24 +373,13 @@ class BatchSimulator(EpisodeStatus):
             kernel_cache.mark_warm(self._kernels)
             self._kernels = ""
 
-    def _threaded(self, kernel, *args) -> None:
-        """``kernel(*args)`` on :attr:`num_threads` of Numba's threads (a setting of the calling thread)."""
-        previous = numba.get_num_threads()
-        numba.set_num_threads(self.num_threads)
-        try:
-            kernel(*args)
-        finally:
-            numba.set_num_threads(previous)
-
     # --- the shield
     def _run_shield(self, actions: np.ndarray) -> None:
         """Scores of the stale envs; each ``actions[e] >= 0`` replaced in place by the shield's choice."""
         ego = self.state.ego()
         mode, plan, longitudinal = self._ego_scratch
         ego_scratch = (ego[0], ego[1], mode, ego[3], plan, longitudinal, *ego[6:])
-        run = batched_shield.shield_all_parallel if self.parallel else batched_shield.shield_all
-        self._threaded(
-            run,
+        args = (
             self.cfg,
             self.road,
             self.ids,
@@ -402,7 +391,9 @@ class BatchSimulator(EpisodeStatus):
             self.scores,
             self._stale,
             actions,
+            self._every_env,
         )
+        self.chunks.run(batched_shield.shield_all, args, active_at=len(args) - 1)  # the step's chunks and threads
 
     def shield_scores(self) -> np.ndarray:
         """``TrajectoryPredictor.clearances`` of every env's current scene, shape (num_envs, 6) (a copy)."""

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from highway_lc.backends.batched.ego import _time_scaled_step, command
 from highway_lc.backends.batched.geometry import kernel, kernel_calling, local_coordinates, position
@@ -345,15 +345,10 @@ def shield_env(cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, sco
         actions[e] = replacement(veh, ego_state, scores, e, actions[e])
 
 
-@njit(cache=True)
-def shield_all(cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, scores, stale, actions) -> None:
-    """:func:`shield_env` of every env (``actions[e] = -1``: scores only)."""
+@njit(cache=True, nogil=True)
+def shield_all(cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, scores, stale, actions, selected) -> None:
+    """:func:`shield_env` of every ``selected`` env (``actions[e] = -1``: scores only). Without the GIL: a parallel
+    batch runs chunks of its envs on its thread pool (:mod:`.threads`), each env writing only its own rows."""
     for e in range(actions.shape[0]):
-        shield_env(cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, scores, stale, actions, e)
-
-
-@njit(cache=True, parallel=True)
-def shield_all_parallel(cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, scores, stale, actions) -> None:
-    """:func:`shield_all` with the envs spread over Numba's threads (every env writes only its own rows)."""
-    for j in prange(actions.shape[0]):
-        shield_env(cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, scores, stale, actions, np.int64(j))
+        if selected[e]:
+            shield_env(cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, scores, stale, actions, e)
