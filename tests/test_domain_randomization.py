@@ -3,6 +3,7 @@ per env (round-robin), and is checked as the batch checks it."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -90,3 +91,34 @@ def test_robust_config_trains_resumes_and_keeps_its_levels(tmp_path, capsys):
     changed = ["--set", "domain_randomization=[{}]"]
     assert main(["train", "--out", str(out), "--resume", "--timesteps", "2048", "--no-progress", *changed]) == 2
     assert "--resume cannot change domain_randomization" in capsys.readouterr().err
+
+
+WORST_CASE = ROBUST.parent / "ppo_worst_case_shield.yaml"
+
+
+def test_worst_case_config_trains_behind_the_worst_case_shield_and_keeps_its_mode(tmp_path, capsys):
+    from highway_lc.cli import main
+
+    cfg = config_from_dict(load_config_file(WORST_CASE))
+    assert (cfg.backend, cfg.shield, cfg.shield_mode, cfg.init_model) == ("batched", True, "worst-case", "pretrained")
+    out = tmp_path / "run"
+    tiny = ["--no-progress", "--set", "n_steps=8", "--set", "batch_size=64", "--set", "eval_episodes=2"]
+    tiny += ["--set", "env.duration=20", "--set", "eval_freq=0", "--set", "checkpoint_freq=0"]
+    assert main(["train", "--config", str(WORST_CASE), "--out", str(out), "--timesteps", "512", *tiny]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["shield_mode"] == "worst-case"
+    assert cfg.shield_argument == "worst-case"  # what the env factory and the evaluations are given
+    assert config_from_dict({"shield": False, "shield_mode": "worst-case"}).shield_argument is False
+    capsys.readouterr()
+    changed = ["--set", "shield_mode=model"]
+    assert main(["train", "--out", str(out), "--resume", "--timesteps", "1024", "--no-progress", *changed]) == 2
+    assert "--resume cannot change shield_mode" in capsys.readouterr().err
+
+
+def test_a_bad_shield_mode_is_refused_by_name(tmp_path, capsys):
+    from highway_lc.cli import main
+
+    argv = ["train", "--out", str(tmp_path / "run"), "--set", "shield_mode=robust", "--timesteps", "64"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "shield_mode" in err and "worst-case" in err and len(err.strip().splitlines()) == 1
