@@ -155,6 +155,38 @@ def _speed(paths: list[Path]) -> str:
     return head + "\n\n" + "\n".join(lines)
 
 
+def _training_run(paths: list[Path]) -> str:
+    """A training run's course from its ``metrics.json``: per 100k timesteps, its training episodes' success and
+    collision rates (behind its shield), and its periodic evaluations (success, interventions, changes proposed)."""
+    d = json.loads(paths[0].read_text())
+    buckets: dict[int, list[float]] = {}
+    for r in d["rollouts"]:
+        b = buckets.setdefault(int(r["timesteps"] - 1) // 100_000, [0.0, 0.0, 0.0])
+        b[0] += r["episodes"]
+        b[1] += r["episodes"] * r["episode_success_mean"]
+        b[2] += r["episodes"] * r["episode_crashed_mean"]
+    lines = ["| timesteps | training episodes | success | collisions |", "|---|---:|---:|---:|"]
+    for k, (n, success, crashed) in sorted(buckets.items()):
+        lines.append(
+            f"| {k * 100:,}k-{(k + 1) * 100:,}k | {n:,.0f} | {100 * success / n:.1f} % | {100 * crashed / n:.2f} % |"
+        )
+    evals = ["| timesteps | evaluation success | shield interventions per decision | decisions proposing a change |"]
+    evals.append("|---:|---:|---:|---:|")
+    for e in d["evaluations"]:
+        shares = e["action_statistics"]["action_shares"]
+        change = shares["change_current"] + shares["change_target"]
+        evals.append(
+            f"| {e['timesteps']:,} | {100 * e['success_rate']:.0f} % ({e['episodes']} seeds) | "
+            f"{e['shield_intervention_rate']:.3f} | {100 * change:.1f} % |"
+        )
+    head = (
+        f"{d['timesteps']:,} of {d['total_timesteps']:,} timesteps ({'finished' if d['finished'] else 'interrupted'}), "
+        f"{d['n_envs']} envs, {d['backend']} backend, shield {d.get('shield_mode') or 'off'}, "
+        f"R_p {d['config']['shield_penalty']:g}."
+    )
+    return head + "\n\n" + "\n".join(lines) + "\n\n" + "\n".join(evals)
+
+
 def _tracked_output(paths: list[Path]) -> str:
     """A command's tracked printed output (its tables), without the lines that name the files it wrote."""
     return "\n\n".join(
@@ -456,6 +488,31 @@ TABLES: tuple[Table, ...] = (
         _stress,
         "highway-lc stress --policies pretrained+shield pretrained+worst-case --axes reaction_latency brake_checks "
         "--levels 0 2 --episodes 68 --out results/stress/worst_case",
+    ),
+    Table(
+        "stress_worst_case_batched",
+        "The shipped policy behind the model and the worst-case shield, 300 seeds a cell (batched backend)",
+        ("results/stress/worst_case_batched/results.json",),
+        _stress,
+        "highway-lc stress --backend batched --policies pretrained+shield pretrained+worst-case --axes "
+        "reaction_latency brake_checks --levels 0 2 --episodes 300 --out results/stress/worst_case_batched",
+    ),
+    Table(
+        "stress_worst_case_trained",
+        "The policy trained behind the worst-case shield, behind it (batched backend)",
+        ("results/stress/worst_case_trained/results.json",),
+        _stress,
+        "highway-lc stress --backend batched --policies results/stress/worst_case_trained/safe_ppo_worst_case.zip"
+        "+worst-case --axes reaction_latency brake_checks --levels 0 2 --episodes 100 "
+        "--out results/stress/worst_case_trained",
+    ),
+    Table(
+        "worst_case_training",
+        "The shipped networks trained on behind the worst-case shield (configs/ppo_worst_case_shield.yaml)",
+        ("results/stress/worst_case_trained/training_metrics.json",),
+        _training_run,
+        "highway-lc train --config configs/ppo_worst_case_shield.yaml --out runs/worst_case_shield  "
+        "# interrupted at 487,424 timesteps; its metrics.json",
     ),
     Table(
         "worst_case_refusals",
