@@ -490,6 +490,14 @@ TABLES: tuple[Table, ...] = (
         "--levels 0 2 --episodes 68 --out results/stress/worst_case",
     ),
     Table(
+        "stress_robust",
+        "The robust model (domain-randomised training) and the shipped one, both without a shield (batched)",
+        ("results/stress/robust/results.json",),
+        _stress,
+        "highway-lc stress --backend batched --policies results/stress/robust/safe_ppo_robust.zip pretrained "
+        "--axes reaction_latency brake_checks idm_spread --levels 0 1 2 --episodes 300 --out results/stress/robust",
+    ),
+    Table(
         "stress_worst_case_batched",
         "The shipped policy behind the model and the worst-case shield, 300 seeds a cell (batched backend)",
         ("results/stress/worst_case_batched/results.json",),
@@ -503,8 +511,8 @@ TABLES: tuple[Table, ...] = (
         ("results/stress/worst_case_trained/results.json",),
         _stress,
         "highway-lc stress --backend batched --policies results/stress/worst_case_trained/safe_ppo_worst_case.zip"
-        "+worst-case --axes reaction_latency brake_checks --levels 0 2 --episodes 100 "
-        "--out results/stress/worst_case_trained",
+        "+worst-case results/stress/worst_case_trained/safe_ppo_worst_case_rp0.zip+worst-case --axes reaction_latency "
+        "brake_checks --levels 0 2 --episodes 100 --out results/stress/worst_case_trained",
     ),
     Table(
         "worst_case_training",
@@ -513,6 +521,14 @@ TABLES: tuple[Table, ...] = (
         _training_run,
         "highway-lc train --config configs/ppo_worst_case_shield.yaml --out runs/worst_case_shield  "
         "# interrupted at 487,424 timesteps; its metrics.json",
+    ),
+    Table(
+        "worst_case_training_rp0",
+        "The same behind the worst-case shield with R_p = 0, 500k timesteps",
+        ("results/stress/worst_case_trained/training_metrics_rp0.json",),
+        _training_run,
+        "highway-lc train --config configs/ppo_worst_case_shield.yaml --set shield_penalty=0 --timesteps 500000 "
+        "--out runs/worst_case_rp0  # its metrics.json",
     ),
     Table(
         "worst_case_refusals",
