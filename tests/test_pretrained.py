@@ -1,5 +1,7 @@
 """The shipped Safe PPO policy: it loads, fits the spaces and drives an episode."""
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 
@@ -28,7 +30,6 @@ def test_shipped_model_acts_as_recorded_on_fixed_observations():
     # tests/data/make_pretrained_actions.py recorded the shipped model's deterministic actions on 1,000 fixed
     # observations: loading (its pickle's class paths, the replaced schedules) must not change a single one.
     # The smallest gap between the best two logits over them is 0.003, far above float32 rounding between machines.
-    from pathlib import Path
 
     recorded = np.load(Path(__file__).parent / "data" / "pretrained_actions.npz")
     assert recorded["observations"].shape == (1000, 21)
@@ -36,3 +37,17 @@ def test_shipped_model_acts_as_recorded_on_fixed_observations():
     actions, _ = resolve_policy("pretrained").predict(recorded["observations"], deterministic=True)
     mismatched = np.flatnonzero(actions != recorded["actions"])
     assert not len(mismatched), f"{len(mismatched)} of 1000 actions differ, first at {mismatched[:5]}"
+
+
+def test_the_shipped_robust_model_is_the_one_its_stress_table_measured():
+    """``pretrained-robust`` is the file results/stress/robust/ evaluated (the docs' robust table), byte for
+    byte, and it drives an episode by that name on the command line."""
+    from highway_lc.cli import main
+    from highway_lc.policies.loading import SHIPPED_MODELS
+
+    measured = Path(__file__).resolve().parent.parent / "results" / "stress" / "robust" / "safe_ppo_robust.zip"
+    assert SHIPPED_MODELS["pretrained-robust"].read_bytes() == measured.read_bytes()
+    model = resolve_policy("pretrained-robust")
+    assert model.observation_space.shape == (21,) and model.action_space.n == 6
+    argv = ["evaluate", "--policy", "pretrained-robust", "--episodes", "1", "--seed", "20000001", "--no-progress"]
+    assert main(argv) == 0

@@ -11,7 +11,7 @@ CONFIG_HELP = "YAML file of env config overrides (default: none, the env's defau
 #: ``--policy`` of ``evaluate`` and ``render``.
 POLICY_HELP = (
     "keep, change, masked-change (change whenever the shield allows; needs --shield), gap, ttc, pretrained "
-    "(the shipped model) or a PATH.zip of an SB3 PPO model"
+    "(the shipped model), pretrained-robust (the shipped robust model) or a PATH.zip of an SB3 PPO model"
 )
 
 

@@ -15,11 +15,17 @@ from highway_lc.policies.baselines import POLICIES, make_policy
 
 #: The model shipped with the package (trained by ``highway-lc train``).
 PRETRAINED_MODEL = Path(__file__).resolve().parent / "models" / "safe_ppo.zip"
+#: The shipped models by name: the nominal one, and the robust one (``configs/ppo_robust_shield.yaml``: the
+#: nominal one trained on over traffic that mixes in the stress ladders' middle levels).
+SHIPPED_MODELS = {
+    "pretrained": PRETRAINED_MODEL,
+    "pretrained-robust": PRETRAINED_MODEL.with_name("safe_ppo_robust.zip"),
+}
 
 
 def model_file(spec: str | Path) -> Path:
-    """The file of a model given as ``pretrained`` (the shipped one) or as a path."""
-    return PRETRAINED_MODEL if str(spec) == "pretrained" else Path(spec)
+    """The file of a model given by a shipped model's name (:data:`SHIPPED_MODELS`) or as a path."""
+    return SHIPPED_MODELS.get(str(spec), Path(spec))
 
 
 class EvaluationError(ValueError):
@@ -89,7 +95,8 @@ def load_model(path: str | Path):
 def resolve_policy(spec: str, threshold: float | None = None, env_config: dict | None = None):
     """A policy from its command-line name or a model path.
 
-    :param spec: ``keep``, ``change``, ``gap``, ``ttc``, ``pretrained`` or a path to an SB3 ``.zip``
+    :param spec: ``keep``, ``change``, ``gap``, ``ttc``, ``pretrained``, ``pretrained-robust`` or a path to an SB3
+        ``.zip``
     :param threshold: threshold of ``gap`` [m] / ``ttc`` [s]
     :param env_config: config overrides of the evaluation env (rule-based agents de-normalise with it)
     :raises EvaluationError: unknown name, missing or incompatible model
@@ -99,16 +106,16 @@ def resolve_policy(spec: str, threshold: float | None = None, env_config: dict |
             return make_policy(spec, threshold, env_config)
         except ValueError as error:
             raise EvaluationError(str(error)) from None
-    if spec == "pretrained":
-        if not PRETRAINED_MODEL.is_file():
+    if spec in SHIPPED_MODELS:
+        if not SHIPPED_MODELS[spec].is_file():
             raise EvaluationError(
-                f"no pretrained model shipped yet: {PRETRAINED_MODEL} does not exist (train one, or pass a PATH.zip)"
+                f"no {spec} model shipped: {SHIPPED_MODELS[spec]} does not exist (train one, or pass a PATH.zip)"
             )
-        return load_model(PRETRAINED_MODEL)
+        return load_model(SHIPPED_MODELS[spec])
     if spec.endswith(".zip") or Path(spec).exists():
         return load_model(spec)
     raise EvaluationError(
-        f"unknown policy {spec!r}; choose one of {', '.join([*POLICIES, 'pretrained'])} or a model PATH.zip"
+        f"unknown policy {spec!r}; choose one of {', '.join([*POLICIES, *SHIPPED_MODELS])} or a model PATH.zip"
     )
 
 
