@@ -24,7 +24,7 @@ from test_training import TINY  # a training run of a few seconds
 from highway_lc.experiments.seeds import FINAL_EVAL_SEED
 from highway_lc.output_lock import OutputLock, lock_path
 from highway_lc.outputs import file_sha256
-from highway_lc.policies.loading import PRETRAINED_MODEL
+from highway_lc.policies.loading import PRETRAINED_MODEL, SHIPPED_NAMES, model_file
 
 QUICK = {"traffic_density": 10.0, "onramp_flow": 200.0, "duration": 10.0}
 
@@ -132,7 +132,8 @@ def test_evaluate_never_writes_over_the_shipped_model(tmp_path, through):
     result = run_cli("evaluate", "--policy", "pretrained", "--episodes", "1", "--json", str(target))
     assert "is the model pretrained: it would be overwritten" in one_error_line(result)
     assert file_sha256(PRETRAINED_MODEL) == before
-    assert sorted(p.name for p in PRETRAINED_MODEL.parent.iterdir()) == [PRETRAINED_MODEL.name]  # no lock left there
+    shipped = sorted(model_file(name).name for name in SHIPPED_NAMES)
+    assert sorted(p.name for p in PRETRAINED_MODEL.parent.iterdir()) == shipped  # no lock left there
 
 
 def test_a_symlinked_episode_log_is_never_written_through(tmp_path, quick_config):

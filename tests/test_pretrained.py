@@ -43,10 +43,10 @@ def test_the_shipped_robust_model_is_the_one_its_stress_table_measured():
     """``pretrained-robust`` is the file results/stress/robust/ evaluated (the docs' robust table), byte for
     byte, and it drives an episode by that name on the command line."""
     from highway_lc.cli import main
-    from highway_lc.policies.loading import SHIPPED_MODELS
+    from highway_lc.policies.loading import model_file
 
     measured = Path(__file__).resolve().parent.parent / "results" / "stress" / "robust" / "safe_ppo_robust.zip"
-    assert SHIPPED_MODELS["pretrained-robust"].read_bytes() == measured.read_bytes()
+    assert model_file("pretrained-robust").read_bytes() == measured.read_bytes()
     model = resolve_policy("pretrained-robust")
     assert model.observation_space.shape == (21,) and model.action_space.n == 6
     argv = ["evaluate", "--policy", "pretrained-robust", "--episodes", "1", "--seed", "20000001", "--no-progress"]

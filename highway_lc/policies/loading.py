@@ -15,17 +15,19 @@ from highway_lc.policies.baselines import POLICIES, make_policy
 
 #: The model shipped with the package (trained by ``highway-lc train``).
 PRETRAINED_MODEL = Path(__file__).resolve().parent / "models" / "safe_ppo.zip"
-#: The shipped models by name: the nominal one, and the robust one (``configs/ppo_robust_shield.yaml``: the
-#: nominal one trained on over traffic that mixes in the stress ladders' middle levels).
-SHIPPED_MODELS = {
-    "pretrained": PRETRAINED_MODEL,
-    "pretrained-robust": PRETRAINED_MODEL.with_name("safe_ppo_robust.zip"),
-}
+#: The robust model shipped beside it (``configs/ppo_robust_shield.yaml``: that one trained on over traffic that
+#: mixes in the stress ladders' middle levels).
+ROBUST_MODEL = PRETRAINED_MODEL.with_name("safe_ppo_robust.zip")
+#: The names the shipped models go by (:func:`model_file` gives each one's file).
+SHIPPED_NAMES = ("pretrained", "pretrained-robust")
 
 
 def model_file(spec: str | Path) -> Path:
-    """The file of a model given by a shipped model's name (:data:`SHIPPED_MODELS`) or as a path."""
-    return SHIPPED_MODELS.get(str(spec), Path(spec))
+    """The file of a model given by a shipped model's name (:data:`SHIPPED_NAMES`) or as a path."""
+    name = str(spec)
+    if name == "pretrained":
+        return PRETRAINED_MODEL  # read at the call: tests put a stand-in here
+    return ROBUST_MODEL if name == "pretrained-robust" else Path(spec)
 
 
 class EvaluationError(ValueError):
@@ -106,16 +108,16 @@ def resolve_policy(spec: str, threshold: float | None = None, env_config: dict |
             return make_policy(spec, threshold, env_config)
         except ValueError as error:
             raise EvaluationError(str(error)) from None
-    if spec in SHIPPED_MODELS:
-        if not SHIPPED_MODELS[spec].is_file():
+    if spec in SHIPPED_NAMES:
+        if not model_file(spec).is_file():
             raise EvaluationError(
-                f"no {spec} model shipped: {SHIPPED_MODELS[spec]} does not exist (train one, or pass a PATH.zip)"
+                f"no {spec} model shipped: {model_file(spec)} does not exist (train one, or pass a PATH.zip)"
             )
-        return load_model(SHIPPED_MODELS[spec])
+        return load_model(model_file(spec))
     if spec.endswith(".zip") or Path(spec).exists():
         return load_model(spec)
     raise EvaluationError(
-        f"unknown policy {spec!r}; choose one of {', '.join([*POLICIES, *SHIPPED_MODELS])} or a model PATH.zip"
+        f"unknown policy {spec!r}; choose one of {', '.join([*POLICIES, *SHIPPED_NAMES])} or a model PATH.zip"
     )
 
 
