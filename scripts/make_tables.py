@@ -28,6 +28,15 @@ LABELS = {
     "pretrained+shield": "Safe PPO (shipped) + shield",  # the same model, evaluated by name (issue 29's rerun)
     "pretrained": "Safe PPO (shipped), no shield",
     "masked-change+shield": "masked-change + shield",
+    "pretrained+shield(worst-case)": "Safe PPO (shipped) + worst-case shield",
+    # The stress suite labels a model by its path (issue 32's trained models):
+    "results/stress/robust/safe_ppo_robust.zip": "Robust PPO (pretrained-robust), no shield",
+    **{
+        f"results/stress/worst_case_trained/safe_ppo_worst_case{suffix}.zip+shield(worst-case)": (
+            f"PPO trained behind worst-case (R_p {penalty}) + worst-case shield"
+        )
+        for suffix, penalty in (("", "-30"), ("_rp0", "0"))
+    },
 }
 
 
@@ -119,7 +128,10 @@ def _stress(paths: list[Path]) -> str:
     from highway_lc.experiments.stress.report import stress_markdown
 
     data = json.loads(paths[0].read_text())
-    text = stress_markdown(data["results"], data["episodes"], data["seed"], data["backend"], data["interrupted"])
+    results = {
+        axis: [{**row, "policies": _relabel(row["policies"])} for row in rows] for axis, rows in data["results"].items()
+    }
+    text = stress_markdown(results, data["episodes"], data["seed"], data["backend"], data["interrupted"])
     return text.split("\n", 2)[2].strip().replace("\n## ", "\n### ")  # a section of the docs page
 
 
