@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from highway_lc.backends.batched.ego import _time_scaled_step, command
-from highway_lc.backends.batched.geometry import kernel, kernel_calling, local_coordinates, position
+from highway_lc.backends.batched.geometry import inlined_kernel, kernel, kernel_calling, local_coordinates, position
 from highway_lc.backends.batched.state import (
     C_ACC,
     C_BRAKE,
@@ -44,10 +44,11 @@ from highway_lc.vehicle.neighbours import PHYSICAL_CORRIDOR
 
 #: Columns of the shield's traffic buffer: initial x, y, longitudinal and lateral speed, target-lane
 #: centre, desired speed; the rollout's x, y, speed; this step's acceleration, lateral-motion flag; its
-#: maximum acceleration; the worst case's lateral occupancy (low, high), overlap flag and hardest braking.
+#: maximum acceleration; the worst case's lateral occupancy (low, high), overlap flag, hardest braking and
+#: leader-now score (the same for the whole plan).
 F_X0, F_Y0, F_V0, F_VY, F_GOAL, F_DESIRED, F_X, F_Y, F_V, F_ACC, F_MOVING, F_A_MAX = range(12)
-F_LOW, F_HIGH, F_OVERLAP, F_HARDEST = range(12, 16)
-F_SIZE = 16
+F_LOW, F_HIGH, F_OVERLAP, F_HARDEST, F_LEADER_NOW = range(12, 17)
+F_SIZE = 17
 #: Columns of the per-action keys: the plan (t0, duration, c0..c5), the chosen leader, the score.
 K_PLAN, K_CHOSEN, K_SCORE = 0, 8, 9
 K_SIZE = 10
@@ -119,14 +120,22 @@ def _select_traffic(cfg, road, params, veh, e: int, q: int, fbuf, sel, hardest) 
     return n
 
 
+@inlined_kernel
+def _overlaps(ey: float, ego_hy: float, lateral_margin: float, low: float, high: float) -> bool:
+    """Whether the ego's lateral extent (centre ``ey``, half width ``ego_hy``, plus the margin) overlaps [low, high]."""
+    return ey + ego_hy + lateral_margin > low and ey - ego_hy - lateral_margin < high
+
+
 @kernel
-def _start_worst_case(params, veh, e: int, q: int, n: int, fbuf) -> None:
+def _start_worst_case(cfg, params, veh, e: int, q: int, n: int, fbuf) -> None:
     """``WorstCasePredictor._worst_case``'s lateral occupancy of each predicted vehicle (``F_LOW``, ``F_HIGH``:
-    a changing one anywhere between its lane and its target lane, at the heading bound) and whether the ego's
-    footprint overlaps it now (``F_OVERLAP``: an overlap that begins during the plan is an onset)."""
-    lateral_margin = params[P_LATERAL_MARGIN]
+    a changing one anywhere between its lane and its target lane, at the heading bound), whether the ego's
+    footprint overlaps it now (``F_OVERLAP``: an overlap that begins during the plan is an onset), and its
+    leader-now score (``F_LEADER_NOW``: read at an onset; inf for a vehicle not ahead now)."""
+    margin, lateral_margin = params[P_MARGIN], params[P_LATERAL_MARGIN]
     _, hy_changing = _box_half_extents(params[P_MAX_HEADING])
-    ey, (_, ego_hy) = veh[1][e, q], _box_half_extents(veh[2][e, q])
+    ex, ey, ev = veh[0][e, q], veh[1][e, q], veh[3][e, q]
+    ego_hx, ego_hy = _box_half_extents(veh[2][e, q])
     for k in range(n):
         y0, goal = fbuf[e, k, F_Y0], fbuf[e, k, F_GOAL]
         changing = abs(fbuf[e, k, F_VY]) > params[P_LATERAL_SPEED] or abs(goal - y0) > 0.5
@@ -134,8 +143,11 @@ def _start_worst_case(params, veh, e: int, q: int, n: int, fbuf) -> None:
         low = (min(y0, goal) if changing else y0) - half_width
         high = (max(y0, goal) if changing else y0) + half_width
         fbuf[e, k, F_LOW], fbuf[e, k, F_HIGH] = low, high
-        overlap = ey + ego_hy + lateral_margin > low and ey - ego_hy - lateral_margin < high
-        fbuf[e, k, F_OVERLAP] = 1.0 if overlap else 0.0
+        fbuf[e, k, F_OVERLAP] = 1.0 if _overlaps(ey, ego_hy, lateral_margin, low, high) else 0.0
+        # A leader now must be far enough now for the ego to stop behind it if both brake hardest from now.
+        x0, hardest = fbuf[e, k, F_X0], fbuf[e, k, F_HARDEST]
+        need = margin + _rss_distance(ev, fbuf[e, k, F_V0], params[P_EGO_RESPONSE], cfg[C_ACC], cfg[C_BRAKE], hardest)
+        fbuf[e, k, F_LEADER_NOW] = x0 - ex - ego_hx - object_shield.LENGTH / 2 - need if x0 > ex else np.inf
 
 
 @kernel
@@ -144,11 +156,10 @@ def _worst_case_step(cfg, params, veh, e: int, q: int, n: int, fbuf, t, ex, ey, 
     extents ``ego_hx``, ``ego_hy``, ``t`` s into the plan): the smallest of (gap - needed gap), inf if none."""
     margin, lateral_margin = params[P_MARGIN], params[P_LATERAL_MARGIN]
     a_ego, b_ego, response = cfg[C_ACC], cfg[C_BRAKE], params[P_EGO_RESPONSE]
-    ex0, ev0, (ego_hx0, _) = veh[0][e, q], veh[3][e, q], _box_half_extents(veh[2][e, q])
     half_lengths = ego_hx + object_shield.LENGTH / 2
     worst = np.inf
     for k in range(n):
-        overlap = ey + ego_hy + lateral_margin > fbuf[e, k, F_LOW] and ey - ego_hy - lateral_margin < fbuf[e, k, F_HIGH]
+        overlap = _overlaps(ey, ego_hy, lateral_margin, fbuf[e, k, F_LOW], fbuf[e, k, F_HIGH])
         onset = overlap and fbuf[e, k, F_OVERLAP] == 0.0
         fbuf[e, k, F_OVERLAP] = 1.0 if overlap else 0.0
         x, hardest = fbuf[e, k, F_X], fbuf[e, k, F_HARDEST]
@@ -156,10 +167,9 @@ def _worst_case_step(cfg, params, veh, e: int, q: int, n: int, fbuf, t, ex, ey, 
         if overlap and ahead:  # the safe exit behind it, if it brakes hardest now
             need = margin + _rss_distance(ev, fbuf[e, k, F_V], response, a_ego, b_ego, hardest)
             worst = min(worst, x - ex - half_lengths - need)
+        if onset:  # a leader now: far enough now (inf for one behind now)
+            worst = min(worst, fbuf[e, k, F_LEADER_NOW])
         x0, v0, a_max = fbuf[e, k, F_X0], fbuf[e, k, F_V0], fbuf[e, k, F_A_MAX]
-        if onset and x0 > ex0:  # a leader now: far enough now
-            need = margin + _rss_distance(ev0, v0, response, a_ego, b_ego, hardest)
-            worst = min(worst, x0 - ex0 - ego_hx0 - object_shield.LENGTH / 2 - need)
         if onset and not ahead:  # a follower, at its most forward reachable state, then reacting
             x_high, v_high = _accelerating_from_now(x0, v0, a_max, max(cfg[C_SPEED_LIMIT], 0.0), t)
             braking = params[P_FOLLOWER_BRAKING] if params[P_FOLLOWER_BRAKING] > 0 else cfg[C_BRAKE]
@@ -180,7 +190,7 @@ def _rollout(cfg, params, veh, ego_state, ego_plan, e: int, q: int, chosen: int,
     for k in range(n):
         fbuf[e, k, F_X], fbuf[e, k, F_Y], fbuf[e, k, F_V] = fbuf[e, k, F_X0], fbuf[e, k, F_Y0], fbuf[e, k, F_V0]
     if worst_case:
-        _start_worst_case(params, veh, e, q, n, fbuf)
+        _start_worst_case(cfg, params, veh, e, q, n, fbuf)
     clock, evy, eay = ego_state[1][e], veh[12][e, q], ego_state[6][e]
     ex, ev = veh[0][e, q], veh[3][e, q]
     c0, c1, c2, c3, c4, c5 = (
