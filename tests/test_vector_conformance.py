@@ -26,7 +26,7 @@ ATOL = 1e-5
 SEGMENTS, SEGMENT_STEPS = 10, 1000
 
 
-def sync_reference(num_envs: int, shield: bool, config: dict = SHORT) -> SyncVectorEnv:
+def sync_reference(num_envs: int, shield: bool | str, config: dict = SHORT) -> SyncVectorEnv:
     """gymnasium's own vectorisation of the single batched env."""
     return SyncVectorEnv(
         [lambda: gym.make(ID, config=dict(config), shield=shield) for _ in range(num_envs)],
@@ -83,7 +83,7 @@ def info_layout(info: dict) -> dict:
     return {k: info_layout(v) if isinstance(v, dict) else (v.dtype, v.shape) for k, v in info.items()}
 
 
-@pytest.mark.parametrize("shield", [False, True])
+@pytest.mark.parametrize("shield", [False, True, "worst-case"])
 def test_64_envs_600_random_steps_end_many_episodes_with_one_info_layout(shield):
     envs = gym.make_vec(ID, num_envs=64, config=SHORT, shield=shield)
     _, info = envs.reset(seed=100)
@@ -104,7 +104,7 @@ def test_64_envs_600_random_steps_end_many_episodes_with_one_info_layout(shield)
     assert ends >= 64 and terminated.dtype == np.bool_
 
 
-@pytest.mark.parametrize("shield", [False, True])
+@pytest.mark.parametrize("shield", [False, True, "worst-case"])
 def test_6_env_batch_equals_sync_vector_env_over_single_envs(shield):
     batch = gym.make_vec(ID, num_envs=6, config=SHORT, shield=shield)
     reference = sync_reference(6, shield)
@@ -149,7 +149,7 @@ def test_num_envs_out_of_bounds_is_refused_at_once(num_envs):
     assert time.perf_counter() - start < 2.0  # before building anything
 
 
-@pytest.mark.parametrize("shield", [False, True])
+@pytest.mark.parametrize("shield", [False, True, "worst-case"])
 def test_sb3_vec_env_equals_dummy_vec_env_over_single_envs(shield):
     from stable_baselines3.common.vec_env import DummyVecEnv
 
