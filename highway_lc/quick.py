@@ -86,14 +86,21 @@ def apply(args: Any) -> Any:
     return args
 
 
-def cap_spec(spec: Any) -> Any:
+def cap_spec(spec: Any, levels: list[str] | None = None) -> Any:
     """Shrink an experiment spec (:class:`~highway_lc.experiments.campaigns.spec.Spec`) in place (quick mode only).
 
-    One seed a group, one threshold a rule, ``timesteps`` and every evaluation's episodes capped.
+    One level (the first), one seed a group, one threshold a rule, ``timesteps`` and every evaluation's
+    episodes capped: each level repeats the whole pipeline, and one runs every stage of it.
+
+    :param spec: the spec, changed in place
+    :param levels: the levels the command runs (``--levels``): those are kept instead of the first
     """
     if not enabled():
         return spec
     changes: list[str] = []
+    if not levels and len(spec.levels) > 1:
+        changes.append(f"levels {len(spec.levels)} -> 1")
+        spec.levels = dict(list(spec.levels.items())[:1])
     spec.timesteps = cap("timesteps", spec.timesteps, changes)
     spec.n_envs = cap("n_envs", spec.n_envs, changes)
     for group in spec.groups.values():

@@ -41,7 +41,10 @@ def test_on_caps_training_and_keeps_the_users_sets(monkeypatch) -> None:
 
 def test_on_shrinks_an_experiment_spec(monkeypatch) -> None:
     monkeypatch.setenv(quick.ENV_VAR, "1")
+    full = load_spec("configs/experiments/small.yaml")
     spec = quick.cap_spec(load_spec("configs/experiments/small.yaml"))
+    assert len(full.levels) > 1 and list(spec.levels.items()) == list(full.levels.items())[:1]
+    assert quick.cap_spec(load_spec("configs/experiments/small.yaml"), ["hard"]).levels == full.levels  # --levels
     assert spec.timesteps <= quick.CAPS["timesteps"]
     assert all(len(group["seeds"]) == 1 for group in spec.groups.values())
     assert max(e.episodes for e in (spec.validation, spec.test, *spec.reference)) <= quick.CAPS["episodes"]

@@ -45,7 +45,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     from highway_lc.experiments.campaigns.spec import ExperimentError, checked_int, load_spec
 
     try:
-        spec = quick.cap_spec(load_spec(args.spec))  # HIGHWAY_LC_QUICK=1: the docs' commands, small
+        spec = quick.cap_spec(load_spec(args.spec), args.levels)  # HIGHWAY_LC_QUICK=1: the docs' commands, small
         if args.train_jobs is not None:
             spec.train_jobs = checked_int(args.train_jobs, "--train-jobs", 1, 64)
         out = experiment_out(args)
