@@ -194,6 +194,34 @@ def test_the_kernel_cache_is_keyed_by_version_and_sources(monkeypatch, tmp_path)
     assert kernel_cache.source_key() != key
 
 
+def test_the_kernel_cache_key_covers_every_source_a_kernel_is_compiled_from(monkeypatch):
+    """A kernel compiled from the object model (e.g. ``policies/worst_case.py``'s RSS distance, inlined into the
+    batched shield) keeps its machine code when only that file changes: the key must hash that file too."""
+    import importlib
+    import pkgutil
+
+    import numba.core.registry
+
+    from highway_lc.backends import batched
+    from highway_lc.backends.batched import kernel_cache
+
+    sources = {str(p) for p in kernel_cache.compiled_sources()}
+    origins = set()
+    for module_info in pkgutil.iter_modules(batched.__path__):
+        module = importlib.import_module(f"{batched.__name__}.{module_info.name}")
+        for value in vars(module).values():
+            if isinstance(value, numba.core.registry.CPUDispatcher):
+                origins.add(str(Path(value.py_func.__code__.co_filename).resolve()))
+    assert len(origins) > 5 and any(o.endswith("policies/worst_case.py") for o in origins)
+    assert origins <= sources, f"kernels compiled from files the key does not hash: {origins - sources}"
+    key = kernel_cache.source_key()
+    real = Path.read_bytes
+    monkeypatch.setattr(
+        Path, "read_bytes", lambda self: real(self) + (b"# edited" if self.name == "worst_case.py" else b"")
+    )
+    assert kernel_cache.source_key() != key
+
+
 def test_a_cold_compile_is_announced_once_until_warm(monkeypatch, tmp_path, caplog):
     import numba
 

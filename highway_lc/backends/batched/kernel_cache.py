@@ -2,8 +2,11 @@
 
 Numba caches each ``@njit(cache=True)`` kernel keyed by the content of *its own* file only: a kernel
 that calls (inlines) a kernel of another file keeps its stale machine code when only that other file
-changes. So the kernels are cached in a folder keyed by highway-lc's version and a hash of every
-``backends/batched/*.py`` source: an in-place upgrade or an edit compiles afresh, never runs stale code.
+changes, and the globals it reads (constants) are frozen into it. So the kernels are cached in a folder
+keyed by highway-lc's version, highway-env's, and a hash of every source they are compiled from
+(:func:`compiled_sources`: ``backends/batched/*.py`` and the package's modules those import, whose functions
+the kernels compile and whose constants they freeze): an in-place upgrade or an edit compiles afresh, never
+runs stale code.
 
 The folder is ``$NUMBA_CACHE_DIR/highway-lc-<version>-<hash>`` when the user sets ``NUMBA_CACHE_DIR``,
 else ``$XDG_CACHE_HOME/highway-lc/kernels/<version>-<hash>`` (``~/.cache`` without ``XDG_CACHE_HOME``).
@@ -22,6 +25,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
+import re
 import time
 from pathlib import Path
 
@@ -34,13 +38,55 @@ _TIMING_FILE = "last_compile_s"
 _announced: dict[str, float] = {}  # variant -> time.monotonic() at the announcement (this process)
 
 
+#: ``from highway_lc.X import ...`` (its names, parenthesised over lines or not) / ``import highway_lc.X``.
+_IMPORT = re.compile(
+    r"^[ \t]*(?:from[ \t]+(highway_lc[\w.]*)[ \t]+import[ \t]+(\([^)]*\)|[^\n]*)|import[ \t]+(highway_lc[\w.]*))", re.M
+)
+
+
+def _imports(path: Path, package: Path) -> set[Path]:
+    """The files of the package's modules that the source at ``path`` imports."""
+    files: set[Path] = set()
+    for match in _IMPORT.finditer(path.read_text()):
+        module = match.group(1) or match.group(3)
+        names = [module] + [f"{module}.{n}" for n in re.findall(r"\w+", match.group(2) or "")]
+        for name in names:  # ``from highway_lc.policies import worst_case`` names a module too
+            base = package.joinpath(*name.split(".")[1:])
+            files.update(p for p in (base.with_suffix(".py"), base / "__init__.py") if p.is_file())
+    return files
+
+
+def compiled_sources() -> list[Path]:
+    """The sources the kernels are compiled from: ``backends/batched/*.py`` and, transitively, the package's
+    modules they import (the object model's functions they compile, the constants those freeze; a package's
+    ``__init__`` is hashed but not followed: it imports everything). Read as text, so it runs before any
+    kernel module is imported, in milliseconds (the package's import calls it)."""
+    package = Path(__file__).resolve().parents[2]
+    pending = sorted(Path(__file__).resolve().parent.glob("*.py"))
+    found: set[Path] = set()
+    while pending:
+        path = pending.pop()
+        if path not in found:
+            found.add(path)
+            if path.name != "__init__.py":
+                pending.extend(_imports(path, package) - found)
+    return sorted(found)
+
+
 def source_key() -> str:
-    """``<version>-<sha256 of the batched backend's sources, 12 hex digits>``."""
+    """``<version>-<sha256 of highway-env's version and of the kernels' sources, 12 hex digits>``."""
+    from importlib.metadata import PackageNotFoundError, version
+
     from highway_lc.version import __version__
 
+    package = Path(__file__).resolve().parents[2]
     digest = hashlib.sha256()
-    for path in sorted(Path(__file__).resolve().parent.glob("*.py")):
-        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    try:
+        digest.update(version("highway-env").encode() + b"\0")  # its IDM's and MOBIL's constants are frozen in too
+    except PackageNotFoundError:
+        pass
+    for path in compiled_sources():
+        digest.update(str(path.relative_to(package)).encode() + b"\0" + path.read_bytes() + b"\0")
     return f"{__version__}-{digest.hexdigest()[:12]}"
 
 
