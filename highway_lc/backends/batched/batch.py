@@ -48,6 +48,9 @@ class BatchSimulator(EpisodeStatus):
         per core unless ``NUMBA_NUM_THREADS`` says otherwise); results do not depend on it
     :param levels: the traffic drivers' perturbations per env (domain randomisation): stress overrides of
         ``config`` (:data:`.drivers.LEVEL_KEYS`), env ``e`` gets ``levels[e % len(levels)]``; None: ``config``'s
+    :param predictor: the shield's predictor, as :class:`~highway_lc.policies.shield.SafetyShield` takes one (its
+        parameters, e.g. a :class:`~highway_lc.policies.worst_case.WorstCasePredictor` with other bounds; of
+        the ``shield`` mode's class); default: the mode's, with its defaults
     """
 
     PARALLEL_FROM = 16
@@ -65,6 +68,7 @@ class BatchSimulator(EpisodeStatus):
         shield_penalty: float = -1.0,
         num_threads: int | None = None,
         levels: list[dict] | None = None,
+        predictor: TrajectoryPredictor | None = None,
     ) -> None:
         self.num_threads = check_num_threads(num_threads)
         if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool) or num_envs < 1:
@@ -81,6 +85,13 @@ class BatchSimulator(EpisodeStatus):
             raise ValueError(f"shield must be True, False or one of {', '.join(SHIELD_MODES)}, got {shield!r}")
         self.shield = bool(shield)
         self.shield_mode = shield if isinstance(shield, str) else "model"
+        if predictor is not None and (
+            not self.shield or isinstance(predictor, WorstCasePredictor) != (self.shield_mode == "worst-case")
+        ):
+            raise ValueError(
+                f"predictor {type(predictor).__name__} does not fit shield={shield!r}: a WorstCasePredictor for "
+                "shield='worst-case', another TrajectoryPredictor for the model shield"
+            )
         self.shield_penalty = float(shield_penalty)
         self.num_envs = int(num_envs)
         self.parallel = self.num_envs >= self.PARALLEL_FROM if parallel is None else bool(parallel)
@@ -137,7 +148,8 @@ class BatchSimulator(EpisodeStatus):
         # The shield: its predictor's parameters, the scores of the current scenes (``_stale``: to redo),
         # and the last decision's proposed actions (``last_actions`` are the executed ones).
         g = self.geometry
-        predictor = WorstCasePredictor() if self.shield_mode == "worst-case" else TrajectoryPredictor()
+        if predictor is None:
+            predictor = WorstCasePredictor() if self.shield_mode == "worst-case" else TrajectoryPredictor()
         self.predictor_params = batched_shield.predictor_parameters(
             predictor, g.lane_center(g.ramp_lane) + g.lane_width, float(self.config["max_heading"])
         )

@@ -299,6 +299,7 @@ def evaluate_policy(
     num_envs: int | None = None,
     finished: Mapping[int, EpisodeResult] | None = None,
     on_episode: Callable[[EpisodeResult], None] | None = None,
+    predictor: Any = None,
 ) -> dict:
     """Evaluate ``policy`` on ``episodes`` episodes seeded ``seed``, ``seed + 1``, ...
 
@@ -323,6 +324,8 @@ def evaluate_policy(
         :class:`~highway_lc.experiments.evaluation.episode_log.EpisodeLog`): only the other seeds run, and the results
         are those of running them all, since every episode is reset with its own seed
     :param on_episode: called with each episode's :class:`EpisodeResult` as it finishes (not those of ``finished``)
+    :param predictor: ``batched`` only: the shield's predictor (``BatchSimulator``'s ``predictor``, e.g. a
+        worst-case one with other bounds); default: the ``shield`` mode's
     :return: :func:`summarize`'s metrics, plus ``seed``, ``shield`` and ``shield_penalty`` (``None`` unshielded)
     :raises ValueError: ``episodes`` not in [1, MAX_EPISODES], ``jobs`` not in [0, MAX_JOBS], a seed < 0, an
         invalid config, a ``shield_penalty`` outside [-1e6, 0]; :class:`EvaluationError` for a bad policy
@@ -334,6 +337,8 @@ def evaluate_policy(
         raise ValueError(f"executor must be 'process' or an EpisodeExecutor (e.g. a RayExecutor), got {executor!r}")
     executor_name = executor if isinstance(executor, str) else executor.name
     num_envs = check_batched_options(backend, num_envs, jobs, executor_name, episodes)
+    if predictor is not None and backend != "batched":
+        raise ValueError(f"a predictor is taken by the batched backend only, not {backend}")
     if isinstance(policy, (str, Path)):
         policy = resolve_policy(str(policy), env_config=env_config)
     if getattr(policy, "uses_action_masks", False) and not shield:
@@ -359,9 +364,8 @@ def evaluate_policy(
         from highway_lc.backends.batched.batch import BatchSimulator
 
         # A resumed evaluation's batch has no more envs than seeds left (the results do not depend on it).
-        batch = BatchSimulator(
-            max(min(num_envs, len(todo)), 1), env_config, shield=shield, shield_penalty=shield_penalty
-        )
+        size = max(min(num_envs, len(todo)), 1)
+        batch = BatchSimulator(size, env_config, shield=shield, shield_penalty=shield_penalty, predictor=predictor)
         head["num_envs"] = num_envs
 
     def record(result: EpisodeResult) -> None:
