@@ -527,6 +527,21 @@ TABLES: tuple[Table, ...] = (
         "brake_checks --levels 0 2 --episodes 100 --out results/stress/worst_case_trained",
     ),
     Table(
+        "stress_worst_case_rules",
+        "The rules behind the worst-case shield, 300 seeds a cell (batched backend)",
+        ("results/stress/worst_case_rules/results.json",),
+        _stress,
+        "highway-lc stress --backend batched --policies change+worst-case gap:5+worst-case ttc:2+worst-case --axes "
+        "reaction_latency brake_checks --levels 0 2 --episodes 300 --out results/stress/worst_case_rules",
+    ),
+    Table(
+        "stress_worst_case_bounds",
+        "The shipped policy behind the worst-case shield with its bounds loosened, 300 seeds a cell (batched backend)",
+        ("results/stress/worst_case_bounds/bounds.md",),
+        _tracked_markdown,
+        "python -m highway_lc.experiments.stress.bounds --episodes 300 --out results/stress/worst_case_bounds",
+    ),
+    Table(
         "worst_case_training",
         "The shipped networks trained on behind the worst-case shield (configs/ppo_worst_case_shield.yaml)",
         ("results/stress/worst_case_trained/training_metrics.json",),
