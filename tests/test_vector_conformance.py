@@ -193,9 +193,9 @@ def _approx_equal(a: dict, b: dict) -> None:
 
 
 @pytest.mark.slow(
-    reason="10,000 steps x 64 envs against SyncVectorEnv, four ways (about half an hour); the fast tests run 600 steps"
+    reason="10,000 steps x 64 envs against SyncVectorEnv, six ways (10-20 min each); the fast tests run 600 steps"
 )
-@pytest.mark.parametrize("shield", [False, True])
+@pytest.mark.parametrize("shield", [False, True, "worst-case"])
 @pytest.mark.parametrize("actions", ["random", "policy"])
 def test_10000_steps_of_64_envs_equal_sync_vector_env_on_shadowed_envs(shield, actions):
     """:data:`SEGMENTS` segments of :data:`SEGMENT_STEPS` steps; in each, 4 of the 64 envs (others each segment)
