@@ -20,8 +20,20 @@ CONFIG = {"duration": 10.0}
     [(True, WorstCasePredictor()), ("worst-case", TrajectoryPredictor()), (False, TrajectoryPredictor())],
 )
 def test_a_predictor_that_does_not_fit_the_shield_mode_is_refused(shield, predictor) -> None:
-    with pytest.raises(ValueError, match="does not fit shield="):
+    with pytest.raises(ValueError, match="does not fit shield mode|needs shield=True"):
         BatchSimulator(1, CONFIG, shield=shield, predictor=predictor)
+
+
+@pytest.mark.parametrize(
+    ("mode", "predictor"), [("model", WorstCasePredictor()), ("worst-case", TrajectoryPredictor())]
+)
+def test_the_object_shield_refuses_them_too(mode, predictor) -> None:
+    import gymnasium as gym
+
+    from highway_lc import SafetyShield
+
+    with pytest.raises(ValueError, match="does not fit shield mode"):
+        SafetyShield(gym.make("highway_lc:exit-lane-change-light-v0"), mode=mode, predictor=predictor)
 
 
 def test_a_looser_bound_never_lowers_a_score_and_raises_some() -> None:

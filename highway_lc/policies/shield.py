@@ -45,8 +45,22 @@ __all__ = [
     "TrajectoryPredictor",
     "WorstCasePredictor",
     "box_half_extents",
+    "check_predictor",
     "footprint_half_extents",
 ]
+
+
+def check_predictor(predictor: TrajectoryPredictor | None, mode: str) -> None:
+    """Refuse a predictor of the other mode's class (a :class:`WorstCasePredictor` for ``"worst-case"``, a plain
+    :class:`TrajectoryPredictor` for ``"model"``): the mode names the results, the predictor makes them.
+
+    :raises ValueError: naming both
+    """
+    if predictor is not None and isinstance(predictor, WorstCasePredictor) != (mode == "worst-case"):
+        raise ValueError(
+            f"predictor {type(predictor).__name__} does not fit shield mode {mode!r}: a WorstCasePredictor for "
+            "'worst-case', another TrajectoryPredictor for 'model'"
+        )
 
 
 class SafetyShield(gym.Wrapper):
@@ -68,7 +82,7 @@ class SafetyShield(gym.Wrapper):
     :param predictor: the predictor (default: the ``mode``'s, with its defaults)
     :param mode: ``"model"`` (predict traffic with the simulator's models) or ``"worst-case"`` (also every
         behaviour within the bounds of :class:`~highway_lc.policies.worst_case.WorstCasePredictor`)
-    :raises ValueError: a positive penalty, an unknown mode
+    :raises ValueError: a positive penalty, an unknown mode, a predictor of the other mode's class
     """
 
     def __init__(
@@ -83,6 +97,7 @@ class SafetyShield(gym.Wrapper):
             raise ValueError(f"shield penalty must be <= 0, got {penalty}")
         if mode not in SHIELD_MODES:
             raise ValueError(f"unknown shield mode {mode!r}: expected one of {', '.join(SHIELD_MODES)}")
+        check_predictor(predictor, mode)
         self.penalty = float(penalty)
         self.mode = mode
         self.predictor = predictor or (WorstCasePredictor() if mode == "worst-case" else TrajectoryPredictor())

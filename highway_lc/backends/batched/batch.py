@@ -22,7 +22,7 @@ from highway_lc.backends.batched.threads import EnvChunks
 from highway_lc.envs.action import ACTIONS_COUNT
 from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.envs.observation import OBSERVATION_SIZE
-from highway_lc.policies.shield import SHIELD_MODES, TrajectoryPredictor, WorstCasePredictor
+from highway_lc.policies.shield import SHIELD_MODES, TrajectoryPredictor, WorstCasePredictor, check_predictor
 from highway_lc.road.perturbations import independent_stream
 from highway_lc.road.traffic import MIN_SPACING
 
@@ -85,13 +85,9 @@ class BatchSimulator(EpisodeStatus):
             raise ValueError(f"shield must be True, False or one of {', '.join(SHIELD_MODES)}, got {shield!r}")
         self.shield = bool(shield)
         self.shield_mode = shield if isinstance(shield, str) else "model"
-        if predictor is not None and (
-            not self.shield or isinstance(predictor, WorstCasePredictor) != (self.shield_mode == "worst-case")
-        ):
-            raise ValueError(
-                f"predictor {type(predictor).__name__} does not fit shield={shield!r}: a WorstCasePredictor for "
-                "shield='worst-case', another TrajectoryPredictor for the model shield"
-            )
+        if predictor is not None and not self.shield:
+            raise ValueError("a predictor is the shield's: it needs shield=True or a shield mode")
+        check_predictor(predictor, self.shield_mode)
         self.shield_penalty = float(shield_penalty)
         self.num_envs = int(num_envs)
         self.parallel = self.num_envs >= self.PARALLEL_FROM if parallel is None else bool(parallel)
