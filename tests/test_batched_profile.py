@@ -30,6 +30,7 @@ from highway_lc.backends.batched.traffic import acting_velocity, velocity
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import ab_batched  # noqa: E402
+import ab_cold_start  # noqa: E402
 import batched_runs  # noqa: E402
 import profile_batched  # noqa: E402
 
@@ -88,6 +89,19 @@ def test_ab_benchmark_against_itself(capsys):
 def test_ab_benchmark_refuses_a_baseline_without_the_package(tmp_path):
     with pytest.raises(SystemExit):
         ab_batched.main(["--baseline", str(tmp_path)])
+
+
+def test_cold_start_ab_refuses_a_baseline_without_the_package(tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
+        ab_cold_start.main(["--baseline", str(tmp_path)])
+    assert stop.value.code == 2 and "holds no highway_lc package" in capsys.readouterr().err
+
+
+@pytest.mark.slow(reason="two cold compiles of the batched kernels (minutes)")
+def test_cold_start_ab_against_itself(capsys):
+    tree = str(Path(__file__).resolve().parents[1])
+    assert ab_cold_start.main(["--baseline", tree, "--repeats", "1", "--num-envs", "2"]) == 0
+    assert "first observations: identical in every pair" in capsys.readouterr().out
 
 
 def test_acting_velocity_is_velocity():

@@ -174,13 +174,16 @@ def reward_terms(weights, ids, veh, ego_state, episode, e: int, lateral: int, ou
     out[e, 10] = 0.0
 
 
-@njit(cache=True)
+# The per-decision steps are inlined into ``decide`` (Numba's IR inlining): each level of calls between compiled
+# functions re-runs LLVM over the callees linked into it, so one function per decision compiles in ~0.8x the
+# CPU time of four nested ones (benchmarks/PROFILE.md, section 6), and runs as fast.
+@njit(cache=True, inline="always")
 def begin_decision(episode, e: int) -> None:
     """Before a decision's simulation steps: empty its jerk accumulator."""
     episode[e, E_JERK_LAT] = episode[e, E_JERK_LONG] = episode[e, E_JERK_STEPS] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def frame(
     cfg, road, ids, veh, ego_state, traffic, rates, rng, drivers, driver_rng, scratch, episode, e: int, action: int
 ) -> None:
@@ -196,7 +199,7 @@ def frame(
     account(cfg, ids, veh, ego_state, episode, e)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def end_decision(
     cfg, weights, ids, veh, ego_state, episode, scales, e: int, action: int, si, normalised, rewards
 ) -> None:
@@ -206,7 +209,7 @@ def end_decision(
     reward_terms(weights, ids, veh, ego_state, episode, e, action // 2, rewards)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def decide_env(
     cfg,
     weights,
