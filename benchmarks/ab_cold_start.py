@@ -37,7 +37,12 @@ def cold_run(tree: Path, num_envs: int) -> dict:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(tree)}
         before, t0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
         done = subprocess.run(
-            [sys.executable, "-c", CHILD.format(n=num_envs)], env=env, capture_output=True, text=True, check=True
+            [sys.executable, "-c", CHILD.format(n=num_envs)],
+            env=env,
+            cwd=tree,  # ``-c`` puts the working directory first on the path: the tree's, not the caller's
+            capture_output=True,
+            text=True,
+            check=True,
         )
         wall, after = time.perf_counter() - t0, resource.getrusage(resource.RUSAGE_CHILDREN)
     package, digest = done.stdout.split()[-2:]
