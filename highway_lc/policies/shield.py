@@ -45,22 +45,26 @@ __all__ = [
     "TrajectoryPredictor",
     "WorstCasePredictor",
     "box_half_extents",
-    "check_predictor",
     "footprint_half_extents",
+    "mode_predictor",
 ]
 
 
-def check_predictor(predictor: TrajectoryPredictor | None, mode: str) -> None:
-    """Refuse a predictor of the other mode's class (a :class:`WorstCasePredictor` for ``"worst-case"``, a plain
-    :class:`TrajectoryPredictor` for ``"model"``): the mode names the results, the predictor makes them.
+def mode_predictor(mode: str, predictor: TrajectoryPredictor | None = None) -> TrajectoryPredictor:
+    """The predictor of a shield ``mode``: ``predictor`` if it is of the mode's class (a
+    :class:`WorstCasePredictor` for ``"worst-case"``, a plain :class:`TrajectoryPredictor` for ``"model"``; the
+    mode names the results, the predictor makes them), else the mode's with its defaults when it is None.
 
-    :raises ValueError: naming both
+    :raises ValueError: a predictor of the other mode's class, naming both
     """
-    if predictor is not None and isinstance(predictor, WorstCasePredictor) != (mode == "worst-case"):
+    if predictor is None:
+        return WorstCasePredictor() if mode == "worst-case" else TrajectoryPredictor()
+    if isinstance(predictor, WorstCasePredictor) != (mode == "worst-case"):
         raise ValueError(
             f"predictor {type(predictor).__name__} does not fit shield mode {mode!r}: a WorstCasePredictor for "
             "'worst-case', another TrajectoryPredictor for 'model'"
         )
+    return predictor
 
 
 class SafetyShield(gym.Wrapper):
@@ -97,10 +101,9 @@ class SafetyShield(gym.Wrapper):
             raise ValueError(f"shield penalty must be <= 0, got {penalty}")
         if mode not in SHIELD_MODES:
             raise ValueError(f"unknown shield mode {mode!r}: expected one of {', '.join(SHIELD_MODES)}")
-        check_predictor(predictor, mode)
         self.penalty = float(penalty)
         self.mode = mode
-        self.predictor = predictor or (WorstCasePredictor() if mode == "worst-case" else TrajectoryPredictor())
+        self.predictor = mode_predictor(mode, predictor)
         self._scores: np.ndarray | None = None
         # highway-env builds a throw-away scene in __init__: the user's scene exists once gymnasium's order
         # enforcer has seen a reset (a bare env, e.g. a hand-built scene, is taken as it is).

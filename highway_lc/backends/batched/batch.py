@@ -22,7 +22,7 @@ from highway_lc.backends.batched.threads import EnvChunks
 from highway_lc.envs.action import ACTIONS_COUNT
 from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.envs.observation import OBSERVATION_SIZE
-from highway_lc.policies.shield import SHIELD_MODES, TrajectoryPredictor, WorstCasePredictor, check_predictor
+from highway_lc.policies.shield import SHIELD_MODES, TrajectoryPredictor, mode_predictor
 from highway_lc.road.perturbations import independent_stream
 from highway_lc.road.traffic import MIN_SPACING
 
@@ -87,7 +87,7 @@ class BatchSimulator(EpisodeStatus):
         self.shield_mode = shield if isinstance(shield, str) else "model"
         if predictor is not None and not self.shield:
             raise ValueError("a predictor is the shield's: it needs shield=True or a shield mode")
-        check_predictor(predictor, self.shield_mode)
+        predictor = mode_predictor(self.shield_mode, predictor)  # checked before anything is built
         self.shield_penalty = float(shield_penalty)
         self.num_envs = int(num_envs)
         self.parallel = self.num_envs >= self.PARALLEL_FROM if parallel is None else bool(parallel)
@@ -144,8 +144,6 @@ class BatchSimulator(EpisodeStatus):
         # The shield: its predictor's parameters, the scores of the current scenes (``_stale``: to redo),
         # and the last decision's proposed actions (``last_actions`` are the executed ones).
         g = self.geometry
-        if predictor is None:
-            predictor = WorstCasePredictor() if self.shield_mode == "worst-case" else TrajectoryPredictor()
         self.predictor_params = batched_shield.predictor_parameters(
             predictor, g.lane_center(g.ramp_lane) + g.lane_width, float(self.config["max_heading"])
         )

@@ -22,6 +22,7 @@ from pathlib import Path
 from highway_lc import quick
 from highway_lc.experiments.stress.ladders import AXES
 from highway_lc.experiments.stress.runner import STRESS_SEED
+from highway_lc.outputs import json_text, write_atomic
 from highway_lc.policies.worst_case import WorstCasePredictor
 
 #: Name -> the :class:`~highway_lc.policies.worst_case.WorstCasePredictor` parameters that differ from its defaults.
@@ -85,29 +86,26 @@ def table_markdown(cells: dict[str, dict[str, dict]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def run(out: Path, episodes: int, settings: Sequence[str] = tuple(SETTINGS)) -> dict[str, dict[str, dict]]:
+def run(out: Path, episodes: int, settings: Sequence[str] = tuple(SETTINGS)) -> str:
     """Every missing cell of ``settings`` x :data:`LEVELS` into ``out/cells/``, then ``results.json`` and
-    ``bounds.md`` (of every cell of ``settings``)."""
-    cells_dir = out / "cells"
-    cells_dir.mkdir(parents=True, exist_ok=True)
+    ``bounds.md`` (of every cell of ``settings``); returns the latter's text. Each file is written whole or not."""
     cells: dict[str, dict[str, dict]] = {}
     for setting in settings:
         for level in LEVELS:
-            path = cells_dir / f"{_slug(setting)}__{_slug(level)}.json"
+            path = out / "cells" / f"{_slug(setting)}__{_slug(level)}.json"
             cell = json.loads(path.read_text()) if path.is_file() else None
             if cell is None or cell["episodes"] != episodes:
                 cell = run_cell(setting, level, episodes)
-                path.with_suffix(".tmp").write_text(json.dumps(cell, indent=1))
-                path.with_suffix(".tmp").replace(path)  # a cell is whole or absent
+                write_atomic(path, json_text(cell).encode())
             cells.setdefault(setting, {})[level] = cell
-    (out / "results.json").write_text(json.dumps({"seed": STRESS_SEED, "cells": cells}, indent=1))
+    write_atomic(out / "results.json", json_text({"seed": STRESS_SEED, "cells": cells}).encode())
     text = (
         f"Shipped policy behind the worst-case shield, batched backend, {episodes} episodes a cell (seeds from "
         f"{STRESS_SEED:,}); success in % with 95% Wilson intervals; collisions of any party (the batched backend "
         "has no responsibility rule).\n\n" + table_markdown(cells)
     )
-    (out / "bounds.md").write_text(text)
-    return cells
+    write_atomic(out / "bounds.md", text.encode())
+    return text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -119,8 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     episodes = quick.cap("episodes", args.episodes)  # HIGHWAY_LC_QUICK=1 (the docs' blocks): a few
     if episodes < 1:
         parser.error(f"--episodes must be >= 1, got {episodes}")
-    run(args.out, episodes, args.settings)
-    print((args.out / "bounds.md").read_text(), end="")
+    print(run(args.out, episodes, args.settings), end="")
     return 0
 
 
