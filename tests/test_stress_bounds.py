@@ -92,3 +92,13 @@ def test_the_bounds_run_writes_its_table_and_resumes(tmp_path, monkeypatch, caps
     monkeypatch.setattr(bounds, "run_cell", fail)
     assert bounds.main(["--out", str(tmp_path), "--settings", *settings]) == 0
     assert [p.stat().st_mtime_ns for p in cells] == stamps
+
+
+def test_an_output_that_is_a_file_is_one_line_and_exit_2(tmp_path, capsys) -> None:
+    from highway_lc.experiments.stress import bounds
+
+    (tmp_path / "taken").write_text("mine\n")
+    assert bounds.main(["--out", str(tmp_path / "taken")]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "taken" in err
+    assert (tmp_path / "taken").read_text() == "mine\n"

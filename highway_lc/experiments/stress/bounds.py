@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from highway_lc import quick
 from highway_lc.experiments.stress.ladders import AXES
 from highway_lc.experiments.stress.runner import STRESS_SEED
-from highway_lc.outputs import json_text, write_atomic
+from highway_lc.outputs import OutputError, check_output_dir, json_text, write_atomic
 from highway_lc.policies.worst_case import WorstCasePredictor
 
 #: Name -> the :class:`~highway_lc.policies.worst_case.WorstCasePredictor` parameters that differ from its defaults.
@@ -117,6 +118,11 @@ def main(argv: list[str] | None = None) -> int:
     episodes = quick.cap("episodes", args.episodes)  # HIGHWAY_LC_QUICK=1 (the docs' blocks): a few
     if episodes < 1:
         parser.error(f"--episodes must be >= 1, got {episodes}")
+    try:
+        check_output_dir(str(args.out), ("results.json", "bounds.md"))
+    except OutputError as error:
+        print(f"bounds: {error}", file=sys.stderr)
+        return 2
     print(run(args.out, episodes, args.settings), end="")
     return 0
 
