@@ -12,6 +12,12 @@ also hashes its final state, and the run says whether both simulated the same th
 
 ``NUMBA_NUM_THREADS`` and ``--parallel`` pass to both (default: one thread, the serial kernel:
 decisions per CPU-second single-threaded are what the 2-core throughput depends on).
+
+``--portable`` instead compares this tree's shipped portable kernels (``highway-lc compile --portable``,
+installed into an empty cache) with a host compile of the same sources (``HIGHWAY_LC_SHIPPED_KERNELS=0``, its
+own cache; its first run compiles, untimed)::
+
+    NUMBA_NUM_THREADS=1 python benchmarks/ab_batched.py --portable --repeats 5
 """
 
 from __future__ import annotations
@@ -23,12 +29,14 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
 from batched_runs import new_batch, timed_decisions, write_json  # (the workload; imports highway_lc)
 
 import highway_lc
+from highway_lc.backends.batched.shipped import SWITCH, shipped_set
 
 
 def timed_run(density: float, num_envs: int, decisions: int, parallel: bool) -> dict:
@@ -59,9 +67,10 @@ def child_run(env: dict, cwd: Path, density: float, num_envs: int, decisions: in
     return json.loads(run.stdout.strip().splitlines()[-1])
 
 
-def run_once(tree: Path, density: float, num_envs: int, decisions: int, parallel: bool) -> dict:
-    """One timed run of the workload in a new process importing ``tree``'s ``highway_lc``."""
-    env = {**os.environ, "PYTHONPATH": str(tree) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+def run_once(tree: Path, density: float, num_envs: int, decisions: int, parallel: bool, **extra: str) -> dict:
+    """One timed run of the workload in a new process importing ``tree``'s ``highway_lc`` (``extra``: more of
+    its environment)."""
+    env = {**os.environ, "PYTHONPATH": str(tree) + os.pathsep + os.environ.get("PYTHONPATH", ""), **extra}
     result = child_run(env, tree, density, num_envs, decisions, parallel)
     if not Path(result["package"]).resolve().is_relative_to(tree.resolve()):
         raise RuntimeError(f"the run for {tree} imported highway_lc from {result['package']}")
@@ -70,7 +79,10 @@ def run_once(tree: Path, density: float, num_envs: int, decisions: int, parallel
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--baseline", required=True, help="a directory holding the baseline's highway_lc package")
+    parser.add_argument("--baseline", help="a directory holding the baseline's highway_lc package")
+    parser.add_argument(
+        "--portable", action="store_true", help="the shipped portable kernels against a host compile (no --baseline)"
+    )
     parser.add_argument("--density", type=float, default=25.0)
     parser.add_argument("--num-envs", type=int, default=64)
     parser.add_argument("--decisions", type=int, default=20, help="timed decisions per run")
@@ -78,18 +90,27 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--parallel", action="store_true", help="the parallel kernel (envs over Numba's threads)")
     parser.add_argument("--json", default=None, help="also write the runs to this JSON file")
     args = parser.parse_args(argv)
-    baseline, ours = Path(args.baseline), Path(__file__).resolve().parents[1]
-    if not (baseline / "highway_lc" / "__init__.py").is_file():
-        parser.error(f"--baseline {baseline} holds no highway_lc package")
+    ours = Path(__file__).resolve().parents[1]
     if args.repeats < 1 or args.decisions < 1 or args.num_envs < 1:
         parser.error("--repeats, --decisions and --num-envs must be >= 1")
+    caches = tempfile.TemporaryDirectory(prefix="ab-portable-")
+    if args.portable:
+        if args.baseline or shipped_set() is None:
+            parser.error("--portable takes no --baseline, and needs portable kernels: highway-lc compile --portable")
+        host = {"NUMBA_CACHE_DIR": f"{caches.name}/host", SWITCH: "0"}
+        pair = [("host compile", ours, host), ("portable", ours, {"NUMBA_CACHE_DIR": f"{caches.name}/portable"})]
+    else:
+        if not args.baseline or not (Path(args.baseline) / "highway_lc" / "__init__.py").is_file():
+            parser.error(f"--baseline {args.baseline} holds no highway_lc package")
+        pair = [("baseline", Path(args.baseline), {}), ("this tree", ours, {})]
     per = 1e6 / (args.decisions * args.num_envs)
-    runs: dict[str, list[dict]] = {"baseline": [], "this tree": []}
+    runs: dict[str, list[dict]] = {name: [] for name, _, _ in pair}
     for r in range(args.repeats):
-        pair = [("baseline", baseline), ("this tree", ours)]
-        for name, tree in pair if r % 2 == 0 else pair[::-1]:  # alternate who goes first
-            runs[name].append(run_once(tree, args.density, args.num_envs, args.decisions, args.parallel))
-    ratios = [b["cpu_s"] / t["cpu_s"] for b, t in zip(runs["baseline"], runs["this tree"], strict=True)]
+        for name, tree, extra in pair if r % 2 == 0 else pair[::-1]:  # alternate who goes first
+            runs[name].append(run_once(tree, args.density, args.num_envs, args.decisions, args.parallel, **extra))
+    caches.cleanup()
+    (first, a), (second, b) = runs.items()
+    ratios = [x["cpu_s"] / y["cpu_s"] for x, y in zip(a, b, strict=True)]
     same = len({run["state"] for rs in runs.values() for run in rs}) == 1
     print(
         f"density {args.density:g}, {args.num_envs} envs, {args.decisions} decisions x {args.repeats} pairs, "
@@ -102,10 +123,11 @@ def main(argv: list[str] | None = None) -> dict:
         wall = statistics.median(run["wall_s"] for run in rs) * per
         print(f"| {name} | {cpu:.1f} | {1e6 / cpu:,.0f} | {wall:.1f} |")
     print(
-        f"speedup (baseline CPU / this tree's, median of {len(ratios)} pairs): {statistics.median(ratios):.3f} "
+        f"speedup ({first} CPU / {second}'s, median of {len(ratios)} pairs): {statistics.median(ratios):.3f} "
         f"(range {min(ratios):.3f}-{max(ratios):.3f})"
     )
-    print("final states: " + ("identical in every run" if same else "DIFFERENT (the trees simulate differently)"))
+    differ = f"DIFFERENT ({first} and {second} simulate differently)"
+    print("final states: " + ("identical in every run" if same else differ))
     return write_json({"args": vars(args), "runs": runs, "ratios": ratios, "same_state": same}, args.json)
 
 

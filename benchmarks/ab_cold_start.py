@@ -1,5 +1,6 @@
 """The cold start of this source tree against another one, side by side: alternating processes, each with an
-empty Numba cache (import, ``make_vec`` of ``--num-envs`` batched envs, ``reset``, one ``step``).
+empty Numba cache (import, ``make_vec`` of ``--num-envs`` batched envs, ``reset``, one ``step``), compiling
+(``HIGHWAY_LC_SHIPPED_KERNELS=0``: no shipped portable kernels installed).
 
 For a change meant to shorten the first compile, on a shared machine: each repetition times one process
 importing the baseline's ``highway_lc`` and one importing this tree's, in alternating order, so background load
@@ -34,7 +35,7 @@ CHILD = (
 def cold_run(tree: Path, num_envs: int) -> dict:
     """One cold start with ``tree``'s package first on the path: wall and CPU seconds, the package, a digest."""
     with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(tree)}
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(tree), "HIGHWAY_LC_SHIPPED_KERNELS": "0"}
         before, t0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
         done = subprocess.run(
             [sys.executable, "-c", CHILD.format(n=num_envs)],

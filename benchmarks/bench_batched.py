@@ -138,7 +138,7 @@ FIRST_CALL = (
 def first_call_seconds() -> tuple[float, float]:
     """Seconds to the first decision in a new process: fresh Numba cache (compiling), then warm."""
     with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache, "HIGHWAY_LC_SHIPPED_KERNELS": "0"}  # a compile
         runs = [
             float(
                 subprocess.run(

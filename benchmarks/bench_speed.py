@@ -17,7 +17,9 @@ Four measurements, each printed with its median over ``--repeats`` and the load 
    batched runs; the ratio batched (2 threads) / highway-env per repetition.
 3. **Cold start**: a new process with an empty kernel cache (``NUMBA_CACHE_DIR`` a new temporary
    folder): import, ``gym.make_vec`` of ``--num-envs`` batched envs, ``reset``, one ``step``; its wall
-   and CPU seconds (``--no-cold`` skips it: it compiles every kernel once).
+   and CPU seconds. Twice: as a user's first run, which installs the portable kernels the package ships
+   (``highway-lc compile --portable``; skipped when it ships none for these sources), and compiling every
+   kernel (``HIGHWAY_LC_SHIPPED_KERNELS=0``). ``--no-cold`` skips both.
 4. **Training** (``--train-timesteps`` > 0): ``highway-lc train`` with its defaults for that many
    timesteps (``bench_train_defaults.train``): env steps/s of the rollouts and updates.
 
@@ -42,6 +44,8 @@ from batched_runs import new_batch, timed_decisions, write_json  # the batched b
 from bench_batched import measure_highway  # the highway-env backend's timing loop
 from bench_train_defaults import WARM_UP, train  # one `highway-lc train` run, its rates from metrics.json
 
+from highway_lc.backends.batched.shipped import SWITCH, shipped_set
+
 #: The cold start's child: seconds from before the import to after the first step.
 COLD_START = (
     "import time; t = time.perf_counter(); import gymnasium as gym, numpy as np, highway_lc; "
@@ -57,10 +61,11 @@ def threads_run(density: float, num_envs: int, decisions: int, threads: int) -> 
     return {"decisions_per_s": n / run.wall_s, "cpu_us_per_decision": run.cpu_s / n * 1e6}
 
 
-def cold_start(num_envs: int) -> dict:
-    """Wall and CPU seconds of import, ``make_vec``, ``reset`` and one ``step`` in a new process with an empty cache."""
+def cold_start(num_envs: int, shipped: bool) -> dict:
+    """Wall and CPU seconds of import, ``make_vec``, ``reset`` and one ``step`` in a new process with an empty
+    cache, which installs the shipped kernels (``shipped``) or compiles them all."""
     with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache, SWITCH: "1" if shipped else "0"}
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         done = subprocess.run(
@@ -140,12 +145,16 @@ def main(argv: list[str] | None = None) -> dict:
         f"batched (2 threads) / highway-env: {result['ratio_batched_over_highway_env']:,.0f}x"
     )
     if not args.no_cold:
-        result["cold_start"] = cold_start(args.num_envs)
-        c = result["cold_start"]
-        print(
-            f"cold start (empty kernel cache: import, make_vec({args.num_envs}), reset, one step): {c['wall_s']:.1f} s "
-            f"wall, {c['cpu_s']:.1f} CPU-s; load average {os.getloadavg()[0]:.1f}"
-        )
+        kinds = {"cold_start_shipped": True, "cold_start": False} if shipped_set() else {"cold_start": False}
+        for key, with_shipped in kinds.items():
+            result[key] = c = cold_start(args.num_envs, with_shipped)
+            print(
+                f"cold start (empty kernel cache: import, make_vec({args.num_envs}), reset, one step), "
+                f"{'the shipped kernels installed' if with_shipped else 'compiling every kernel'}: {c['wall_s']:.1f} s "
+                f"wall, {c['cpu_s']:.1f} CPU-s; load average {os.getloadavg()[0]:.1f}"
+            )
+        if len(kinds) == 1:
+            print("(no portable kernels of these sources are shipped: `highway-lc compile --portable` builds them)")
     if args.train_timesteps:
         with tempfile.TemporaryDirectory() as work:
             train(Path(work) / "warm", 512, WARM_UP)  # compiles: not counted

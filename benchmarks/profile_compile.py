@@ -1,8 +1,8 @@
 """Where a cold start's time goes: each stage of the first ``make_vec``, ``reset`` and ``step`` in a new
 process with an empty kernel cache, and the compile time Numba recorded for each compiled function.
 
-Runs itself in a child process with ``NUMBA_CACHE_DIR`` a new temporary folder (nothing cached), so
-every kernel compiles::
+Runs itself in a child process with ``NUMBA_CACHE_DIR`` a new temporary folder (nothing cached; the shipped
+portable kernels not installed: ``HIGHWAY_LC_SHIPPED_KERNELS=0``), so every kernel compiles::
 
     python benchmarks/profile_compile.py                    # 256 envs, no shield (~40-60 s idle)
     python benchmarks/profile_compile.py --shield --json compile.json
@@ -88,7 +88,12 @@ def main(argv: list[str] | None = None) -> dict:
     with tempfile.TemporaryDirectory() as cache:
         argv = [sys.executable, __file__, "--child", "--num-envs", str(args.num_envs)] + ["--shield"] * args.shield
         t = time.perf_counter()
-        done = subprocess.run(argv, env={**os.environ, "NUMBA_CACHE_DIR": cache}, capture_output=True, text=True)
+        done = subprocess.run(
+            argv,
+            env={**os.environ, "NUMBA_CACHE_DIR": cache, "HIGHWAY_LC_SHIPPED_KERNELS": "0"},
+            capture_output=True,
+            text=True,
+        )
         wall = time.perf_counter() - t
     if done.returncode != 0:
         sys.exit(f"profile_compile: the child failed:\n{done.stderr}")

@@ -21,13 +21,18 @@ venv="$work/venv/bin"
 "$venv/python" -m pip install --quiet "torch==2.13.0"  # the local CPU wheel (see scripts/setup.sh)
 # Build from a copy of the tracked files: a stale build/ or stray file in the work tree must not reach the wheel.
 mkdir "$work/src" && git ls-files -z | xargs -0 cp -P --parents -t "$work/src"  # -P: the highway_lc/configs symlink as a symlink
+# ...and the portable kernels the tree built (`highway-lc compile --portable`, which scripts/setup.sh runs): the wheel ships them.
+kernels=highway_lc/backends/batched/kernels
+[ -d "$kernels" ] || fail "no portable kernels in $kernels: run highway-lc compile --portable (scripts/setup.sh does)"
+cp -r --parents "$kernels" "$work/src"
 "$venv/python" -m pip wheel --no-deps --verbose --wheel-dir "$work/dist" "$work/src" > "$log" 2>&1 || { cat "$log"; fail "wheel build failed"; }
 grep -i "SetuptoolsDeprecationWarning" "$log" && fail "the wheel build warns (above)"
 wheel=$(ls "$work"/dist/highway_lc-*.whl)
 "$venv/python" - "$wheel" <<'PY'
 import sys, zipfile
 names = set(zipfile.ZipFile(sys.argv[1]).namelist())
-need = ["highway_lc/py.typed", "highway_lc/policies/models/safe_ppo.zip", "highway_lc/configs/ppo_paper.yaml", "highway_lc/configs/dense.yaml"]
+need = [n for n in names if n.endswith("/manifest.json") and "/kernels/" in n][:1] or ["highway_lc/backends/batched/kernels/<key>/manifest.json"]
+need += ["highway_lc/py.typed", "highway_lc/policies/models/safe_ppo.zip", "highway_lc/configs/ppo_paper.yaml", "highway_lc/configs/dense.yaml"]
 missing = [n for n in need if n not in names]
 if missing or not any(n.endswith("licenses/LICENSE") for n in names):
     sys.exit(f"check_wheel: the wheel lacks {missing or 'LICENSE'}")
@@ -43,6 +48,12 @@ mkdir "$work/user" && cd "$work/user"
 run() { env -u SDL_VIDEODRIVER -u SDL_AUDIODRIVER -u DISPLAY -u WAYLAND_DISPLAY -u XDG_RUNTIME_DIR "$venv/highway-lc" "$@"; }
 run evaluate --policy pretrained --shield --episodes 2 --json out.json > table.txt 2> stderr.txt || { cat stderr.txt; fail "evaluate failed"; }
 clean stderr.txt "highway-lc evaluate"
+# A first batched run in an empty kernel cache installs the shipped kernels: nothing compiles (no announcement).
+NUMBA_CACHE_DIR="$work/numba" run evaluate --backend batched --policy pretrained --shield --episodes 2 --no-progress > batched.txt 2> stderr.txt \
+  || { cat stderr.txt; fail "evaluate --backend batched failed"; }
+clean stderr.txt "highway-lc evaluate --backend batched"
+if grep -i "compiling" stderr.txt; then fail "a first batched run compiled the kernels: the wheel's portable kernels were not used"; fi
+ls "$work"/numba/highway-lc-*/warm-serial-shield > /dev/null || fail "the shipped kernels were not installed into the empty cache"
 run render --policy pretrained --shield --config configs/dense.yaml --out episode.gif --max-seconds 3 > render.json 2> stderr.txt \
   || { cat stderr.txt; fail "render failed"; }
 clean stderr.txt "highway-lc render"

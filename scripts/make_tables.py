@@ -147,10 +147,18 @@ def _speed(paths: list[Path]) -> str:
         ("highway-env backend, 1 env", f"{d['decisions_per_s_highway_env']:,.1f} decisions/s", ""),
         ("batched (2 threads) / highway-env", f"{d['ratio_batched_over_highway_env']:,.0f}x", ">= 450x"),
     ]
-    if cold:
+    shipped = d.get("cold_start_shipped")
+    if shipped:
         rows.append(
-            ("cold start (empty kernel cache: import, make_vec, reset, one step)", f"{cold['wall_s']:.1f} s", "<= 20 s")
+            (
+                "cold start, a user's first run (empty kernel cache, the shipped kernels installed)",
+                f"{shipped['wall_s']:.1f} s",
+                "<= 20 s",
+            )
         )
+    if cold:
+        what = "compiling every kernel" if shipped else "empty kernel cache"
+        rows.append((f"cold start ({what}: import, make_vec, reset, one step)", f"{cold['wall_s']:.1f} s", ""))
     if train:
         rows.append(
             (

@@ -22,8 +22,10 @@ if ! python -c "import torch" 2>/dev/null; then
     || echo "setup: torch==2.13.0 is not available here; pip will pick a torch build for the package" >&2
 fi
 python -m pip install --quiet -e "$target"
-# The batched backend's kernels compile once per install (~1 min a variant): now, so that no first training
-# or evaluation pays it (and parallel test workers do not each compile them). SETUP_NO_COMPILE=1 skips it.
+# The batched backend's kernels compile once per install (~2 min a variant): now, so that no first training
+# or evaluation pays it (and parallel test workers do not each compile them). --portable: for any x86-64 CPU,
+# into highway_lc/backends/batched/kernels/ (a wheel built from this tree ships them; an empty kernel cache
+# installs them instead of compiling), and kept until the kernels' sources change. SETUP_NO_COMPILE=1 skips it.
 if [ -z "${SETUP_NO_COMPILE:-}" ]; then
-  highway-lc compile
+  highway-lc compile --portable
 fi

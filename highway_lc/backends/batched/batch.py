@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium.utils import seeding
 from numba import typed
 
-from highway_lc.backends.batched import drivers, kernel_cache, scene, simulation
+from highway_lc.backends.batched import drivers, kernel_cache, scene, shipped, simulation
 from highway_lc.backends.batched import shield as batched_shield
 from highway_lc.backends.batched.accepts import batched_config, check_actions, check_num_threads
 from highway_lc.backends.batched.geometry import lane_table, road_arrays
@@ -93,7 +93,8 @@ class BatchSimulator(EpisodeStatus):
         self.parallel = self.num_envs >= self.PARALLEL_FROM if parallel is None else bool(parallel)
         self._kernels = f"{'parallel' if self.parallel else 'serial'}-{'shield' if self.shield else 'plain'}"
         self.chunks = EnvChunks(self.num_envs, self.num_threads if self.parallel else 1)
-        kernel_cache.announce_cold_compile(self._kernels)  # the first reset and decision compile them
+        shipped.install(self._kernels)  # a fresh cache: the shipped portable kernels, if any, instead of a compile
+        kernel_cache.announce_cold_compile(self._kernels)  # else the first reset and decision compile them
         self.config = batched_config(config)
         self.env_configs = drivers.level_configs(self.config, levels, self.num_envs)
         for env_config in self.env_configs:

@@ -44,6 +44,11 @@ _IMPORT = re.compile(
 )
 
 
+#: The modules of ``backends/batched`` that find and fill the cache: no kernel is compiled from them (their edits
+#: compile nothing afresh).
+_CACHE_MACHINERY = ("kernel_cache.py", "shipped.py")
+
+
 def _imports(path: Path, package: Path) -> set[Path]:
     """The files of the package's modules that the source at ``path`` imports."""
     files: set[Path] = set()
@@ -57,16 +62,17 @@ def _imports(path: Path, package: Path) -> set[Path]:
 
 
 def compiled_sources() -> list[Path]:
-    """The sources the kernels are compiled from: ``backends/batched/*.py`` and, transitively, the package's
-    modules they import (the object model's functions they compile, the constants those freeze; a package's
-    ``__init__`` is hashed but not followed: it imports everything). Read as text, so it runs before any
-    kernel module is imported, in milliseconds (the package's import calls it)."""
-    package = Path(__file__).resolve().parents[2]
-    pending = sorted(Path(__file__).resolve().parent.glob("*.py"))
+    """The sources the kernels are compiled from: ``backends/batched/*.py`` (but :data:`_CACHE_MACHINERY`) and,
+    transitively, the package's modules they import (the object model's functions they compile, the constants
+    those freeze; a package's ``__init__`` is hashed but not followed: it imports everything). Read as text, so
+    it runs before any kernel module is imported, in milliseconds (the package's import calls it)."""
+    package, here = Path(__file__).resolve().parents[2], Path(__file__).resolve().parent
+    machinery = {here / name for name in _CACHE_MACHINERY}
+    pending = sorted(set(here.glob("*.py")) - machinery)
     found: set[Path] = set()
     while pending:
         path = pending.pop()
-        if path not in found:
+        if path not in found and path not in machinery:
             found.add(path)
             if path.name != "__init__.py":
                 pending.extend(_imports(path, package) - found)
@@ -115,10 +121,11 @@ def configure() -> Path:
 
 
 def _marker(variant: str) -> Path:
-    return Path(_configured_dir()) / f"warm-{variant}"
+    return Path(configured_dir()) / f"warm-{variant}"
 
 
-def _configured_dir() -> str:
+def configured_dir() -> str:
+    """The folder numba caches the kernels in: :func:`cache_dir` unless something pointed it elsewhere."""
     import numba
 
     return numba.config.CACHE_DIR or str(cache_dir())
@@ -140,10 +147,10 @@ def announce_cold_compile(variant: str) -> None:
         return
     estimate = DEFAULT_COMPILE_S
     try:
-        estimate = max(int(float((Path(_configured_dir()).parent / _TIMING_FILE).read_text())), 1)
+        estimate = max(int(float((Path(configured_dir()).parent / _TIMING_FILE).read_text())), 1)
     except (OSError, ValueError):
         pass
-    logger.info(f"compiling the batched kernels once, ~{estimate} s; cached in {_configured_dir()}")
+    logger.info(f"compiling the batched kernels once, ~{estimate} s; cached in {configured_dir()}")
 
 
 def mark_warm(variant: str) -> None:
@@ -153,6 +160,6 @@ def mark_warm(variant: str) -> None:
         _marker(variant).touch()
         if variant in _announced:
             seconds = time.monotonic() - _announced.pop(variant)
-            (Path(_configured_dir()).parent / _TIMING_FILE).write_text(f"{seconds:.0f}\n")
+            (Path(configured_dir()).parent / _TIMING_FILE).write_text(f"{seconds:.0f}\n")
     except OSError:  # a read-only cache: numba then compiles in memory each run; the line repeats
         pass

@@ -1,10 +1,13 @@
 """``highway-lc compile``: compile the batched backend's kernels into their cache ahead of the first run
-(after an install or an upgrade), so no training or evaluation pays the compile."""
+(after an install or an upgrade), so no training or evaluation pays the compile; ``--portable``: for any x86-64
+CPU into the package's ``kernels/`` folder (:mod:`highway_lc.backends.batched.shipped`), which a wheel built from
+the tree ships and a first run in an empty cache installs instead of compiling."""
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
 import time
 
 logger = logging.getLogger(__name__)
@@ -30,6 +33,12 @@ def add_parser(sub) -> None:
         default=list(VARIANTS),
         help="kernel variants: serial (under 16 envs) or parallel, without or with the shield (default: all four)",
     )
+    compile_.add_argument(
+        "--portable",
+        action="store_true",
+        help="compile them for any x86-64 CPU into the package's kernels/ folder (a wheel built from this tree "
+        "ships it; a first run in an empty cache installs it); kept while the sources do not change",
+    )
     compile_.set_defaults(func=cmd_compile)
 
 
@@ -40,6 +49,8 @@ def cmd_compile(args: argparse.Namespace) -> int:
     from highway_lc.backends.batched import kernel_cache
     from highway_lc.backends.batched.batch import BatchSimulator
 
+    if args.portable:
+        return _portable(args.variants)
     for name in args.variants:
         parallel, shield = VARIANTS[name]
         cached = kernel_cache.is_warm(name)
@@ -50,4 +61,27 @@ def cmd_compile(args: argparse.Namespace) -> int:
         seconds = time.perf_counter() - start
         logger.info(f"{name}: {'cached, loaded' if cached else 'compiled'} in {seconds:.1f} s")
     logger.info(f"kernels cached in {kernel_cache.cache_dir()}")
+    return 0
+
+
+def _portable(variants: list[str]) -> int:
+    """Build the shipped portable kernels of ``variants`` (unless those of these sources are there), install them."""
+    import json
+
+    from highway_lc.backends.batched import kernel_cache, shipped
+    from highway_lc.errors import UserError
+
+    folder = shipped.shipped_set(shipped.SHIPPED)
+    have = json.loads((folder / shipped.MANIFEST).read_text())["variants"] if folder else []
+    if set(variants) <= set(have):
+        logger.info(f"portable kernels of these sources already in {folder}")
+    else:
+        parent = shipped.SHIPPED.parent
+        if not (parent.is_dir() and os.access(parent, os.W_OK)):
+            raise UserError(f"cannot write the portable kernels into {parent}: not a writable folder")
+        start = time.perf_counter()
+        folder = shipped.build(sorted(set(variants) | set(have)), shipped.SHIPPED)
+        logger.info(f"portable kernels compiled in {time.perf_counter() - start:.0f} s into {folder}")
+    installed = shipped.install(variants[0], shipped.SHIPPED)
+    logger.info(f"kernels {'installed' if installed else 'cached'} in {kernel_cache.configured_dir()}")
     return 0
