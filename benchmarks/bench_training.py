@@ -40,7 +40,9 @@ def measure(overrides: list[str], rollouts: int) -> dict:
         torch.set_num_threads(cfg.torch_threads)
     venv = make_vec_env(cfg)
     kwargs = _ppo_kwargs(cfg, Path("."))  # tensorboard=false: no logs written
-    model = algorithm_class(cfg.algo)("MlpPolicy", venv, policy_kwargs=_policy_kwargs(cfg), device=cfg.device, **kwargs)
+    model = algorithm_class(cfg.algo, cfg.learner)(
+        "MlpPolicy", venv, policy_kwargs=_policy_kwargs(cfg), device=cfg.device, **kwargs
+    )
 
     class Nothing(BaseCallback):
         def _on_step(self) -> bool:

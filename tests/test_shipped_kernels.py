@@ -144,10 +144,11 @@ def test_a_set_of_other_sources_is_not_installed(cache, tmp_path):
 def test_a_cache_of_the_hosts_own_compiles_and_the_switch_are_respected(cache, tmp_path, monkeypatch):
     (cache / "batched_abc").mkdir(parents=True)
     (cache / "batched_abc" / "mine.nbi").write_bytes(b"the host's")
+    (cache / "warm-parallel-shield").touch()  # a variant the host compiled
     assert not shipped.install("serial-plain", fake_set(tmp_path / "shipped"))
     assert [p.name for p in (cache / "batched_abc").iterdir()] == ["mine.nbi"]
     assert not kernel_cache.is_warm("serial-plain")
-    (cache / "batched_abc" / "mine.nbi").unlink()
+    (cache / "warm-parallel-shield").unlink()
     monkeypatch.setattr(shipped, "_tried", set())
     monkeypatch.setenv(shipped.SWITCH, "0")
     assert not shipped.install("serial-plain", tmp_path / "shipped")

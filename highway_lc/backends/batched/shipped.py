@@ -8,8 +8,8 @@ folder, keyed by :func:`~.kernel_cache.source_key` (the sources and versions the
 The wheel ships that folder.
 
 Numba files a cached kernel under the CPU it was compiled for, so it would never look up these generic ones
-on its host. :func:`install` therefore copies them, the first time a batch of a variant is made in a kernel
-cache holding nothing yet, into that cache under the host's CPU: code for the x86-64 baseline runs on any
+on its host. :func:`install` therefore copies them, the first time a batch is made in a kernel cache where no
+variant compiled yet, into that cache under the host's CPU: code for the x86-64 baseline runs on any
 x86-64 CPU, and the float operations are the same (Numba allows no fused multiply-add without
 ``fastmath``), so the episodes are those of a host compile. Nothing is installed when the key, Numba's
 version, Python's or the platform differ, or when ``HIGHWAY_LC_SHIPPED_KERNELS=0``: the kernels then compile
@@ -143,7 +143,8 @@ def _rekeyed_index(source: Path, host: tuple) -> bytes:
 
 def install(variant: str, shipped: Path = SHIPPED) -> bool:
     """Install the shipped kernels into the kernel cache folder (:func:`~.kernel_cache.configured_dir`) if it
-    holds no kernel yet and ``variant`` is shipped (see the module docstring); looked at once a process.
+    holds no compiled variant yet (no ``warm-*`` marker) and ``variant`` is shipped (see the module docstring);
+    looked at once a process.
 
     :param variant: the batch's kernel variant (e.g. ``parallel-shield``)
     :param shipped: the shipped kernels' folder
@@ -162,8 +163,8 @@ def install(variant: str, shipped: Path = SHIPPED) -> bool:
         target.mkdir(parents=True, exist_ok=True)
         # Processes that start at once (test workers) wait here for the first one's install, then load it.
         with FileLock(target / ".install.lock"):
-            if any(target.glob("*/*.nbi")):
-                return False  # installed meanwhile, or a cache of this host's own compiles: left as it is
+            if any(target.glob("warm-*")):
+                return False  # installed meanwhile, or a variant this host compiled itself: left as it is
             _copy(folder, target)
     except (OSError, KeyError):  # a read-only cache, or a shipped folder of other sources: compile instead
         return False

@@ -27,16 +27,22 @@ ALGORITHMS = {"ppo": ("stable_baselines3", "PPO"), "maskable-ppo": ("sb3_contrib
 MASKING = ("maskable-ppo",)
 
 
-def algorithm_class(name: str) -> type[BaseAlgorithm]:
+def algorithm_class(name: str, learner: str = "torch") -> type[BaseAlgorithm]:
     """The SB3 class of an ``--algo`` name.
 
     :param name: a key of :data:`ALGORITHMS`
+    :param learner: ``compiled``: PPO with its update compiled (:class:`.compiled_ppo.CompiledPPO`); ``torch``: SB3's.
+        (maskable-ppo has sb3-contrib's update either way.)
     :raises ValueError: unknown name, or its package is not installed (naming the extra)
     """
     import importlib
 
     if name not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {name!r}; allowed: {', '.join(map(repr, ALGORITHMS))}")
+    if name == "ppo" and learner == "compiled":
+        from highway_lc.experiments.training.compiled_ppo import CompiledPPO
+
+        return CompiledPPO
     module, cls = ALGORITHMS[name]
     try:
         return getattr(importlib.import_module(module), cls)

@@ -226,7 +226,7 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, overwrite
     vec_env = make_vec_env(cfg, state.segment)
     kwargs = _ppo_kwargs(cfg, out)
     try:
-        algorithm = algorithm_class(cfg.algo)
+        algorithm = algorithm_class(cfg.algo, cfg.learner)
     except ValueError as error:
         _close(vec_env)
         raise TrainConfigError(str(error)) from None

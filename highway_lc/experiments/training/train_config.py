@@ -55,6 +55,9 @@ class TrainConfig:
     # or sumo (the highway-lc[sumo] extra).
     backend: str = "batched"
     algo: str = "ppo"  # or "maskable-ppo": the shield's masks remove catastrophic actions (training.algorithms)
+    # PPO's update: compiled (training.compiled_ppo: SB3's minibatch steps in one Numba call, the same parameters
+    # to float32 rounding, ~7x faster per minibatch), or torch (SB3's own); maskable-ppo always runs sb3-contrib's
+    learner: str = "compiled"
     # --- policy (the paper does not give its network: Baselines' default MLP, 2 x 64 tanh, separate pi/vf)
     net_arch: dict = field(default_factory=lambda: {"pi": [64, 64], "vf": [64, 64]})
     activation: str = "tanh"
@@ -148,6 +151,7 @@ _TRAIN_RULES: list[tuple[str, type | tuple, dict[str, Any]]] = [
     ("torch_threads", int, dict(low=0, high=256)),  # 0: leave torch's default
     ("backend", str, dict(choices=tuple(BACKEND_IDS))),
     ("algo", str, dict(choices=tuple(ALGORITHMS))),
+    ("learner", str, dict(choices=("compiled", "torch"))),
     ("net_arch", (dict, list, tuple), {}),
     ("activation", str, dict(choices=("tanh", "relu"))),
     ("init_model", str, dict(nullable=True)),  # the file is checked when the run starts (see loop.py)

@@ -1,0 +1,202 @@
+"""PPO's update compiled: the minibatch steps of SB3's ``PPO.train`` for an ``MlpPolicy`` as one Numba call.
+
+SB3 spends ~6 ms of Python and PyTorch dispatch per minibatch on this scenario's small networks (two MLPs of
+64 units, 64 samples), so with Table I's 10 epochs of 64-sample minibatches the update took three quarters of
+a paper-config training (``benchmarks/bench_training.py``). :func:`ppo_epochs` computes the same steps: the
+forward pass of the policy and value MLPs, the clipped surrogate, value and entropy losses with
+per-minibatch advantage normalisation, their gradients by hand (backpropagation through the linear layers
+and their tanh or ReLU), the global gradient-norm clipping and Adam, on the same parameters, in the same
+order of minibatches (the permutations SB3's buffer draws). The parameters and Adam's moments stay float32
+as PyTorch keeps them; a step is computed in float64 and rounded once, so a parameter differs from
+PyTorch's by float32 roundings (``tests/test_compiled_update.py``: one epoch, within 1e-6 of the change).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+#: Columns of a layer's row in the layer table: offsets of its weight and bias in the flat parameters,
+#: its output and input sizes, its activation, and its offset in the work buffers.
+L_W, L_B, L_OUT, L_IN, L_ACT, L_WORK = range(6)
+#: Activations.
+IDENTITY, TANH, RELU = 0, 1, 2
+#: Columns of the per-minibatch statistics (SB3's ``train/*`` logs before their means).
+S_PG, S_VALUE, S_ENTROPY, S_CLIP, S_KL, S_LOSS = range(6)
+
+#: Compiled once and cached; without the GIL (the batched envs' threads may run beside an update).
+kernel = njit(cache=True, nogil=True)
+
+
+@kernel
+def _forward(layers, first: int, last: int, theta, x, acts, b: int) -> None:
+    """The MLP of ``layers[first:last]`` on the minibatch ``x`` (``b`` rows): each layer's outputs into ``acts``."""
+    inp = x[:b]
+    for lyr in range(first, last):
+        w_off, b_off, n_out, n_in, act, work = layers[lyr]
+        w = theta[w_off : w_off + n_out * n_in].reshape((n_out, n_in))
+        out = acts[work : work + b * n_out].reshape((b, n_out))
+        np.dot(inp, w.T, out)
+        for i in range(b):
+            for j in range(n_out):
+                y = out[i, j] + theta[b_off + j]
+                if act == TANH:
+                    y = np.tanh(y)
+                elif act == RELU:
+                    y = max(y, 0.0)
+                out[i, j] = y
+        inp = out
+
+
+@kernel
+def _backward(layers, first: int, last: int, theta, x, acts, deltas, grads, b: int) -> None:
+    """Gradients of ``layers[first:last]`` from the loss's gradient on the last layer's outputs (in ``deltas``)."""
+    for lyr in range(last - 1, first - 1, -1):
+        w_off, b_off, n_out, n_in, act, work = layers[lyr]
+        d = deltas[work : work + b * n_out].reshape((b, n_out))
+        if lyr > first:
+            inp = acts[layers[lyr - 1, L_WORK] : layers[lyr - 1, L_WORK] + b * n_in].reshape((b, n_in))
+        else:
+            inp = x[:b]
+        gw = grads[w_off : w_off + n_out * n_in].reshape((n_out, n_in))
+        np.dot(d.T, inp, gw)
+        for j in range(n_out):
+            s = 0.0
+            for i in range(b):
+                s += d[i, j]
+            grads[b_off + j] = s
+        if lyr > first:
+            below = layers[lyr - 1]
+            w = theta[w_off : w_off + n_out * n_in].reshape((n_out, n_in))
+            prev = deltas[below[L_WORK] : below[L_WORK] + b * n_in].reshape((b, n_in))
+            np.dot(d, w, prev)
+            for i in range(b):
+                for j in range(n_in):
+                    y = inp[i, j]
+                    if below[L_ACT] == TANH:
+                        prev[i, j] *= 1.0 - y * y
+                    elif below[L_ACT] == RELU and y <= 0.0:
+                        prev[i, j] = 0.0
+
+
+@kernel
+def _losses(logits, values, actions, old_log_prob, adv, returns, d_logits, d_values, hyper, b: int, stats) -> None:
+    """The PPO loss of a minibatch (``stats``) and its gradient on the logits and values (SB3's ``PPO.train``)."""
+    clip, ent_coef, vf_coef, normalize = hyper[1], hyper[2], hyper[3], hyper[5] > 0
+    n_act = logits.shape[1]
+    mean, std = 0.0, 1.0
+    if normalize and b > 1:
+        for i in range(b):
+            mean += adv[i]
+        mean /= b
+        var = 0.0
+        for i in range(b):
+            var += (adv[i] - mean) ** 2
+        std = np.sqrt(var / (b - 1)) + 1e-8  # torch's std is the unbiased one
+    pg = value = entropy = clipped = kl = 0.0
+    lp = np.empty(n_act)
+    for i in range(b):
+        a = (adv[i] - mean) / std
+        top = logits[i, 0]
+        for k in range(1, n_act):
+            top = max(top, logits[i, k])
+        s = 0.0
+        for k in range(n_act):
+            s += np.exp(logits[i, k] - top)
+        lse = top + np.log(s)
+        h = 0.0
+        for k in range(n_act):
+            lp[k] = logits[i, k] - lse
+            h -= np.exp(lp[k]) * lp[k]
+        log_ratio = lp[actions[i]] - old_log_prob[i]
+        ratio = np.exp(log_ratio)
+        inside = 1.0 - clip <= ratio <= 1.0 + clip
+        unclipped, clipped_term = a * ratio, a * min(max(ratio, 1.0 - clip), 1.0 + clip)
+        # d(-min(unclipped, clipped))/d log_prob: the clamp passes the gradient only inside its bounds
+        g = -a * ratio / b if (unclipped <= clipped_term or inside) else 0.0
+        pg -= min(unclipped, clipped_term)
+        clipped += abs(ratio - 1.0) > clip
+        kl += (ratio - 1.0) - log_ratio
+        entropy -= h
+        for k in range(n_act):
+            p = np.exp(lp[k])
+            d_logits[i, k] = g * ((1.0 if k == actions[i] else 0.0) - p) + ent_coef / b * p * (lp[k] + h)
+        err = values[i, 0] - returns[i]
+        value += err * err
+        d_values[i, 0] = vf_coef * 2.0 * err / b
+    stats[S_PG], stats[S_VALUE], stats[S_ENTROPY] = pg / b, value / b, entropy / b
+    stats[S_CLIP], stats[S_KL] = clipped / b, kl / b
+    stats[S_LOSS] = stats[S_PG] + ent_coef * stats[S_ENTROPY] + vf_coef * stats[S_VALUE]
+
+
+@kernel
+def _adam(params, grads, exp_avg, exp_avg_sq, step: int, hyper) -> None:
+    """``clip_grad_norm_`` then one ``torch.optim.Adam`` step (float32 moments and parameters, as torch's)."""
+    lr, max_norm, beta1, beta2, eps = hyper[0], hyper[4], hyper[6], hyper[7], hyper[8]
+    total = 0.0
+    for j in range(grads.shape[0]):
+        total += grads[j] * grads[j]
+    coef = min(max_norm / (np.sqrt(total) + 1e-6), 1.0)
+    step_size = lr / (1.0 - beta1**step)
+    root = np.sqrt(1.0 - beta2**step)
+    for j in range(grads.shape[0]):
+        g = np.float32(grads[j] * coef)
+        m = exp_avg[j] + (g - exp_avg[j]) * np.float32(1.0 - beta1)  # torch's lerp_
+        v = exp_avg_sq[j] * np.float32(beta2) + np.float32(1.0 - beta2) * g * g
+        exp_avg[j], exp_avg_sq[j] = m, v
+        params[j] = np.float32(params[j] - step_size * m / (np.sqrt(v) / root + eps))
+
+
+@kernel
+def ppo_epochs(
+    params, exp_avg, exp_avg_sq, step: int, layers, nets, obs, actions, old_log_prob, advantages, returns, perms,
+    batch_size: int, hyper, stats,
+) -> int:  # fmt: skip
+    """SB3's ``PPO.train`` minibatch loop over the epochs' permutations ``perms`` (one row an epoch).
+
+    :param params: every parameter, flat float32 in the policy's ``parameters()`` order (updated in place)
+    :param exp_avg: Adam's first moments, likewise (updated)
+    :param exp_avg_sq: Adam's second moments, likewise (updated)
+    :param step: Adam's step count before this call
+    :param layers: the layer table (rows: columns ``L_*``): the policy MLP and its action head, then the value
+        MLP and its value head
+    :param nets: the first row of each net, and the end: ``[0, policy end, value end]``
+    :param hyper: learning rate, clip range, entropy and value coefficients, max gradient norm, normalise the
+        advantage (1/0), Adam's betas and eps, the target KL (inf: none)
+    :param stats: per minibatch, columns ``S_*`` (written)
+    :return: the minibatches done (fewer than all when the target KL stopped the update)
+    """
+    n = obs.shape[0]
+    work = 0
+    for lyr in range(layers.shape[0]):
+        work = max(work, layers[lyr, L_WORK] + batch_size * layers[lyr, L_OUT])
+    acts, deltas = np.empty(work), np.empty(work)
+    grads, theta = np.empty(params.shape[0]), np.empty(params.shape[0])
+    x = np.empty((batch_size, obs.shape[1]))
+    act = np.empty(batch_size, np.int64)
+    old, adv, ret = np.empty(batch_size), np.empty(batch_size), np.empty(batch_size)
+    pi_head, vf_head = layers[nets[1] - 1], layers[nets[2] - 1]
+    done = 0
+    for epoch in range(perms.shape[0]):
+        for start in range(0, n, batch_size):
+            b = min(batch_size, n - start)
+            for i in range(b):
+                k = perms[epoch, start + i]
+                x[i] = obs[k]
+                act[i], old[i], adv[i], ret[i] = actions[k], old_log_prob[k], advantages[k], returns[k]
+            for j in range(params.shape[0]):
+                theta[j] = params[j]
+            _forward(layers, nets[0], nets[1], theta, x, acts, b)
+            _forward(layers, nets[1], nets[2], theta, x, acts, b)
+            logits = acts[pi_head[L_WORK] : pi_head[L_WORK] + b * pi_head[L_OUT]].reshape((b, pi_head[L_OUT]))
+            values = acts[vf_head[L_WORK] : vf_head[L_WORK] + b].reshape((b, 1))
+            d_logits = deltas[pi_head[L_WORK] : pi_head[L_WORK] + b * pi_head[L_OUT]].reshape((b, pi_head[L_OUT]))
+            d_values = deltas[vf_head[L_WORK] : vf_head[L_WORK] + b].reshape((b, 1))
+            _losses(logits, values, act, old, adv, ret, d_logits, d_values, hyper, b, stats[done])
+            done += 1
+            if stats[done - 1, S_KL] > 1.5 * hyper[9]:  # SB3's early stop: logged, not stepped
+                return done
+            _backward(layers, nets[0], nets[1], theta, x, acts, deltas, grads, b)
+            _backward(layers, nets[1], nets[2], theta, x, acts, deltas, grads, b)
+            _adam(params, grads, exp_avg, exp_avg_sq, step + done, hyper)
+    return done

@@ -1,0 +1,123 @@
+"""The compiled PPO update (``learner: compiled``) against SB3's own ``PPO.train``: from the same parameters, rollout
+buffer and NumPy generator, the same parameters, Adam moments and logged values after the update, within
+float32 roundings, over network shapes, activations, coefficients, a ragged last minibatch and a KL stop."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from highway_lc.experiments.training.compiled_ppo import CompiledPPO, layer_table
+
+
+class Flat(gym.Env):
+    observation_space = gym.spaces.Box(-1.0, 1.0, (21,), np.float32)
+    action_space = gym.spaces.Discrete(6)
+
+    def reset(self, seed=None, options=None):
+        return np.zeros(21, np.float32), {}
+
+    def step(self, action):
+        return np.zeros(21, np.float32), 0.0, False, False, {}
+
+
+def filled(cls, n_envs: int = 4, n_steps: int = 64, seed: int = 0, **kwargs) -> PPO:
+    """A model whose rollout buffer holds a reproducible rollout (its own log-probabilities, perturbed)."""
+    kwargs.setdefault("policy_kwargs", {"net_arch": {"pi": [64, 64], "vf": [64, 64]}, "activation_fn": torch.nn.Tanh})
+    model = cls("MlpPolicy", DummyVecEnv([Flat] * n_envs), n_steps=n_steps, seed=seed, device="cpu", **kwargs)
+    buffer, rng = model.rollout_buffer, np.random.default_rng(seed)
+    buffer.observations[:] = rng.uniform(-1, 1, buffer.observations.shape)
+    buffer.actions[:] = rng.integers(0, 6, buffer.actions.shape)
+    with torch.no_grad():
+        obs = torch.as_tensor(buffer.observations.reshape(-1, 21))
+        values, log_prob, _ = model.policy.evaluate_actions(obs, torch.as_tensor(buffer.actions.reshape(-1)).long())
+    buffer.log_probs[:] = log_prob.numpy().reshape(buffer.log_probs.shape) + rng.normal(0, 0.2, buffer.log_probs.shape)
+    buffer.values[:] = values.numpy().reshape(buffer.values.shape)
+    buffer.advantages[:] = rng.standard_normal(buffer.advantages.shape) * 3
+    buffer.returns[:] = rng.standard_normal(buffer.returns.shape)
+    buffer.full, buffer.generator_ready = True, False
+    model.set_logger(configure(None, [""]))
+    model._current_progress_remaining = 0.7
+    return model
+
+
+def trained(cls, updates: int = 1, **kwargs) -> tuple[PPO, list[dict]]:
+    model, logs = filled(cls, **kwargs), []
+    np.random.seed(5)
+    for _ in range(updates):
+        buffer = model.rollout_buffer
+        if buffer.generator_ready:  # a second update: the flattened arrays back into (steps, envs) to be drawn again
+            for name in ("observations", "actions", "values", "log_probs", "advantages", "returns"):
+                array = buffer.__dict__[name]
+                buffer.__dict__[name] = array.reshape(model.n_steps, model.n_envs, *array.shape[1:])
+            buffer.generator_ready = False
+        model.train()
+        logs.append(dict(model.logger.name_to_value))
+    return model, logs
+
+
+CASES = {
+    "paper": dict(batch_size=64, n_epochs=3),
+    "two updates": dict(batch_size=64, n_epochs=2, updates=2),
+    "ragged minibatch, entropy, no normalisation": dict(
+        batch_size=96, n_epochs=2, ent_coef=0.05, normalize_advantage=False
+    ),
+    "relu, other widths": dict(
+        batch_size=32,
+        n_epochs=2,
+        policy_kwargs={"net_arch": {"pi": [32], "vf": [16, 24]}, "activation_fn": torch.nn.ReLU},
+        clip_range=0.1,
+        vf_coef=1.0,
+        max_grad_norm=0.05,
+        learning_rate=3e-4,
+    ),
+    "stopped by the target KL": dict(batch_size=64, n_epochs=4, target_kl=0.05, learning_rate=1e-2),  # in epoch 3
+}
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_the_compiled_update_is_sb3s(case):
+    kwargs = dict(CASES[case])
+    updates = kwargs.pop("updates", 1)
+    ours, our_logs = trained(CompiledPPO, updates, **kwargs)
+    theirs, their_logs = trained(PPO, updates, **kwargs)
+    assert layer_table(ours) is not None  # (the compiled path ran, not SB3's)
+    moved = max(
+        float((p - q).abs().max())
+        for p, q in zip(theirs.policy.parameters(), filled(PPO, **kwargs).policy.parameters(), strict=True)
+    )
+    assert moved > 1e-4  # the update changed the parameters
+    for p, q in zip(ours.policy.parameters(), theirs.policy.parameters(), strict=True):
+        np.testing.assert_allclose(p.detach().numpy(), q.detach().numpy(), rtol=0, atol=1e-5 * moved + 1e-7)
+        a, b = ours.policy.optimizer.state[p], theirs.policy.optimizer.state[q]
+        assert float(a["step"]) == float(b["step"])
+        np.testing.assert_allclose(a["exp_avg"].numpy(), b["exp_avg"].numpy(), rtol=1e-3, atol=1e-7)
+        np.testing.assert_allclose(a["exp_avg_sq"].numpy(), b["exp_avg_sq"].numpy(), rtol=1e-3, atol=1e-10)
+    if "target_kl" in kwargs:
+        assert their_logs[-1]["train/n_updates"] < kwargs["n_epochs"]  # (it did stop early)
+    for mine, sb3 in zip(our_logs, their_logs, strict=True):
+        assert mine.keys() == sb3.keys()
+        for key, value in sb3.items():
+            assert mine[key] == pytest.approx(value, rel=1e-4, abs=1e-6), key
+
+
+def test_the_same_generator_state_after_the_update():
+    # The permutations come from NumPy's global generator, as SB3's: the next rollout's draws are the same.
+    draws = []
+    for cls in (CompiledPPO, PPO):
+        trained(cls, batch_size=64, n_epochs=3)
+        draws.append(np.random.random(4))
+    np.testing.assert_array_equal(*draws)
+
+
+def test_a_policy_it_does_not_cover_runs_sb3s_update():
+    ours, _ = trained(CompiledPPO, batch_size=64, n_epochs=1, clip_range_vf=0.2)
+    theirs, _ = trained(PPO, batch_size=64, n_epochs=1, clip_range_vf=0.2)
+    assert layer_table(ours) is None
+    for p, q in zip(ours.policy.parameters(), theirs.policy.parameters(), strict=True):
+        np.testing.assert_array_equal(p.detach().numpy(), q.detach().numpy())
