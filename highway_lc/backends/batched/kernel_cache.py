@@ -49,6 +49,10 @@ _IMPORT = re.compile(
 _CACHE_MACHINERY = ("kernel_cache.py", "shipped.py")
 
 
+#: The one compiled module outside ``backends/batched``: PPO's compiled update (its kernels share this cache).
+COMPILED_ELSEWHERE = ("experiments", "training", "compiled_update.py")
+
+
 def _imports(path: Path, package: Path) -> set[Path]:
     """The files of the package's modules that the source at ``path`` imports."""
     files: set[Path] = set()
@@ -62,13 +66,14 @@ def _imports(path: Path, package: Path) -> set[Path]:
 
 
 def compiled_sources() -> list[Path]:
-    """The sources the kernels are compiled from: ``backends/batched/*.py`` (but :data:`_CACHE_MACHINERY`) and,
+    """The sources the kernels are compiled from: ``backends/batched/*.py`` (but :data:`_CACHE_MACHINERY`), PPO's
+    compiled update (:data:`COMPILED_ELSEWHERE`) and,
     transitively, the package's modules they import (the object model's functions they compile, the constants
     those freeze; a package's ``__init__`` is hashed but not followed: it imports everything). Read as text, so
     it runs before any kernel module is imported, in milliseconds (the package's import calls it)."""
     package, here = Path(__file__).resolve().parents[2], Path(__file__).resolve().parent
     machinery = {here / name for name in _CACHE_MACHINERY}
-    pending = sorted(set(here.glob("*.py")) - machinery)
+    pending = sorted(set(here.glob("*.py")) - machinery) + [package.joinpath(*COMPILED_ELSEWHERE)]
     found: set[Path] = set()
     while pending:
         path = pending.pop()

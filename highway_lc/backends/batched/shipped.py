@@ -56,7 +56,7 @@ def _source_dirs() -> dict[str, str]:
     ``backends-batched``)."""
     package = _package()
     dirs = {path.parent for path in kernel_cache.compiled_sources()}
-    return {_numba_subpath(d): "-".join(d.relative_to(package).parts) for d in dirs}
+    return {_numba_subpath(d): "-".join(d.relative_to(package).parts) or "highway_lc" for d in dirs}
 
 
 def _platform() -> dict[str, str]:

@@ -12,12 +12,14 @@ import time
 
 logger = logging.getLogger(__name__)
 
-#: The kernel variants (``BatchSimulator``'s ``parallel`` and ``shield``), by name.
+#: The kernel variants (``BatchSimulator``'s ``parallel`` and ``shield``), by name; ``ppo-update``: training's
+#: compiled PPO update (``learner: compiled``).
 VARIANTS = {
     "serial-plain": (False, False),
     "parallel-plain": (True, False),
     "serial-shield": (False, True),
     "parallel-shield": (True, True),
+    "ppo-update": None,
 }
 
 
@@ -31,7 +33,8 @@ def add_parser(sub) -> None:
         nargs="+",
         choices=tuple(VARIANTS),
         default=list(VARIANTS),
-        help="kernel variants: serial (under 16 envs) or parallel, without or with the shield (default: all four)",
+        help="kernel variants: serial (under 16 envs) or parallel, without or with the shield, and training's "
+        "compiled PPO update (default: all five)",
     )
     compile_.add_argument(
         "--portable",
@@ -52,12 +55,18 @@ def cmd_compile(args: argparse.Namespace) -> int:
     if args.portable:
         return _portable(args.variants)
     for name in args.variants:
-        parallel, shield = VARIANTS[name]
         cached = kernel_cache.is_warm(name)
         start = time.perf_counter()
-        sim = BatchSimulator(2, parallel=parallel, shield=shield)
-        sim.reset_envs([0, 1], [0, 1])
-        sim.step(np.zeros(2, dtype=np.int64))
+        if VARIANTS[name] is None:
+            from highway_lc.experiments.training import compiled_update
+
+            compiled_update.warm_up()
+            kernel_cache.mark_warm(name)
+        else:
+            parallel, shield = VARIANTS[name]
+            sim = BatchSimulator(2, parallel=parallel, shield=shield)
+            sim.reset_envs([0, 1], [0, 1])
+            sim.step(np.zeros(2, dtype=np.int64))
         seconds = time.perf_counter() - start
         logger.info(f"{name}: {'cached, loaded' if cached else 'compiled'} in {seconds:.1f} s")
     logger.info(f"kernels cached in {kernel_cache.cache_dir()}")

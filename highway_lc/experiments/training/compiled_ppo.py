@@ -106,10 +106,11 @@ class CompiledPPO(PPO):
                 for name in _BUFFER_ARRAYS:
                     buffer.__dict__[name] = buffer.swap_and_flatten(buffer.__dict__[name])
                 buffer.generator_ready = True
-            flat_of = {name: buffer.__dict__[name].reshape(n, -1) for name in _BUFFER_ARRAYS}  # (flattened: n x 1)
+            # (flattened: n x 1; contiguous float32 and int64, the types cu.warm_up compiles for)
+            col = {name: np.ascontiguousarray(buffer.__dict__[name].reshape(n, -1)[:, 0]) for name in _BUFFER_ARRAYS[1:]}
             count = cu.ppo_epochs(  # type: ignore[call-arg]
-                flat, *moments, step, layers, nets, flat_of["observations"], flat_of["actions"][:, 0].astype(np.int64),
-                flat_of["log_probs"][:, 0], flat_of["advantages"][:, 0], flat_of["returns"][:, 0], perm[None, :],
+                flat, *moments, step, layers, nets, np.ascontiguousarray(buffer.observations, np.float32),
+                col["actions"].astype(np.int64), col["log_probs"], col["advantages"], col["returns"], perm[None, :],
                 self.batch_size, hyper, stats[done:],
             )  # fmt: skip
             stopped = stats[done + count - 1, cu.S_KL] > 1.5 * target_kl

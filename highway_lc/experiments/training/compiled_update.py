@@ -200,3 +200,16 @@ def ppo_epochs(
             _backward(layers, nets[1], nets[2], theta, x, acts, deltas, grads, b)
             _adam(params, grads, exp_avg, exp_avg_sq, step + done, hyper)
     return done
+
+
+def warm_up() -> None:
+    """Compile :func:`ppo_epochs` for the argument types :class:`~.compiled_ppo.CompiledPPO` passes (or load it
+    from the cache): a tiny update of a one-layer net (``highway-lc compile`` runs it)."""
+    layers = np.array([[0, 4, 2, 2, TANH, 0], [6, 12, 3, 2, IDENTITY, 4], [15, 17, 1, 2, IDENTITY, 10]], np.int64)
+    params, obs, f32 = np.zeros(18, np.float32), np.zeros((4, 2), np.float32), np.zeros(4, np.float32)
+    hyper = np.array([1e-4, 0.2, 0.0, 0.5, 0.5, 1.0, 0.9, 0.999, 1e-5, np.inf])
+    perms, nets = np.arange(4, dtype=np.int64)[None, :], np.array([0, 2, 3], np.int64)
+    ppo_epochs(
+        params, params.copy(), params.copy(), 0, layers, nets, obs, np.zeros(4, np.int64), f32, f32.copy(), f32.copy(),
+        perms, 2, hyper, np.zeros((2, 6)),
+    )  # fmt: skip
