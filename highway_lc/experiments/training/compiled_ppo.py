@@ -107,7 +107,7 @@ class CompiledPPO(PPO):
                     buffer.__dict__[name] = buffer.swap_and_flatten(buffer.__dict__[name])
                 buffer.generator_ready = True
             # (flattened: n x 1; contiguous float32 and int64, the types cu.warm_up compiles for)
-            col = {name: np.ascontiguousarray(buffer.__dict__[name].reshape(n, -1)[:, 0]) for name in _BUFFER_ARRAYS[1:]}
+            col = {k: np.ascontiguousarray(buffer.__dict__[k].reshape(n, -1)[:, 0]) for k in _BUFFER_ARRAYS[1:]}
             count = cu.ppo_epochs(  # type: ignore[call-arg]
                 flat, *moments, step, layers, nets, np.ascontiguousarray(buffer.observations, np.float32),
                 col["actions"].astype(np.int64), col["log_probs"], col["advantages"], col["returns"], perm[None, :],
