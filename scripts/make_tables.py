@@ -489,10 +489,10 @@ TABLES: tuple[Table, ...] = (
     Table(
         "bench_speed",
         "The batched backend's speed figures side by side (benchmarks/bench_speed.py, idle machine)",
-        ("results/bench/speed_idle_session10.json",),
+        ("results/bench/speed_idle_session12.json",),
         _speed,
         "python benchmarks/bench_speed.py --repeats 3 --train-timesteps 32768 "
-        "--json results/bench/speed_idle_session10.json",
+        "--json results/bench/speed_idle_session12.json",
     ),
     Table(
         "stress_batched",

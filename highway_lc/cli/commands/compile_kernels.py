@@ -1,7 +1,8 @@
-"""``highway-lc compile``: compile the batched backend's kernels into their cache ahead of the first run
-(after an install or an upgrade), so no training or evaluation pays the compile; ``--portable``: for any x86-64
-CPU into the package's ``kernels/`` folder (:mod:`highway_lc.backends.batched.shipped`), which a wheel built from
-the tree ships and a first run in an empty cache installs instead of compiling."""
+"""``highway-lc compile``: compile the batched backend's kernels for this host into their cache ahead of the first
+run (after an install or an upgrade; portable kernels installed there make way), so no training or evaluation
+pays the compile; ``--portable``: for any x86-64 CPU into the package's ``kernels/`` folder
+(:mod:`highway_lc.backends.batched.shipped`), which a wheel built from the tree ships and a first run in an empty
+cache installs instead of compiling."""
 
 from __future__ import annotations
 
@@ -47,14 +48,33 @@ def add_parser(sub) -> None:
 
 def cmd_compile(args: argparse.Namespace) -> int:
     """Compile (or find cached) each variant: a batch of it reset and stepped once; one line each."""
+    from highway_lc.backends.batched import kernel_cache, shipped
+
+    if args.portable:
+        return _portable(args.variants)
+    if shipped.uninstall():
+        logger.info(f"the portable kernels installed in {kernel_cache.configured_dir()} make way for this host's")
+    switch = os.environ.get(shipped.SWITCH)
+    os.environ[shipped.SWITCH] = "0"  # (this process compiles: its batches must not install them again)
+    try:
+        _compile(args.variants)
+    finally:
+        if switch is None:
+            del os.environ[shipped.SWITCH]
+        else:
+            os.environ[shipped.SWITCH] = switch
+    logger.info(f"kernels cached in {kernel_cache.cache_dir()}")
+    return 0
+
+
+def _compile(variants: list[str]) -> None:
+    """Compile (or load) each variant for this host; one line each."""
     import numpy as np
 
     from highway_lc.backends.batched import kernel_cache
     from highway_lc.backends.batched.batch import BatchSimulator
 
-    if args.portable:
-        return _portable(args.variants)
-    for name in args.variants:
+    for name in variants:
         cached = kernel_cache.is_warm(name)
         start = time.perf_counter()
         if VARIANTS[name] is None:
@@ -69,15 +89,13 @@ def cmd_compile(args: argparse.Namespace) -> int:
             sim.step(np.zeros(2, dtype=np.int64))
         seconds = time.perf_counter() - start
         logger.info(f"{name}: {'cached, loaded' if cached else 'compiled'} in {seconds:.1f} s")
-    logger.info(f"kernels cached in {kernel_cache.cache_dir()}")
-    return 0
 
 
 def _portable(variants: list[str]) -> int:
-    """Build the shipped portable kernels of ``variants`` (unless those of these sources are there), install them."""
+    """Build the shipped portable kernels of ``variants``, unless those of these sources are there."""
     import json
 
-    from highway_lc.backends.batched import kernel_cache, shipped
+    from highway_lc.backends.batched import shipped
     from highway_lc.errors import UserError
 
     folder = shipped.shipped_set(shipped.SHIPPED)
@@ -91,6 +109,4 @@ def _portable(variants: list[str]) -> int:
         start = time.perf_counter()
         folder = shipped.build(sorted(set(variants) | set(have)), shipped.SHIPPED)
         logger.info(f"portable kernels compiled in {time.perf_counter() - start:.0f} s into {folder}")
-    installed = shipped.install(variants[0], shipped.SHIPPED)
-    logger.info(f"kernels {'installed' if installed else 'cached'} in {kernel_cache.configured_dir()}")
     return 0
