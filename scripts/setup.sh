@@ -22,12 +22,11 @@ if ! python -c "import torch" 2>/dev/null; then
     || echo "setup: torch==2.13.0 is not available here; pip will pick a torch build for the package" >&2
 fi
 python -m pip install --quiet -e "$target"
-# The batched backend's kernels compile once per install (~3 min each): now, so that no first training or
-# evaluation pays it (and parallel test workers do not each compile them). --portable: for any x86-64 CPU, into
+# The batched backend's kernels compile once per install (~3 min): now, so that no first training or evaluation
+# pays it (and parallel test workers do not each compile them). --portable: for any x86-64 CPU, into
 # highway_lc/backends/batched/kernels/ (a wheel built from this tree ships them; an empty kernel cache installs
-# them instead of compiling), kept until the kernels' sources change; then for this host, into the kernel cache
-# (up to ~10 % faster at 2 threads in one A/B, benchmarks/PROFILE.md section 7). SETUP_NO_COMPILE=1 skips both.
+# them instead of compiling), kept until the kernels' sources change. They run as fast as a host compile
+# (benchmarks/PROFILE.md, section 7; `highway-lc compile` compiles for the host instead). SETUP_NO_COMPILE=1 skips it.
 if [ -z "${SETUP_NO_COMPILE:-}" ]; then
   highway-lc compile --portable
-  highway-lc compile
 fi
