@@ -4,7 +4,7 @@ Everything but ``train`` is SB3's PPO (rollouts, GAE, saving and loading: a save
 draws the same permutations from NumPy's global generator as SB3's rollout buffer, steps the same parameters
 and Adam moments (read from the policy and its optimizer, written back after each epoch, so a checkpoint holds
 them), and logs SB3's ``train/*`` values. A policy it does not cover (not two plain MLPs on a flat observation
-and a discrete action, another optimizer, a clipped value function) runs SB3's own ``train``.
+and a discrete action, another optimizer, a clipped value function, a GPU) runs SB3's own ``train``.
 """
 
 from __future__ import annotations
@@ -38,7 +38,8 @@ def layer_table(model: PPO) -> tuple[np.ndarray, np.ndarray, list[torch.Tensor]]
     order; None if the compiled update does not cover the model (then SB3's ``train`` runs)."""
     policy, opt = model.policy, model.policy.optimizer
     if (
-        not isinstance(model.action_space, spaces.Discrete)
+        policy.device.type != "cpu"
+        or not isinstance(model.action_space, spaces.Discrete)
         or not isinstance(model.observation_space, spaces.Box)
         or len(model.observation_space.shape) != 1
         or type(policy.features_extractor) is not FlattenExtractor
