@@ -16,6 +16,7 @@ import sys
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from test_training import TINY, write_config
@@ -314,11 +315,14 @@ def test_kill_while_appending_to_the_episode_log_then_resume(tmp_path):
 
 
 # ------------------------------------------------------------------------------ interrupts
-@pytest.mark.parametrize("where", ["rollout", "update", "sigterm"])
+@pytest.mark.parametrize("where", ["rollout", "update", "compiled update", "sigterm"])
 def test_interrupt_rewinds_to_the_last_complete_update(tmp_path, monkeypatch, where):
-    """Ctrl-C mid-rollout or mid-update, or SIGTERM mid-rollout: the checkpoint is the model after the last
-    complete update, at its step count; --resume ends at exactly total_timesteps with every episode counted once."""
+    """Ctrl-C mid-rollout or mid-update (SB3's, or the compiled one), or SIGTERM mid-rollout: the checkpoint is the
+    model after the last complete update, at its step count; --resume ends at exactly total_timesteps with every
+    episode counted once."""
     from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from highway_lc.experiments.training import compiled_ppo
 
     calls, captured = [0], {}
     if where in ("rollout", "sigterm"):  # the 100th env step: inside the second rollout (64..128)
@@ -334,6 +338,19 @@ def test_interrupt_rewinds_to_the_last_complete_update(tmp_path, monkeypatch, wh
             return real(self)
 
         monkeypatch.setattr(DummyVecEnv, "step_wait", patched)
+    elif where == "compiled update":  # one compiled call an epoch, 2 epochs an update: Ctrl-C during the second
+        real_epochs = compiled_ppo.cu.ppo_epochs  # update's first epoch (Python raises it when the call returns)
+
+        def epochs(params, *args):
+            calls[0] += 1
+            if calls[0] == 3:
+                captured["params"] = params.copy()
+            done = real_epochs(params, *args)  # (its steps taken on the arrays, not yet in the policy)
+            if calls[0] == 3:
+                raise KeyboardInterrupt
+            return done
+
+        monkeypatch.setattr(compiled_ppo.cu, "ppo_epochs", epochs)
     else:  # 4 minibatch steps per update: capture the params entering the second update, interrupt it half-way
         real = torch.nn.utils.clip_grad_norm_
 
@@ -348,8 +365,9 @@ def test_interrupt_rewinds_to_the_last_complete_update(tmp_path, monkeypatch, wh
 
         monkeypatch.setattr(torch.nn.utils, "clip_grad_norm_", patched)
     out = tmp_path / "run"
+    learner = "torch" if where == "update" else "compiled"
     cfg, _ = training.resolve_run_config(
-        out, False, [{**TINY, "total_timesteps": 192, "checkpoint_freq": 0, "eval_freq": 0}]
+        out, False, [{**TINY, "total_timesteps": 192, "checkpoint_freq": 0, "eval_freq": 0, "learner": learner}]
     )
     with pytest.raises(training.TrainingInterrupted) as interrupt:
         training.train(cfg, out)
@@ -365,6 +383,13 @@ def test_interrupt_rewinds_to_the_last_complete_update(tmp_path, monkeypatch, wh
         saved = list(PPO.load(out / state["model"], device="cpu").policy.parameters())
         # not the half-updated params
         assert all(torch.equal(a, b) for a, b in zip(saved, captured["params"], strict=True))
+    if where == "compiled update":
+        from stable_baselines3 import PPO
+
+        model = PPO.load(out / state["model"], device="cpu")
+        saved = compiled_ppo.layer_table(model)[2]  # the parameters in the compiled update's flat order
+        # the params entering the interrupted update, not those its steps reached
+        np.testing.assert_array_equal(np.concatenate([p.detach().numpy().ravel() for p in saved]), captured["params"])
     monkeypatch.undo()
     cfg, _ = training.resolve_run_config(out, True, [])
     training.train(cfg, out, resume=True)

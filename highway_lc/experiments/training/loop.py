@@ -17,7 +17,7 @@ import yaml
 from highway_lc import interrupts
 from highway_lc.experiments.env_factory import make_env
 from highway_lc.experiments.seeds import training_seed
-from highway_lc.experiments.training.algorithms import algorithm_class
+from highway_lc.experiments.training.algorithms import ALGORITHMS, algorithm_class
 from highway_lc.experiments.training.callback import REWARD_COMPONENTS, _callback_class
 from highway_lc.experiments.training.plots import plot_training
 from highway_lc.experiments.training.progress import _progress_class
@@ -271,7 +271,7 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False, overwrite
                     total_timesteps=remaining,
                     callback=[callback, progress] if progress is not None else callback,
                     reset_num_timesteps=not resume,
-                    tb_log_name=algorithm.__name__,
+                    tb_log_name=ALGORITHMS[cfg.algo][1],  # PPO_1, MaskablePPO_1 (CompiledPPO is PPO)
                 )
             else:
                 _attach(callback, model)
