@@ -8,7 +8,7 @@ per-minibatch advantage normalisation, their gradients by hand (backpropagation 
 and their tanh or ReLU), the global gradient-norm clipping and Adam, on the same parameters, in the same
 order of minibatches (the permutations SB3's buffer draws). The parameters and Adam's moments stay float32
 as PyTorch keeps them; a step is computed in float64 and rounded once, so a parameter differs from
-PyTorch's by float32 roundings (``tests/test_compiled_update.py``: one epoch, within 1e-6 of the change).
+PyTorch's by float32 roundings (``tests/test_compiled_update.py``: within 1e-5 of the update's change).
 """
 
 from __future__ import annotations
