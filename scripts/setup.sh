@@ -26,7 +26,7 @@ python -m pip install --quiet -e "$target"
 # pays it (and parallel test workers do not each compile them). --portable: for any x86-64 CPU, into
 # highway_lc/backends/batched/kernels/ (a wheel built from this tree ships them; an empty kernel cache installs
 # them instead of compiling), kept until the kernels' sources change. They run as fast as a host compile
-# (benchmarks/PROFILE.md, section 7; `highway-lc compile` compiles for the host instead). SETUP_NO_COMPILE=1 skips it.
+# (benchmarks/PROFILE.md, section 7). SETUP_NO_COMPILE=1 skips it.
 if [ -z "${SETUP_NO_COMPILE:-}" ]; then
   highway-lc compile --portable
 fi

@@ -125,8 +125,6 @@ def test_install_rekeys_the_portable_entries_to_the_host(cache, tmp_path):
     host = cpu_target.target_context.codegen().magic_tuple()
     assert stamp == b"stamp" and overloads == {("sig", host, ("h", "c")): "f-1.py311.1.nbc"}  # the host entry dropped
     assert (dest / "f-1.py311.1.nbc").read_bytes() == b"data" and kernel_cache.is_warm("serial-plain")
-    assert shipped.uninstall() and not cache.exists()  # what `highway-lc compile` does before compiling for the host
-    assert not shipped.uninstall()
 
 
 @pytest.mark.parametrize(
@@ -150,7 +148,6 @@ def test_a_cache_of_the_hosts_own_compiles_and_the_switch_are_respected(cache, t
     assert not shipped.install("serial-plain", fake_set(tmp_path / "shipped"))
     assert [p.name for p in (cache / "batched_abc").iterdir()] == ["mine.nbi"]
     assert not kernel_cache.is_warm("serial-plain")
-    assert not shipped.uninstall() and (cache / "batched_abc" / "mine.nbi").is_file()  # not installed: kept
     (cache / "warm-parallel-shield").unlink()
     monkeypatch.setattr(shipped, "_tried", set())
     monkeypatch.setenv(shipped.SWITCH, "0")

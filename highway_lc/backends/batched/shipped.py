@@ -37,8 +37,6 @@ MANIFEST = "manifest.json"
 PORTABLE_CPU = "generic"
 #: ``HIGHWAY_LC_SHIPPED_KERNELS=0`` turns :func:`install` off (a benchmark of the compile itself).
 SWITCH = "HIGHWAY_LC_SHIPPED_KERNELS"
-#: The marker :func:`install` leaves in a cache folder it filled (``highway-lc compile`` replaces such kernels).
-INSTALLED = "installed-portable"
 _tried: set[str] = set()  # cache folders install() looked at in this process
 
 
@@ -187,19 +185,6 @@ def _copy(folder: Path, target: Path) -> None:
             _write(dest / f.name, _rekeyed_index(f, host) if f.suffix == ".nbi" else f.read_bytes())
     for name in json.loads((folder / MANIFEST).read_text())["variants"]:
         kernel_cache.mark_warm(name)
-    (target / INSTALLED).touch()
-
-
-def uninstall() -> bool:
-    """Empty the kernel cache folder if :func:`install` filled it (for a compile for this host instead).
-
-    :return: whether there were installed kernels
-    """
-    target = Path(kernel_cache.configured_dir())
-    if not (target / INSTALLED).is_file():
-        return False
-    shutil.rmtree(target)
-    return True
 
 
 def _write(path: Path, data: bytes) -> None:

@@ -1,5 +1,5 @@
-"""``highway-lc compile``: compile the batched backend's kernels for this host into their cache ahead of the first
-run (after an install or an upgrade; portable kernels installed there make way), so no training or evaluation
+"""``highway-lc compile``: compile the batched backend's kernels into their cache ahead of the first run (after an
+install or an upgrade; an empty cache gets the shipped portable kernels instead), so no training or evaluation
 pays the compile; ``--portable``: for any x86-64 CPU into the package's ``kernels/`` folder
 (:mod:`highway_lc.backends.batched.shipped`), which a wheel built from the tree ships and a first run in an empty
 cache installs instead of compiling."""
@@ -48,27 +48,17 @@ def add_parser(sub) -> None:
 
 def cmd_compile(args: argparse.Namespace) -> int:
     """Compile (or find cached) each variant: a batch of it reset and stepped once; one line each."""
-    from highway_lc.backends.batched import kernel_cache, shipped
+    from highway_lc.backends.batched import kernel_cache
 
     if args.portable:
         return _portable(args.variants)
-    if shipped.uninstall():
-        logger.info(f"the portable kernels installed in {kernel_cache.configured_dir()} make way for this host's")
-    switch = os.environ.get(shipped.SWITCH)
-    os.environ[shipped.SWITCH] = "0"  # (this process compiles: its batches must not install them again)
-    try:
-        _compile(args.variants)
-    finally:
-        if switch is None:
-            del os.environ[shipped.SWITCH]
-        else:
-            os.environ[shipped.SWITCH] = switch
+    _compile(args.variants)
     logger.info(f"kernels cached in {kernel_cache.cache_dir()}")
     return 0
 
 
 def _compile(variants: list[str]) -> None:
-    """Compile (or load) each variant for this host; one line each."""
+    """Compile (or load) each variant; one line each."""
     import numpy as np
 
     from highway_lc.backends.batched import kernel_cache
