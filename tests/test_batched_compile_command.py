@@ -20,3 +20,20 @@ def test_an_unknown_variant_is_refused_by_name(capsys):
         main(["compile", "--variants", "gpu"])
     last = capsys.readouterr().err.strip().splitlines()[-1]  # argparse's usage, then its error line
     assert exit_.value.code == 2 and "invalid choice: 'gpu'" in last
+
+
+def test_compile_as_typed_covers_every_variant(capsys):
+    # (scripts/setup.sh's shipped kernels are installed in the cache: each variant loads, none compiles)
+    assert main(["compile"]) == 0
+    err = capsys.readouterr().err
+    for name in ("serial-plain", "parallel-plain", "serial-shield", "parallel-shield", "ppo-update"):
+        assert f"{name}: " in err and kernel_cache.is_warm(name)
+
+
+def test_compile_portable_as_typed_keeps_the_set_of_these_sources(capsys):
+    from highway_lc.backends.batched import shipped
+
+    assert main(["compile", "--portable"]) == 0  # (built by scripts/setup.sh: found, not rebuilt)
+    folder = shipped.shipped_set()
+    assert folder is not None and str(folder) in capsys.readouterr().err
+    assert [p.name for p in shipped.SHIPPED.iterdir() if p.is_dir()] == [folder.name]
