@@ -18,7 +18,6 @@ as before.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import pickle
@@ -29,6 +28,7 @@ import tempfile
 from pathlib import Path
 
 from highway_lc.backends.batched import kernel_cache
+from highway_lc.outputs import write_atomic
 
 #: The folder of the shipped kernels: ``<source key>/manifest.json`` and one folder per package directory.
 SHIPPED = Path(__file__).with_name("kernels")
@@ -38,10 +38,6 @@ PORTABLE_CPU = "generic"
 #: ``HIGHWAY_LC_SHIPPED_KERNELS=0`` turns :func:`install` off (a benchmark of the compile itself).
 SWITCH = "HIGHWAY_LC_SHIPPED_KERNELS"
 _tried: set[str] = set()  # cache folders install() looked at in this process
-
-
-def _package() -> Path:
-    return Path(__file__).resolve().parents[2]
 
 
 def _numba_subpath(directory: Path) -> str:
@@ -54,7 +50,7 @@ def _numba_subpath(directory: Path) -> str:
 def _source_dirs() -> dict[str, str]:
     """Numba's cache subfolder -> the package directory it holds kernels of (its parts joined by "-", e.g.
     ``backends-batched``)."""
-    package = _package()
+    package = Path(__file__).resolve().parents[2]
     dirs = {path.parent for path in kernel_cache.compiled_sources()}
     return {_numba_subpath(d): "-".join(d.relative_to(package).parts) or "highway_lc" for d in dirs}
 
@@ -125,6 +121,11 @@ def shipped_set(shipped: Path = SHIPPED) -> Path | None:
     return folder if all(manifest.get(k) == v for k, v in _platform().items()) else None
 
 
+def shipped_variants(folder: Path) -> list[str]:
+    """The variants a shipped folder (:func:`shipped_set`'s) holds."""
+    return json.loads((folder / MANIFEST).read_text())["variants"]
+
+
 def _rekeyed_index(source: Path, host: tuple) -> bytes:
     """A shipped index file (Numba's ``.nbi``: its version, then the source's stamp and the entries) with each
     portable entry's CPU replaced by the host's (``host``: the codegen's ``magic_tuple()``)."""
@@ -155,7 +156,7 @@ def install(variant: str, shipped: Path = SHIPPED) -> bool:
         return False
     _tried.add(str(target))
     folder = shipped_set(shipped)
-    if folder is None or variant not in json.loads((folder / MANIFEST).read_text())["variants"]:
+    if folder is None or variant not in (variants := shipped_variants(folder)):
         return False
     from filelock import FileLock
 
@@ -165,15 +166,15 @@ def install(variant: str, shipped: Path = SHIPPED) -> bool:
         with FileLock(target / ".install.lock"):
             if any(target.glob("warm-*")):
                 return False  # installed meanwhile, or a variant this host compiled itself: left as it is
-            _copy(folder, target)
+            _copy(folder, target, variants)
     except (OSError, KeyError):  # a read-only cache, or a shipped folder of other sources: compile instead
         return False
     return True
 
 
-def _copy(folder: Path, target: Path) -> None:
+def _copy(folder: Path, target: Path, variants: list[str]) -> None:
     """The shipped set ``folder`` into the cache folder ``target``, each index re-keyed to the host's CPU, then
-    the shipped variants' warm markers."""
+    the warm markers of its ``variants``."""
     from numba.core.registry import cpu_target
 
     host = cpu_target.target_context.codegen().magic_tuple()
@@ -182,13 +183,6 @@ def _copy(folder: Path, target: Path) -> None:
         dest = target / dirs[source.name]
         dest.mkdir(exist_ok=True)
         for f in sorted(source.glob("*.nbc")) + sorted(source.glob("*.nbi")):  # an index after its data
-            _write(dest / f.name, _rekeyed_index(f, host) if f.suffix == ".nbi" else f.read_bytes())
-    for name in json.loads((folder / MANIFEST).read_text())["variants"]:
+            write_atomic(dest / f.name, _rekeyed_index(f, host) if f.suffix == ".nbi" else f.read_bytes())
+    for name in variants:
         kernel_cache.mark_warm(name)
-
-
-def _write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` whole (a temporary file renamed: another process may install at once)."""
-    tmp = path.with_name(f"{path.name}.{hashlib.sha1(os.urandom(8)).hexdigest()[:8]}.tmp")
-    tmp.write_bytes(data)
-    tmp.replace(path)

@@ -83,13 +83,11 @@ def _compile(variants: list[str]) -> None:
 
 def _portable(variants: list[str]) -> int:
     """Build the shipped portable kernels of ``variants``, unless those of these sources are there."""
-    import json
-
     from highway_lc.backends.batched import shipped
     from highway_lc.errors import UserError
 
     folder = shipped.shipped_set(shipped.SHIPPED)
-    have = json.loads((folder / shipped.MANIFEST).read_text())["variants"] if folder else []
+    have = shipped.shipped_variants(folder) if folder else []
     if set(variants) <= set(have):
         logger.info(f"portable kernels of these sources already in {folder}")
     else:

@@ -101,18 +101,18 @@ class CompiledPPO(PPO):
         per_epoch = -(-n // self.batch_size)
         stats, done, stopped = np.zeros((self.n_epochs * per_epoch, 6)), 0, False
         last_epoch = slice(0, 0)
+        if not buffer.generator_ready:  # (as the buffer's get() flattens it; that draws nothing)
+            for name in _BUFFER_ARRAYS:
+                buffer.__dict__[name] = buffer.swap_and_flatten(buffer.__dict__[name])
+            buffer.generator_ready = True
+        # Once an update: flattened (n x 1) columns, contiguous float32 and int64 (the types cu.warm_up compiles for).
+        col = {k: np.ascontiguousarray(buffer.__dict__[k].reshape(n, -1)[:, 0]) for k in _BUFFER_ARRAYS[1:]}
+        obs, actions = np.ascontiguousarray(buffer.observations, np.float32), col["actions"].astype(np.int64)
         for _ in range(self.n_epochs):
             perm = np.random.permutation(n)  # as the buffer's get() draws it, one an epoch
-            if not buffer.generator_ready:
-                for name in _BUFFER_ARRAYS:
-                    buffer.__dict__[name] = buffer.swap_and_flatten(buffer.__dict__[name])
-                buffer.generator_ready = True
-            # (flattened: n x 1; contiguous float32 and int64, the types cu.warm_up compiles for)
-            col = {k: np.ascontiguousarray(buffer.__dict__[k].reshape(n, -1)[:, 0]) for k in _BUFFER_ARRAYS[1:]}
             count = cu.ppo_epochs(  # type: ignore[call-arg]
-                flat, *moments, step, layers, nets, np.ascontiguousarray(buffer.observations, np.float32),
-                col["actions"].astype(np.int64), col["log_probs"], col["advantages"], col["returns"], perm[None, :],
-                self.batch_size, hyper, stats[done:],
+                flat, *moments, step, layers, nets, obs, actions, col["log_probs"], col["advantages"], col["returns"],
+                perm[None, :], self.batch_size, hyper, stats[done:],
             )  # fmt: skip
             stopped = stats[done + count - 1, cu.S_KL] > 1.5 * target_kl
             step += count - stopped
