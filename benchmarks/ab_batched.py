@@ -93,22 +93,21 @@ def main(argv: list[str] | None = None) -> dict:
     ours = Path(__file__).resolve().parents[1]
     if args.repeats < 1 or args.decisions < 1 or args.num_envs < 1:
         parser.error("--repeats, --decisions and --num-envs must be >= 1")
-    caches = tempfile.TemporaryDirectory(prefix="ab-portable-")
-    if args.portable:
-        if args.baseline or shipped_set() is None:
-            parser.error("--portable takes no --baseline, and needs portable kernels: highway-lc compile --portable")
-        host = {"NUMBA_CACHE_DIR": f"{caches.name}/host", SWITCH: "0"}
-        pair = [("host compile", ours, host), ("portable", ours, {"NUMBA_CACHE_DIR": f"{caches.name}/portable"})]
-    else:
-        if not args.baseline or not (Path(args.baseline) / "highway_lc" / "__init__.py").is_file():
-            parser.error(f"--baseline {args.baseline} holds no highway_lc package")
-        pair = [("baseline", Path(args.baseline), {}), ("this tree", ours, {})]
+    if args.portable and (args.baseline or shipped_set() is None):
+        parser.error("--portable takes no --baseline, and needs portable kernels: highway-lc compile --portable")
+    if not args.portable and (not args.baseline or not (Path(args.baseline) / "highway_lc" / "__init__.py").is_file()):
+        parser.error(f"--baseline {args.baseline} holds no highway_lc package")
     per = 1e6 / (args.decisions * args.num_envs)
-    runs: dict[str, list[dict]] = {name: [] for name, _, _ in pair}
-    for r in range(args.repeats):
-        for name, tree, extra in pair if r % 2 == 0 else pair[::-1]:  # alternate who goes first
-            runs[name].append(run_once(tree, args.density, args.num_envs, args.decisions, args.parallel, **extra))
-    caches.cleanup()
+    with tempfile.TemporaryDirectory(prefix="ab-portable-") as caches:  # (--portable's two kernel caches)
+        if args.portable:
+            host = {"NUMBA_CACHE_DIR": f"{caches}/host", SWITCH: "0"}
+            pair = [("host compile", ours, host), ("portable", ours, {"NUMBA_CACHE_DIR": f"{caches}/portable"})]
+        else:
+            pair = [("baseline", Path(args.baseline), {}), ("this tree", ours, {})]
+        runs: dict[str, list[dict]] = {name: [] for name, _, _ in pair}
+        for r in range(args.repeats):
+            for name, tree, extra in pair if r % 2 == 0 else pair[::-1]:  # alternate who goes first
+                runs[name].append(run_once(tree, args.density, args.num_envs, args.decisions, args.parallel, **extra))
     (first, a), (second, b) = runs.items()
     ratios = [x["cpu_s"] / y["cpu_s"] for x, y in zip(a, b, strict=True)]
     same = len({run["state"] for rs in runs.values() for run in rs}) == 1

@@ -73,7 +73,7 @@ def compiled_sources() -> list[Path]:
     it runs before any kernel module is imported, in milliseconds (the package's import calls it)."""
     package, here = Path(__file__).resolve().parents[2], Path(__file__).resolve().parent
     machinery = {here / name for name in _CACHE_MACHINERY}
-    pending = sorted(set(here.glob("*.py")) - machinery) + [package.joinpath(*COMPILED_ELSEWHERE)]
+    pending = sorted(here.glob("*.py")) + [package.joinpath(*COMPILED_ELSEWHERE)]
     found: set[Path] = set()
     while pending:
         path = pending.pop()
