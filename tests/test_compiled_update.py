@@ -121,3 +121,15 @@ def test_a_policy_it_does_not_cover_runs_sb3s_update():
     assert layer_table(ours) is None
     for p, q in zip(ours.policy.parameters(), theirs.policy.parameters(), strict=True):
         np.testing.assert_array_equal(p.detach().numpy(), q.detach().numpy())
+
+
+def test_without_scipy_it_runs_sb3s_update(monkeypatch):
+    # Numba's np.dot needs SciPy's BLAS, which the core install does not bring: SB3's update then, the same result.
+    from highway_lc.experiments.training import compiled_ppo
+
+    monkeypatch.setattr(compiled_ppo, "blas_available", lambda: False)
+    ours, _ = trained(CompiledPPO, batch_size=64, n_epochs=1)
+    theirs, _ = trained(PPO, batch_size=64, n_epochs=1)
+    assert layer_table(ours) is None
+    for p, q in zip(ours.policy.parameters(), theirs.policy.parameters(), strict=True):
+        np.testing.assert_array_equal(p.detach().numpy(), q.detach().numpy())
