@@ -133,3 +133,28 @@ def test_without_scipy_it_runs_sb3s_update(monkeypatch):
     assert layer_table(ours) is None
     for p, q in zip(ours.policy.parameters(), theirs.policy.parameters(), strict=True):
         np.testing.assert_array_equal(p.detach().numpy(), q.detach().numpy())
+
+
+def test_compare_learners_finds_where_two_runs_part(tmp_path, capsys):
+    import json
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import compare_learners
+
+    rollout = {"timesteps": 32768, "episodes": 240, "episode_success_mean": 0.8, "episode_return_mean": -265.6}
+    rollout.update(value_loss=690.15, approx_kl=0.0108)
+    evaluation = {"timesteps": 0, "success_rate": 1.0, "collision_rate": 0.0, "average_return": -207.2}
+    evaluation["shield_interventions"] = 16
+    runs = {}
+    for learner, episodes in (("torch", 250), ("compiled", 251)):
+        second = {**rollout, "timesteps": 65536, "episodes": episodes}
+        state = {"config": {"seed": 0, "learner": learner}, "rollouts": [rollout, second], "evaluations": [evaluation]}
+        runs[learner] = tmp_path / learner
+        runs[learner].mkdir()
+        (runs[learner] / "checkpoint.json").write_text(json.dumps(state))
+    result = compare_learners.main([str(runs["torch"]), str(runs["compiled"]), "--json", str(tmp_path / "cmp.json")])
+    assert result["first_different_episodes"] == 1 and result["evaluations_identical"] == 1
+    assert "the episodes first differ at rollout 2" in capsys.readouterr().out
+    assert json.loads((tmp_path / "cmp.json").read_text())["first_different_rollout"] == 1
