@@ -54,6 +54,10 @@ NUMBA_CACHE_DIR="$work/numba" run evaluate --backend batched --policy pretrained
 clean stderr.txt "highway-lc evaluate --backend batched"
 if grep -i "compiling" stderr.txt; then fail "a first batched run compiled the kernels: the wheel's portable kernels were not used"; fi
 ls "$work"/numba/highway-lc-*/warm-serial-shield > /dev/null || fail "the shipped kernels were not installed into the empty cache"
+# (the markers come with the install, so also count Numba's files: a kernel compiled here would add its own)
+shipped_nbc=$(find "$work/venv" -path "*/batched/kernels/*" -name "*.nbc" | wc -l)
+cached_nbc=$(find "$work"/numba -name "*.nbc" | wc -l)
+[ "$cached_nbc" -eq "$shipped_nbc" ] || fail "the first batched run compiled kernels: $cached_nbc cached files, $shipped_nbc shipped"
 run render --policy pretrained --shield --config configs/dense.yaml --out episode.gif --max-seconds 3 > render.json 2> stderr.txt \
   || { cat stderr.txt; fail "render failed"; }
 clean stderr.txt "highway-lc render"

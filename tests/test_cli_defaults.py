@@ -182,10 +182,11 @@ def test_the_kernel_cache_is_keyed_by_version_and_sources(monkeypatch, tmp_path)
     # numba caches the kernels in the keyed folder (set when the package was imported)
     assert Path(simulation.decide._cache._cache_path).is_relative_to(kernel_cache.cache_dir())
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "mine"))
-    assert kernel_cache.cache_dir() == tmp_path / "mine" / f"highway-lc-{key}"  # the user's folder, honoured
+    place = kernel_cache.place_key()  # this install's: another install of the same sources compiles its own
+    assert kernel_cache.cache_dir() == tmp_path / "mine" / f"highway-lc-{key}-{place}"  # the user's folder, honoured
     monkeypatch.delenv("NUMBA_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    assert kernel_cache.cache_dir() == tmp_path / "xdg" / "highway-lc" / "kernels" / key
+    assert kernel_cache.cache_dir() == tmp_path / "xdg" / "highway-lc" / "kernels" / f"{key}-{place}"
     # another source of the backend: another key (an in-place upgrade never loads stale kernels)
     real = Path.read_bytes
     monkeypatch.setattr(

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import pickle
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -58,10 +59,13 @@ def portable_set(tmp_path_factory) -> Path:
     return out
 
 
-def run_child(cache: Path, portable: Path, **env: str) -> dict:
+def run_child(cache: Path, portable: Path, package_parent: Path | None = None, **env: str) -> dict:
+    """CHILD in the kernel cache root ``cache``, importing highway_lc from ``package_parent`` (default: this one)."""
+    path = {"PYTHONPATH": os.pathsep.join([str(package_parent), os.environ.get("PYTHONPATH", "")])}
     done = subprocess.run(
         [sys.executable, "-c", CHILD, str(portable)],
-        env={**os.environ, "NUMBA_CACHE_DIR": str(cache), **env},
+        env={**os.environ, "NUMBA_CACHE_DIR": str(cache), **(path if package_parent else {}), **env},
+        cwd=package_parent,  # (python -c imports from its working directory first)
         capture_output=True,
         text=True,
     )
@@ -76,8 +80,19 @@ def test_an_empty_cache_installs_the_shipped_kernels_and_compiles_nothing(portab
     again = run_child(tmp_path / "cache", portable_set)  # the next process finds them installed
     assert not again["installed"] and again["misses"] == 0 and again["digest"] == first["digest"]
     manifest = json.loads((shipped.shipped_set(portable_set) / shipped.MANIFEST).read_text())
-    warm = tmp_path / "cache" / f"highway-lc-{kernel_cache.source_key()}"
+    warm = tmp_path / "cache" / f"highway-lc-{kernel_cache.source_key()}-{kernel_cache.place_key()}"
     assert sorted(p.name for p in warm.glob("warm-*")) == [f"warm-{v}" for v in manifest["variants"]]
+
+
+def test_a_second_install_of_the_same_sources_installs_its_own_kernels(portable_set, tmp_path):
+    # Numba files a kernel under its source's absolute path: a copy of the package elsewhere (another venv, another
+    # clone) sharing the cache root must not take the first one's warm markers and compile unannounced.
+    run_child(tmp_path / "cache", portable_set)
+    shutil.copytree(Path(shipped.__file__).parents[2], tmp_path / "elsewhere" / "highway_lc",
+                    ignore=shutil.ignore_patterns("kernels", "__pycache__"))  # fmt: skip
+    second = run_child(tmp_path / "cache", portable_set, package_parent=tmp_path / "elsewhere")
+    assert second["installed"] and second["hits"] > 0 and second["misses"] == 0
+    assert len(list((tmp_path / "cache").glob(f"highway-lc-{kernel_cache.source_key()}-*"))) == 2
 
 
 @pytest.mark.slow(reason="a host compile of the serial kernels, ~2 min")

@@ -8,9 +8,10 @@ keyed by highway-lc's version, highway-env's, and a hash of every source they ar
 the kernels compile and whose constants they freeze): an in-place upgrade or an edit compiles afresh, never
 runs stale code.
 
-The folder is ``$NUMBA_CACHE_DIR/highway-lc-<version>-<hash>`` when the user sets ``NUMBA_CACHE_DIR``,
-else ``$XDG_CACHE_HOME/highway-lc/kernels/<version>-<hash>`` (``~/.cache`` without ``XDG_CACHE_HOME``).
-Old folders are never used again and can be deleted. :func:`configure` must run before any kernel
+The folder is ``$NUMBA_CACHE_DIR/highway-lc-<version>-<hash>-<place>`` when the user sets ``NUMBA_CACHE_DIR``,
+else ``$XDG_CACHE_HOME/highway-lc/kernels/<version>-<hash>-<place>`` (``~/.cache`` without ``XDG_CACHE_HOME``),
+``<place>`` a hash of where the package is installed (:func:`place_key`). Old folders are never used again and
+can be deleted. :func:`configure` must run before any kernel
 module is imported (numba picks a kernel's cache folder when it is decorated): the package's
 ``__init__`` calls it.
 
@@ -101,6 +102,17 @@ def source_key() -> str:
     return f"{__version__}-{digest.hexdigest()[:12]}"
 
 
+def place_key(package: Path | None = None) -> str:
+    """8 hex digits of the package's absolute path. Numba files each kernel under a hash of its source file's
+    path, so two installs of the same sources (two venvs, two clones) share no kernel: in one folder, the second
+    would find the first's ``warm-*`` markers, compile unannounced and install no shipped kernel.
+
+    :param package: the ``highway_lc`` folder (default: this one)
+    """
+    package = package or Path(__file__).resolve().parents[2]
+    return hashlib.sha256(os.fsencode(package)).hexdigest()[:8]
+
+
 def cache_root() -> tuple[Path, str]:
     """The folder holding the keyed cache folders, and the prefix of their names."""
     user = os.environ.get("NUMBA_CACHE_DIR")
@@ -113,7 +125,7 @@ def cache_root() -> tuple[Path, str]:
 def cache_dir() -> Path:
     """This package's kernel cache folder (see the module's docstring)."""
     root, prefix = cache_root()
-    return root / f"{prefix}{source_key()}"
+    return root / f"{prefix}{source_key()}-{place_key()}"
 
 
 def configure() -> Path:
