@@ -92,8 +92,10 @@ def test_the_compiled_update_is_sb3s(case):
         for p, q in zip(theirs.policy.parameters(), filled(PPO, **kwargs).policy.parameters(), strict=True)
     )
     assert moved > 1e-4  # the update changed the parameters
+    # Both compute in float32, summing in other orders: their roundings differ, and Adam's steps carry them on
+    # (a few float32 ulps a step; 1.2e-5 of the change after 16 steps at lr 1e-2, the KL case, measured).
     for p, q in zip(ours.policy.parameters(), theirs.policy.parameters(), strict=True):
-        np.testing.assert_allclose(p.detach().numpy(), q.detach().numpy(), rtol=0, atol=1e-5 * moved + 1e-7)
+        np.testing.assert_allclose(p.detach().numpy(), q.detach().numpy(), rtol=0, atol=2e-5 * moved + 1e-7)
         a, b = ours.policy.optimizer.state[p], theirs.policy.optimizer.state[q]
         assert float(a["step"]) == float(b["step"])
         np.testing.assert_allclose(a["exp_avg"].numpy(), b["exp_avg"].numpy(), rtol=1e-3, atol=1e-7)
@@ -123,18 +125,6 @@ def test_a_policy_it_does_not_cover_runs_sb3s_update():
         np.testing.assert_array_equal(p.detach().numpy(), q.detach().numpy())
 
 
-def test_without_scipy_it_runs_sb3s_update(monkeypatch):
-    # Numba's np.dot needs SciPy's BLAS, which the core install does not bring: SB3's update then, the same result.
-    from highway_lc.experiments.training import compiled_ppo
-
-    monkeypatch.setattr(compiled_ppo, "blas_available", lambda: False)
-    ours, _ = trained(CompiledPPO, batch_size=64, n_epochs=1)
-    theirs, _ = trained(PPO, batch_size=64, n_epochs=1)
-    assert layer_table(ours) is None
-    for p, q in zip(ours.policy.parameters(), theirs.policy.parameters(), strict=True):
-        np.testing.assert_array_equal(p.detach().numpy(), q.detach().numpy())
-
-
 def test_compare_learners_finds_where_two_runs_part(tmp_path, capsys):
     import json
     import sys
@@ -158,3 +148,15 @@ def test_compare_learners_finds_where_two_runs_part(tmp_path, capsys):
     assert result["first_different_episodes"] == 1 and result["evaluations_identical"] == 1
     assert "the episodes first differ at rollout 2" in capsys.readouterr().out
     assert json.loads((tmp_path / "cmp.json").read_text())["first_different_rollout"] == 1
+
+
+def test_the_compiled_tanh_is_tanh_to_float32_precision():
+    from highway_lc.experiments.training import compiled_update as cu
+
+    tanh = cu._tanh.py_func  # (the same arithmetic as compiled: float32 throughout)
+    x = np.linspace(-12, 12, 48_001, dtype=np.float32)
+    y = np.array([tanh(v) for v in x], dtype=np.float32)
+    np.testing.assert_allclose(y, np.tanh(x.astype(np.float64)), rtol=0, atol=3.5e-7)
+    assert y.dtype == np.float32 and np.all(np.abs(y) <= 1) and np.array_equal(y, -y[::-1])  # bounded, odd
+    compiled = np.array([cu._tanh(v) for v in x[::97]])
+    np.testing.assert_array_equal(compiled, y[::97])

@@ -68,11 +68,8 @@ def _compile(variants: list[str]) -> None:
         cached = kernel_cache.is_warm(name)
         start = time.perf_counter()
         if VARIANTS[name] is None:
-            from highway_lc.experiments.training import compiled_ppo, compiled_update
+            from highway_lc.experiments.training import compiled_update
 
-            if not compiled_ppo.blas_available():
-                logger.info(f"{name}: skipped (it needs SciPy: pip install scipy; training runs SB3's update without)")
-                continue
             compiled_update.warm_up()
             kernel_cache.mark_warm(name)
         else:

@@ -4,12 +4,10 @@ Everything but ``train`` is SB3's PPO (rollouts, GAE, saving and loading: a save
 draws the same permutations from NumPy's global generator as SB3's rollout buffer, steps the same parameters
 and Adam moments (read from the policy and its optimizer, written back after each epoch, so a checkpoint holds
 them), and logs SB3's ``train/*`` values. A policy it does not cover (not two plain MLPs on a flat observation
-and a discrete action, another optimizer, a clipped value function, a GPU, no SciPy) runs SB3's own ``train``.
+and a discrete action, another optimizer, a clipped value function, a GPU) runs SB3's own ``train``.
 """
 
 from __future__ import annotations
-
-import importlib.util
 
 import numpy as np
 import torch
@@ -35,19 +33,12 @@ def _mlp_rows(modules: list[torch.nn.Module], head: torch.nn.Linear) -> list[tup
     return [*rows, (head, cu.IDENTITY)] if type(head) is torch.nn.Linear else None
 
 
-def blas_available() -> bool:
-    """Whether SciPy is installed: Numba's ``np.dot``, which the compiled update multiplies with, calls its BLAS.
-    (Not a core dependency: a core install without it trains with SB3's update.)"""
-    return importlib.util.find_spec("scipy") is not None
-
-
 def layer_table(model: PPO) -> tuple[np.ndarray, np.ndarray, list[torch.Tensor]] | None:
     """The compiled update's layer table of ``model``'s policy, its net bounds and the parameters in its flat
     order; None if the compiled update does not cover the model (then SB3's ``train`` runs)."""
     policy, opt = model.policy, model.policy.optimizer
     if (
-        not blas_available()
-        or policy.device.type != "cpu"
+        policy.device.type != "cpu"
         or not isinstance(model.action_space, spaces.Discrete)
         or not isinstance(model.observation_space, spaces.Box)
         or len(model.observation_space.shape) != 1
@@ -119,9 +110,9 @@ class CompiledPPO(PPO):
         obs, actions = np.ascontiguousarray(buffer.observations, np.float32), col["actions"].astype(np.int64)
         for _ in range(self.n_epochs):
             perm = np.random.permutation(n)  # as the buffer's get() draws it, one an epoch
-            count = cu.ppo_epochs(  # type: ignore[call-arg]
+            count = cu.ppo_epoch(  # type: ignore[call-arg]
                 flat, *moments, step, layers, nets, obs, actions, col["log_probs"], col["advantages"], col["returns"],
-                perm[None, :], self.batch_size, hyper, stats[done:],
+                perm, self.batch_size, hyper, stats[done:],
             )  # fmt: skip
             stopped = stats[done + count - 1, cu.S_KL] > 1.5 * target_kl
             step += count - stopped

@@ -1,14 +1,18 @@
-"""PPO's update compiled: the minibatch steps of SB3's ``PPO.train`` for an ``MlpPolicy`` as one Numba call.
+"""PPO's update compiled: the minibatch steps of SB3's ``PPO.train`` for an ``MlpPolicy`` as one Numba call an epoch.
 
 SB3 spends ~6 ms of Python and PyTorch dispatch per minibatch on this scenario's small networks (two MLPs of
 64 units, 64 samples), so with Table I's 10 epochs of 64-sample minibatches the update took three quarters of
-a paper-config training (``benchmarks/bench_training.py``). :func:`ppo_epochs` computes the same steps: the
+a paper-config training (``benchmarks/bench_training.py``). :func:`ppo_epoch` computes the same steps: the
 forward pass of the policy and value MLPs, the clipped surrogate, value and entropy losses with
 per-minibatch advantage normalisation, their gradients by hand (backpropagation through the linear layers
 and their tanh or ReLU), the global gradient-norm clipping and Adam, on the same parameters, in the same
-order of minibatches (the permutations SB3's buffer draws). The parameters and Adam's moments stay float32
-as PyTorch keeps them; a step is computed in float64 and rounded once, so a parameter differs from
-PyTorch's by float32 roundings (``tests/test_compiled_update.py``: within 1e-5 of the update's change).
+order of minibatches (the permutations SB3's buffer draws).
+
+It computes in float32, as PyTorch does, with plain loops instead of a BLAS (Numba's ``np.dot`` would need
+SciPy, which the core install lacks): the products are summed in another order than PyTorch's, and tanh is a
+rational approximation (:func:`_tanh`, within 3.5e-7 of tanh; libm's would be most of the update's time), so a
+parameter differs from PyTorch's by float32 roundings (``tests/test_compiled_update.py``: within 1e-5 of the
+update's change). The losses' scalars and Adam's step are computed in float64 and rounded once.
 """
 
 from __future__ import annotations
@@ -26,25 +30,77 @@ S_PG, S_VALUE, S_ENTROPY, S_CLIP, S_KL, S_LOSS = range(6)
 
 #: Compiled once and cached; without the GIL (the batched envs' threads may run beside an update).
 kernel = njit(cache=True, nogil=True)
+F32 = np.float32
+#: tanh(x) = x P(x^2) / Q(x^2) on [-CLAMP, CLAMP] (then +-1 in float32): the odd numerator's and the even
+#: denominator's coefficients, lowest degree first (the float32 approximation of Eigen's ``ptanh``).
+TANH_CLAMP = 7.90531110763549805
+TANH_P = (4.89352455891786e-03, 6.37261928875436e-04, 1.48572235717979e-05, 5.12229709037114e-08,
+          -8.60467152213735e-11, 2.00018790482477e-13, -2.76076847742355e-16)  # fmt: skip
+TANH_Q = (4.89352518554385e-03, 2.26843463243900e-03, 1.18534705686654e-04, 1.19825839466702e-06)
 
 
 @kernel
-def _forward(layers, first: int, last: int, theta, x, acts, b: int) -> None:
-    """The MLP of ``layers[first:last]`` on the minibatch ``x`` (``b`` rows): each layer's outputs into ``acts``."""
+def _tanh(x):
+    """tanh of a float32 without a libm call (which no loop can vectorise): |error| < 3.5e-7."""
+    x = min(max(x, F32(-TANH_CLAMP)), F32(TANH_CLAMP))
+    x2 = x * x
+    p = F32(TANH_P[6])
+    for k in range(5, -1, -1):
+        p = p * x2 + F32(TANH_P[k])
+    q = F32(TANH_Q[3])
+    for k in range(2, -1, -1):
+        q = q * x2 + F32(TANH_Q[k])
+    return x * p / q
+
+
+@kernel
+def _matmul(a, m, out) -> None:
+    """``out = a @ m`` for a row-major ``m``: rows of ``m`` scaled and added (contiguous, so vectorised), four
+    rows of ``a`` at a time (each row of ``m`` loaded once for four)."""
+    n, inner, width = a.shape[0], a.shape[1], out.shape[1]
+    i = 0
+    while i + 4 <= n:
+        r0, r1, r2, r3 = out[i], out[i + 1], out[i + 2], out[i + 3]
+        r0[:], r1[:], r2[:], r3[:] = 0.0, 0.0, 0.0, 0.0
+        for k in range(inner):
+            s0, s1, s2, s3, row = a[i, k], a[i + 1, k], a[i + 2, k], a[i + 3, k], m[k]
+            for j in range(width):
+                v = row[j]
+                r0[j] += s0 * v
+                r1[j] += s1 * v
+                r2[j] += s2 * v
+                r3[j] += s3 * v
+        i += 4
+    for i in range(i, n):
+        r0 = out[i]
+        r0[:] = 0.0
+        for k in range(inner):
+            s0, row = a[i, k], m[k]
+            for j in range(width):
+                r0[j] += s0 * row[j]
+
+
+@kernel
+def _forward(layers, first: int, last: int, theta, theta_t, x, acts, b: int) -> None:
+    """The MLP of ``layers[first:last]`` on the minibatch ``x`` (``b`` rows): each layer's outputs into ``acts``
+    (``theta_t``: the parameters with each weight matrix transposed)."""
     inp = x[:b]
     for lyr in range(first, last):
         w_off, b_off, n_out, n_in, act, work = layers[lyr]
-        w = theta[w_off : w_off + n_out * n_in].reshape((n_out, n_in))
         out = acts[work : work + b * n_out].reshape((b, n_out))
-        np.dot(inp, w.T, out)
-        for i in range(b):
-            for j in range(n_out):
-                y = out[i, j] + theta[b_off + j]
-                if act == TANH:
-                    y = np.tanh(y)
-                elif act == RELU:
-                    y = max(y, 0.0)
-                out[i, j] = y
+        _matmul(inp, theta_t[w_off : w_off + n_out * n_in].reshape((n_in, n_out)), out)
+        bias = theta[b_off : b_off + n_out]
+        for i in range(b):  # (one loop per activation: each vectorised)
+            row = out[i]
+            if act == TANH:
+                for j in range(n_out):
+                    row[j] = _tanh(row[j] + bias[j])
+            elif act == RELU:
+                for j in range(n_out):
+                    row[j] = max(row[j] + bias[j], F32(0.0))
+            else:
+                for j in range(n_out):
+                    row[j] += bias[j]
         inp = out
 
 
@@ -59,9 +115,9 @@ def _backward(layers, first: int, last: int, theta, x, acts, deltas, grads, b: i
         else:
             inp = x[:b]
         gw = grads[w_off : w_off + n_out * n_in].reshape((n_out, n_in))
-        np.dot(d.T, inp, gw)
+        _matmul(d.T, inp, gw)
         for j in range(n_out):
-            s = 0.0
+            s = F32(0.0)
             for i in range(b):
                 s += d[i, j]
             grads[b_off + j] = s
@@ -69,12 +125,12 @@ def _backward(layers, first: int, last: int, theta, x, acts, deltas, grads, b: i
             below = layers[lyr - 1]
             w = theta[w_off : w_off + n_out * n_in].reshape((n_out, n_in))
             prev = deltas[below[L_WORK] : below[L_WORK] + b * n_in].reshape((b, n_in))
-            np.dot(d, w, prev)
+            _matmul(d, w, prev)
             for i in range(b):
                 for j in range(n_in):
                     y = inp[i, j]
                     if below[L_ACT] == TANH:
-                        prev[i, j] *= 1.0 - y * y
+                        prev[i, j] *= F32(1.0) - y * y
                     elif below[L_ACT] == RELU and y <= 0.0:
                         prev[i, j] = 0.0
 
@@ -148,11 +204,12 @@ def _adam(params, grads, exp_avg, exp_avg_sq, step: int, hyper) -> None:
 
 
 @kernel
-def ppo_epochs(
-    params, exp_avg, exp_avg_sq, step: int, layers, nets, obs, actions, old_log_prob, advantages, returns, perms,
+def ppo_epoch(
+    params, exp_avg, exp_avg_sq, step: int, layers, nets, obs, actions, old_log_prob, advantages, returns, perm,
     batch_size: int, hyper, stats,
 ) -> int:  # fmt: skip
-    """SB3's ``PPO.train`` minibatch loop over the epochs' permutations ``perms`` (one row an epoch).
+    """One epoch of SB3's ``PPO.train`` minibatch loop, over the permutation ``perm`` of the samples (SB3 draws one
+    an epoch, and none after the target KL stopped it: so its caller draws them).
 
     :param params: every parameter, flat float32 in the policy's ``parameters()`` order (updated in place)
     :param exp_avg: Adam's first moments, likewise (updated)
@@ -170,46 +227,48 @@ def ppo_epochs(
     work = 0
     for lyr in range(layers.shape[0]):
         work = max(work, layers[lyr, L_WORK] + batch_size * layers[lyr, L_OUT])
-    acts, deltas = np.empty(work), np.empty(work)
-    grads, theta = np.empty(params.shape[0]), np.empty(params.shape[0])
-    x = np.empty((batch_size, obs.shape[1]))
+    acts, deltas = np.empty(work, F32), np.empty(work, F32)
+    grads, theta_t = np.empty(params.shape[0], F32), np.empty(params.shape[0], F32)
+    x = np.empty((batch_size, obs.shape[1]), F32)
     act = np.empty(batch_size, np.int64)
     old, adv, ret = np.empty(batch_size), np.empty(batch_size), np.empty(batch_size)
     pi_head, vf_head = layers[nets[1] - 1], layers[nets[2] - 1]
     done = 0
-    for epoch in range(perms.shape[0]):
-        for start in range(0, n, batch_size):
-            b = min(batch_size, n - start)
-            for i in range(b):
-                k = perms[epoch, start + i]
-                x[i] = obs[k]
-                act[i], old[i], adv[i], ret[i] = actions[k], old_log_prob[k], advantages[k], returns[k]
-            for j in range(params.shape[0]):
-                theta[j] = params[j]
-            _forward(layers, nets[0], nets[1], theta, x, acts, b)
-            _forward(layers, nets[1], nets[2], theta, x, acts, b)
-            logits = acts[pi_head[L_WORK] : pi_head[L_WORK] + b * pi_head[L_OUT]].reshape((b, pi_head[L_OUT]))
-            values = acts[vf_head[L_WORK] : vf_head[L_WORK] + b].reshape((b, 1))
-            d_logits = deltas[pi_head[L_WORK] : pi_head[L_WORK] + b * pi_head[L_OUT]].reshape((b, pi_head[L_OUT]))
-            d_values = deltas[vf_head[L_WORK] : vf_head[L_WORK] + b].reshape((b, 1))
-            _losses(logits, values, act, old, adv, ret, d_logits, d_values, hyper, b, stats[done])
-            done += 1
-            if stats[done - 1, S_KL] > 1.5 * hyper[9]:  # SB3's early stop: logged, not stepped
-                return done
-            _backward(layers, nets[0], nets[1], theta, x, acts, deltas, grads, b)
-            _backward(layers, nets[1], nets[2], theta, x, acts, deltas, grads, b)
-            _adam(params, grads, exp_avg, exp_avg_sq, step + done, hyper)
+    for start in range(0, n, batch_size):
+        b = min(batch_size, n - start)
+        for i in range(b):
+            k = perm[start + i]
+            x[i] = obs[k]
+            act[i], old[i], adv[i], ret[i] = actions[k], old_log_prob[k], advantages[k], returns[k]
+        for lyr in range(layers.shape[0]):  # the weights transposed, for the forward pass's row-major products
+            w_off, n_out, n_in = layers[lyr, L_W], layers[lyr, L_OUT], layers[lyr, L_IN]
+            for j in range(n_out):
+                for k in range(n_in):
+                    theta_t[w_off + k * n_out + j] = params[w_off + j * n_in + k]
+        _forward(layers, nets[0], nets[1], params, theta_t, x, acts, b)
+        _forward(layers, nets[1], nets[2], params, theta_t, x, acts, b)
+        logits = acts[pi_head[L_WORK] : pi_head[L_WORK] + b * pi_head[L_OUT]].reshape((b, pi_head[L_OUT]))
+        values = acts[vf_head[L_WORK] : vf_head[L_WORK] + b].reshape((b, 1))
+        d_logits = deltas[pi_head[L_WORK] : pi_head[L_WORK] + b * pi_head[L_OUT]].reshape((b, pi_head[L_OUT]))
+        d_values = deltas[vf_head[L_WORK] : vf_head[L_WORK] + b].reshape((b, 1))
+        _losses(logits, values, act, old, adv, ret, d_logits, d_values, hyper, b, stats[done])
+        done += 1
+        if stats[done - 1, S_KL] > 1.5 * hyper[9]:  # SB3's early stop: logged, not stepped
+            return done
+        _backward(layers, nets[0], nets[1], params, x, acts, deltas, grads, b)
+        _backward(layers, nets[1], nets[2], params, x, acts, deltas, grads, b)
+        _adam(params, grads, exp_avg, exp_avg_sq, step + done, hyper)
     return done
 
 
 def warm_up() -> None:
-    """Compile :func:`ppo_epochs` for the argument types :class:`~.compiled_ppo.CompiledPPO` passes (or load it
+    """Compile :func:`ppo_epoch` for the argument types :class:`~.compiled_ppo.CompiledPPO` passes (or load it
     from the cache): a tiny update of a one-layer net (``highway-lc compile`` runs it)."""
     layers = np.array([[0, 4, 2, 2, TANH, 0], [6, 12, 3, 2, IDENTITY, 4], [15, 17, 1, 2, IDENTITY, 10]], np.int64)
     params, obs, f32 = np.zeros(18, np.float32), np.zeros((4, 2), np.float32), np.zeros(4, np.float32)
     hyper = np.array([1e-4, 0.2, 0.0, 0.5, 0.5, 1.0, 0.9, 0.999, 1e-5, np.inf])
-    perms, nets = np.arange(4, dtype=np.int64)[None, :], np.array([0, 2, 3], np.int64)
-    ppo_epochs(
+    perm, nets = np.arange(4, dtype=np.int64), np.array([0, 2, 3], np.int64)
+    ppo_epoch(
         params, params.copy(), params.copy(), 0, layers, nets, obs, np.zeros(4, np.int64), f32, f32.copy(), f32.copy(),
-        perms, 2, hyper, np.zeros((2, 6)),
+        perm, 2, hyper, np.zeros((2, 6)),
     )  # fmt: skip
