@@ -1,8 +1,8 @@
 """The batched backend's step, this source tree against another one, side by side: alternating processes.
 
 For a change to the kernels measured on a shared machine: each repetition runs the same workload
-(``--num-envs`` envs at ``--density``, random actions from a fixed seed, no shield, ended episodes
-reset untimed with the next seed) once in a process importing the baseline's ``highway_lc`` and once
+(``--num-envs`` envs at ``--density``, random actions from a fixed seed, no shield unless ``--shield``,
+ended episodes reset untimed with the next seed) once in a process importing the baseline's ``highway_lc`` and once
 in one importing this tree's, in alternating order, so background load falls on both alike. Prints
 the CPU microseconds per decision of each, and the median of the per-repetition ratios; each process
 also hashes its final state, and the run says whether both simulated the same thing::
@@ -39,15 +39,15 @@ import highway_lc
 from highway_lc.backends.batched.shipped import SWITCH, shipped_set
 
 
-def timed_run(density: float, num_envs: int, decisions: int, parallel: bool) -> dict:
+def timed_run(density: float, num_envs: int, decisions: int, parallel: bool, shield: bool = False) -> dict:
     """The workload in this process, with whichever ``highway_lc`` it imports: wall and CPU seconds of the
-    timed ``step`` calls, a hash of the final state and the package's path."""
-    sim = new_batch(density, num_envs, parallel)
+    timed ``step`` calls, a hash of the final state (and of the shield's scores) and the package's path."""
+    sim = new_batch(density, num_envs, parallel, shield=shield)
     sim.step(np.zeros(num_envs, dtype=np.int64))  # compile or load the cache (and start the threads)
     run = timed_decisions(sim, decisions)
     s = sim.state
     digest = hashlib.sha256()
-    for a in (s.x, s.y, s.heading, s.speed, s.lane, s.count, sim.obs, sim.rewards):
+    for a in (s.x, s.y, s.heading, s.speed, s.lane, s.count, sim.obs, sim.rewards, *([sim.scores] if shield else [])):
         digest.update(np.ascontiguousarray(a).tobytes())
     return {"wall_s": run.wall_s, "cpu_s": run.cpu_s, "state": digest.hexdigest(), "package": highway_lc.__file__}
 
@@ -55,23 +55,24 @@ def timed_run(density: float, num_envs: int, decisions: int, parallel: bool) -> 
 #: A new process's run: this file's ``timed_run`` with the ``highway_lc`` its ``PYTHONPATH`` gives.
 CHILD = (
     "import json, sys; sys.path.insert(0, {here!r}); from ab_batched import timed_run; "
-    "print(json.dumps(timed_run({density}, {num_envs}, {decisions}, {parallel})))"
+    "print(json.dumps(timed_run({density}, {num_envs}, {decisions}, {parallel}, {shield})))"
 )
 
 
-def child_run(env: dict, cwd: Path, density: float, num_envs: int, decisions: int, parallel: bool) -> dict:
-    """:func:`timed_run` in a new process with the environment ``env``."""
+def child_run(env: dict, cwd: Path, *workload) -> dict:
+    """:func:`timed_run` of ``workload`` (its arguments) in a new process with the environment ``env``."""
     here = str(Path(__file__).resolve().parent)
-    code = CHILD.format(here=here, density=density, num_envs=num_envs, decisions=decisions, parallel=parallel)
+    names = ("density", "num_envs", "decisions", "parallel", "shield")
+    code = CHILD.format(here=here, **dict(zip(names, workload, strict=True)))
     run = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True, cwd=cwd)
     return json.loads(run.stdout.strip().splitlines()[-1])
 
 
-def run_once(tree: Path, density: float, num_envs: int, decisions: int, parallel: bool, **extra: str) -> dict:
-    """One timed run of the workload in a new process importing ``tree``'s ``highway_lc`` (``extra``: more of
-    its environment)."""
+def run_once(tree: Path, workload: tuple, **extra: str) -> dict:
+    """One timed run of the workload (:func:`timed_run`'s arguments) in a new process importing ``tree``'s
+    ``highway_lc`` (``extra``: more of its environment)."""
     env = {**os.environ, "PYTHONPATH": str(tree) + os.pathsep + os.environ.get("PYTHONPATH", ""), **extra}
-    result = child_run(env, tree, density, num_envs, decisions, parallel)
+    result = child_run(env, tree, *workload)
     if not Path(result["package"]).resolve().is_relative_to(tree.resolve()):
         raise RuntimeError(f"the run for {tree} imported highway_lc from {result['package']}")
     return result
@@ -88,6 +89,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--decisions", type=int, default=20, help="timed decisions per run")
     parser.add_argument("--repeats", type=int, default=5, help="pairs of runs")
     parser.add_argument("--parallel", action="store_true", help="the parallel kernel (envs over Numba's threads)")
+    parser.add_argument("--shield", action="store_true", help="the batched safety shield on (its scores hashed too)")
     parser.add_argument("--json", default=None, help="also write the runs to this JSON file")
     args = parser.parse_args(argv)
     ours = Path(__file__).resolve().parents[1]
@@ -107,13 +109,15 @@ def main(argv: list[str] | None = None) -> dict:
         runs: dict[str, list[dict]] = {name: [] for name, _, _ in pair}
         for r in range(args.repeats):
             for name, tree, extra in pair if r % 2 == 0 else pair[::-1]:  # alternate who goes first
-                runs[name].append(run_once(tree, args.density, args.num_envs, args.decisions, args.parallel, **extra))
+                workload = (args.density, args.num_envs, args.decisions, args.parallel, args.shield)
+                runs[name].append(run_once(tree, workload, **extra))
     (first, a), (second, b) = runs.items()
     ratios = [x["cpu_s"] / y["cpu_s"] for x, y in zip(a, b, strict=True)]
     same = len({run["state"] for rs in runs.values() for run in rs}) == 1
     print(
         f"density {args.density:g}, {args.num_envs} envs, {args.decisions} decisions x {args.repeats} pairs, "
-        f"parallel={args.parallel}, NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'default')}"
+        f"parallel={args.parallel}, shield={args.shield}, "
+        f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'default')}"
     )
     print("| tree | CPU us / decision (median) | decisions / CPU-s | wall us / decision (median) |")
     print("|---|---:|---:|---:|")

@@ -122,7 +122,7 @@ def profile_threads(density: float, num_envs: int, decisions: int, threads=(1, 2
     out = {}
     for n in threads:
         env = {**os.environ, "NUMBA_NUM_THREADS": str(n)}
-        r = child_run(env, Path.cwd(), density, num_envs, decisions, True)
+        r = child_run(env, Path.cwd(), density, num_envs, decisions, True, False)
         per = 1e6 / (decisions * num_envs)
         out[str(n)] = {
             "wall_us": r["wall_s"] * per,

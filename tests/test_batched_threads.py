@@ -79,8 +79,9 @@ def test_every_env_info_equals_one_env_info():
 def test_env_chunks_cover_every_env_once_and_pass_only_active_ones():
     from highway_lc.backends.batched.threads import EnvChunks
 
+    assert len(EnvChunks(256, 2).bounds) == 16 and len(EnvChunks(64, 2).bounds) == 4  # chunks of >= 16 envs...
     chunks = EnvChunks(37, 2)
-    assert len(chunks.bounds) > 2 * 2 and chunks.bounds[0][0] == 0 and chunks.bounds[-1][1] == 37
+    assert len(chunks.bounds) == 2 and chunks.bounds[0][0] == 0 and chunks.bounds[-1][1] == 37  # ...one a thread
     assert all(a[1] == b[0] for a, b in itertools.pairwise(chunks.bounds))
     seen = np.zeros(37, dtype=np.int64)
 

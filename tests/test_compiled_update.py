@@ -160,3 +160,19 @@ def test_the_compiled_tanh_is_tanh_to_float32_precision():
     assert y.dtype == np.float32 and np.all(np.abs(y) <= 1) and np.array_equal(y, -y[::-1])  # bounded, odd
     compiled = np.array([cu._tanh(v) for v in x[::97]])
     np.testing.assert_array_equal(compiled, y[::97])
+
+
+def test_a_first_update_in_a_cold_cache_is_announced_then_marked_warm(monkeypatch, tmp_path, caplog):
+    import logging
+
+    import numba
+
+    from highway_lc.backends.batched import kernel_cache
+    from highway_lc.experiments.training import compiled_update as cu
+
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path / "key"))
+    monkeypatch.setattr(kernel_cache, "_announced", {})
+    with caplog.at_level(logging.INFO, logger="highway_lc"):
+        trained(CompiledPPO, batch_size=64, n_epochs=1)
+    assert [r.getMessage() for r in caplog.records if "compiling" in r.getMessage()] != []
+    assert kernel_cache.is_warm(cu.VARIANT)  # the next process announces nothing

@@ -20,6 +20,9 @@ import numpy as np
 #: Chunks per thread: enough for the free thread to take over a busy one's share, few enough that the
 #: kernel calls' dispatch (under the GIL, ~50 us each with the state's tuples) stays a few % of a step.
 CHUNKS_PER_THREAD = 8
+#: Envs a chunk has at least (but one chunk a thread): smaller chunks' dispatch outweighs the balance they buy
+#: (training's 64 envs on 2 threads: 16 chunks of 4 took ~1.1x the CPU of 4 chunks of 16, measured).
+MIN_CHUNK_ENVS = 16
 
 _pools: dict[int, ThreadPoolExecutor] = {}
 _pools_lock = threading.Lock()
@@ -42,7 +45,8 @@ class EnvChunks:
 
     def __init__(self, num_envs: int, threads: int) -> None:
         self.threads = threads
-        count = 1 if threads == 1 else min(num_envs, threads * CHUNKS_PER_THREAD)
+        most = min(num_envs, threads * CHUNKS_PER_THREAD, max(threads, num_envs // MIN_CHUNK_ENVS))
+        count = 1 if threads == 1 else most
         size = math.ceil(num_envs / count)
         self.bounds = [(lo, min(lo + size, num_envs)) for lo in range(0, num_envs, size)]
         self._masks = [np.zeros(num_envs, dtype=np.bool_) for _ in self.bounds]

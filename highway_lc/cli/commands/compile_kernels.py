@@ -20,7 +20,7 @@ VARIANTS = {
     "parallel-plain": (True, False),
     "serial-shield": (False, True),
     "parallel-shield": (True, True),
-    "ppo-update": None,
+    "ppo-update": None,  # (compiled_update.VARIANT)
 }
 
 

@@ -16,6 +16,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.torch_layers import FlattenExtractor
 from stable_baselines3.common.utils import explained_variance
 
+from highway_lc.backends.batched import kernel_cache
 from highway_lc.experiments.training import compiled_update as cu
 
 _ACTIVATIONS = {torch.nn.Tanh: cu.TANH, torch.nn.ReLU: cu.RELU}
@@ -108,6 +109,7 @@ class CompiledPPO(PPO):
         # Once an update: flattened (n x 1) columns, contiguous float32 and int64 (the types cu.warm_up compiles for).
         col = {k: np.ascontiguousarray(buffer.__dict__[k].reshape(n, -1)[:, 0]) for k in _BUFFER_ARRAYS[1:]}
         obs, actions = np.ascontiguousarray(buffer.observations, np.float32), col["actions"].astype(np.int64)
+        kernel_cache.announce_cold_compile(cu.VARIANT)  # (one line, if it is not cached: a first update compiles)
         for _ in range(self.n_epochs):
             perm = np.random.permutation(n)  # as the buffer's get() draws it, one an epoch
             count = cu.ppo_epoch(  # type: ignore[call-arg]
@@ -122,6 +124,7 @@ class CompiledPPO(PPO):
             if stopped:
                 break
         _write_back(flat, moments, step, params, opt)
+        kernel_cache.mark_warm(cu.VARIANT)
         ran = stats[:done]
         self.logger.record("train/entropy_loss", float(np.mean(ran[:, cu.S_ENTROPY])))
         self.logger.record("train/policy_gradient_loss", float(np.mean(ran[:, cu.S_PG])))

@@ -28,6 +28,8 @@ IDENTITY, TANH, RELU = 0, 1, 2
 #: Columns of the per-minibatch statistics (SB3's ``train/*`` logs before their means).
 S_PG, S_VALUE, S_ENTROPY, S_CLIP, S_KL, S_LOSS = range(6)
 
+#: This update's name among the cached kernel variants (``highway-lc compile --variants``, ``warm-*`` markers).
+VARIANT = "ppo-update"
 #: Compiled once and cached; without the GIL (the batched envs' threads may run beside an update).
 kernel = njit(cache=True, nogil=True)
 F32 = np.float32
@@ -71,11 +73,11 @@ def _matmul(a, m, out) -> None:
                 r2[j] += s2 * v
                 r3[j] += s3 * v
         i += 4
-    for i in range(i, n):
-        r0 = out[i]
+    for rest in range(i, n):
+        r0 = out[rest]
         r0[:] = 0.0
         for k in range(inner):
-            s0, row = a[i, k], m[k]
+            s0, row = a[rest, k], m[k]
             for j in range(width):
                 r0[j] += s0 * row[j]
 
