@@ -12,7 +12,7 @@ device: cpu
 torch_threads: 1            # torch threads of the learner (the env workers use the other cores); 0: torch's default
 backend: batched            # compiled envs in one process (>= 10x highway-env's steps/s); or highway-env (one env process per core); or sumo (pip install "highway-lc[sumo]"): SUMO's traffic, one SUMO per env worker
 algo: ppo                   # or maskable-ppo (sb3-contrib): the shield's action masks remove catastrophic actions instead of replacing them
-learner: compiled           # PPO's update: compiled (SB3's minibatch steps in one Numba call: the same parameters to float32 rounding, the update ~4.7x faster) or torch (SB3's own); maskable-ppo always runs sb3-contrib's
+learner: compiled           # PPO's update: compiled (SB3's minibatch steps in one Numba call: the same parameters to float32 rounding, the update ~6.8x faster) or torch (SB3's own); maskable-ppo always runs sb3-contrib's
 
 # --- policy: MlpPolicy. The paper gives no network; OpenAI Baselines' default MLP (whose PPO argument
 # names the paper's Table I uses): separate policy and value networks, 2 hidden layers of 64, tanh.
