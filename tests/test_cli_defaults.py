@@ -238,7 +238,9 @@ def test_a_cold_compile_is_announced_once_until_warm(monkeypatch, tmp_path, capl
     kernel_cache.mark_warm("serial-plain")
     assert kernel_cache.is_warm("serial-plain") and not kernel_cache.is_warm("parallel-shield")
     caplog.clear()
-    kernel_cache.announce_cold_compile("serial-plain")
+    with caplog.at_level(logging.INFO, logger="highway_lc"):
+        kernel_cache.announce_cold_compile("serial-plain")
+        kernel_cache.announce_cold_compile("parallel-shield")  # another variant's compile later: still one line
     assert caplog.records == []
     assert (tmp_path / "kernels" / "last_compile_s").read_text().strip().isdigit()  # the next estimate
 

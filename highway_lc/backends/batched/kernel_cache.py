@@ -36,7 +36,7 @@ logger = logging.getLogger(__name__)
 #: no earlier compile on this machine was timed.
 DEFAULT_COMPILE_S = 60
 _TIMING_FILE = "last_compile_s"
-_announced: dict[str, float] = {}  # variant -> time.monotonic() at the announcement (this process)
+_announced: dict[str, float] = {}  # variant -> time.monotonic() at the announcement, -1 once timed (this process)
 
 
 #: ``from highway_lc.X import ...`` (its names, parenthesised over lines or not) / ``import highway_lc.X``.
@@ -175,8 +175,9 @@ def mark_warm(variant: str) -> None:
     try:
         _marker(variant).parent.mkdir(parents=True, exist_ok=True)
         _marker(variant).touch()
-        if variant in _announced:
-            seconds = time.monotonic() - _announced.pop(variant)
+        if _announced.get(variant, -1.0) >= 0:  # (kept, timed: the process's one line stays said)
+            seconds = time.monotonic() - _announced[variant]
+            _announced[variant] = -1.0
             (Path(configured_dir()).parent / _TIMING_FILE).write_text(f"{seconds:.0f}\n")
     except OSError:  # a read-only cache: numba then compiles in memory each run; the line repeats
         pass
