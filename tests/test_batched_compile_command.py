@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import pytest
 
 from highway_lc.backends.batched import kernel_cache
@@ -37,3 +41,15 @@ def test_compile_portable_as_typed_keeps_the_set_of_these_sources(capsys):
     folder = shipped.shipped_set()
     assert folder is not None and str(folder) in capsys.readouterr().err
     assert [p.name for p in shipped.SHIPPED.iterdir() if p.is_dir()] == [folder.name]
+
+
+def test_compile_in_an_empty_cache_says_it_installed_the_shipped_kernels(tmp_path):
+    from highway_lc.backends.batched import shipped
+
+    if shipped.shipped_set() is None:
+        pytest.skip("no portable kernels of these sources (highway-lc compile --portable builds them)")
+    argv = [sys.executable, "-m", "highway_lc.cli", "compile", "--variants", "serial-plain", "ppo-update"]
+    done = subprocess.run(argv, env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "installed the package's portable kernels" in done.stderr and "compiling" not in done.stderr
+    assert "serial-plain: cached, loaded" in done.stderr and "ppo-update: cached, loaded" in done.stderr

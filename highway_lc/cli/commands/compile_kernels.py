@@ -61,9 +61,12 @@ def _compile(variants: list[str]) -> None:
     """Compile (or load) each variant; one line each."""
     import numpy as np
 
-    from highway_lc.backends.batched import kernel_cache
+    from highway_lc.backends.batched import kernel_cache, shipped
     from highway_lc.backends.batched.batch import BatchSimulator
 
+    # (what the first batch would do: an empty cache gets the shipped set, which then loads variant by variant)
+    if next((shipped.install(name) for name in variants if VARIANTS[name] is not None), False):
+        logger.info(f"installed the package's portable kernels ({shipped.shipped_set()})")
     for name in variants:
         cached = kernel_cache.is_warm(name)
         start = time.perf_counter()
