@@ -78,10 +78,12 @@ def test_profile_thread_scaling_runs_each_thread_count():
     assert set(threads) == {"1", "2"} and all(r["cpu_us"] > 0 and r["wall_us"] > 0 for r in threads.values())
 
 
-def test_ab_benchmark_against_itself(capsys):
+@pytest.mark.parametrize("shield", [[], ["--shield"]], ids=["plain", "shield"])
+def test_ab_benchmark_against_itself(capsys, shield):
     """The A/B benchmark with this tree as its own baseline: the same final states, a finite ratio."""
     tree = str(Path(__file__).resolve().parents[1])
-    result = ab_batched.main(["--baseline", tree, "--repeats", "1", "--decisions", "1", "--num-envs", "2"])
+    argv = ["--baseline", tree, "--repeats", "1", "--decisions", "1", "--num-envs", "2", *shield]
+    result = ab_batched.main(argv)
     assert result["same_state"] and math.isfinite(result["ratios"][0]) and result["ratios"][0] > 0
     assert "final states: identical in every run" in capsys.readouterr().out
 

@@ -176,3 +176,16 @@ def test_a_first_update_in_a_cold_cache_is_announced_then_marked_warm(monkeypatc
         trained(CompiledPPO, batch_size=64, n_epochs=1)
     assert [r.getMessage() for r in caplog.records if "compiling" in r.getMessage()] != []
     assert kernel_cache.is_warm(cu.VARIANT)  # the next process announces nothing
+
+
+def test_the_update_ab_benchmark_against_itself(capsys):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import ab_update
+
+    tree = str(Path(__file__).resolve().parents[1])
+    result = ab_update.main(["--baseline", tree, "--repeats", "1", "--n-envs", "1"])
+    assert result["params_max_difference"] == 0.0 and result["ratios"][0] > 0  # the same update, bit for bit
+    assert "80 minibatches" in capsys.readouterr().out

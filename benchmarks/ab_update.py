@@ -1,0 +1,124 @@
+"""Training's compiled PPO update (``learner: compiled``), this source tree against another one, side by side.
+
+For a change to the update (``experiments/training/compiled_update.py``) measured on a shared machine: each
+repetition runs one update of ``CompiledPPO`` (the paper's settings: 10 epochs of 64-sample minibatches, two
+MLPs of 2 x 64 tanh units) on the same rollout buffer of ``--n-envs`` x 512 random samples, once in a process
+importing the baseline's ``highway_lc`` and once in one importing this tree's, in alternating order. Prints
+the CPU seconds of each update and the median of the per-repetition ratios, and whether the two updates end
+with the same parameters (to float32 rounding: a change of arithmetic order may move them by a few ulps)::
+
+    git archive f4030dc highway_lc | tar -x -C /tmp/base          # the baseline's package, anywhere
+    python benchmarks/ab_update.py --baseline /tmp/base --repeats 5
+
+Both run one thread (``NUMBA_NUM_THREADS``, torch's threads). The first update of each process compiles or
+loads the kernel and is not timed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+from batched_runs import write_json
+
+#: A new process's run: an untimed then a timed update of a filled buffer; its CPU seconds and parameters.
+CHILD = r"""
+import json, sys, time
+import gymnasium as gym, numpy as np, torch
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import DummyVecEnv
+import highway_lc
+from highway_lc.experiments.training.compiled_ppo import CompiledPPO
+torch.set_num_threads(1)
+
+class Flat(gym.Env):
+    observation_space = gym.spaces.Box(-1.0, 1.0, (21,), np.float32)
+    action_space = gym.spaces.Discrete(6)
+    def reset(self, seed=None, options=None):
+        return np.zeros(21, np.float32), {}
+    def step(self, action):
+        return np.zeros(21, np.float32), 0.0, False, False, {}
+
+n_envs = int(sys.argv[1])
+kwargs = dict(policy_kwargs={"net_arch": {"pi": [64, 64], "vf": [64, 64]}, "activation_fn": torch.nn.Tanh})
+model = CompiledPPO("MlpPolicy", DummyVecEnv([Flat] * n_envs), n_steps=512, batch_size=64, n_epochs=10,
+                    learning_rate=1e-4, seed=0, device="cpu", **kwargs)
+model.set_logger(configure(None, [""]))
+
+def fill():
+    buffer, rng = model.rollout_buffer, np.random.default_rng(0)
+    buffer.reset()
+    buffer.observations[:] = rng.uniform(-1, 1, buffer.observations.shape)
+    buffer.actions[:] = rng.integers(0, 6, buffer.actions.shape)
+    buffer.log_probs[:] = np.log(1 / 6) + rng.normal(0, 0.2, buffer.log_probs.shape)
+    buffer.values[:] = rng.standard_normal(buffer.values.shape)
+    buffer.advantages[:] = rng.standard_normal(buffer.advantages.shape)
+    buffer.returns[:] = rng.standard_normal(buffer.returns.shape)
+    buffer.full = True
+    np.random.seed(1)
+
+fill()
+model.train()  # compiles or loads the kernel
+fill()
+start = time.process_time()
+model.train()
+seconds = time.process_time() - start
+params = np.concatenate([p.detach().numpy().ravel() for p in model.policy.parameters()])
+print(json.dumps({"cpu_s": seconds, "params": params.tolist(), "package": highway_lc.__file__}))
+"""
+
+
+def run_once(tree: Path, n_envs: int) -> dict:
+    """One child process importing ``tree``'s ``highway_lc``: its update's CPU seconds and final parameters."""
+    path = str(tree) + os.pathsep + os.environ.get("PYTHONPATH", "")
+    env = {**os.environ, "PYTHONPATH": path, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    done = subprocess.run([sys.executable, "-c", CHILD, str(n_envs)], env=env, cwd=tree, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"the run of {tree} failed:\n{done.stderr}")
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    if not Path(result["package"]).resolve().is_relative_to(tree.resolve()):
+        raise RuntimeError(f"the run for {tree} imported highway_lc from {result['package']}")
+    return result
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--baseline", required=True, help="a directory holding the baseline's highway_lc package")
+    parser.add_argument("--n-envs", type=int, default=64, help="envs of the rollout (512 steps each)")
+    parser.add_argument("--repeats", type=int, default=5, help="pairs of runs")
+    parser.add_argument("--json", default=None, help="also write the runs' times to this JSON file")
+    args = parser.parse_args(argv)
+    if not (Path(args.baseline) / "highway_lc" / "__init__.py").is_file():
+        parser.error(f"--baseline {args.baseline} holds no highway_lc package")
+    if args.repeats < 1 or args.n_envs < 1:
+        parser.error("--repeats and --n-envs must be >= 1")
+    pair = [("baseline", Path(args.baseline)), ("this tree", Path(__file__).resolve().parents[1])]
+    runs: dict[str, list[dict]] = {name: [] for name, _ in pair}
+    for r in range(args.repeats):
+        for name, tree in pair if r % 2 == 0 else pair[::-1]:  # alternate who goes first
+            runs[name].append(run_once(tree, args.n_envs))
+    base, ours = runs["baseline"], runs["this tree"]
+    ratios = [a["cpu_s"] / b["cpu_s"] for a, b in zip(base, ours, strict=True)]
+    moved = max(abs(x) for x in ours[0]["params"])
+    apart = max(abs(x - y) for x, y in zip(base[0]["params"], ours[0]["params"], strict=True))
+    minibatches = 10 * -(-args.n_envs * 512 // 64)
+    print(f"one update of {args.n_envs} x 512 samples ({minibatches} minibatches), {args.repeats} pairs")
+    for name, rs in runs.items():
+        cpu = statistics.median(run["cpu_s"] for run in rs)
+        print(f"{name}: {cpu:.2f} CPU-s per update (median), {cpu / minibatches * 1e3:.3f} ms per minibatch")
+    print(
+        f"speedup (baseline CPU / this tree's, median of {len(ratios)} pairs): {statistics.median(ratios):.3f} "
+        f"(range {min(ratios):.3f}-{max(ratios):.3f}); parameters apart by at most {apart:.2e} (largest {moved:.2f})"
+    )
+    result = {"args": vars(args), "cpu_s": {k: [r["cpu_s"] for r in v] for k, v in runs.items()}, "ratios": ratios}
+    result["params_max_difference"] = apart
+    return write_json(result, args.json)
+
+
+if __name__ == "__main__":
+    main()
