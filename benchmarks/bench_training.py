@@ -70,7 +70,7 @@ def measure(overrides: list[str], rollouts: int) -> dict:
         "settings": {k: getattr(cfg, k) for k in ("n_envs", "n_steps", "batch_size", "n_epochs", "torch_threads")},
         "n_envs": cfg.resolved_n_envs,
         "env_steps": steps,
-        **{k: round(v, 2) for k, v in totals.items()},
+        **{k: round(v, 4) for k, v in totals.items()},
         "steps_per_s": round(steps / (totals["collect_s"] + totals["update_s"]), 1),
         "collect_steps_per_s": round(steps / totals["collect_s"], 1),
         "update_steps_per_s": round(steps / totals["update_s"], 1),

@@ -339,7 +339,7 @@ def test_interrupt_rewinds_to_the_last_complete_update(tmp_path, monkeypatch, wh
 
         monkeypatch.setattr(DummyVecEnv, "step_wait", patched)
     elif where == "compiled update":  # one compiled call an epoch, 2 epochs an update: Ctrl-C during the second
-        real_epochs = compiled_ppo.cu.ppo_epochs  # update's first epoch (Python raises it when the call returns)
+        real_epochs = compiled_ppo.cu.ppo_epoch  # update's first epoch (Python raises it when the call returns)
 
         def epochs(params, *args):
             calls[0] += 1
@@ -350,7 +350,7 @@ def test_interrupt_rewinds_to_the_last_complete_update(tmp_path, monkeypatch, wh
                 raise KeyboardInterrupt
             return done
 
-        monkeypatch.setattr(compiled_ppo.cu, "ppo_epochs", epochs)
+        monkeypatch.setattr(compiled_ppo.cu, "ppo_epoch", epochs)
     else:  # 4 minibatch steps per update: capture the params entering the second update, interrupt it half-way
         real = torch.nn.utils.clip_grad_norm_
 
