@@ -56,7 +56,7 @@ class TrainConfig:
     backend: str = "batched"
     algo: str = "ppo"  # or "maskable-ppo": the shield's masks remove catastrophic actions (training.algorithms)
     # PPO's update: compiled (training.compiled_ppo: SB3's minibatch steps in one Numba call, the same parameters
-    # to float32 rounding, the update ~6.8x faster: benchmarks/PROFILE.md section 7), or torch (SB3's own);
+    # to float32 rounding, the update ~6.8x faster: benchmarks/PROFILE.md sections 7, 8), or torch (SB3's own);
     # maskable-ppo always runs sb3-contrib's
     learner: str = "compiled"
     # --- policy (the paper does not give its network: Baselines' default MLP, 2 x 64 tanh, separate pi/vf)
