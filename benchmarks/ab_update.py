@@ -29,24 +29,16 @@ from batched_runs import write_json
 #: A new process's run: an untimed then a timed update of a filled buffer; its CPU seconds and parameters.
 CHILD = r"""
 import json, sys, time
-import gymnasium as gym, numpy as np, torch
+import numpy as np, torch
 from stable_baselines3.common.logger import configure
-from stable_baselines3.common.vec_env import DummyVecEnv
 import highway_lc
+from highway_lc.backends.batched.sb3 import BatchedSB3VecEnv  # (the scenario's spaces; never stepped)
 from highway_lc.experiments.training.compiled_ppo import CompiledPPO
 torch.set_num_threads(1)
 
-class Flat(gym.Env):
-    observation_space = gym.spaces.Box(-1.0, 1.0, (21,), np.float32)
-    action_space = gym.spaces.Discrete(6)
-    def reset(self, seed=None, options=None):
-        return np.zeros(21, np.float32), {}
-    def step(self, action):
-        return np.zeros(21, np.float32), 0.0, False, False, {}
-
 n_envs = int(sys.argv[1])
 kwargs = dict(policy_kwargs={"net_arch": {"pi": [64, 64], "vf": [64, 64]}, "activation_fn": torch.nn.Tanh})
-model = CompiledPPO("MlpPolicy", DummyVecEnv([Flat] * n_envs), n_steps=512, batch_size=64, n_epochs=10,
+model = CompiledPPO("MlpPolicy", BatchedSB3VecEnv(n_envs), n_steps=512, batch_size=64, n_epochs=10,
                     learning_rate=1e-4, seed=0, device="cpu", **kwargs)
 model.set_logger(configure(None, [""]))
 
