@@ -58,6 +58,11 @@ ls "$work"/numba/highway-lc-*/warm-serial-shield > /dev/null || fail "the shippe
 shipped_nbc=$(find "$work/venv" -path "*/batched/kernels/*" -name "*.nbc" | wc -l)
 cached_nbc=$(find "$work"/numba -name "*.nbc" | wc -l)
 [ "$cached_nbc" -eq "$shipped_nbc" ] || fail "the first batched run compiled kernels: $cached_nbc cached files, $shipped_nbc shipped"
+# Training with its defaults (the batched backend, the compiled PPO update: one rollout, one update) in the core
+# install, which has no SciPy: the compiled update once needed it (Numba's np.dot) and fell back to SB3's.
+if "$venv/python" -c "import scipy" 2> /dev/null; then fail "the core install has SciPy: a dependency pulled it in"; fi
+run train --out trained --timesteps 4096 --no-progress > train.txt 2> stderr.txt || { cat stderr.txt; fail "train failed"; }
+clean stderr.txt "highway-lc train"
 run render --policy pretrained --shield --config configs/dense.yaml --out episode.gif --max-seconds 3 > render.json 2> stderr.txt \
   || { cat stderr.txt; fail "render failed"; }
 clean stderr.txt "highway-lc render"
