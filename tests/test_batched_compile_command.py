@@ -53,3 +53,18 @@ def test_compile_in_an_empty_cache_says_it_installed_the_shipped_kernels(tmp_pat
     assert done.returncode == 0, done.stderr
     assert "installed the package's portable kernels" in done.stderr and "compiling" not in done.stderr
     assert "serial-plain: cached, loaded" in done.stderr and "ppo-update: cached, loaded" in done.stderr
+
+
+def test_compile_prune_removes_the_other_kernel_folders_only(monkeypatch, tmp_path, capsys):
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    mine = kernel_cache.cache_dir()
+    old = [tmp_path / "highway-lc-0.0.9-000000000000-00000000", tmp_path / f"{mine.name[:-8]}ffffffff"]
+    for folder in [mine, *old]:
+        (folder / "batched_x").mkdir(parents=True)
+        (folder / "batched_x" / "k.nbc").write_bytes(b"0" * 2048)
+    (tmp_path / "someone-elses").mkdir()  # not a highway-lc folder: the user's NUMBA_CACHE_DIR is shared
+    assert kernel_cache.other_dirs() == sorted(old)
+    assert main(["compile", "--prune", "--variants", "serial-plain"]) == 0  # (compiles in the configured cache)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([mine.name, "someone-elses"])
+    err = capsys.readouterr().err
+    assert all(f"removed {folder}" in err for folder in old) and f"kept {mine}" in err

@@ -10,8 +10,8 @@ runs stale code.
 
 The folder is ``$NUMBA_CACHE_DIR/highway-lc-<version>-<hash>-<place>`` when the user sets ``NUMBA_CACHE_DIR``,
 else ``$XDG_CACHE_HOME/highway-lc/kernels/<version>-<hash>-<place>`` (``~/.cache`` without ``XDG_CACHE_HOME``),
-``<place>`` a hash of where the package is installed (:func:`place_key`). Old folders are never used again and
-can be deleted. :func:`configure` must run before any kernel
+``<place>`` a hash of where the package is installed (:func:`place_key`). Old folders are never used again:
+``highway-lc compile --prune`` deletes them (:func:`other_dirs`). :func:`configure` must run before any kernel
 module is imported (numba picks a kernel's cache folder when it is decorated): the package's
 ``__init__`` calls it.
 
@@ -126,6 +126,17 @@ def cache_dir() -> Path:
     """This package's kernel cache folder (see the module's docstring)."""
     root, prefix = cache_root()
     return root / f"{prefix}{source_key()}-{place_key()}"
+
+
+def other_dirs() -> list[Path]:
+    """The kernel cache folders beside :func:`cache_dir` (``highway-lc compile --prune`` removes them): of other
+    versions, sources or install locations, never used by this install again (another install's folders among
+    them are rebuilt by its next run: shipped kernels installed, or a compile)."""
+    root, prefix = cache_root()
+    if not root.is_dir():
+        return []
+    mine = cache_dir()
+    return sorted(p for p in root.glob(f"{prefix}*") if p.is_dir() and p != mine and not p.is_symlink())
 
 
 def configure() -> Path:

@@ -43,6 +43,12 @@ def add_parser(sub) -> None:
         help="compile them for any x86-64 CPU into the package's kernels/ folder (a wheel built from this tree "
         "ships it; a first run in an empty cache installs it); kept while the sources do not change",
     )
+    compile_.add_argument(
+        "--prune",
+        action="store_true",
+        help="first remove the kernel cache folders of other versions, sources and install locations (each "
+        "install keeps one; nothing removes the old ones otherwise)",
+    )
     compile_.set_defaults(func=cmd_compile)
 
 
@@ -50,6 +56,8 @@ def cmd_compile(args: argparse.Namespace) -> int:
     """Compile (or find cached) each variant: a batch of it reset and stepped once; one line each."""
     from highway_lc.backends.batched import kernel_cache
 
+    if args.prune:
+        _prune()
     if args.portable:
         return _portable(args.variants)
     _compile(args.variants)
@@ -82,6 +90,22 @@ def _compile(variants: list[str]) -> None:
             sim.step(np.zeros(2, dtype=np.int64))
         seconds = time.perf_counter() - start
         logger.info(f"{name}: {'cached, loaded' if cached else 'compiled'} in {seconds:.1f} s")
+
+
+def _prune() -> None:
+    """Remove the other kernel cache folders (:func:`~highway_lc.backends.batched.kernel_cache.other_dirs`); one line
+    each, and their total."""
+    import shutil
+
+    from highway_lc.backends.batched import kernel_cache
+
+    total = 0
+    for folder in kernel_cache.other_dirs():
+        size = sum(f.stat().st_size for f in folder.rglob("*") if f.is_file())
+        shutil.rmtree(folder, ignore_errors=True)
+        total += size
+        logger.info(f"removed {folder} ({size / 2**20:.1f} MB)")
+    logger.info(f"pruned {total / 2**20:.1f} MB of other kernel cache folders; kept {kernel_cache.cache_dir()}")
 
 
 def _portable(variants: list[str]) -> int:
