@@ -24,16 +24,19 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import json
 import os
 import statistics
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
-from batched_runs import new_batch, timed_decisions, write_json  # (the workload; imports highway_lc)
+from batched_runs import (  # (the workload; imports highway_lc)
+    json_child,
+    new_batch,
+    timed_decisions,
+    tree_child,
+    write_json,
+)
 
 import highway_lc
 from highway_lc.backends.batched.shipped import SWITCH, shipped_set
@@ -59,23 +62,21 @@ CHILD = (
 )
 
 
+def child_code(*workload) -> str:
+    """The ``python -c`` code of :func:`timed_run` of ``workload`` (its arguments) in a new process."""
+    names = ("density", "num_envs", "decisions", "parallel", "shield")
+    return CHILD.format(here=str(Path(__file__).resolve().parent), **dict(zip(names, workload, strict=True)))
+
+
 def child_run(env: dict, cwd: Path, *workload) -> dict:
     """:func:`timed_run` of ``workload`` (its arguments) in a new process with the environment ``env``."""
-    here = str(Path(__file__).resolve().parent)
-    names = ("density", "num_envs", "decisions", "parallel", "shield")
-    code = CHILD.format(here=here, **dict(zip(names, workload, strict=True)))
-    run = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True, cwd=cwd)
-    return json.loads(run.stdout.strip().splitlines()[-1])
+    return json_child(["-c", child_code(*workload)], env, cwd)
 
 
 def run_once(tree: Path, workload: tuple, **extra: str) -> dict:
     """One timed run of the workload (:func:`timed_run`'s arguments) in a new process importing ``tree``'s
     ``highway_lc`` (``extra``: more of its environment)."""
-    env = {**os.environ, "PYTHONPATH": str(tree) + os.pathsep + os.environ.get("PYTHONPATH", ""), **extra}
-    result = child_run(env, tree, *workload)
-    if not Path(result["package"]).resolve().is_relative_to(tree.resolve()):
-        raise RuntimeError(f"the run for {tree} imported highway_lc from {result['package']}")
-    return result
+    return tree_child(tree, ["-c", child_code(*workload)], **extra)
 
 
 def main(argv: list[str] | None = None) -> dict:

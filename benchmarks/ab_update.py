@@ -17,14 +17,10 @@ loads the kernel and is not timed.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import statistics
-import subprocess
-import sys
 from pathlib import Path
 
-from batched_runs import write_json
+from batched_runs import tree_child, write_json
 
 #: A new process's run: an untimed then a timed update of a filled buffer; its CPU seconds and parameters.
 CHILD = r"""
@@ -67,15 +63,7 @@ print(json.dumps({"cpu_s": seconds, "params": params.tolist(), "package": highwa
 
 def run_once(tree: Path, n_envs: int) -> dict:
     """One child process importing ``tree``'s ``highway_lc``: its update's CPU seconds and final parameters."""
-    path = str(tree) + os.pathsep + os.environ.get("PYTHONPATH", "")
-    env = {**os.environ, "PYTHONPATH": path, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
-    done = subprocess.run([sys.executable, "-c", CHILD, str(n_envs)], env=env, cwd=tree, capture_output=True, text=True)
-    if done.returncode != 0:
-        raise RuntimeError(f"the run of {tree} failed:\n{done.stderr}")
-    result = json.loads(done.stdout.strip().splitlines()[-1])
-    if not Path(result["package"]).resolve().is_relative_to(tree.resolve()):
-        raise RuntimeError(f"the run for {tree} imported highway_lc from {result['package']}")
-    return result
+    return tree_child(tree, ["-c", CHILD, str(n_envs)], NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1")
 
 
 def main(argv: list[str] | None = None) -> dict:

@@ -2,14 +2,19 @@
 seed, only the ``step`` calls timed, and every ended episode reset (untimed) with the next seed.
 
 ``bench_batched`` (throughput), ``ab_batched`` (this tree against another) and ``profile_batched``
-(CPU per phase) all run it, so their figures are of the same workload.
+(CPU per phase) all run it, so their figures are of the same workload. The A/B benchmarks (``ab_batched``,
+``ab_update``) run their sides in new processes with :func:`tree_child`.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -87,6 +92,34 @@ def timed_decisions(sim: BatchSimulator, decisions: int, seed: int = 0) -> Timed
             run.resets += seed_after - next_seed
         next_seed = seed_after
     return run
+
+
+def json_child(argv: list[str], env: dict, cwd: Path) -> dict:
+    """``python *argv`` in a new process: the JSON object the last line of its stdout holds (its stderr if it fails).
+
+    :param argv: the interpreter's arguments (e.g. ``["-c", code]``)
+    :param env: its environment
+    :param cwd: its working directory
+    """
+    done = subprocess.run([sys.executable, *argv], env=env, cwd=cwd, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"the child process failed:\n{done.stderr}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def tree_child(tree: Path, argv: list[str], **extra: str) -> dict:
+    """:func:`json_child` importing ``tree``'s ``highway_lc`` (first on ``PYTHONPATH``, and the working directory),
+    whose JSON's ``package`` (the imported ``highway_lc.__file__``) must be that tree's.
+
+    :param tree: a directory holding a ``highway_lc`` package
+    :param argv: the interpreter's arguments
+    :param extra: more of the child's environment
+    """
+    env = {**os.environ, "PYTHONPATH": str(tree) + os.pathsep + os.environ.get("PYTHONPATH", ""), **extra}
+    result = json_child(argv, env, tree)
+    if not Path(result["package"]).resolve().is_relative_to(tree.resolve()):
+        raise RuntimeError(f"the run for {tree} imported highway_lc from {result['package']}")
+    return result
 
 
 def write_json(result: dict, path: str | None) -> dict:
