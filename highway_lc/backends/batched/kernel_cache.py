@@ -113,18 +113,24 @@ def place_key(package: Path | None = None) -> str:
     return hashlib.sha256(os.fsencode(package)).hexdigest()[:8]
 
 
-def cache_root() -> tuple[Path, str]:
-    """The folder holding the keyed cache folders, and the prefix of their names."""
-    user = os.environ.get("NUMBA_CACHE_DIR")
+def cache_root(numba_cache_dir: str | None = None) -> tuple[Path, str]:
+    """The folder holding the keyed cache folders, and the prefix of their names.
+
+    :param numba_cache_dir: the ``NUMBA_CACHE_DIR`` to assume (default: the environment's)
+    """
+    user = numba_cache_dir or os.environ.get("NUMBA_CACHE_DIR")
     if user:
         return Path(user).expanduser(), "highway-lc-"
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
     return Path(base) / "highway-lc" / "kernels", ""
 
 
-def cache_dir() -> Path:
-    """This package's kernel cache folder (see the module's docstring)."""
-    root, prefix = cache_root()
+def cache_dir(numba_cache_dir: str | None = None) -> Path:
+    """This package's kernel cache folder (see the module's docstring).
+
+    :param numba_cache_dir: the ``NUMBA_CACHE_DIR`` to assume (default: the environment's; e.g. a child process's)
+    """
+    root, prefix = cache_root(numba_cache_dir)
     return root / f"{prefix}{source_key()}-{place_key()}"
 
 

@@ -108,8 +108,7 @@ def build(variants: list[str], out: Path = SHIPPED) -> Path:
         done = subprocess.run(argv, env=env, capture_output=True, text=True)
         if done.returncode != 0:
             raise RuntimeError(f"the portable compile failed:\n{done.stderr}")
-        # (the child's folder: cache_dir() with the child's NUMBA_CACHE_DIR, of this same package)
-        return export(Path(cache) / f"highway-lc-{kernel_cache.source_key()}-{kernel_cache.place_key()}", out, variants)
+        return export(kernel_cache.cache_dir(cache), out, variants)  # (the child's folder: this package's)
 
 
 def shipped_set(shipped: Path = SHIPPED) -> Path | None:
