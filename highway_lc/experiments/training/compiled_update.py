@@ -11,7 +11,7 @@ order of minibatches (the permutations SB3's buffer draws).
 It computes in float32, as PyTorch does, with plain loops instead of a BLAS (Numba's ``np.dot`` would need
 SciPy, which the core install lacks): the products are summed in another order than PyTorch's, and tanh is a
 rational approximation (:func:`_tanh`, within 3.5e-7 of tanh; libm's would be most of the update's time), so a
-parameter differs from PyTorch's by float32 roundings (``tests/test_compiled_update.py``: within 1e-5 of the
+parameter differs from PyTorch's by float32 roundings (``tests/test_compiled_update.py``: within 2e-5 of the
 update's change). The losses' scalars and Adam's step are computed in float64 and rounded once.
 """
 
