@@ -68,3 +68,24 @@ def test_compile_prune_removes_the_other_kernel_folders_only(monkeypatch, tmp_pa
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([mine.name, "someone-elses"])
     err = capsys.readouterr().err
     assert all(f"removed {folder}" in err for folder in old) and f"kept {mine}" in err
+
+
+def test_compile_prune_says_which_folder_it_could_not_remove(monkeypatch, tmp_path, capsys):
+    import shutil
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    stuck, gone = (tmp_path / f"highway-lc-0.0.{n}-000000000000-00000000" for n in (8, 9))
+    for folder in (stuck, gone):
+        folder.mkdir()
+    real = shutil.rmtree
+
+    def rmtree(path, *args, **kwargs):
+        if path == stuck:
+            raise PermissionError(13, "Permission denied", str(path))
+        return real(path, *args, **kwargs)
+
+    monkeypatch.setattr(shutil, "rmtree", rmtree)
+    assert main(["compile", "--prune", "--variants", "serial-plain"]) == 0
+    err = capsys.readouterr().err
+    assert f"could not remove {stuck}: Permission denied" in err and f"removed {gone}" in err
+    assert f"removed {stuck}" not in err and stuck.is_dir() and not gone.exists()

@@ -102,7 +102,11 @@ def _prune() -> None:
     total = 0
     for folder in kernel_cache.other_dirs():
         size = sum(f.stat().st_size for f in folder.rglob("*") if f.is_file())
-        shutil.rmtree(folder, ignore_errors=True)
+        try:
+            shutil.rmtree(folder)
+        except OSError as error:  # (another user's, or in use): said, and the others still go
+            logger.info(f"could not remove {folder}: {error.strerror or error}")
+            continue
         total += size
         logger.info(f"removed {folder} ({size / 2**20:.1f} MB)")
     logger.info(f"pruned {total / 2**20:.1f} MB of other kernel cache folders; kept {kernel_cache.cache_dir()}")
