@@ -50,7 +50,10 @@ def timed_run(density: float, num_envs: int, decisions: int, parallel: bool, shi
     run = timed_decisions(sim, decisions)
     s = sim.state
     digest = hashlib.sha256()
-    for a in (s.x, s.y, s.heading, s.speed, s.lane, s.count, sim.obs, sim.rewards, *([sim.scores] if shield else [])):
+    # The shield's executed actions and its scores of the final scenes (``shield_scores`` scores every action:
+    # a step scores only what it needs to).
+    shielded = [sim.last_actions, sim.shield_scores()] if shield else []
+    for a in (s.x, s.y, s.heading, s.speed, s.lane, s.count, sim.obs, sim.rewards, *shielded):
         digest.update(np.ascontiguousarray(a).tobytes())
     return {"wall_s": run.wall_s, "cpu_s": run.cpu_s, "state": digest.hexdigest(), "package": highway_lc.__file__}
 
@@ -90,7 +93,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--decisions", type=int, default=20, help="timed decisions per run")
     parser.add_argument("--repeats", type=int, default=5, help="pairs of runs")
     parser.add_argument("--parallel", action="store_true", help="the parallel kernel (envs over Numba's threads)")
-    parser.add_argument("--shield", action="store_true", help="the batched safety shield on (its scores hashed too)")
+    parser.add_argument("--shield", action="store_true", help="the batched shield on (its actions, scores hashed)")
     parser.add_argument("--json", default=None, help="also write the runs to this JSON file")
     args = parser.parse_args(argv)
     ours = Path(__file__).resolve().parents[1]

@@ -27,10 +27,20 @@ from highway_lc.experiments.training.train_config import (
 )
 
 
-def measure(overrides: list[str], rollouts: int) -> dict:
-    """Time ``rollouts`` rollouts and updates after one warm-up; returns the totals and the rates."""
+def measure(overrides: list[str], rollouts: int, episodes: bool = False) -> dict:
+    """Time ``rollouts`` rollouts and updates after one warm-up; returns the totals and the rates.
+
+    :param overrides: training config overrides, ``KEY=VALUE``
+    :param rollouts: timed rollouts
+    :param episodes: also return ``episodes``, a hash of every rollout's actions, rewards and episode starts
+    """
+    import hashlib
+
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.utils import set_random_seed
+
+    from highway_lc.experiments.seeds import training_seed
 
     cfg = config_from_dict(load_config_file("configs/ppo_paper.yaml"))
     for text in ["backend=batched", "shield=false", "tensorboard=false", *overrides]:
@@ -38,6 +48,7 @@ def measure(overrides: list[str], rollouts: int) -> dict:
     cfg = validate_train_config(cfg)
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
+    set_random_seed(training_seed(cfg.seed, 0))  # as train seeds its first segment: the same run every time
     venv = make_vec_env(cfg)
     kwargs = _ppo_kwargs(cfg, Path("."))  # tensorboard=false: no logs written
     model = algorithm_class(cfg.algo, cfg.learner)(
@@ -52,10 +63,14 @@ def measure(overrides: list[str], rollouts: int) -> dict:
     model._setup_learn(cfg.n_steps * cfg.resolved_n_envs * (rollouts + 1), callback)
     callback.init_callback(model)
     totals = {"collect_s": 0.0, "collect_cpu_s": 0.0, "update_s": 0.0, "update_cpu_s": 0.0}
+    digest = hashlib.sha256()
     for rollout in range(rollouts + 1):
         wall, cpu = time.perf_counter(), time.process_time()
         model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=cfg.n_steps)
         collected, collected_cpu = time.perf_counter(), time.process_time()
+        buffer = model.rollout_buffer
+        for array in (buffer.actions, buffer.rewards, buffer.episode_starts):
+            digest.update(array.tobytes())
         model._update_current_progress_remaining(model.num_timesteps, model._total_timesteps)
         model.train()
         if rollout == 0:
@@ -76,6 +91,7 @@ def measure(overrides: list[str], rollouts: int) -> dict:
         "update_steps_per_s": round(steps / totals["update_s"], 1),
         "steps_per_cpu_s": round(steps / (totals["collect_cpu_s"] + totals["update_cpu_s"]), 1),
         "load_average": os.getloadavg()[0],
+        **({"episodes": digest.hexdigest()} if episodes else {}),
     }
 
 

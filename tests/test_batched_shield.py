@@ -209,6 +209,28 @@ def test_parallel_shield_equals_the_serial_one():
         np.testing.assert_array_equal(parallel.rewards, serial.rewards)
 
 
+def test_scoring_only_the_proposal_replaces_as_scoring_every_action():
+    # A step scores the proposed action alone and the rest only when it is unsafe: the same executed actions,
+    # rewards, shield infos and (asked for afterwards) scores as a batch that scores every action first.
+    config = {"traffic_density": 35.0}
+    lazy, full = BatchSimulator(4, config, shield=True), BatchSimulator(4, config, shield=True)
+    for sim in (lazy, full):
+        sim.reset_envs(range(4), [31, 32, 33, 34])
+    rng, replaced = np.random.default_rng(3), 0
+    for _ in range(40):
+        actions = rng.choice(6, size=4, p=ACTION_WEIGHTS).astype(np.int64)
+        full.shield_scores()  # (every action scored: the replacements come from the full table)
+        lazy.step(actions.copy())
+        full.step(actions.copy())
+        np.testing.assert_array_equal(lazy.last_actions, full.last_actions)
+        np.testing.assert_array_equal(lazy.rewards, full.rewards)
+        for e in range(4):
+            assert lazy.info(e)["shield"] == full.info(e)["shield"]
+        replaced += int((lazy.last_actions != actions).sum())
+        np.testing.assert_array_equal(lazy.shield_scores(), full.shield_scores())
+    assert replaced >= 8  # (12 measured: unsafe proposals came, so both paths ran)
+
+
 def test_bad_shield_penalty_is_refused():
     with pytest.raises(ValueError, match="shield penalty must be <= 0, got 0.5"):
         BatchSimulator(1, shield=True, shield_penalty=0.5)

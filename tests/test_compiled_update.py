@@ -189,3 +189,63 @@ def test_the_update_ab_benchmark_against_itself(capsys):
     result = ab_update.main(["--baseline", tree, "--repeats", "1", "--n-envs", "1"])
     assert result["params_max_difference"] == 0.0 and result["ratios"][0] > 0  # the same update, bit for bit
     assert "80 minibatches" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("case", ["paper", "ragged minibatch, entropy, no normalisation", "stopped by the target KL"])
+def test_two_update_threads_compute_the_bits_of_one(monkeypatch, case):
+    # With two threads each net runs on its own and they meet once a minibatch for the gradient norm (and the
+    # policy's target-KL stop): the parameters, Adam's moments and every logged value are the one-thread bits.
+    from highway_lc.experiments.training import compiled_ppo
+
+    kwargs = dict(CASES[case])
+    runs = []
+    for threads in (1, 2):
+        monkeypatch.setattr(compiled_ppo, "update_threads", lambda threads=threads: threads)
+        runs.append(trained(CompiledPPO, 2, **kwargs))
+    (one, one_logs), (two, two_logs) = runs
+    for p, q in zip(one.policy.parameters(), two.policy.parameters(), strict=True):
+        np.testing.assert_array_equal(p.detach().numpy(), q.detach().numpy())
+        a, b = one.policy.optimizer.state[p], two.policy.optimizer.state[q]
+        np.testing.assert_array_equal(a["exp_avg_sq"].numpy(), b["exp_avg_sq"].numpy())
+        assert float(a["step"]) == float(b["step"])
+    assert one_logs == two_logs
+    if "target_kl" in kwargs:
+        assert one_logs[0]["train/n_updates"] < kwargs["n_epochs"]  # (the stop came mid-update)
+
+
+def test_the_handoff_passes_each_value_to_the_other_thread():
+    # Two compiled threads pass 20,000 values through one slot, each after a release store of its counter; the
+    # reader that sees counter i by an acquire load must read value i. (x86 does not reorder these stores; what
+    # this catches is an intrinsic on the wrong element or a wait the compiler hoisted out of its loop, which
+    # would never end: hence the timeout.)
+    from concurrent.futures import ThreadPoolExecutor
+
+    from numba import njit
+
+    from highway_lc.experiments.training.handoff import load_acquire, store_release
+
+    @njit(nogil=True)
+    def write(counter, slot, n):
+        for i in range(1, n + 1):
+            while load_acquire(counter, 1) < i - 1:  # the reader took the previous value
+                pass
+            slot[0] = i * 3
+            store_release(counter, 0, i)
+
+    @njit(nogil=True)
+    def read(counter, slot, n, seen):
+        for i in range(1, n + 1):
+            while load_acquire(counter, 0) < i:
+                pass
+            seen[i - 1] = slot[0]
+            store_release(counter, 1, i)
+
+    n = 20_000
+    counter, slot, seen = np.zeros(2, np.int64), np.zeros(1, np.int64), np.zeros(n, np.int64)
+    write(np.array([0, n], np.int64), slot, 1), read(np.array([1, 0], np.int64), slot, 1, seen)  # (compiled first)
+    pool = ThreadPoolExecutor(2)
+    writer, reader = pool.submit(write, counter, slot, n), pool.submit(read, counter, slot, n, seen)
+    writer.result(timeout=60), reader.result(timeout=60)
+    pool.shutdown()
+    np.testing.assert_array_equal(seen, np.arange(1, n + 1) * 3)
+    assert counter.tolist() == [n, n]

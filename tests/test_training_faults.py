@@ -338,19 +338,19 @@ def test_interrupt_rewinds_to_the_last_complete_update(tmp_path, monkeypatch, wh
             return real(self)
 
         monkeypatch.setattr(DummyVecEnv, "step_wait", patched)
-    elif where == "compiled update":  # one compiled call an epoch, 2 epochs an update: Ctrl-C during the second
-        real_epochs = compiled_ppo.cu.ppo_epoch  # update's first epoch (Python raises it when the call returns)
+    elif where == "compiled update":  # one compiled epoch a call, 2 epochs an update: Ctrl-C during the second
+        real_epochs = compiled_ppo.run_epoch  # update's first epoch (Python raises it when the call returns)
 
-        def epochs(params, *args):
+        def epochs(args, threads):
             calls[0] += 1
             if calls[0] == 3:
-                captured["params"] = params.copy()
-            done = real_epochs(params, *args)  # (its steps taken on the arrays, not yet in the policy)
+                captured["params"] = args[0].copy()
+            done = real_epochs(args, threads)  # (its steps taken on the arrays, not yet in the policy)
             if calls[0] == 3:
                 raise KeyboardInterrupt
             return done
 
-        monkeypatch.setattr(compiled_ppo.cu, "ppo_epoch", epochs)
+        monkeypatch.setattr(compiled_ppo, "run_epoch", epochs)
     else:  # 4 minibatch steps per update: capture the params entering the second update, interrupt it half-way
         real = torch.nn.utils.clip_grad_norm_
 

@@ -274,30 +274,38 @@ def _rollout(cfg, params, veh, ego_state, ego_plan, e: int, q: int, chosen: int,
 
 
 @kernel
-def clearances(cfg, road, ids, params, veh, ego_state, ego_scratch, e: int, fbuf, sel, keys, hardest, scores) -> None:
-    """``TrajectoryPredictor.clearances`` of env ``e`` into ``scores[e]``."""
+def _plan_of(cfg, road, ids, veh, ego_state, ego_scratch, e: int, action: int, n: int, sel, keys) -> int:
+    """The ego's plan after ``action`` (its own command logic, on the scratch copy: ``ego_scratch``'s plan is what it
+    will do) into ``keys[e, action]``; the row of its chosen leader in the predicted traffic (-1: none)."""
     target_lane = veh[14]
     q, surroundings = ego_state[0][e], ego_state[12]
     mode, plan, longitudinal_command = ego_state[2], ego_state[4], ego_state[5]
     scratch_mode, scratch_plan, scratch_command = ego_scratch[2], ego_scratch[4], ego_scratch[5]
-    n = _select_traffic(cfg, road, params, veh, e, q, fbuf, sel, hardest)
+    lateral, longitudinal = action // 2, action % 2
     own_target_lane = target_lane[e, q]
+    scratch_mode[e], scratch_command[e] = mode[e], longitudinal_command[e]
+    for c in range(8):
+        scratch_plan[e, c] = plan[e, c]
+    command(cfg, road, ids, veh, ego_scratch, e, lateral, longitudinal)
+    target_lane[e, q] = own_target_lane  # (the command also syncs the ego's lane index: undone)
+    leader = surroundings[e, 0] if longitudinal == 0 else surroundings[e, 1]
+    chosen = -1
+    for k in range(n):
+        if sel[e, k] == leader:
+            chosen = k
+    for c in range(8):
+        keys[e, action, K_PLAN + c] = scratch_plan[e, c]
+    keys[e, action, K_CHOSEN] = chosen
+    return chosen
+
+
+@kernel
+def clearances(cfg, road, ids, params, veh, ego_state, ego_scratch, e: int, fbuf, sel, keys, hardest, scores) -> None:
+    """``TrajectoryPredictor.clearances`` of env ``e`` into ``scores[e]``."""
+    q, scratch_plan = ego_state[0][e], ego_scratch[4]
+    n = _select_traffic(cfg, road, params, veh, e, q, fbuf, sel, hardest)
     for action in range(ACTIONS):
-        lateral, longitudinal = action // 2, action % 2
-        # The ego's own command logic, on a scratch copy: its plan is what it will do.
-        scratch_mode[e], scratch_command[e] = mode[e], longitudinal_command[e]
-        for c in range(8):
-            scratch_plan[e, c] = plan[e, c]
-        command(cfg, road, ids, veh, ego_scratch, e, lateral, longitudinal)
-        target_lane[e, q] = own_target_lane  # (the command also syncs the ego's lane index: undone)
-        leader = surroundings[e, 0] if longitudinal == 0 else surroundings[e, 1]
-        chosen = -1
-        for k in range(n):
-            if sel[e, k] == leader:
-                chosen = k
-        for c in range(8):
-            keys[e, action, K_PLAN + c] = scratch_plan[e, c]
-        keys[e, action, K_CHOSEN] = chosen
+        chosen = _plan_of(cfg, road, ids, veh, ego_state, ego_scratch, e, action, n, sel, keys)
         # Actions that lead to the same plan and leader (e.g. keep and abort when idle) share a rollout.
         shared = -1
         for b in range(action):
@@ -312,6 +320,15 @@ def clearances(cfg, road, ids, params, veh, ego_state, ego_scratch, e: int, fbuf
         else:
             keys[e, action, K_SCORE] = _rollout(cfg, params, veh, ego_state, scratch_plan, e, q, chosen, n, fbuf)
         scores[e, action] = keys[e, action, K_SCORE]
+
+
+@kernel
+def _score_of(cfg, road, ids, params, veh, ego_state, ego_scratch, e: int, action: int, fbuf, sel, keys, hardest):
+    """The score ``clearances`` gives ``action`` alone: the same traffic, plan, leader and rollout, so the same bits."""
+    q = ego_state[0][e]
+    n = _select_traffic(cfg, road, params, veh, e, q, fbuf, sel, hardest)
+    chosen = _plan_of(cfg, road, ids, veh, ego_state, ego_scratch, e, action, n, sel, keys)
+    return _rollout(cfg, params, veh, ego_state, ego_scratch[4], e, q, chosen, n, fbuf)
 
 
 @kernel
@@ -348,6 +365,12 @@ def replacement(veh, ego_state, scores, e: int, proposed: int) -> int:
 def shield_env(cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, scores, stale, actions, e: int) -> None:
     """Env ``e``'s scores if stale; then, for ``actions[e] >= 0``, its replacement in place."""
     fbuf, sel, keys, hardest = buffers
+    if stale[e] and actions[e] >= 0:
+        # A safe proposal is executed as it is (``replacement``), so the other actions are scored only when it is
+        # not: a training step's shield then runs one rollout, not one per distinct plan. The scores stay stale, and
+        # ``BatchSimulator.shield_scores`` (the masks) scores every action when asked.
+        if _score_of(cfg, road, ids, params, veh, ego_state, ego_scratch, e, actions[e], fbuf, sel, keys, hardest) >= 0:
+            return
     if stale[e]:
         clearances(cfg, road, ids, params, veh, ego_state, ego_scratch, e, fbuf, sel, keys, hardest, scores)
         stale[e] = False

@@ -9,6 +9,9 @@ and a discrete action, another optimizer, a clipped value function, a GPU) runs 
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
+import numba
 import numpy as np
 import torch
 from gymnasium import spaces
@@ -112,9 +115,10 @@ class CompiledPPO(PPO):
         kernel_cache.announce_cold_compile(cu.VARIANT)  # (one line, if it is not cached: a first update compiles)
         for _ in range(self.n_epochs):
             perm = np.random.permutation(n)  # as the buffer's get() draws it, one an epoch
-            count = cu.ppo_epoch(  # type: ignore[call-arg]
-                flat, *moments, step, layers, nets, obs, actions, col["log_probs"], col["advantages"], col["returns"],
-                perm, self.batch_size, hyper, stats[done:],
+            count = run_epoch(
+                (flat, *moments, step, layers, nets, obs, actions, col["log_probs"], col["advantages"], col["returns"],
+                 perm, self.batch_size, hyper, stats[done:]),
+                update_threads(),
             )  # fmt: skip
             stopped = stats[done + count - 1, cu.S_KL] > 1.5 * target_kl
             step += count - stopped
@@ -123,6 +127,7 @@ class CompiledPPO(PPO):
             self._n_updates += 1
             if stopped:
                 break
+        cu.total_loss(stats, hyper)
         _write_back(flat, moments, step, params, opt)
         kernel_cache.mark_warm(cu.VARIANT)
         ran = stats[:done]
@@ -136,6 +141,37 @@ class CompiledPPO(PPO):
         self.logger.record("train/explained_variance", explained_variance(values, returns))
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/clip_range", clip_range)
+
+
+def update_threads() -> int:
+    """Threads of the compiled update: one per net (two), or one if Numba runs one (``NUMBA_NUM_THREADS=1``)."""
+    return min(2, numba.get_num_threads())
+
+
+def run_epoch(args: tuple, threads: int) -> int:
+    """:func:`~.compiled_update.ppo_epoch` of ``args`` (its arguments up to ``stats``) on ``threads`` threads: with
+    two, the value net's on a second thread beside the policy net's on this one (the same bits as one thread).
+
+    :return: the minibatches done
+    """
+    meet, shares = np.zeros(2, np.int64), np.zeros((2, 2))
+    if threads == 1:
+        return cu.ppo_epoch(*args, 0, 1, meet, shares)  # type: ignore[call-arg]
+    value_net = _partner().submit(cu.ppo_epoch, *args, 1, 2, meet, shares)  # type: ignore[call-arg]
+    done = cu.ppo_epoch(*args, 0, 2, meet, shares)  # type: ignore[call-arg]
+    if value_net.result() != done:
+        raise RuntimeError("the compiled update's two nets ended at different minibatches")
+    return done
+
+
+_partners: list[ThreadPoolExecutor] = []
+
+
+def _partner() -> ThreadPoolExecutor:
+    """The thread the value net's epochs run on (its own: a busy shared pool would leave the policy net waiting)."""
+    if not _partners:
+        _partners.append(ThreadPoolExecutor(1, thread_name_prefix="highway-lc-update"))
+    return _partners[0]
 
 
 def _state_of(state: dict, key: str, param: torch.nn.Parameter) -> np.ndarray:

@@ -20,6 +20,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from highway_lc.experiments.training.handoff import load_acquire, store_release
+
 #: Columns of a layer's row in the layer table: offsets of its weight and bias in the flat parameters,
 #: its output and input sizes, its activation, and its offset in the work buffers.
 L_W, L_B, L_OUT, L_IN, L_ACT, L_WORK = range(6)
@@ -138,9 +140,9 @@ def _backward(layers, first: int, last: int, theta, x, acts, deltas, grads, b: i
 
 
 @kernel
-def _losses(logits, values, actions, old_log_prob, adv, returns, d_logits, d_values, hyper, b: int, stats) -> None:
-    """The PPO loss of a minibatch (``stats``) and its gradient on the logits and values (SB3's ``PPO.train``)."""
-    clip, ent_coef, vf_coef, normalize = hyper[1], hyper[2], hyper[3], hyper[5] > 0
+def _policy_loss(logits, actions, old_log_prob, adv, d_logits, hyper, b: int, stats) -> None:
+    """The clipped surrogate and entropy losses of a minibatch (``stats``) and their gradient on the logits."""
+    clip, ent_coef, normalize = hyper[1], hyper[2], hyper[5] > 0
     n_act = logits.shape[1]
     mean, std = 0.0, 1.0
     if normalize and b > 1:
@@ -151,7 +153,7 @@ def _losses(logits, values, actions, old_log_prob, adv, returns, d_logits, d_val
         for i in range(b):
             var += (adv[i] - mean) ** 2
         std = np.sqrt(var / (b - 1)) + 1e-8  # torch's std is the unbiased one
-    pg = value = entropy = clipped = kl = 0.0
+    pg = entropy = clipped = kl = 0.0
     lp = np.empty(n_act)
     for i in range(b):
         a = (adv[i] - mean) / std
@@ -179,25 +181,43 @@ def _losses(logits, values, actions, old_log_prob, adv, returns, d_logits, d_val
         for k in range(n_act):
             p = np.exp(lp[k])
             d_logits[i, k] = g * ((1.0 if k == actions[i] else 0.0) - p) + ent_coef / b * p * (lp[k] + h)
-        err = values[i, 0] - returns[i]
-        value += err * err
-        d_values[i, 0] = vf_coef * 2.0 * err / b
-    stats[S_PG], stats[S_VALUE], stats[S_ENTROPY] = pg / b, value / b, entropy / b
-    stats[S_CLIP], stats[S_KL] = clipped / b, kl / b
-    stats[S_LOSS] = stats[S_PG] + ent_coef * stats[S_ENTROPY] + vf_coef * stats[S_VALUE]
+    stats[S_PG], stats[S_ENTROPY], stats[S_CLIP], stats[S_KL] = pg / b, entropy / b, clipped / b, kl / b
 
 
 @kernel
-def _adam(params, grads, exp_avg, exp_avg_sq, step: int, hyper) -> None:
-    """``clip_grad_norm_`` then one ``torch.optim.Adam`` step (float32 moments and parameters, as torch's)."""
-    lr, max_norm, beta1, beta2, eps = hyper[0], hyper[4], hyper[6], hyper[7], hyper[8]
+def _value_loss(values, returns, d_values, hyper, b: int, stats) -> None:
+    """The value loss of a minibatch (``stats``) and its gradient on the values."""
+    value = 0.0
+    for i in range(b):
+        err = values[i, 0] - returns[i]
+        value += err * err
+        d_values[i, 0] = hyper[3] * 2.0 * err / b
+    stats[S_VALUE] = value / b
+
+
+def total_loss(stats: np.ndarray, hyper: np.ndarray) -> None:
+    """SB3's logged loss of each minibatch (``S_LOSS``) from its terms (the two nets' threads each log theirs)."""
+    stats[:, S_LOSS] = stats[:, S_PG] + hyper[2] * stats[:, S_ENTROPY] + hyper[3] * stats[:, S_VALUE]
+
+
+@kernel
+def _squares(grads, lo: int, hi: int) -> float:
+    """The sum of squares of ``grads[lo:hi]`` (one net's share of the gradient norm)."""
     total = 0.0
-    for j in range(grads.shape[0]):
+    for j in range(lo, hi):
         total += grads[j] * grads[j]
-    coef = min(max_norm / (np.sqrt(total) + 1e-6), 1.0)
+    return total
+
+
+@kernel
+def _adam(params, grads, exp_avg, exp_avg_sq, step: int, hyper, squares: float, lo: int, hi: int) -> None:
+    """``clip_grad_norm_`` (``squares``: the sum of squares of every gradient) then one ``torch.optim.Adam`` step of
+    the parameters ``lo:hi`` (float32 moments and parameters, as torch's)."""
+    lr, max_norm, beta1, beta2, eps = hyper[0], hyper[4], hyper[6], hyper[7], hyper[8]
+    coef = min(max_norm / (np.sqrt(squares) + 1e-6), 1.0)
     step_size = lr / (1.0 - beta1**step)
     root = np.sqrt(1.0 - beta2**step)
-    for j in range(grads.shape[0]):
+    for j in range(lo, hi):
         g = np.float32(grads[j] * coef)
         m = exp_avg[j] + (g - exp_avg[j]) * np.float32(1.0 - beta1)  # torch's lerp_
         v = exp_avg_sq[j] * np.float32(beta2) + np.float32(1.0 - beta2) * g * g
@@ -206,12 +226,37 @@ def _adam(params, grads, exp_avg, exp_avg_sq, step: int, hyper) -> None:
 
 
 @kernel
+def _meet(meet, shares, part: int, done: int, share: float, stop: bool):
+    """Hand this thread's minibatch ``done`` share (the gradient's sum of squares, and the policy net's target-KL
+    stop) to the other thread and wait for its; returns (the policy net's share, the value net's, stop).
+
+    ``meet[part]`` counts the minibatches a thread has handed over (2 per minibatch, +1 for a stop): the other
+    thread reads ``shares`` after the counter's acquire load, and the two alternate rows by the minibatch's
+    parity, so a thread a minibatch ahead does not overwrite a share before it is read."""
+    row = done % 2
+    shares[row, part] = share
+    store_release(meet, part, 2 * done + (1 if stop else 0))  # type: ignore[call-arg]
+    other = 1 - part
+    seen = load_acquire(meet, other)
+    while seen < 2 * done:
+        seen = load_acquire(meet, other)
+    # (A policy thread that stopped hands over no later minibatch; one that did not may be a minibatch ahead.)
+    return shares[row, 0], shares[row, 1], (seen == 2 * done + 1) if other == 0 else stop
+
+
+@kernel
 def ppo_epoch(
     params, exp_avg, exp_avg_sq, step: int, layers, nets, obs, actions, old_log_prob, advantages, returns, perm,
-    batch_size: int, hyper, stats,
+    batch_size: int, hyper, stats, part: int, parts: int, meet, shares,
 ) -> int:  # fmt: skip
     """One epoch of SB3's ``PPO.train`` minibatch loop, over the permutation ``perm`` of the samples (SB3 draws one
-    an epoch, and none after the target KL stopped it: so its caller draws them).
+    an epoch, and none after the target KL stopped it: so its caller draws them), on one thread or on two.
+
+    The two nets share nothing but the gradient norm (and the policy's target-KL stop), so with ``parts == 2`` a
+    call runs net ``part`` (0: the policy, 1: the value), and two calls on two threads meet once a minibatch
+    (:func:`_meet`); their parameters, moments and ``stats`` columns are disjoint. The norm is summed per net and
+    then added in either case, so one thread and two compute the same bits. ``S_LOSS`` is left to
+    :func:`total_loss`.
 
     :param params: every parameter, flat float32 in the policy's ``parameters()`` order (updated in place)
     :param exp_avg: Adam's first moments, likewise (updated)
@@ -223,6 +268,10 @@ def ppo_epoch(
     :param hyper: learning rate, clip range, entropy and value coefficients, max gradient norm, normalise the
         advantage (1/0), Adam's betas and eps, the target KL (inf: none)
     :param stats: per minibatch, columns ``S_*`` (written)
+    :param part: the net this call runs when ``parts == 2``
+    :param parts: 1 (this call runs both nets) or 2
+    :param meet: the two threads' counters, int64, zeros before the epoch (:func:`_meet`)
+    :param shares: their handed-over values, float64, shape (2, 2)
     :return: the minibatches done (fewer than all when the target KL stopped the update)
     """
     n = obs.shape[0]
@@ -235,6 +284,9 @@ def ppo_epoch(
     act = np.empty(batch_size, np.int64)
     old, adv, ret = np.empty(batch_size), np.empty(batch_size), np.empty(batch_size)
     pi_head, vf_head = layers[nets[1] - 1], layers[nets[2] - 1]
+    split, end = layers[nets[1], L_W], params.shape[0]  # the value net's parameters are split:end
+    run_pi, run_vf = parts == 1 or part == 0, parts == 1 or part == 1
+    first_row, last_row = (0, layers.shape[0]) if parts == 1 else (nets[part], nets[part + 1])
     done = 0
     for start in range(0, n, batch_size):
         b = min(batch_size, n - start)
@@ -242,24 +294,38 @@ def ppo_epoch(
             k = perm[start + i]
             x[i] = obs[k]
             act[i], old[i], adv[i], ret[i] = actions[k], old_log_prob[k], advantages[k], returns[k]
-        for lyr in range(layers.shape[0]):  # the weights transposed, for the forward pass's row-major products
+        for lyr in range(first_row, last_row):  # the weights transposed, for the forward pass's row-major products
             w_off, n_out, n_in = layers[lyr, L_W], layers[lyr, L_OUT], layers[lyr, L_IN]
             for j in range(n_out):
                 for k in range(n_in):
                     theta_t[w_off + k * n_out + j] = params[w_off + j * n_in + k]
-        _forward(layers, nets[0], nets[1], params, theta_t, x, acts, b)
-        _forward(layers, nets[1], nets[2], params, theta_t, x, acts, b)
-        logits = acts[pi_head[L_WORK] : pi_head[L_WORK] + b * pi_head[L_OUT]].reshape((b, pi_head[L_OUT]))
-        values = acts[vf_head[L_WORK] : vf_head[L_WORK] + b].reshape((b, 1))
-        d_logits = deltas[pi_head[L_WORK] : pi_head[L_WORK] + b * pi_head[L_OUT]].reshape((b, pi_head[L_OUT]))
-        d_values = deltas[vf_head[L_WORK] : vf_head[L_WORK] + b].reshape((b, 1))
-        _losses(logits, values, act, old, adv, ret, d_logits, d_values, hyper, b, stats[done])
+        stop = False
+        squares_pi = squares_vf = 0.0
+        if run_pi:
+            _forward(layers, nets[0], nets[1], params, theta_t, x, acts, b)
+            logits = acts[pi_head[L_WORK] : pi_head[L_WORK] + b * pi_head[L_OUT]].reshape((b, pi_head[L_OUT]))
+            d_logits = deltas[pi_head[L_WORK] : pi_head[L_WORK] + b * pi_head[L_OUT]].reshape((b, pi_head[L_OUT]))
+            _policy_loss(logits, act, old, adv, d_logits, hyper, b, stats[done])
+            stop = stats[done, S_KL] > 1.5 * hyper[9]  # SB3's early stop: logged, not stepped
+        if run_vf:
+            _forward(layers, nets[1], nets[2], params, theta_t, x, acts, b)
+            values = acts[vf_head[L_WORK] : vf_head[L_WORK] + b].reshape((b, 1))
+            d_values = deltas[vf_head[L_WORK] : vf_head[L_WORK] + b].reshape((b, 1))
+            _value_loss(values, ret, d_values, hyper, b, stats[done])
         done += 1
-        if stats[done - 1, S_KL] > 1.5 * hyper[9]:  # SB3's early stop: logged, not stepped
+        if run_pi and not stop:
+            _backward(layers, nets[0], nets[1], params, x, acts, deltas, grads, b)
+            squares_pi = _squares(grads, 0, split)
+        if run_vf and not (parts == 1 and stop):
+            _backward(layers, nets[1], nets[2], params, x, acts, deltas, grads, b)
+            squares_vf = _squares(grads, split, end)
+        if parts == 2:
+            squares_pi, squares_vf, stop = _meet(meet, shares, part, done, squares_vf if part else squares_pi, stop)
+        if stop:
             return done
-        _backward(layers, nets[0], nets[1], params, x, acts, deltas, grads, b)
-        _backward(layers, nets[1], nets[2], params, x, acts, deltas, grads, b)
-        _adam(params, grads, exp_avg, exp_avg_sq, step + done, hyper)
+        squares = squares_pi + squares_vf
+        lo, hi = (0, end) if parts == 1 else ((0, split) if part == 0 else (split, end))
+        _adam(params, grads, exp_avg, exp_avg_sq, step + done, hyper, squares, lo, hi)
     return done
 
 
@@ -272,5 +338,5 @@ def warm_up() -> None:
     perm, nets = np.arange(4, dtype=np.int64), np.array([0, 2, 3], np.int64)
     ppo_epoch(
         params, params.copy(), params.copy(), 0, layers, nets, obs, np.zeros(4, np.int64), f32, f32.copy(), f32.copy(),
-        perm, 2, hyper, np.zeros((2, 6)),
+        perm, 2, hyper, np.zeros((2, 6)), 0, 1, np.zeros(2, np.int64), np.zeros((2, 2)),
     )  # fmt: skip

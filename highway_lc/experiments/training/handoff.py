@@ -1,0 +1,50 @@
+"""Two compiled threads handing values to each other: acquire/release loads and stores for Numba kernels.
+
+The compiled update (:mod:`.compiled_update`) runs its two networks on two threads that meet once a minibatch
+(the gradient norm is over both). A kernel launch per minibatch costs more than a minibatch (Numba's ``prange``
+on its ``workqueue`` layer: ~0.1 ms against ~0.3 ms of work, measured), so each thread runs a whole epoch and
+they exchange a minibatch's values through a shared array: the writer stores the values, then a counter with
+release order; the reader waits until the counter's acquire load reaches the minibatch, and then reads the
+values. LLVM's atomic orderings make the stores before the release visible after the acquire, and keep the
+compiler from moving the loads out of the wait (plain array reads would allow both).
+"""
+
+from __future__ import annotations
+
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+
+def _item_pointer(context, builder, array_type, array, index):
+    """The LLVM pointer to ``array[index]``."""
+    view = context.make_array(array_type)(context, builder, array)
+    return cgutils.get_item_pointer(context, builder, array_type, view, [index])
+
+
+@intrinsic
+def load_acquire(typingctx, array, index):
+    """``array[index]`` (a contiguous 1-d int64 array), loaded with acquire order."""
+    if not (isinstance(array, types.Array) and array.ndim == 1 and array.dtype == types.int64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        pointer = _item_pointer(context, builder, signature.args[0], args[0], args[1])
+        return builder.load_atomic(pointer, ordering="acquire", align=8)
+
+    return types.int64(array, index), codegen
+
+
+@intrinsic
+def store_release(typingctx, array, index, value):
+    """``array[index] = value`` (a contiguous 1-d int64 array, an int64 value), stored with release order."""
+    if not (isinstance(array, types.Array) and array.ndim == 1 and array.dtype == types.int64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        pointer = _item_pointer(context, builder, signature.args[0], args[0], args[1])
+        value = context.cast(builder, args[2], signature.args[2], types.int64)
+        builder.store_atomic(value, pointer, ordering="release", align=8)
+        return context.get_dummy_value()
+
+    return types.none(array, index, value), codegen
