@@ -10,8 +10,9 @@ with the same parameters (to float32 rounding: a change of arithmetic order may 
     git archive f4030dc highway_lc | tar -x -C /tmp/base          # the baseline's package, anywhere
     python benchmarks/ab_update.py --baseline /tmp/base --repeats 5
 
-Both run one thread (``NUMBA_NUM_THREADS``, torch's threads). The first update of each process compiles or
-loads the kernel and is not timed.
+Both run one thread (``NUMBA_NUM_THREADS``, torch's threads), or with ``--threads 2`` two Numba threads (the update
+runs its two nets on two threads): compare the wall seconds then, which the table shows beside the CPU seconds.
+The first update of each process compiles or loads the kernel and is not timed.
 """
 
 from __future__ import annotations
@@ -53,17 +54,18 @@ def fill():
 fill()
 model.train()  # compiles or loads the kernel
 fill()
-start = time.process_time()
+start, wall = time.process_time(), time.perf_counter()
 model.train()
-seconds = time.process_time() - start
+seconds, wall = time.process_time() - start, time.perf_counter() - wall
 params = np.concatenate([p.detach().numpy().ravel() for p in model.policy.parameters()])
-print(json.dumps({"cpu_s": seconds, "params": params.tolist(), "package": highway_lc.__file__}))
+print(json.dumps({"cpu_s": seconds, "wall_s": wall, "params": params.tolist(), "package": highway_lc.__file__}))
 """
 
 
-def run_once(tree: Path, n_envs: int) -> dict:
-    """One child process importing ``tree``'s ``highway_lc``: its update's CPU seconds and final parameters."""
-    return tree_child(tree, ["-c", CHILD, str(n_envs)], NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1")
+def run_once(tree: Path, n_envs: int, threads: int = 1) -> dict:
+    """One child process importing ``tree``'s ``highway_lc``: its update's CPU and wall seconds and final
+    parameters, on ``threads`` Numba threads (torch's: one)."""
+    return tree_child(tree, ["-c", CHILD, str(n_envs)], NUMBA_NUM_THREADS=str(threads), OMP_NUM_THREADS="1")
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -71,6 +73,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--baseline", required=True, help="a directory holding the baseline's highway_lc package")
     parser.add_argument("--n-envs", type=int, default=64, help="envs of the rollout (512 steps each)")
     parser.add_argument("--repeats", type=int, default=5, help="pairs of runs")
+    parser.add_argument("--threads", type=int, choices=(1, 2), default=1, help="Numba threads of both updates")
     parser.add_argument("--json", default=None, help="also write the runs' times to this JSON file")
     args = parser.parse_args(argv)
     if not (Path(args.baseline) / "highway_lc" / "__init__.py").is_file():
@@ -81,21 +84,29 @@ def main(argv: list[str] | None = None) -> dict:
     runs: dict[str, list[dict]] = {name: [] for name, _ in pair}
     for r in range(args.repeats):
         for name, tree in pair if r % 2 == 0 else pair[::-1]:  # alternate who goes first
-            runs[name].append(run_once(tree, args.n_envs))
+            runs[name].append(run_once(tree, args.n_envs, args.threads))
     base, ours = runs["baseline"], runs["this tree"]
     ratios = [a["cpu_s"] / b["cpu_s"] for a, b in zip(base, ours, strict=True)]
+    wall_ratios = [a["wall_s"] / b["wall_s"] for a, b in zip(base, ours, strict=True)]
     moved = max(abs(x) for x in ours[0]["params"])
     apart = max(abs(x - y) for x, y in zip(base[0]["params"], ours[0]["params"], strict=True))
     minibatches = 10 * -(-args.n_envs * 512 // 64)
-    print(f"one update of {args.n_envs} x 512 samples ({minibatches} minibatches), {args.repeats} pairs")
-    for name, rs in runs.items():
-        cpu = statistics.median(run["cpu_s"] for run in rs)
-        print(f"{name}: {cpu:.2f} CPU-s per update (median), {cpu / minibatches * 1e3:.3f} ms per minibatch")
     print(
-        f"speedup (baseline CPU / this tree's, median of {len(ratios)} pairs): {statistics.median(ratios):.3f} "
-        f"(range {min(ratios):.3f}-{max(ratios):.3f}); parameters apart by at most {apart:.2e} (largest {moved:.2f})"
+        f"one update of {args.n_envs} x 512 samples ({minibatches} minibatches), {args.repeats} pairs, "
+        f"{args.threads} thread{'s' if args.threads > 1 else ''}"
     )
-    result = {"args": vars(args), "cpu_s": {k: [r["cpu_s"] for r in v] for k, v in runs.items()}, "ratios": ratios}
+    for name, rs in runs.items():
+        cpu, wall = (statistics.median(run[k] for run in rs) for k in ("cpu_s", "wall_s"))
+        per_minibatch = wall / minibatches * 1e3
+        print(f"{name}: {cpu:.2f} CPU-s, {wall:.2f} s wall per update (medians), {per_minibatch:.3f} ms a minibatch")
+    for what, rs in (("CPU", ratios), ("wall", wall_ratios)):
+        print(
+            f"speedup (baseline {what} / this tree's, median of {len(rs)} pairs): {statistics.median(rs):.3f} "
+            f"(range {min(rs):.3f}-{max(rs):.3f})"
+        )
+    print(f"parameters apart by at most {apart:.2e} (largest {moved:.2f})")
+    result = {"args": vars(args), "ratios": ratios, "wall_ratios": wall_ratios}
+    result.update({k: {name: [r[k] for r in rs] for name, rs in runs.items()} for k in ("cpu_s", "wall_s")})
     result["params_max_difference"] = apart
     return write_json(result, args.json)
 

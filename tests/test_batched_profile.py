@@ -31,6 +31,7 @@ from highway_lc.backends.batched.traffic import acting_velocity, velocity
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import ab_batched  # noqa: E402
 import ab_cold_start  # noqa: E402
+import ab_training  # noqa: E402
 import batched_runs  # noqa: E402
 import profile_batched  # noqa: E402
 
@@ -96,6 +97,21 @@ def test_ab_benchmark_refuses_a_baseline_without_the_package(tmp_path):
 def test_cold_start_ab_refuses_a_baseline_without_the_package(tmp_path, capsys):
     with pytest.raises(SystemExit) as stop:
         ab_cold_start.main(["--baseline", str(tmp_path)])
+    assert stop.value.code == 2 and "holds no highway_lc package" in capsys.readouterr().err
+
+
+def test_training_ab_against_itself(capsys):
+    """The training A/B with this tree as its own baseline: the same seeded rollouts in both processes."""
+    tree = str(Path(__file__).resolve().parents[1])
+    overrides = ["--set", "n_envs=4", "--set", "n_steps=32", "--set", "shield=true"]
+    result = ab_training.main(["--baseline", tree, "--repeats", "1", "--rollouts", "1", *overrides])
+    assert result["same_rollouts"] and math.isfinite(result["ratios"][0]) and result["ratios"][0] > 0
+    assert "the same episodes in every run" in capsys.readouterr().out
+
+
+def test_training_ab_refuses_a_baseline_without_the_package(tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
+        ab_training.main(["--baseline", str(tmp_path)])
     assert stop.value.code == 2 and "holds no highway_lc package" in capsys.readouterr().err
 
 

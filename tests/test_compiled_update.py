@@ -150,6 +150,38 @@ def test_compare_learners_finds_where_two_runs_part(tmp_path, capsys):
     assert json.loads((tmp_path / "cmp.json").read_text())["first_different_rollout"] == 1
 
 
+def test_compare_to_record_finds_the_first_rollout_that_differs(tmp_path, capsys):
+    import json
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import compare_to_record
+
+    rollout = {"timesteps": 32768, "episodes": 240, "episode_success_mean": 0.8, "episode_return_mean": -265.6}
+    rollout.update(value_loss=690.15, approx_kl=0.0108)
+    second = {**rollout, "timesteps": 65536}
+    evaluation = {"timesteps": 0, "success_rate": 1.0, "collision_rate": 0.0, "average_return": -207.2}
+    evaluation["shield_interventions"] = 16
+    record = tmp_path / "compare.json"
+    record.write_text(json.dumps({"compiled": {"rollouts": [rollout, second], "evaluations": [evaluation]}}))
+    run = tmp_path / "run"
+    run.mkdir()
+    timed = [{"timesteps": t, "collect_s": 4.0, "update_s": 1.0, "boundary_s": 0.1} for t in (32768, 65536)]
+    metrics = {"timesteps": 65536, "wall_time_s": 12.0, "time_split_s": {"collect_s": 8.0, "update_s": 2.0}}
+    (run / "metrics.json").write_text(json.dumps({**metrics, "rollouts": timed}))
+    changed = {**second, "value_loss": 690.16}  # (one logged loss off in its last digits)
+    state = {"config": {"seed": 0}, "rollouts": [rollout, changed], "evaluations": [evaluation]}
+    (run / "checkpoint.json").write_text(json.dumps(state))
+    result = compare_to_record.main([str(run), str(record), "--json", str(tmp_path / "out.json")])
+    assert result["rollouts"]["identical"] == 1 and result["rollouts"]["first_different"] == 1
+    assert result["evaluations"]["first_different"] is None and result["timing"]["steps_per_s_training"] == 6553.6
+    assert "rollouts: 1 of 2 identical" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as stop:
+        compare_to_record.main([str(run), str(record), "--json", str(record)])
+    assert stop.value.code == 2 and json.loads(record.read_text())["compiled"]["rollouts"][1] == second
+
+
 def test_the_compiled_tanh_is_tanh_to_float32_precision():
     from highway_lc.experiments.training import compiled_update as cu
 
@@ -186,9 +218,22 @@ def test_the_update_ab_benchmark_against_itself(capsys):
     import ab_update
 
     tree = str(Path(__file__).resolve().parents[1])
-    result = ab_update.main(["--baseline", tree, "--repeats", "1", "--n-envs", "1"])
+    result = ab_update.main(["--baseline", tree, "--repeats", "1", "--n-envs", "1", "--threads", "2"])
     assert result["params_max_difference"] == 0.0 and result["ratios"][0] > 0  # the same update, bit for bit
-    assert "80 minibatches" in capsys.readouterr().out
+    assert result["wall_ratios"][0] > 0 and "80 minibatches" in capsys.readouterr().out
+
+
+def test_the_contended_update_benchmark_runs_both_settings(capsys):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import update_contended
+
+    result = update_contended.main(["--rounds", "1", "--n-envs", "1"])
+    assert [len(rs) for rs in result["runs"].values()] == [2, 2]
+    assert all(r["wall_s"] > 0 for rs in result["runs"].values() for r in rs)
+    assert "2 threads each: wall" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("case", ["paper", "ragged minibatch, entropy, no normalisation", "stopped by the target KL"])
@@ -222,7 +267,7 @@ def test_the_handoff_passes_each_value_to_the_other_thread():
 
     from numba import njit
 
-    from highway_lc.experiments.training.handoff import load_acquire, store_release
+    from highway_lc.experiments.training.handoff import load_acquire, store_release, yield_cpu
 
     @njit(nogil=True)
     def write(counter, slot, n):
@@ -236,7 +281,7 @@ def test_the_handoff_passes_each_value_to_the_other_thread():
     def read(counter, slot, n, seen):
         for i in range(1, n + 1):
             while load_acquire(counter, 0) < i:
-                pass
+                yield_cpu()  # (the C library's sched_yield, called from compiled code)
             seen[i - 1] = slot[0]
             store_release(counter, 1, i)
 

@@ -13,6 +13,11 @@ SciPy, which the core install lacks): the products are summed in another order t
 rational approximation (:func:`_tanh`, within 3.5e-7 of tanh; libm's would be most of the update's time), so a
 parameter differs from PyTorch's by float32 roundings (``tests/test_compiled_update.py``: within 2e-5 of the
 update's change). The losses' scalars and Adam's step are computed in float64 and rounded once.
+
+The two nets share nothing but the gradient norm, so on two threads (:func:`ppo_epoch`'s ``parts``,
+``compiled_ppo.run_epoch``) each runs one net's epoch and the two meet once a minibatch (:mod:`.handoff`): the
+same bits as one thread in about 0.6x its wall time and 1.1x its CPU time (``benchmarks/ab_update.py
+--threads 2``).
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from highway_lc.experiments.training.handoff import load_acquire, store_release
+from highway_lc.experiments.training.handoff import load_acquire, store_release, yield_cpu
 
 #: Columns of a layer's row in the layer table: offsets of its weight and bias in the flat parameters,
 #: its output and input sizes, its activation, and its offset in the work buffers.
@@ -225,6 +230,10 @@ def _adam(params, grads, exp_avg, exp_avg_sq, step: int, hyper, squares: float, 
         params[j] = np.float32(params[j] - step_size * m / (np.sqrt(v) / root + eps))
 
 
+#: Loads of the other thread's counter before each further one yields the core (:func:`.handoff.yield_cpu`).
+SPINS = 2000
+
+
 @kernel
 def _meet(meet, shares, part: int, done: int, share: float, stop: bool):
     """Hand this thread's minibatch ``done`` share (the gradient's sum of squares, and the policy net's target-KL
@@ -237,8 +246,11 @@ def _meet(meet, shares, part: int, done: int, share: float, stop: bool):
     shares[row, part] = share
     store_release(meet, part, 2 * done + (1 if stop else 0))  # type: ignore[call-arg]
     other = 1 - part
-    seen = load_acquire(meet, other)
+    seen, spins = load_acquire(meet, other), 0
     while seen < 2 * done:
+        spins += 1
+        if spins > SPINS:  # (a wait past a few microseconds: the other thread may need this core)
+            yield_cpu()
         seen = load_acquire(meet, other)
     # (A policy thread that stopped hands over no later minibatch; one that did not may be a minibatch ahead.)
     return shares[row, 0], shares[row, 1], (seen == 2 * done + 1) if other == 0 else stop

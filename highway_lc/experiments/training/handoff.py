@@ -7,10 +7,17 @@ they exchange a minibatch's values through a shared array: the writer stores the
 release order; the reader waits until the counter's acquire load reaches the minibatch, and then reads the
 values. LLVM's atomic orderings make the stores before the release visible after the acquire, and keep the
 compiler from moving the loads out of the wait (plain array reads would allow both).
+
+A wait that lasts yields the core (:func:`yield_cpu`): when more threads want the cores than there are (two
+trainings on two cores), the thread it waits for may be the one it keeps off the core. Measured with
+``benchmarks/update_contended.py`` (two updates at once, two threads each) on a version whose wait only spun:
+2.4-6.4 s an update against 1.3-1.6 s on one thread each; yielding, 0.8-1.8 s
+(``results/bench/update_contended.json``).
 """
 
 from __future__ import annotations
 
+from llvmlite import ir
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
@@ -48,3 +55,15 @@ def store_release(typingctx, array, index, value):
         return context.get_dummy_value()
 
     return types.none(array, index, value), codegen
+
+
+@intrinsic
+def yield_cpu(typingctx):
+    """``sched_yield()``: let another runnable thread have this core (the C library's, resolved at load time)."""
+
+    def codegen(context, builder, signature, args):
+        function = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.IntType(32), []), "sched_yield")
+        builder.call(function, [])
+        return context.get_dummy_value()
+
+    return types.none(), codegen

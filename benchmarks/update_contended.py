@@ -1,0 +1,60 @@
+"""Training's compiled update when the cores are oversubscribed: two updates at once on this machine, each on one
+Numba thread or each on two (four threads on two cores), in alternating rounds.
+
+The two-thread update waits for its partner once a minibatch; a wait that only spun could keep that partner off
+the core for a scheduler slice. This prints each round's wall and CPU seconds of both updates, for the wait's
+yield to be judged by (``experiments/training/handoff.py``)::
+
+    python benchmarks/update_contended.py --rounds 2 --json results/bench/update_contended.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+from ab_update import CHILD
+from batched_runs import write_json
+
+TREE = Path(__file__).resolve().parents[1]
+
+
+def two_at_once(threads: int, n_envs: int) -> list[dict]:
+    """Two update processes started together, each on ``threads`` Numba threads: their JSON lines."""
+    env = {**os.environ, "NUMBA_NUM_THREADS": str(threads), "OMP_NUM_THREADS": "1"}
+    env["PYTHONPATH"] = str(TREE) + os.pathsep + env.get("PYTHONPATH", "")
+    argv = [sys.executable, "-c", CHILD, str(n_envs)]
+    procs = [subprocess.Popen(argv, env=env, cwd=TREE, stdout=subprocess.PIPE, text=True) for _ in range(2)]
+    outputs = [p.communicate()[0] for p in procs]
+    if any(p.returncode for p in procs):
+        sys.exit("update_contended: an update process failed")
+    return [{k: v for k, v in json.loads(out.strip().splitlines()[-1]).items() if k != "params"} for out in outputs]
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--rounds", type=int, default=2, help="rounds of (one thread each, two threads each)")
+    parser.add_argument("--n-envs", type=int, default=64, help="envs of each update's rollout (512 steps each)")
+    parser.add_argument("--json", default=None, help="also write the runs to this JSON file")
+    args = parser.parse_args(argv)
+    if args.rounds < 1 or args.n_envs < 1:
+        parser.error("--rounds and --n-envs must be >= 1")
+    runs: dict[str, list[dict]] = {"1 thread each": [], "2 threads each": []}
+    for _ in range(args.rounds):
+        for threads, name in ((1, "1 thread each"), (2, "2 threads each")):
+            runs[name].extend(two_at_once(threads, args.n_envs))
+    print(f"two updates of {args.n_envs} x 512 samples at once, {os.cpu_count()} cores, {args.rounds} rounds")
+    for name, rs in runs.items():
+        walls = ", ".join(f"{r['wall_s']:.2f}" for r in rs)
+        print(f"{name}: wall {walls} s (median {statistics.median(r['wall_s'] for r in rs):.2f}), "
+              f"CPU median {statistics.median(r['cpu_s'] for r in rs):.2f} s")  # fmt: skip
+    return write_json({"args": vars(args), "runs": runs}, args.json)
+
+
+if __name__ == "__main__":
+    main()
