@@ -209,11 +209,12 @@ def test_parallel_shield_equals_the_serial_one():
         np.testing.assert_array_equal(parallel.rewards, serial.rewards)
 
 
-def test_scoring_only_the_proposal_replaces_as_scoring_every_action():
+@pytest.mark.parametrize("mode", ["model", "worst-case"])
+def test_scoring_only_the_proposal_replaces_as_scoring_every_action(mode):
     # A step scores the proposed action alone and the rest only when it is unsafe: the same executed actions,
     # rewards, shield infos and (asked for afterwards) scores as a batch that scores every action first.
     config = {"traffic_density": 35.0}
-    lazy, full = BatchSimulator(4, config, shield=True), BatchSimulator(4, config, shield=True)
+    lazy, full = BatchSimulator(4, config, shield=mode), BatchSimulator(4, config, shield=mode)
     for sim in (lazy, full):
         sim.reset_envs(range(4), [31, 32, 33, 34])
     rng, replaced = np.random.default_rng(3), 0
@@ -228,7 +229,7 @@ def test_scoring_only_the_proposal_replaces_as_scoring_every_action():
             assert lazy.info(e)["shield"] == full.info(e)["shield"]
         replaced += int((lazy.last_actions != actions).sum())
         np.testing.assert_array_equal(lazy.shield_scores(), full.shield_scores())
-    assert replaced >= 8  # (12 measured: unsafe proposals came, so both paths ran)
+    assert replaced >= 8  # (12 and 70 measured: unsafe proposals came, so both paths ran)
 
 
 def test_bad_shield_penalty_is_refused():
