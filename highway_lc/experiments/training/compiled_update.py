@@ -299,6 +299,7 @@ def ppo_epoch(
     split, end = layers[nets[1], L_W], params.shape[0]  # the value net's parameters are split:end
     run_pi, run_vf = parts == 1 or part == 0, parts == 1 or part == 1
     first_row, last_row = (0, layers.shape[0]) if parts == 1 else (nets[part], nets[part + 1])
+    lo, hi = (0 if run_pi else split), (end if run_vf else split)  # the parameters this call steps
     done = 0
     for start in range(0, n, batch_size):
         b = min(batch_size, n - start)
@@ -335,9 +336,7 @@ def ppo_epoch(
             squares_pi, squares_vf, stop = _meet(meet, shares, part, done, squares_vf if part else squares_pi, stop)
         if stop:
             return done
-        squares = squares_pi + squares_vf
-        lo, hi = (0, end) if parts == 1 else ((0, split) if part == 0 else (split, end))
-        _adam(params, grads, exp_avg, exp_avg_sq, step + done, hyper, squares, lo, hi)
+        _adam(params, grads, exp_avg, exp_avg_sq, step + done, hyper, squares_pi + squares_vf, lo, hi)
     return done
 
 
