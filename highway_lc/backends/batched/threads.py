@@ -24,16 +24,21 @@ CHUNKS_PER_THREAD = 8
 #: (training's 64 envs on 2 threads: 16 chunks of 4 took ~1.1x the CPU of 4 chunks of 16, measured).
 MIN_CHUNK_ENVS = 16
 
-_pools: dict[int, ThreadPoolExecutor] = {}
+_pools: dict[tuple[int, str], ThreadPoolExecutor] = {}
 _pools_lock = threading.Lock()
 
 
-def _pool(threads: int) -> ThreadPoolExecutor:
-    """The process's pool of ``threads`` threads (one per count, shared by every batch)."""
+def pool(threads: int, purpose: str = "envs") -> ThreadPoolExecutor:
+    """The process's pool of ``threads`` threads for ``purpose`` (one per count and purpose: every batch shares
+    the ``envs`` pools; training's compiled update has its own, ``update``, so it never waits behind a batch).
+
+    :param threads: its threads
+    :param purpose: what it runs (its threads' names: ``highway-lc-<purpose>``)
+    """
     with _pools_lock:
-        if threads not in _pools:
-            _pools[threads] = ThreadPoolExecutor(threads, thread_name_prefix="highway-lc-envs")
-        return _pools[threads]
+        if (threads, purpose) not in _pools:
+            _pools[threads, purpose] = ThreadPoolExecutor(threads, thread_name_prefix=f"highway-lc-{purpose}")
+        return _pools[threads, purpose]
 
 
 class EnvChunks:
@@ -67,5 +72,5 @@ class EnvChunks:
             mask[lo:hi] = active[lo:hi]
             if mask[lo:hi].any():
                 calls.append((*args[:active_at], mask, *args[active_at + 1 :]))
-        for future in [_pool(self.threads).submit(kernel, *call) for call in calls]:
+        for future in [pool(self.threads).submit(kernel, *call) for call in calls]:
             future.result()  # re-raises a kernel's error

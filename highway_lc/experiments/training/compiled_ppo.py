@@ -9,8 +9,6 @@ and a discrete action, another optimizer, a clipped value function, a GPU) runs 
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
-
 import numba
 import numpy as np
 import torch
@@ -20,6 +18,7 @@ from stable_baselines3.common.torch_layers import FlattenExtractor
 from stable_baselines3.common.utils import explained_variance
 
 from highway_lc.backends.batched import kernel_cache
+from highway_lc.backends.batched.threads import pool
 from highway_lc.experiments.training import compiled_update as cu
 
 _ACTIVATIONS = {torch.nn.Tanh: cu.TANH, torch.nn.ReLU: cu.RELU}
@@ -150,28 +149,19 @@ def update_threads() -> int:
 
 def run_epoch(args: tuple, threads: int) -> int:
     """:func:`~.compiled_update.ppo_epoch` of ``args`` (its arguments up to ``stats``) on ``threads`` threads: with
-    two, the value net's on a second thread beside the policy net's on this one (the same bits as one thread).
+    two, the value net's on the ``update`` pool's thread beside the policy net's on this one (the same bits as one
+    thread).
 
     :return: the minibatches done
     """
     meet, shares = np.zeros(2, np.int64), np.zeros((2, 2))
     if threads == 1:
         return cu.ppo_epoch(*args, 0, 1, meet, shares)  # type: ignore[call-arg]
-    value_net = _partner().submit(cu.ppo_epoch, *args, 1, 2, meet, shares)  # type: ignore[call-arg]
+    value_net = pool(1, "update").submit(cu.ppo_epoch, *args, 1, 2, meet, shares)  # type: ignore[call-arg]
     done = cu.ppo_epoch(*args, 0, 2, meet, shares)  # type: ignore[call-arg]
     if value_net.result() != done:
         raise RuntimeError("the compiled update's two nets ended at different minibatches")
     return done
-
-
-_partners: list[ThreadPoolExecutor] = []
-
-
-def _partner() -> ThreadPoolExecutor:
-    """The thread the value net's epochs run on (its own: a busy shared pool would leave the policy net waiting)."""
-    if not _partners:
-        _partners.append(ThreadPoolExecutor(1, thread_name_prefix="highway-lc-update"))
-    return _partners[0]
 
 
 def _state_of(state: dict, key: str, param: torch.nn.Parameter) -> np.ndarray:
