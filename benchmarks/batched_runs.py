@@ -3,7 +3,7 @@ seed, only the ``step`` calls timed, and every ended episode reset (untimed) wit
 
 ``bench_batched`` (throughput), ``ab_batched`` (this tree against another) and ``profile_batched``
 (CPU per phase) all run it, so their figures are of the same workload. The A/B benchmarks (``ab_batched``,
-``ab_update``) run their sides in new processes with :func:`tree_child`.
+``ab_training``, ``ab_update``) run their sides in new processes with :func:`tree_child`.
 """
 
 from __future__ import annotations
@@ -104,7 +104,21 @@ def json_child(argv: list[str], env: dict, cwd: Path) -> dict:
     done = subprocess.run([sys.executable, *argv], env=env, cwd=cwd, capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"the child process failed:\n{done.stderr}")
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    return last_json(done.stdout)
+
+
+def last_json(stdout: str) -> dict:
+    """The JSON object on the last line of a child's ``stdout`` (the lines before it may be anything it printed)."""
+    return json.loads(stdout.strip().splitlines()[-1])
+
+
+def tree_env(tree: Path, **extra: str) -> dict:
+    """This process's environment with ``tree`` first on ``PYTHONPATH`` (a child then imports its ``highway_lc``).
+
+    :param tree: a directory holding a ``highway_lc`` package
+    :param extra: more of the environment
+    """
+    return {**os.environ, "PYTHONPATH": str(tree) + os.pathsep + os.environ.get("PYTHONPATH", ""), **extra}
 
 
 def tree_child(tree: Path, argv: list[str], **extra: str) -> dict:
@@ -115,8 +129,7 @@ def tree_child(tree: Path, argv: list[str], **extra: str) -> dict:
     :param argv: the interpreter's arguments
     :param extra: more of the child's environment
     """
-    env = {**os.environ, "PYTHONPATH": str(tree) + os.pathsep + os.environ.get("PYTHONPATH", ""), **extra}
-    result = json_child(argv, env, tree)
+    result = json_child(argv, tree_env(tree, **extra), tree)
     if not Path(result["package"]).resolve().is_relative_to(tree.resolve()):
         raise RuntimeError(f"the run for {tree} imported highway_lc from {result['package']}")
     return result

@@ -11,7 +11,6 @@ yield to be judged by (``experiments/training/handoff.py``)::
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import subprocess
@@ -19,21 +18,20 @@ import sys
 from pathlib import Path
 
 from ab_update import CHILD
-from batched_runs import write_json
+from batched_runs import last_json, tree_env, write_json
 
 TREE = Path(__file__).resolve().parents[1]
 
 
 def two_at_once(threads: int, n_envs: int) -> list[dict]:
     """Two update processes started together, each on ``threads`` Numba threads: their JSON lines."""
-    env = {**os.environ, "NUMBA_NUM_THREADS": str(threads), "OMP_NUM_THREADS": "1"}
-    env["PYTHONPATH"] = str(TREE) + os.pathsep + env.get("PYTHONPATH", "")
+    env = tree_env(TREE, NUMBA_NUM_THREADS=str(threads), OMP_NUM_THREADS="1")
     argv = [sys.executable, "-c", CHILD, str(n_envs)]
     procs = [subprocess.Popen(argv, env=env, cwd=TREE, stdout=subprocess.PIPE, text=True) for _ in range(2)]
     outputs = [p.communicate()[0] for p in procs]
     if any(p.returncode for p in procs):
         sys.exit("update_contended: an update process failed")
-    return [{k: v for k, v in json.loads(out.strip().splitlines()[-1]).items() if k != "params"} for out in outputs]
+    return [{k: v for k, v in last_json(out).items() if k != "params"} for out in outputs]
 
 
 def main(argv: list[str] | None = None) -> dict:
