@@ -129,7 +129,11 @@ def tree_child(tree: Path, argv: list[str], **extra: str) -> dict:
     :param argv: the interpreter's arguments
     :param extra: more of the child's environment
     """
-    result = json_child(argv, tree_env(tree, **extra), tree)
+    return of_tree(json_child(argv, tree_env(tree, **extra), tree), tree)
+
+
+def of_tree(result: dict, tree: Path) -> dict:
+    """``result``, a child's JSON, once its ``package`` (the ``highway_lc.__file__`` it imported) is ``tree``'s."""
     if not Path(result["package"]).resolve().is_relative_to(tree.resolve()):
         raise RuntimeError(f"the run for {tree} imported highway_lc from {result['package']}")
     return result

@@ -234,6 +234,9 @@ def test_the_contended_update_benchmark_runs_both_settings(capsys):
     assert [len(rs) for rs in result["runs"].values()] == [2, 2]
     assert all(r["wall_s"] > 0 for rs in result["runs"].values() for r in rs)
     assert "2 threads each: wall" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as stop:
+        update_contended.main(["--tree", str(Path(__file__).parent)])  # (tests/ holds no highway_lc package)
+    assert stop.value.code == 2 and "holds no highway_lc package" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("case", ["paper", "ragged minibatch, entropy, no normalisation", "stopped by the target KL"])

@@ -9,10 +9,9 @@ values. LLVM's atomic orderings make the stores before the release visible after
 compiler from moving the loads out of the wait (plain array reads would allow both).
 
 A wait that lasts yields the core (:func:`yield_cpu`): when more threads want the cores than there are (two
-trainings on two cores), the thread it waits for may be the one it keeps off the core. Measured with
-``benchmarks/update_contended.py`` (two updates at once, two threads each) on a version whose wait only spun:
-2.4-6.4 s an update against 1.3-1.6 s on one thread each; yielding, 0.8-1.8 s
-(``results/bench/update_contended.json``).
+trainings on two cores), the thread it waits for may be the one it keeps off the core.
+``benchmarks/update_contended.py`` runs two updates at once on two threads each, against one thread each in the
+same run (``results/bench/update_contended_spin.json``: waits that only spun; ``update_contended.json``: these).
 """
 
 from __future__ import annotations
