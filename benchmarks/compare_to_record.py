@@ -2,7 +2,8 @@
 how fast did it train? For a change meant to make training faster without changing what it learns.
 
 The record is one side of a ``compare_learners.py --json`` file (each rollout's training episodes, success,
-return and losses, and each periodic evaluation, as logged); the run is a ``highway-lc train`` output folder::
+return and losses, and each periodic evaluation, as logged); the run is a ``highway-lc train`` output folder of
+the same config (the learner aside: ``--timesteps`` too, which sets the learning rate's schedule)::
 
     highway-lc train --out runs/now --timesteps 2000000 --no-progress
     python benchmarks/compare_to_record.py runs/now results/bench/learner_2m_seed0/compare.json \
@@ -37,8 +38,11 @@ def main(argv: list[str] | None = None) -> dict:
     if args.side not in record:
         parser.error(f"{args.record} has no run {args.side!r} (it has {', '.join(record)})")
     rollouts, evaluations, config = rows(args.run)
-    if record.get("config", {}).get("seed") not in (None, config["seed"]):
-        parser.error(f"the run's seed {config['seed']} is not the record's {record['config']['seed']}")
+    # (A compare_learners record holds its torch run's config: the learner may differ, nothing else may.)
+    recorded = record.get("config", config)
+    other = {k for k, v in recorded.items() if k != "learner" and v != config.get(k)}
+    if other:
+        parser.error(f"the run's config differs from the record's in {', '.join(sorted(other))}: not the same command")
     result: dict = {"record": str(args.record), "side": args.side, "config": config}
     for what, ours in (("rollouts", rollouts), ("evaluations", evaluations)):
         theirs = record[args.side][what]

@@ -180,6 +180,12 @@ def test_compare_to_record_finds_the_first_rollout_that_differs(tmp_path, capsys
     with pytest.raises(SystemExit) as stop:
         compare_to_record.main([str(run), str(record), "--json", str(record)])
     assert stop.value.code == 2 and json.loads(record.read_text())["compiled"]["rollouts"][1] == second
+    capsys.readouterr()
+    other = tmp_path / "other.json"  # a record of another command (its learner may differ, its timesteps not)
+    other.write_text(json.dumps({"compiled": {}, "config": {"seed": 0, "learner": "torch", "total_timesteps": 9}}))
+    with pytest.raises(SystemExit) as stop:
+        compare_to_record.main([str(run), str(other)])
+    assert stop.value.code == 2 and "differs from the record's in total_timesteps" in capsys.readouterr().err
 
 
 def test_the_compiled_tanh_is_tanh_to_float32_precision():
