@@ -13,15 +13,24 @@ with the same parameters (to float32 rounding: a change of arithmetic order may 
 Both run one thread (``NUMBA_NUM_THREADS``, torch's threads), or with ``--threads 2`` two Numba threads (the update
 runs its two nets on two threads): compare the wall seconds then, which the table shows beside the CPU seconds.
 The first update of each process compiles or loads the kernel and is not timed.
+
+``--portable`` (no ``--baseline``) instead runs this tree's update compiled for Numba's ``generic`` x86-64 CPU
+(what a shipped portable kernel is: ``backends/batched/shipped.py``) against a compile for this host, each in a
+kernel cache of its own that the first pair fills::
+
+    python benchmarks/ab_update.py --portable --repeats 5
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import tempfile
 from pathlib import Path
 
 from batched_runs import tree_child, write_json
+
+from highway_lc.backends.batched.shipped import PORTABLE_CPU, SWITCH
 
 #: A new process's run: an untimed then a timed update of a filled buffer; its CPU seconds and parameters.
 CHILD = r"""
@@ -62,30 +71,42 @@ print(json.dumps({"cpu_s": seconds, "wall_s": wall, "params": params.tolist(), "
 """
 
 
-def run_once(tree: Path, n_envs: int, threads: int = 1) -> dict:
+def run_once(tree: Path, n_envs: int, threads: int = 1, **extra: str) -> dict:
     """One child process importing ``tree``'s ``highway_lc``: its update's CPU and wall seconds and final
-    parameters, on ``threads`` Numba threads (torch's: one)."""
-    return tree_child(tree, ["-c", CHILD, str(n_envs)], NUMBA_NUM_THREADS=str(threads), OMP_NUM_THREADS="1")
+    parameters, on ``threads`` Numba threads (torch's: one); ``extra``: more of its environment."""
+    return tree_child(tree, ["-c", CHILD, str(n_envs)], NUMBA_NUM_THREADS=str(threads), OMP_NUM_THREADS="1", **extra)
 
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--baseline", required=True, help="a directory holding the baseline's highway_lc package")
+    parser.add_argument("--baseline", default=None, help="a directory holding the baseline's highway_lc package")
+    parser.add_argument(
+        "--portable", action="store_true", help="this tree compiled for the generic x86-64 CPU against this host"
+    )
     parser.add_argument("--n-envs", type=int, default=64, help="envs of the rollout (512 steps each)")
     parser.add_argument("--repeats", type=int, default=5, help="pairs of runs")
     parser.add_argument("--threads", type=int, choices=(1, 2), default=1, help="Numba threads of both updates")
     parser.add_argument("--json", default=None, help="also write the runs' times to this JSON file")
     args = parser.parse_args(argv)
-    if not (Path(args.baseline) / "highway_lc" / "__init__.py").is_file():
+    if args.portable == bool(args.baseline):
+        parser.error("give either --baseline or --portable")
+    if args.baseline and not (Path(args.baseline) / "highway_lc" / "__init__.py").is_file():
         parser.error(f"--baseline {args.baseline} holds no highway_lc package")
     if args.repeats < 1 or args.n_envs < 1:
         parser.error("--repeats and --n-envs must be >= 1")
-    pair = [("baseline", Path(args.baseline)), ("this tree", Path(__file__).resolve().parents[1])]
-    runs: dict[str, list[dict]] = {name: [] for name, _ in pair}
-    for r in range(args.repeats):
-        for name, tree in pair if r % 2 == 0 else pair[::-1]:  # alternate who goes first
-            runs[name].append(run_once(tree, args.n_envs, args.threads))
-    base, ours = runs["baseline"], runs["this tree"]
+    tree = Path(__file__).resolve().parents[1]
+    with tempfile.TemporaryDirectory(prefix="ab-update-") as caches:  # (--portable's two kernel caches)
+        if args.portable:  # (no shipped kernel installed into either: SWITCH off; each compiles once, then loads)
+            generic = {"NUMBA_CACHE_DIR": f"{caches}/generic", SWITCH: "0", "NUMBA_CPU_NAME": PORTABLE_CPU}
+            host = {"NUMBA_CACHE_DIR": f"{caches}/host", SWITCH: "0"}
+            pair = [("portable", tree, generic), ("host compile", tree, host)]
+        else:
+            pair = [("baseline", Path(args.baseline), {}), ("this tree", tree, {})]
+        runs: dict[str, list[dict]] = {name: [] for name, _, _ in pair}
+        for r in range(args.repeats):
+            for name, where, extra in pair if r % 2 == 0 else pair[::-1]:  # alternate who goes first
+                runs[name].append(run_once(where, args.n_envs, args.threads, **extra))
+    (first, base), (second, ours) = runs.items()
     ratios = [a["cpu_s"] / b["cpu_s"] for a, b in zip(base, ours, strict=True)]
     wall_ratios = [a["wall_s"] / b["wall_s"] for a, b in zip(base, ours, strict=True)]
     moved = max(abs(x) for x in ours[0]["params"])
@@ -101,7 +122,7 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"{name}: {cpu:.2f} CPU-s, {wall:.2f} s wall per update (medians), {per_minibatch:.3f} ms a minibatch")
     for what, rs in (("CPU", ratios), ("wall", wall_ratios)):
         print(
-            f"speedup (baseline {what} / this tree's, median of {len(rs)} pairs): {statistics.median(rs):.3f} "
+            f"speedup ({first} {what} / {second}'s, median of {len(rs)} pairs): {statistics.median(rs):.3f} "
             f"(range {min(rs):.3f}-{max(rs):.3f})"
         )
     print(f"parameters apart by at most {apart:.2e} (largest {moved:.2f})")

@@ -43,6 +43,15 @@ def test_compile_portable_as_typed_keeps_the_set_of_these_sources(capsys):
     assert [p.name for p in shipped.SHIPPED.iterdir() if p.is_dir()] == [folder.name]
 
 
+def test_compile_portable_compiles_the_update_into_the_cache_not_the_shipped_set(capsys):
+    from highway_lc.backends.batched import kernel_cache, shipped
+
+    before = shipped.shipped_set()
+    assert main(["compile", "--portable", "--variants", "ppo-update"]) == 0
+    assert "ppo-update: " in capsys.readouterr().err and kernel_cache.is_warm("ppo-update")
+    assert shipped.shipped_set() == before and (before is None or "ppo-update" not in shipped.shipped_variants(before))
+
+
 def test_compile_in_an_empty_cache_says_it_installed_the_shipped_kernels(tmp_path):
     from highway_lc.backends.batched import shipped
 
@@ -52,7 +61,7 @@ def test_compile_in_an_empty_cache_says_it_installed_the_shipped_kernels(tmp_pat
     done = subprocess.run(argv, env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert "installed the package's portable kernels" in done.stderr and "compiling" not in done.stderr
-    assert "serial-plain: cached, loaded" in done.stderr and "ppo-update: cached, loaded" in done.stderr
+    assert "serial-plain: cached, loaded" in done.stderr and "ppo-update: compiled in" in done.stderr  # (never shipped)
 
 
 def test_compile_prune_removes_the_other_kernel_folders_only(monkeypatch, tmp_path, capsys):

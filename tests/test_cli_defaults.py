@@ -245,6 +245,25 @@ def test_a_cold_compile_is_announced_once_until_warm(monkeypatch, tmp_path, capl
     assert (tmp_path / "kernels" / "last_compile_s").read_text().strip().isdigit()  # the next estimate
 
 
+def test_another_kind_of_compile_has_its_own_line_and_estimate(monkeypatch, tmp_path, caplog):
+    import numba
+
+    from highway_lc.backends.batched import kernel_cache
+
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path / "kernels" / "key"))
+    monkeypatch.setattr(kernel_cache, "_announced", {})
+    (tmp_path / "kernels").mkdir()
+    (tmp_path / "kernels" / "last_compile_s").write_text("75\n")  # the batched kernels' last compile
+    with caplog.at_level(logging.INFO, logger="highway_lc"):
+        kernel_cache.announce_cold_compile("serial-plain")
+        kernel_cache.announce_cold_compile("ppo-update", "training's PPO update", 15)  # (a line of its own)
+    lines = [r.getMessage().split(";")[0] for r in caplog.records]
+    assert lines == ["compiling the batched kernels once, ~75 s", "compiling training's PPO update once, ~15 s"]
+    kernel_cache.mark_warm("ppo-update")
+    assert (tmp_path / "kernels" / "last_compile_s").read_text() == "75\n"  # the batched estimate kept
+    assert (tmp_path / "kernels" / "last_compile_s-training-s-ppo-update").read_text().strip().isdigit()
+
+
 # ------------------------------------------------------------------------------------------ stdout
 def test_evaluate_on_sumo_prints_pure_json_even_when_libsumo_warns(tmp_path):
     """libsumo prints a warning on stdout when pyarrow's version is not the one it was built against: a

@@ -229,6 +229,19 @@ def test_the_update_ab_benchmark_against_itself(capsys):
     assert result["wall_ratios"][0] > 0 and "80 minibatches" in capsys.readouterr().out
 
 
+@pytest.mark.slow(reason="two compiles of the update, ~25 s")
+def test_the_update_compiled_for_the_generic_cpu_computes_the_hosts_bits(capsys):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import ab_update
+
+    result = ab_update.main(["--portable", "--repeats", "1", "--n-envs", "1"])
+    assert result["params_max_difference"] == 0.0 and result["ratios"][0] > 0  # no FMA, no reassociation: same bits
+    assert "portable CPU / host compile's" in capsys.readouterr().out
+
+
 def test_the_contended_update_benchmark_runs_both_settings(capsys):
     import sys
     from pathlib import Path

@@ -150,6 +150,24 @@ def test_a_set_of_another_numba_python_platform_or_variant_is_not_installed(cach
     assert not cache.exists()
 
 
+def test_a_set_holding_the_host_only_update_is_an_old_build_never_installed(cache, tmp_path):
+    # (the update runs 1.23x faster compiled for the host: results/bench/ab_update_portable_vs_host.json)
+    from highway_lc.experiments.training import compiled_update
+
+    assert shipped.HOST_ONLY == (compiled_update.VARIANT,)
+    root = fake_set(tmp_path / "shipped", variants=["serial-plain", compiled_update.VARIANT])
+    assert shipped.shipped_set(root) is None and not shipped.install("serial-plain", root)
+    with pytest.raises(ValueError, match="ppo-update"):
+        shipped.export(tmp_path, tmp_path / "kernels", ["serial-plain", compiled_update.VARIANT])
+
+
+def test_an_update_the_host_compiled_does_not_keep_the_shipped_kernels_out(cache, tmp_path):
+    cache.mkdir(parents=True)
+    (cache / "warm-ppo-update").touch()  # a first training's update compiled here before any batch
+    assert shipped.install("serial-plain", fake_set(tmp_path / "shipped"))
+    assert kernel_cache.is_warm("serial-plain") and kernel_cache.is_warm("ppo-update")
+
+
 def test_a_set_of_other_sources_is_not_installed(cache, tmp_path):
     root = fake_set(tmp_path / "shipped")
     (root / kernel_cache.source_key()).rename(root / "0.1.0-000000000000")

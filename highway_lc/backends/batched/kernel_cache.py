@@ -35,8 +35,11 @@ logger = logging.getLogger(__name__)
 #: Seconds a cold compile took on the machine this estimate was measured on (2 shared cores), when
 #: no earlier compile on this machine was timed.
 DEFAULT_COMPILE_S = 60
+#: What :func:`announce_cold_compile` names by default (every batch's variant shares its line and its timing).
+BATCHED = "the batched kernels"
 _TIMING_FILE = "last_compile_s"
-_announced: dict[str, float] = {}  # variant -> time.monotonic() at the announcement, -1 once timed (this process)
+#: variant -> (time.monotonic() at the announcement, -1 once timed; what it announced), in this process
+_announced: dict[str, tuple[float, str]] = {}
 
 
 #: ``from highway_lc.X import ...`` (its names, parenthesised over lines or not) / ``import highway_lc.X``.
@@ -170,21 +173,33 @@ def is_warm(variant: str) -> bool:
     return _marker(variant).is_file()
 
 
-def announce_cold_compile(variant: str) -> None:
+def announce_cold_compile(variant: str, what: str = BATCHED, default_s: int = DEFAULT_COMPILE_S) -> None:
     """One line before the first decision of a ``variant`` whose kernels are not cached yet (one line a
-    process: training's batch and its evaluations' compile one after the other)."""
+    process for each ``what``: training's batch and its evaluations' compile one after the other).
+
+    :param variant: the kernel variant (``highway-lc compile``'s name)
+    :param what: what compiles, in the line (variants announced with another ``what`` have their own line and
+        their own timing of the last compile, the next line's estimate)
+    :param default_s: the estimate when no compile of ``what`` on this machine was timed
+    """
     if variant in _announced or is_warm(variant):
         return
-    said = bool(_announced)
-    _announced[variant] = time.monotonic()
+    said = any(announced == what for _, announced in _announced.values())
+    _announced[variant] = (time.monotonic(), what)
     if said:
         return
-    estimate = DEFAULT_COMPILE_S
+    estimate = default_s
     try:
-        estimate = max(int(float((Path(configured_dir()).parent / _TIMING_FILE).read_text())), 1)
+        estimate = max(int(float(_timing_file(what).read_text())), 1)
     except (OSError, ValueError):
         pass
-    logger.info(f"compiling the batched kernels once, ~{estimate} s; cached in {configured_dir()}")
+    logger.info(f"compiling {what} once, ~{estimate} s; cached in {configured_dir()}")
+
+
+def _timing_file(what: str) -> Path:
+    """The file holding the seconds the last announced compile of ``what`` took (beside the cache folders)."""
+    suffix = "" if what == BATCHED else "-" + re.sub(r"[^a-z0-9]+", "-", what.lower()).strip("-")
+    return Path(configured_dir()).parent / (_TIMING_FILE + suffix)
 
 
 def mark_warm(variant: str) -> None:
@@ -192,9 +207,9 @@ def mark_warm(variant: str) -> None:
     try:
         _marker(variant).parent.mkdir(parents=True, exist_ok=True)
         _marker(variant).touch()
-        if _announced.get(variant, -1.0) >= 0:  # (kept, timed: the process's one line stays said)
-            seconds = time.monotonic() - _announced[variant]
-            _announced[variant] = -1.0
-            (Path(configured_dir()).parent / _TIMING_FILE).write_text(f"{seconds:.0f}\n")
+        start, what = _announced.get(variant, (-1.0, BATCHED))
+        if start >= 0:  # (kept, timed: the process's one line stays said)
+            _announced[variant] = (-1.0, what)
+            _timing_file(what).write_text(f"{time.monotonic() - start:.0f}\n")
     except OSError:  # a read-only cache: numba then compiles in memory each run; the line repeats
         pass

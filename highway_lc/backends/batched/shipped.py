@@ -14,6 +14,11 @@ x86-64 CPU, and the float operations are the same (Numba allows no fused multipl
 ``fastmath``), so the episodes are those of a host compile. Nothing is installed when the key, Numba's
 version, Python's or the platform differ, or when ``HIGHWAY_LC_SHIPPED_KERNELS=0``: the kernels then compile
 as before.
+
+Training's compiled PPO update is not shipped (:data:`HOST_ONLY`): its float32 loops vectorise for the host's
+instruction set, and compiled for the baseline an update took 1.23x as long (``benchmarks/ab_update.py
+--portable``, ``results/bench/ab_update_portable_vs_host.json``: the same parameters); it compiles on the host in
+~10 s, at ``highway-lc compile`` or a first training's first update.
 """
 
 from __future__ import annotations
@@ -35,6 +40,8 @@ SHIPPED = Path(__file__).with_name("kernels")
 MANIFEST = "manifest.json"
 #: What the kernels are compiled for (Numba's ``NUMBA_CPU_NAME``; its features are then none beyond the baseline).
 PORTABLE_CPU = "generic"
+#: Variants never shipped, compiled on the host: training's update (``experiments.training.compiled_update.VARIANT``).
+HOST_ONLY = ("ppo-update",)
 #: ``HIGHWAY_LC_SHIPPED_KERNELS=0`` turns :func:`install` off (a benchmark of the compile itself).
 SWITCH = "HIGHWAY_LC_SHIPPED_KERNELS"
 _tried: set[str] = set()  # cache folders install() looked at in this process
@@ -72,6 +79,8 @@ def export(cache: Path, out: Path, variants: list[str]) -> Path:
     :param variants: the variants that compiled (``highway-lc compile``'s names)
     :return: the folder written
     """
+    if host_only := sorted(set(variants) & set(HOST_ONLY)):
+        raise ValueError(f"{host_only} compile on the host, never shipped")
     key, dirs = kernel_cache.source_key(), _source_dirs()
     subs = sorted(p for p in cache.iterdir() if p.is_dir())
     unknown = [p.name for p in subs if p.name not in dirs]
@@ -112,13 +121,15 @@ def build(variants: list[str], out: Path = SHIPPED) -> Path:
 
 
 def shipped_set(shipped: Path = SHIPPED) -> Path | None:
-    """The shipped folder of the current sources, or None (none, or built for another Numba, Python or platform)."""
+    """The shipped folder of the current sources, or None (none, built for another Numba, Python or platform, or
+    holding a :data:`HOST_ONLY` variant: a set of an older build, which ``highway-lc compile --portable`` rebuilds)."""
     folder = shipped / kernel_cache.source_key()
     try:
         manifest = json.loads((folder / MANIFEST).read_text())
     except (OSError, ValueError):
         return None
-    return folder if all(manifest.get(k) == v for k, v in _platform().items()) else None
+    current = all(manifest.get(k) == v for k, v in _platform().items())
+    return folder if current and not set(manifest.get("variants", ())) & set(HOST_ONLY) else None
 
 
 def shipped_variants(folder: Path) -> list[str]:
@@ -144,8 +155,8 @@ def _rekeyed_index(source: Path, host: tuple) -> bytes:
 
 def install(variant: str, shipped: Path = SHIPPED) -> bool:
     """Install the shipped kernels into the kernel cache folder (:func:`~.kernel_cache.configured_dir`) if it
-    holds no compiled variant yet (no ``warm-*`` marker) and ``variant`` is shipped (see the module docstring);
-    looked at once a process.
+    holds no compiled variant yet (no ``warm-*`` marker but a :data:`HOST_ONLY` one's, whose kernels are in no
+    shipped file) and ``variant`` is shipped (see the module docstring); looked at once a process.
 
     :param variant: the batch's kernel variant (e.g. ``parallel-shield``)
     :param shipped: the shipped kernels' folder
@@ -164,7 +175,7 @@ def install(variant: str, shipped: Path = SHIPPED) -> bool:
         target.mkdir(parents=True, exist_ok=True)
         # Processes that start at once (test workers) wait here for the first one's install, then load it.
         with FileLock(target / ".install.lock"):
-            if any(target.glob("warm-*")):
+            if any(marker.name.removeprefix("warm-") not in HOST_ONLY for marker in target.glob("warm-*")):
                 return False  # installed meanwhile, or a variant this host compiled itself: left as it is
             _copy(folder, target, variants)
     except (OSError, KeyError):  # a read-only cache, or a shipped folder of other sources: compile instead

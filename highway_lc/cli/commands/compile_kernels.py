@@ -1,8 +1,8 @@
 """``highway-lc compile``: compile the batched backend's kernels into their cache ahead of the first run (after an
 install or an upgrade; an empty cache gets the shipped portable kernels instead), so no training or evaluation
-pays the compile; ``--portable``: for any x86-64 CPU into the package's ``kernels/`` folder
+pays the compile; ``--portable``: the batched variants for any x86-64 CPU into the package's ``kernels/`` folder
 (:mod:`highway_lc.backends.batched.shipped`), which a wheel built from the tree ships and a first run in an empty
-cache installs instead of compiling."""
+cache installs instead of compiling, and training's update (never shipped) for this host into the cache."""
 
 from __future__ import annotations
 
@@ -40,8 +40,9 @@ def add_parser(sub) -> None:
     compile_.add_argument(
         "--portable",
         action="store_true",
-        help="compile them for any x86-64 CPU into the package's kernels/ folder (a wheel built from this tree "
-        "ships it; a first run in an empty cache installs it); kept while the sources do not change",
+        help="compile the batched variants for any x86-64 CPU into the package's kernels/ folder (a wheel built from "
+        "this tree ships it; a first run in an empty cache installs it), kept while the sources do not change; "
+        "ppo-update, never shipped (it runs faster compiled for this CPU), into the kernel cache",
     )
     compile_.add_argument(
         "--prune",
@@ -113,7 +114,20 @@ def _prune() -> None:
 
 
 def _portable(variants: list[str]) -> int:
-    """Build the shipped portable kernels of ``variants``, unless those of these sources are there."""
+    """Build the shipped portable kernels of ``variants``, unless those of these sources are there; compile the
+    host-only ones (``shipped.HOST_ONLY``) into the kernel cache."""
+    from highway_lc.backends.batched import shipped
+
+    host_only = [name for name in variants if name in shipped.HOST_ONLY]
+    if portable := [name for name in variants if name not in shipped.HOST_ONLY]:
+        _build_portable(portable)
+    if host_only:
+        _compile(host_only)  # (no shipped kernel installed: none of these is a batch's)
+    return 0
+
+
+def _build_portable(variants: list[str]) -> None:
+    """The shipped set of ``variants`` (and of those it holds), unless one of these sources holds them all."""
     from highway_lc.backends.batched import shipped
     from highway_lc.errors import UserError
 
@@ -121,11 +135,10 @@ def _portable(variants: list[str]) -> int:
     have = shipped.shipped_variants(folder) if folder else []
     if set(variants) <= set(have):
         logger.info(f"portable kernels of these sources already in {folder}")
-    else:
-        parent = shipped.SHIPPED.parent
-        if not (parent.is_dir() and os.access(parent, os.W_OK)):
-            raise UserError(f"cannot write the portable kernels into {parent}: not a writable folder")
-        start = time.perf_counter()
-        folder = shipped.build(sorted(set(variants) | set(have)), shipped.SHIPPED)
-        logger.info(f"portable kernels compiled in {time.perf_counter() - start:.0f} s into {folder}")
-    return 0
+        return
+    parent = shipped.SHIPPED.parent
+    if not (parent.is_dir() and os.access(parent, os.W_OK)):
+        raise UserError(f"cannot write the portable kernels into {parent}: not a writable folder")
+    start = time.perf_counter()
+    folder = shipped.build(sorted(set(variants) | set(have)), shipped.SHIPPED)
+    logger.info(f"portable kernels compiled in {time.perf_counter() - start:.0f} s into {folder}")

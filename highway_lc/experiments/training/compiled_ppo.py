@@ -21,6 +21,9 @@ from highway_lc.backends.batched import kernel_cache
 from highway_lc.backends.batched.threads import pool
 from highway_lc.experiments.training import compiled_update as cu
 
+#: Seconds the update's compile takes on 2 shared cores (``highway-lc compile --variants ppo-update``: 10.3 s): the
+#: estimate a first update announces when no compile of it on this machine was timed.
+COMPILE_S = 15
 _ACTIVATIONS = {torch.nn.Tanh: cu.TANH, torch.nn.ReLU: cu.RELU}
 _BUFFER_ARRAYS = ("observations", "actions", "values", "log_probs", "advantages", "returns")
 
@@ -111,7 +114,8 @@ class CompiledPPO(PPO):
         # Once an update: flattened (n x 1) columns, contiguous float32 and int64 (the types cu.warm_up compiles for).
         col = {k: np.ascontiguousarray(buffer.__dict__[k].reshape(n, -1)[:, 0]) for k in _BUFFER_ARRAYS[1:]}
         obs, actions = np.ascontiguousarray(buffer.observations, np.float32), col["actions"].astype(np.int64)
-        kernel_cache.announce_cold_compile(cu.VARIANT)  # (one line, if it is not cached: a first update compiles)
+        # (one line, if it is not cached: a first update compiles, for this CPU: it is never shipped)
+        kernel_cache.announce_cold_compile(cu.VARIANT, "training's PPO update", COMPILE_S)
         for _ in range(self.n_epochs):
             perm = np.random.permutation(n)  # as the buffer's get() draws it, one an epoch
             count = run_epoch(
