@@ -129,13 +129,17 @@ def main(argv: list[str] | None = None) -> dict:
         cpu = statistics.median(run["cpu_s"] for run in rs) * per
         wall = statistics.median(run["wall_s"] for run in rs) * per
         print(f"| {name} | {cpu:.1f} | {1e6 / cpu:,.0f} | {wall:.1f} |")
-    print(
-        f"speedup ({first} CPU / {second}'s, median of {len(ratios)} pairs): {statistics.median(ratios):.3f} "
-        f"(range {min(ratios):.3f}-{max(ratios):.3f})"
-    )
+    # (with --parallel the wall time is what threads save; the CPU time, what they cost)
+    wall_ratios = [x["wall_s"] / y["wall_s"] for x, y in zip(a, b, strict=True)]
+    for what, rs in (("CPU", ratios), ("wall", wall_ratios)):
+        print(
+            f"speedup ({first} {what} / {second}'s, median of {len(rs)} pairs): {statistics.median(rs):.3f} "
+            f"(range {min(rs):.3f}-{max(rs):.3f})"
+        )
     differ = f"DIFFERENT ({first} and {second} simulate differently)"
     print("final states: " + ("identical in every run" if same else differ))
-    return write_json({"args": vars(args), "runs": runs, "ratios": ratios, "same_state": same}, args.json)
+    result = {"args": vars(args), "runs": runs, "ratios": ratios, "wall_ratios": wall_ratios, "same_state": same}
+    return write_json(result, args.json)
 
 
 if __name__ == "__main__":

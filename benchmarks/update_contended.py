@@ -3,7 +3,7 @@ Numba thread or each on two (four threads on two cores), in alternating rounds.
 
 The two-thread update waits for its partner once a minibatch; a wait that only spun could keep that partner off
 the core for a scheduler slice. This prints each round's wall and CPU seconds of both updates, for the wait's
-yield to be judged by (``experiments/training/handoff.py``); ``--tree`` runs another tree's package (e.g. one
+yield to be judged by (``backends/batched/atomics.py``); ``--tree`` runs another tree's package (e.g. one
 whose wait only spun)::
 
     python benchmarks/update_contended.py --rounds 2 --json results/bench/update_contended.json

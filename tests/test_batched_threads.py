@@ -3,7 +3,8 @@ read-outs of one env and of every env are the same dicts."""
 
 from __future__ import annotations
 
-import itertools
+import math
+import threading
 
 import gymnasium as gym
 import numba
@@ -76,19 +77,47 @@ def test_every_env_info_equals_one_env_info():
         assert [type(v) for v in many[e]["rewards"].values()] == [type(v) for v in single["rewards"].values()]
 
 
-def test_env_chunks_cover_every_env_once_and_pass_only_active_ones():
-    from highway_lc.backends.batched.threads import EnvChunks
+def test_the_env_queue_gives_every_env_to_exactly_one_of_the_threads():
+    # Two threads at once take 5,000 envs one at a time, 20 rounds over: each env once a round, by one thread,
+    # and both threads took some (an env taken twice or by none would show as a count other than 1).
+    from numba import njit
 
-    assert len(EnvChunks(256, 2).bounds) == 16 and len(EnvChunks(64, 2).bounds) == 4  # chunks of >= 16 envs...
-    chunks = EnvChunks(37, 2)
-    assert len(chunks.bounds) == 2 and chunks.bounds[0][0] == 0 and chunks.bounds[-1][1] == 37  # ...one a thread
-    assert all(a[1] == b[0] for a, b in itertools.pairwise(chunks.bounds))
-    seen = np.zeros(37, dtype=np.int64)
+    from highway_lc.backends.batched.atomics import fetch_add
+    from highway_lc.backends.batched.threads import EnvQueue
 
-    def kernel(tag, active):  # the pool's threads write disjoint entries
-        seen[active] += 1
+    @njit(nogil=True)
+    def kernel(taken, by, work, queue):
+        me = fetch_add(by, 0, 1)  # (which thread this call is: 0 or 1)
+        while True:
+            e = fetch_add(queue, 0, 1)
+            if e >= taken.shape[0]:
+                break
+            taken[e] += 1
+            by[1 + me] += 1
+            x = 0.0
+            for k in range(e % 7 * 100):  # uneven work (~40 ms in all: the pool's thread starts meanwhile)
+                x = math.sin(x + k)
+            work[e] = x
 
-    active = np.arange(37) % 3 != 0
-    chunks.run(kernel, ("tag", active), 1)
-    np.testing.assert_array_equal(seen, active.astype(np.int64))
-    assert len(EnvChunks(37, 1).bounds) == 1
+    for threads in (1, 2):
+        envs = EnvQueue(5_000, threads)
+        for _ in range(20):
+            taken, by = np.zeros(5_000, dtype=np.int64), np.zeros(3, dtype=np.int64)
+            envs.run(kernel, (taken, by, np.zeros(5_000)))
+            np.testing.assert_array_equal(taken, 1)
+            assert by[0] == threads and by[1] + by[2] == 5_000 and (threads == 1 or by[2] > 0)
+
+
+def test_a_kernel_error_on_a_pool_thread_is_raised_after_every_call_returned():
+    from highway_lc.backends.batched.threads import EnvQueue
+
+    calls = []
+
+    def kernel(queue):
+        calls.append(threading.current_thread().name)
+        if threading.current_thread() is not threading.main_thread():
+            raise ValueError("on the pool")
+
+    with pytest.raises(ValueError, match="on the pool"):
+        EnvQueue(4, 2).run(kernel, ())
+    assert len(calls) == 2

@@ -289,7 +289,7 @@ def test_the_handoff_passes_each_value_to_the_other_thread():
 
     from numba import njit
 
-    from highway_lc.experiments.training.handoff import load_acquire, store_release, yield_cpu
+    from highway_lc.backends.batched.atomics import load_acquire, store_release, yield_cpu
 
     @njit(nogil=True)
     def write(counter, slot, n):

@@ -18,7 +18,7 @@ from highway_lc.backends.batched.accepts import batched_config, check_actions, c
 from highway_lc.backends.batched.geometry import lane_table, road_arrays
 from highway_lc.backends.batched.state import C_BRAKE, BatchState, parameters
 from highway_lc.backends.batched.status import EpisodeStatus
-from highway_lc.backends.batched.threads import EnvChunks
+from highway_lc.backends.batched.threads import EnvQueue
 from highway_lc.envs.action import ACTIONS_COUNT
 from highway_lc.envs.env import ExitLaneChangeEnv
 from highway_lc.envs.observation import OBSERVATION_SIZE
@@ -92,7 +92,7 @@ class BatchSimulator(EpisodeStatus):
         self.num_envs = int(num_envs)
         self.parallel = self.num_envs >= self.PARALLEL_FROM if parallel is None else bool(parallel)
         self._kernels = f"{'parallel' if self.parallel else 'serial'}-{'shield' if self.shield else 'plain'}"
-        self.chunks = EnvChunks(self.num_envs, self.num_threads if self.parallel else 1)
+        self.env_queue = EnvQueue(self.num_envs, self.num_threads if self.parallel else 1)
         shipped.install(self._kernels)  # a fresh cache: the shipped portable kernels, if any, instead of a compile
         kernel_cache.announce_cold_compile(self._kernels)  # else the first reset and decision compile them
         self.config = batched_config(config)
@@ -149,7 +149,7 @@ class BatchSimulator(EpisodeStatus):
             predictor, g.lane_center(g.ramp_lane) + g.lane_width, float(self.config["max_heading"])
         )
         self.scores = np.zeros((self.num_envs, ACTIONS_COUNT))
-        self._every_env = np.ones(self.num_envs, dtype=np.bool_)  # the shield's selection: the chunks cut it
+        self._every_env = np.ones(self.num_envs, dtype=np.bool_)  # the shield's selection: every env
         self._stale = np.ones(self.num_envs, dtype=np.bool_)
         self.proposed_actions = np.zeros(self.num_envs, dtype=np.int64)
         self._ego_scratch = (
@@ -337,7 +337,7 @@ class BatchSimulator(EpisodeStatus):
             executed = np.where(active, self.last_actions, -1)
             self._run_shield(executed)  # replaces in place
             self.last_actions = np.where(active, executed, self.proposed_actions)
-        self.chunks.run(
+        self.env_queue.run(
             simulation.decide,
             (
                 self.cfg,
@@ -361,7 +361,6 @@ class BatchSimulator(EpisodeStatus):
                 self.obs,
                 self.rewards,
             ),
-            15,  # the active mask's position
         )
         if self.config["missed_exit_reward"]:
             # On the efficiency term and as its own term, as reward.reward_components has it.
@@ -400,7 +399,7 @@ class BatchSimulator(EpisodeStatus):
             actions,
             self._every_env,
         )
-        self.chunks.run(batched_shield.shield_all, args, active_at=len(args) - 1)  # the step's chunks and threads
+        self.env_queue.run(batched_shield.shield_all, args)  # (the step's threads)
 
     def shield_scores(self) -> np.ndarray:
         """``TrajectoryPredictor.clearances`` of every env's current scene, shape (num_envs, 6) (a copy)."""

@@ -25,6 +25,7 @@ import math
 import numpy as np
 from numba import njit
 
+from highway_lc.backends.batched.atomics import take
 from highway_lc.backends.batched.ego import _time_scaled_step, command
 from highway_lc.backends.batched.geometry import inlined_kernel, kernel, kernel_calling, local_coordinates, position
 from highway_lc.backends.batched.state import (
@@ -379,9 +380,15 @@ def shield_env(cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, sco
 
 
 @njit(cache=True, nogil=True)
-def shield_all(cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, scores, stale, actions, selected) -> None:
-    """:func:`shield_env` of every ``selected`` env (``actions[e] = -1``: scores only). Without the GIL: a parallel
-    batch runs chunks of its envs on its thread pool (:mod:`.threads`), each env writing only its own rows."""
-    for e in range(actions.shape[0]):
+def shield_all(
+    cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, scores, stale, actions, selected, queue
+) -> None:
+    """:func:`shield_env` of every ``selected`` env this call takes from ``queue`` (``actions[e] = -1``: scores
+    only). Without the GIL: a parallel batch runs this call on several threads at once (:mod:`.threads`), which
+    take the envs one at a time, each env writing only its own rows."""
+    while True:
+        e = take(queue)
+        if e >= actions.shape[0]:
+            break
         if selected[e]:
             shield_env(cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, scores, stale, actions, e)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from highway_lc.backends.batched.atomics import take
 from highway_lc.backends.batched.collisions import collisions
 from highway_lc.backends.batched.drivers import configure_arrivals, draw_brake_checks
 from highway_lc.backends.batched.ego import command, ego_act, ego_step, observe_surroundings, target_lane_id
@@ -263,10 +264,15 @@ def decide(
     si,
     normalised,
     rewards,
+    queue,
 ) -> None:
-    """One decision of every active env, one after the other (without the GIL: :mod:`.threads` runs
-    chunks of envs on several threads at once, each env's rows written by one only)."""
-    for e in range(actions.shape[0]):
+    """One decision of every active env that this call takes from ``queue`` (``queue[0]``: the next env, claimed
+    by an atomic addition). Without the GIL: :mod:`.threads` runs this call on several threads at once, which
+    take the envs one at a time as they come free, each env's rows written by one only."""
+    while True:
+        e = take(queue)
+        if e >= actions.shape[0]:
+            break
         if active[e]:
             decide_env(
                 cfg,

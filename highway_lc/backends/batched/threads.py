@@ -1,28 +1,23 @@
-"""The envs of a batch over a pool of threads: chunks of envs, each stepped by the serial compiled kernel
-with the GIL released, taken by the threads as they come free.
+"""The envs of a batch over several threads: each thread runs the same compiled call (the GIL released), and the
+call takes the envs one at a time from a counter they share, so every thread works until no env is left.
 
-Numba's ``prange`` on its ``workqueue`` layer splits the envs statically, one block per thread: on a
-machine shared with other processes the step then waits for whichever thread the OS gave less CPU. Here
-the envs are cut into several chunks per thread and a thread that finishes early takes the next chunk,
-so the step ends when the work does. Every env is stepped by one thread with its own generator, and
-nothing is summed across envs: the results are the same bits for any number of threads.
+Numba's ``prange`` on its ``workqueue`` layer splits the envs statically, one block per thread: on a machine
+shared with other processes the step then waits for whichever thread the OS gave less CPU. Chunks of envs
+taken by a pool's threads as they came free (this module before) still left the step waiting for the last
+chunk (training's 64 envs were four chunks of 16 on two threads), and each chunk was a call to dispatch under
+the GIL. Here the calling thread and ``threads - 1`` pool threads each make one call, and each call takes the
+next env with an atomic addition (:func:`.atomics.take`): a thread that comes free takes over env by env.
+Every env is stepped by one thread with its own generator, and nothing is summed across envs: the results are
+the same bits for any number of threads.
 """
 
 from __future__ import annotations
 
-import math
 import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
-
-#: Chunks per thread: enough for the free thread to take over a busy one's share, few enough that the
-#: kernel calls' dispatch (under the GIL, ~50 us each with the state's tuples) stays a few % of a step.
-CHUNKS_PER_THREAD = 8
-#: Envs a chunk has at least (but one chunk a thread): smaller chunks' dispatch outweighs the balance they buy
-#: (training's 64 envs on 2 threads: 16 chunks of 4 took ~1.1x the CPU of 4 chunks of 16, measured).
-MIN_CHUNK_ENVS = 16
 
 _pools: dict[tuple[int, str], ThreadPoolExecutor] = {}
 _pools_lock = threading.Lock()
@@ -41,36 +36,33 @@ def pool(threads: int, purpose: str = "envs") -> ThreadPoolExecutor:
         return _pools[threads, purpose]
 
 
-class EnvChunks:
-    """The envs ``0..num_envs-1`` cut into chunks for ``threads`` threads.
+class EnvQueue:
+    """The envs ``0..num_envs-1`` of a batch, taken one at a time by ``threads`` threads.
 
     :param num_envs: envs of the batch
-    :param threads: threads to run the chunks on (1: one call on the calling thread)
+    :param threads: threads that run a kernel at once (1: one call on the calling thread)
     """
 
     def __init__(self, num_envs: int, threads: int) -> None:
+        self.num_envs = num_envs
         self.threads = threads
-        most = min(num_envs, threads * CHUNKS_PER_THREAD, max(threads, num_envs // MIN_CHUNK_ENVS))
-        count = 1 if threads == 1 else most
-        size = math.ceil(num_envs / count)
-        self.bounds = [(lo, min(lo + size, num_envs)) for lo in range(0, num_envs, size)]
-        self._masks = [np.zeros(num_envs, dtype=np.bool_) for _ in self.bounds]
+        #: The next env to take: a kernel claims it with ``atomics.take(queue)`` and stops at ``num_envs``.
+        self.queue = np.zeros(1, dtype=np.int64)
 
-    def run(self, kernel: Callable, args: tuple, active_at: int) -> None:
-        """``kernel(*args)`` once per chunk, with ``args[active_at]`` (the active envs' mask) restricted to it.
+    def run(self, kernel: Callable, args: tuple) -> None:
+        """``kernel(*args, queue)`` on each of the threads at once (on the calling thread among them), the queue
+        emptied afresh; returns once every call has.
 
-        :param kernel: a compiled kernel that steps the envs its mask selects, ``nogil``
-        :param args: its arguments
-        :param active_at: the position of the mask in ``args``
+        :param kernel: a compiled ``nogil`` kernel that steps the envs it takes from its last argument
+        :param args: its other arguments
         """
-        active = args[active_at]
-        if len(self.bounds) == 1:
-            kernel(*args)
+        self.queue[0] = 0
+        if self.threads == 1:
+            kernel(*args, self.queue)
             return
-        calls = []
-        for (lo, hi), mask in zip(self.bounds, self._masks, strict=True):
-            mask[lo:hi] = active[lo:hi]
-            if mask[lo:hi].any():
-                calls.append((*args[:active_at], mask, *args[active_at + 1 :]))
-        for future in [pool(self.threads).submit(kernel, *call) for call in calls]:
-            future.result()  # re-raises a kernel's error
+        others = [pool(self.threads - 1).submit(kernel, *args, self.queue) for _ in range(self.threads - 1)]
+        try:
+            kernel(*args, self.queue)
+        finally:  # (every call done before the state is read, or an error raised)
+            for future in others:
+                future.result()  # re-raises a kernel's error

@@ -15,9 +15,9 @@ parameter differs from PyTorch's by float32 roundings (``tests/test_compiled_upd
 update's change). The losses' scalars and Adam's step are computed in float64 and rounded once.
 
 The two nets share nothing but the gradient norm, so on two threads (:func:`ppo_epoch`'s ``parts``,
-``compiled_ppo.run_epoch``) each runs one net's epoch and the two meet once a minibatch (:mod:`.handoff`): the
-same bits as one thread in about 0.6x its wall time and 1.1x its CPU time (``benchmarks/ab_update.py
---threads 2``).
+``compiled_ppo.run_epoch``) each runs one net's epoch and the two meet once a minibatch
+(:mod:`highway_lc.backends.batched.atomics`): the same bits as one thread in about 0.6x its wall time and 1.1x its
+CPU time (``benchmarks/ab_update.py --threads 2``).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from highway_lc.experiments.training.handoff import load_acquire, store_release, yield_cpu
+from highway_lc.backends.batched.atomics import load_acquire, store_release, yield_cpu
 
 #: Columns of a layer's row in the layer table: offsets of its weight and bias in the flat parameters,
 #: its output and input sizes, its activation, and its offset in the work buffers.
@@ -230,7 +230,8 @@ def _adam(params, grads, exp_avg, exp_avg_sq, step: int, hyper, squares: float, 
         params[j] = np.float32(params[j] - step_size * m / (np.sqrt(v) / root + eps))
 
 
-#: Loads of the other thread's counter before each further one yields the core (:func:`.handoff.yield_cpu`).
+#: Loads of the other thread's counter before each further one yields the core
+#: (:func:`highway_lc.backends.batched.atomics.yield_cpu`).
 SPINS = 2000
 
 
