@@ -34,6 +34,7 @@ import ab_cold_start  # noqa: E402
 import ab_training  # noqa: E402
 import batched_runs  # noqa: E402
 import profile_batched  # noqa: E402
+import thread_wakeup  # noqa: E402
 
 
 def _state(sim: BatchSimulator) -> list[np.ndarray]:
@@ -86,7 +87,14 @@ def test_ab_benchmark_against_itself(capsys, shield):
     argv = ["--baseline", tree, "--repeats", "1", "--decisions", "1", "--num-envs", "2", *shield]
     result = ab_batched.main(argv)
     assert result["same_state"] and math.isfinite(result["ratios"][0]) and result["ratios"][0] > 0
-    assert "final states: identical in every run" in capsys.readouterr().out
+    assert result["wall_ratios"][0] > 0 and "final states: identical in every run" in capsys.readouterr().out
+
+
+def test_thread_wakeup_times_each_setting(capsys):
+    result = thread_wakeup.main(["--repeats", "5", "--gap-ms", "0.5", "--busy-us", "0", "50"])
+    latencies = result["latency_us"]
+    assert list(latencies) == ["0.0", "50.0"] and all(len(v) == 5 and min(v) > 0 for v in latencies.values())
+    assert capsys.readouterr().out.count("the pool thread starts") == 2
 
 
 def test_ab_benchmark_refuses_a_baseline_without_the_package(tmp_path):

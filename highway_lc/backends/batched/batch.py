@@ -332,11 +332,8 @@ class BatchSimulator(EpisodeStatus):
         while int(self.state.count.max()) + 1 + self.frames * len(self.source_names) > self.state.capacity:
             self._grow()
         self.last_actions = actions.astype(np.int64)
-        if self.shield:
+        if self.shield:  # (the active envs' actions replaced in place by decide, each before its decision)
             self.proposed_actions = self.last_actions.copy()
-            executed = np.where(active, self.last_actions, -1)
-            self._run_shield(executed)  # replaces in place
-            self.last_actions = np.where(active, executed, self.proposed_actions)
         self.env_queue.run(
             simulation.decide,
             (
@@ -360,6 +357,7 @@ class BatchSimulator(EpisodeStatus):
                 self.obs_si,
                 self.obs,
                 self.rewards,
+                self._shield_args() if self.shield else None,
             ),
         )
         if self.config["missed_exit_reward"]:
@@ -380,26 +378,19 @@ class BatchSimulator(EpisodeStatus):
             self._kernels = ""
 
     # --- the shield
-    def _run_shield(self, actions: np.ndarray) -> None:
-        """Scores of the stale envs; each ``actions[e] >= 0`` replaced in place by the shield's choice."""
+    def _shield_args(self) -> tuple:
+        """The shield's state as ``shield_env`` takes it: predictor parameters, the ego's scratch copy (the plans it
+        predicts), buffers, the scores and which of them are stale."""
         ego = self.state.ego()
         mode, plan, longitudinal = self._ego_scratch
         ego_scratch = (ego[0], ego[1], mode, ego[3], plan, longitudinal, *ego[6:])
-        args = (
-            self.cfg,
-            self.road,
-            self.ids,
-            self.predictor_params,
-            self.state.vehicles(),
-            ego,
-            ego_scratch,
-            self.shield_buffers,
-            self.scores,
-            self._stale,
-            actions,
-            self._every_env,
-        )
-        self.env_queue.run(batched_shield.shield_all, args)  # (the step's threads)
+        return self.predictor_params, ego_scratch, self.shield_buffers, self.scores, self._stale
+
+    def _run_shield(self, actions: np.ndarray) -> None:
+        """Scores of the stale envs; each ``actions[e] >= 0`` replaced in place by the shield's choice."""
+        params, ego_scratch, buffers, scores, stale = self._shield_args()
+        args = (self.cfg, self.road, self.ids, params, self.state.vehicles(), self.state.ego(), ego_scratch, buffers)
+        self.env_queue.run(batched_shield.shield_all, (*args, scores, stale, actions, self._every_env))
 
     def shield_scores(self) -> np.ndarray:
         """``TrajectoryPredictor.clearances`` of every env's current scene, shape (num_envs, 6) (a copy)."""

@@ -20,6 +20,7 @@ from highway_lc.backends.batched.ego import command, ego_act, ego_step, observe_
 from highway_lc.backends.batched.geometry import kernel
 from highway_lc.backends.batched.inflows import inflow, remove_vehicles
 from highway_lc.backends.batched.neighbours import prepare_scene
+from highway_lc.backends.batched.shield import shield_env
 from highway_lc.backends.batched.state import C_DT, C_LANE_WIDTH, C_PERCEPTION, C_X_EXIT, EGO, I_TARGET_LANE, IDLE
 from highway_lc.backends.batched.traffic import traffic_act, traffic_step
 from highway_lc.envs.observation import CLIP, OBSERVATION_SIZE
@@ -264,16 +265,28 @@ def decide(
     si,
     normalised,
     rewards,
+    shield,
     queue,
 ) -> None:
     """One decision of every active env that this call takes from ``queue`` (``queue[0]``: the next env, claimed
     by an atomic addition). Without the GIL: :mod:`.threads` runs this call on several threads at once, which
-    take the envs one at a time as they come free, each env's rows written by one only."""
+    take the envs one at a time as they come free, each env's rows written by one only.
+
+    :param shield: None, or the shield's (predictor parameters, ego scratch, buffers, scores, stale flags): each
+        env's action then passes :func:`.shield.shield_env` first (replaced in ``actions`` when unsafe). In the
+        same call, not a call of its own before: a pool thread that wakes takes ~0.2-0.5 ms to start on this
+        machine, which a shield call (~20 us an env) paid once more every step. (None compiles a decision
+        without the shield: Numba prunes the branch.)
+    """
     while True:
         e = take(queue)
         if e >= actions.shape[0]:
             break
         if active[e]:
+            if shield is not None:
+                shield_env(
+                    cfg, road, ids, shield[0], veh, ego_state, shield[1], shield[2], shield[3], shield[4], actions, e
+                )
             decide_env(
                 cfg,
                 weights,
