@@ -489,10 +489,10 @@ TABLES: tuple[Table, ...] = (
     Table(
         "bench_speed",
         "The batched backend's speed figures side by side (benchmarks/bench_speed.py, idle machine)",
-        ("results/bench/speed_idle_session15.json",),
+        ("results/bench/speed_idle_session16.json",),
         _speed,
         "python benchmarks/bench_speed.py --repeats 3 --train-timesteps 131072 "
-        "--json results/bench/speed_idle_session15.json",
+        "--json results/bench/speed_idle_session16.json",
     ),
     Table(
         "stress_batched",

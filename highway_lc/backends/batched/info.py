@@ -92,17 +92,16 @@ def env_infos(columns: dict[str, Any]) -> list[dict[str, Any]]:
 
     :param columns: the columns
     """
-    # ``tolist`` makes a column's Python scalars in one call; ``item`` entry by entry cost ~20x more.
-    lists = _lists(columns)
-    return [_pick(lists, e) for e in range(len(lists["action"]))]
+    # ``tolist`` makes a column's Python scalars in one call (``item`` entry by entry cost ~20x more), and each
+    # env's dict is built from its row at once (``dict(zip(...))``), not key by key.
+    return _rows({key: _rows(value) if isinstance(value, dict) else value for key, value in columns.items()})
 
 
-def _lists(columns: dict[str, Any]) -> dict[str, Any]:
-    return {key: _lists(value) if isinstance(value, dict) else value.tolist() for key, value in columns.items()}
-
-
-def _pick(lists: dict[str, Any], e: int) -> dict[str, Any]:
-    return {key: _pick(value, e) if isinstance(value, dict) else value[e] for key, value in lists.items()}
+def _rows(columns: dict[str, Any]) -> list[dict[str, Any]]:
+    """One dict per env from columns (arrays, or lists of the nested dicts already made)."""
+    keys = list(columns)
+    lists = [value if isinstance(value, list) else value.tolist() for value in columns.values()]
+    return [dict(zip(keys, row, strict=True)) for row in zip(*lists, strict=True)]
 
 
 def _scalar(value: Any) -> Any:
