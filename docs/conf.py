@@ -7,6 +7,7 @@ The result and config tables are generated from the tracked result files and the
 
 from __future__ import annotations
 
+import shutil
 import sys
 from pathlib import Path
 
@@ -19,6 +20,9 @@ import make_tables  # noqa: E402
 import highway_lc  # noqa: E402
 
 make_tables.write_tables()
+# autosummary writes a stub per module into _autosummary/ (not tracked) and never deletes one: the stub of a module
+# that moved would fail the next build (-W) in that checkout. The folder is generated whole each build: start afresh.
+shutil.rmtree(Path(__file__).parent / "_autosummary", ignore_errors=True)
 
 project = "highway-lc"
 author = "highway-lc contributors"
