@@ -100,7 +100,7 @@ def test_the_env_queue_gives_every_env_to_exactly_one_of_the_threads():
             work[e] = x
 
     for threads in (1, 2):
-        envs = EnvQueue(5_000, threads)
+        envs = EnvQueue(threads)
         for _ in range(20):
             taken, by = np.zeros(5_000, dtype=np.int64), np.zeros(3, dtype=np.int64)
             envs.run(kernel, (taken, by, np.zeros(5_000)))
@@ -119,5 +119,5 @@ def test_a_kernel_error_on_a_pool_thread_is_raised_after_every_call_returned():
             raise ValueError("on the pool")
 
     with pytest.raises(ValueError, match="on the pool"):
-        EnvQueue(4, 2).run(kernel, ())
+        EnvQueue(2).run(kernel, ())
     assert len(calls) == 2

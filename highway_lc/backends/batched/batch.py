@@ -92,7 +92,7 @@ class BatchSimulator(EpisodeStatus):
         self.num_envs = int(num_envs)
         self.parallel = self.num_envs >= self.PARALLEL_FROM if parallel is None else bool(parallel)
         self._kernels = f"{'parallel' if self.parallel else 'serial'}-{'shield' if self.shield else 'plain'}"
-        self.env_queue = EnvQueue(self.num_envs, self.num_threads if self.parallel else 1)
+        self.env_queue = EnvQueue(self.num_threads if self.parallel else 1)
         shipped.install(self._kernels)  # a fresh cache: the shipped portable kernels, if any, instead of a compile
         kernel_cache.announce_cold_compile(self._kernels)  # else the first reset and decision compile them
         self.config = batched_config(config)
@@ -149,7 +149,6 @@ class BatchSimulator(EpisodeStatus):
             predictor, g.lane_center(g.ramp_lane) + g.lane_width, float(self.config["max_heading"])
         )
         self.scores = np.zeros((self.num_envs, ACTIONS_COUNT))
-        self._every_env = np.ones(self.num_envs, dtype=np.bool_)  # the shield's selection: every env
         self._stale = np.ones(self.num_envs, dtype=np.bool_)
         self.proposed_actions = np.zeros(self.num_envs, dtype=np.int64)
         self._ego_scratch = (
@@ -390,7 +389,7 @@ class BatchSimulator(EpisodeStatus):
         """Scores of the stale envs; each ``actions[e] >= 0`` replaced in place by the shield's choice."""
         params, ego_scratch, buffers, scores, stale = self._shield_args()
         args = (self.cfg, self.road, self.ids, params, self.state.vehicles(), self.state.ego(), ego_scratch, buffers)
-        self.env_queue.run(batched_shield.shield_all, (*args, scores, stale, actions, self._every_env))
+        self.env_queue.run(batched_shield.shield_all, (*args, scores, stale, actions))
 
     def shield_scores(self) -> np.ndarray:
         """``TrajectoryPredictor.clearances`` of every env's current scene, shape (num_envs, 6) (a copy)."""

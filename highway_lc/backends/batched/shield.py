@@ -380,15 +380,12 @@ def shield_env(cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, sco
 
 
 @njit(cache=True, nogil=True)
-def shield_all(
-    cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, scores, stale, actions, selected, queue
-) -> None:
-    """:func:`shield_env` of every ``selected`` env this call takes from ``queue`` (``actions[e] = -1``: scores
-    only). Without the GIL: a parallel batch runs this call on several threads at once (:mod:`.threads`), which
-    take the envs one at a time, each env writing only its own rows."""
+def shield_all(cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, scores, stale, actions, queue) -> None:
+    """:func:`shield_env` of every env this call takes from ``queue`` (``actions[e] = -1``: scores only). Without
+    the GIL: a parallel batch runs this call on several threads at once (:mod:`.threads`), which take the envs one
+    at a time, each env writing only its own rows."""
     while True:
         e = take(queue)
         if e >= actions.shape[0]:
             break
-        if selected[e]:
-            shield_env(cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, scores, stale, actions, e)
+        shield_env(cfg, road, ids, params, veh, ego_state, ego_scratch, buffers, scores, stale, actions, e)

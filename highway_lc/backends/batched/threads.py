@@ -37,16 +37,14 @@ def pool(threads: int, purpose: str = "envs") -> ThreadPoolExecutor:
 
 
 class EnvQueue:
-    """The envs ``0..num_envs-1`` of a batch, taken one at a time by ``threads`` threads.
+    """The envs of a batch, taken one at a time by ``threads`` threads.
 
-    :param num_envs: envs of the batch
     :param threads: threads that run a kernel at once (1: one call on the calling thread)
     """
 
-    def __init__(self, num_envs: int, threads: int) -> None:
-        self.num_envs = num_envs
+    def __init__(self, threads: int) -> None:
         self.threads = threads
-        #: The next env to take: a kernel claims it with ``atomics.take(queue)`` and stops at ``num_envs``.
+        #: The next env to take: a kernel claims it with ``atomics.take(queue)`` and stops past its last env.
         self.queue = np.zeros(1, dtype=np.int64)
 
     def run(self, kernel: Callable, args: tuple) -> None:
